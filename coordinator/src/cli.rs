@@ -1,0 +1,262 @@
+//! The command line (CONTRACT.md) and what each command does.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand, ValueEnum};
+use serde_json::json;
+use world::scenario::Scenario;
+use world::sim;
+
+use crate::episode::{self, Outcome, ProcessOptions};
+
+/// Bad input from the user: exit code 2.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct BadInput(pub String);
+
+fn bad(msg: impl Into<String>) -> anyhow::Error {
+    anyhow::Error::new(BadInput(msg.into()))
+}
+
+#[derive(Debug, Parser)]
+#[command(name = "coordfield", version, about = "CoordField: coordination-field task allocation for a heterogeneous UAV swarm")]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run one episode: the world process plus one process per UAV (or all in one process).
+    Run(RunArgs),
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Mode {
+    /// One OS process per UAV plus the world process, over iceoryx2.
+    Process,
+    /// The same world and agent code in this process, without IPC.
+    Inproc,
+}
+
+impl Mode {
+    fn name(self) -> &'static str {
+        match self {
+            Mode::Process => "process",
+            Mode::Inproc => "inproc",
+        }
+    }
+}
+
+#[derive(Debug, clap::Args)]
+pub struct RunArgs {
+    /// Scenario file (TOML); the built-in default when absent.
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+    /// Number of UAVs (the fleet's type shares are kept).
+    #[arg(long)]
+    pub uavs: Option<usize>,
+    /// Seed of the city, traffic and events.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Episode length in seconds of simulated time.
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Allocation algorithm.
+    #[arg(long, default_value = "coordfield")]
+    pub algorithm: String,
+    /// Process layout.
+    #[arg(long, value_enum, default_value_t = Mode::Process)]
+    pub mode: Mode,
+    /// Tick on the wall clock instead of lockstep (process mode).
+    #[arg(long)]
+    pub realtime: bool,
+    /// Output folder (default `out/run-<timestamp>`).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Print exactly one JSON document on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Algorithms this build can run.
+pub const ALGORITHMS: &[&str] = &["coordfield"];
+
+/// Load the scenario of `path` (or the built-in) and apply the command-line overrides.
+pub fn load_scenario(path: Option<&PathBuf>, uavs: Option<usize>, seed: Option<u64>, duration: Option<f64>) -> Result<Scenario> {
+    let mut sc = match path {
+        Some(p) => {
+            let text = std::fs::read_to_string(p).map_err(|e| bad(format!("cannot read scenario {}: {e}", p.display())))?;
+            Scenario::parse(&text).map_err(|e| bad(format!("scenario {}: {e}", p.display())))?
+        }
+        None => Scenario::builtin(),
+    };
+    if let Some(n) = uavs {
+        if n == 0 || n > ipc_types::MAX_UAVS {
+            return Err(bad(format!("--uavs must be 1 to {}, got {n}", ipc_types::MAX_UAVS)));
+        }
+        sc.set_uavs(n);
+    }
+    if let Some(s) = seed {
+        sc.seed = s;
+    }
+    if let Some(d) = duration {
+        if !(d.is_finite() && d > 0.0) {
+            return Err(bad(format!("--duration must be a positive number of seconds, got {d}")));
+        }
+        sc.duration_s = d;
+    }
+    sc.validate(None).map_err(|e| bad(e.to_string()))?;
+    Ok(sc)
+}
+
+fn timestamp() -> String {
+    let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
+    let (days, rem) = (secs / 86_400, secs % 86_400);
+    let (y, m, d) = civil_from_days(days as i64);
+    format!("{y:04}{m:02}{d:02}-{:02}{:02}{:02}", rem / 3600, rem % 3600 / 60, rem % 60)
+}
+
+/// Days since 1970-01-01 to (year, month, day) (Howard Hinnant's algorithm).
+fn civil_from_days(z: i64) -> (i64, u32, u32) {
+    let z = z + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let y = yoe + era * 400;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = (doy - (153 * mp + 2) / 5 + 1) as u32;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 } as u32;
+    (if m <= 2 { y + 1 } else { y }, m, d)
+}
+
+/// Run the parsed command.
+pub fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Run(args) => cmd_run(args),
+    }
+}
+
+fn cmd_run(args: RunArgs) -> Result<()> {
+    if !ALGORITHMS.contains(&args.algorithm.as_str()) {
+        return Err(bad(format!(
+            "unknown or unavailable algorithm {:?}; this build has: {}",
+            args.algorithm,
+            ALGORITHMS.join(", ")
+        )));
+    }
+    if args.realtime && args.mode == Mode::Inproc {
+        return Err(bad("--realtime needs --mode process"));
+    }
+    let sc = load_scenario(args.scenario.as_ref(), args.uavs, args.seed, args.duration)?;
+    let out = args.out.clone().unwrap_or_else(|| PathBuf::from("out").join(format!("run-{}", timestamp())));
+    std::fs::create_dir_all(&out).with_context(|| format!("cannot create output folder {}", out.display()))?;
+    let specs = sim::scenario_specs(&sc);
+    if !args.json {
+        eprintln!(
+            "coordfield: {} UAVs, {} s, seed {}, mode {}, {} timed tasks -> {}",
+            sc.n_uavs(),
+            sc.duration_s,
+            sc.seed,
+            args.mode.name(),
+            specs.len(),
+            out.display()
+        );
+    }
+    let outcome = match args.mode {
+        Mode::Inproc => {
+            std::fs::write(out.join("scenario.toml"), sc.to_toml())
+                .with_context(|| format!("cannot write {}", out.join("scenario.toml").display()))?;
+            episode::run_inproc(&sc, specs, Some(&out))?
+        }
+        Mode::Process => episode::run_process(&sc, specs, &out, &ProcessOptions { realtime: args.realtime })?,
+    };
+    let doc = run_json(&args, &sc, &outcome, &out);
+    let path = out.join("summary.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&doc)?).with_context(|| format!("cannot write {}", path.display()))?;
+    if args.json {
+        println!("{}", serde_json::to_string(&doc)?);
+    } else {
+        print_human(&doc);
+    }
+    Ok(())
+}
+
+/// The `run --json` document (CONTRACT.md keys first, extras after).
+pub fn run_json(args: &RunArgs, sc: &Scenario, o: &Outcome, out: &std::path::Path) -> serde_json::Value {
+    let s = &o.summary;
+    json!({
+        "algorithm": args.algorithm,
+        "mode": args.mode.name(),
+        "uavs": sc.n_uavs(),
+        "seed": sc.seed,
+        "duration_s": sc.duration_s,
+        "ticks": s.ticks,
+        "tasks_released": s.tasks_released,
+        "tasks_completed": s.tasks_completed,
+        "completion_rate": s.completion_rate,
+        "coverage_efficiency": s.coverage_efficiency,
+        "load_balance_cv": s.load_balance_cv,
+        "jain_index": s.jain_index,
+        "utilization": s.utilization,
+        "response_time_mean_s": s.response_time_mean_s,
+        "response_time_p95_s": s.response_time_p95_s,
+        "tasks_never_served": s.tasks_never_served,
+        "distance_per_completed_task_m": s.distance_per_completed_task_m,
+        "min_separation_m": s.min_separation_m,
+        "building_incursions": s.building_incursions,
+        "wall_time_s": o.wall_time_s,
+        "out_dir": out.display().to_string(),
+        "scenario": sc.name,
+        "realtime": args.realtime,
+        "tasks_expired": s.tasks_expired,
+        "tasks_live_at_end": s.tasks_live_at_end,
+        "quarantined_commands": s.quarantined_commands,
+        "missing_commands": s.missing_commands,
+        "uavs_lost": s.uavs_lost,
+        "tick_wall_us_p50": o.tick_wall_us_p50,
+        "tick_wall_us_p99": o.tick_wall_us_p99,
+        "decision_us_p50": o.decision_us_p50,
+        "decision_us_p99": o.decision_us_p99,
+        "decision_us_mean": o.decision_us_mean,
+        "shm_leftovers": o.shm_leftovers,
+        "run_id": o.run_id,
+    })
+}
+
+fn print_human(doc: &serde_json::Value) {
+    let g = |k: &str| doc.get(k).cloned().unwrap_or(serde_json::Value::Null);
+    let f = |k: &str| g(k).as_f64().unwrap_or(f64::NAN);
+    println!("CoordField run — scenario {}, algorithm {}, mode {}", g("scenario"), g("algorithm"), g("mode"));
+    println!("  UAVs {}   seed {}   {} s simulated in {:.1} s wall ({} ticks)", g("uavs"), g("seed"), f("duration_s"), f("wall_time_s"), g("ticks"));
+    println!("  tasks: {} released, {} completed, {} expired, {} live at the end, {} never served",
+        g("tasks_released"), g("tasks_completed"), g("tasks_expired"), g("tasks_live_at_end"), g("tasks_never_served"));
+    println!("  completion rate (CR)      {:>7.3}", f("completion_rate"));
+    println!("  coverage efficiency (CE)  {:>7.3}", f("coverage_efficiency"));
+    println!("  load balance (TLB, CV)    {:>7.3}   Jain {:.3}", f("load_balance_cv"), f("jain_index"));
+    println!("  utilization (UUR)         {:>7.3}", f("utilization"));
+    println!("  response time             mean {:.1} s, p95 {:.1} s", f("response_time_mean_s"), f("response_time_p95_s"));
+    println!("  distance per completed task {:.0} m", f("distance_per_completed_task_m"));
+    println!("  min separation {:.1} m, building incursions {}", f("min_separation_m"), g("building_incursions"));
+    println!("  tick wall time p50 {:.0} µs, p99 {:.0} µs; agent decision p50 {:.0} µs", f("tick_wall_us_p50"), f("tick_wall_us_p99"), f("decision_us_p50"));
+    println!("  results in {}", g("out_dir").as_str().unwrap_or(""));
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_command_line_definition_is_consistent() {
+        use clap::CommandFactory;
+        Cli::command().debug_assert();
+    }
+
+    #[test]
+    fn civil_dates_are_right() {
+        assert_eq!(civil_from_days(0), (1970, 1, 1));
+        assert_eq!(civil_from_days(20_800), (2026, 12, 13));
+    }
+}

@@ -1,0 +1,197 @@
+//! One episode, in one process (`inproc`) or as a world process plus one process per UAV
+//! (`process`). Both run the very same world and agent code.
+
+use std::path::Path;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use iceoryx2::port::update_connections::UpdateConnections;
+use ipc_types::channels::{self, RunConfig};
+use ipc_types::{AgentState, MAX_TASKS, ServiceNames, TickMsg};
+use uav_agent::decide::{Agent, Observation, select_neighbours};
+use world::geom::{Vec2, v2};
+use world::metrics::{Summary, quantile};
+use world::scenario::Scenario;
+use world::shell::WorldResult;
+use world::sim::{self, Env, Pending};
+
+use crate::supervisor::{self, Role, Supervisor};
+
+/// What one episode produced.
+#[derive(Debug, Clone)]
+pub struct Outcome {
+    pub summary: Summary,
+    pub wall_time_s: f64,
+    pub tick_wall_us_p50: f64,
+    pub tick_wall_us_p99: f64,
+    pub decision_us_p50: f64,
+    pub decision_us_p99: f64,
+    pub decision_us_mean: f64,
+    /// Process mode: files of the run left in shared memory after cleanup.
+    pub shm_leftovers: usize,
+    /// Process mode: children still alive after shutdown.
+    pub orphan_processes: usize,
+    /// Process mode: the run id (the namespace of its services and files).
+    pub run_id: Option<String>,
+}
+
+/// Run an episode with every agent in this process (no IPC). Writes `trajectories.csv` to
+/// `out` when given.
+pub fn run_inproc(scenario: &Scenario, specs: Vec<Pending>, out: Option<&Path>) -> Result<Outcome> {
+    let started = Instant::now();
+    let env = Env::new(scenario.clone());
+    let mut state = sim::init(&env);
+    sim::queue_specs(&mut state, specs);
+    let n = state.uavs.len();
+    let mut agents: Vec<Agent> = (0..n as u32)
+        .map(|i| Agent::new(i, scenario, Arc::clone(&env.city)).context("fleet entry"))
+        .collect::<Result<_>>()?;
+    let mut log = match out {
+        Some(dir) => Some(world::shell::TrajectoryLog::new(dir)?),
+        None => None,
+    };
+    let mut msg = Box::new(TickMsg::EMPTY);
+    let mut prev: Vec<AgentState> = Vec::new();
+    let mut next: Vec<AgentState> = Vec::with_capacity(n);
+    let mut cmds: Vec<Option<Vec2>> = vec![None; n];
+    let mut tick_us = Vec::new();
+    let mut decision_us = Vec::new();
+    while !sim::finished(&state, &env) {
+        let t0 = Instant::now();
+        if let Some(l) = log.as_mut() {
+            l.record(&state);
+        }
+        sim::fill_tick(&state, &env, false, &mut msg);
+        let tasks = &msg.tasks[..(msg.n_tasks as usize).min(MAX_TASKS)];
+        next.clear();
+        for (i, agent) in agents.iter_mut().enumerate() {
+            let me = msg.uavs[i];
+            let neighbours =
+                select_neighbours(prev.iter(), &me, msg.tick, scenario.comm_radius_m, scenario.packet_loss, scenario.seed);
+            let obs = Observation { tick: msg.tick, sim_time: msg.sim_time, dt: msg.dt, me, tasks, neighbours: &neighbours };
+            let d0 = Instant::now();
+            let decision = agent.decide(&obs);
+            decision_us.push(d0.elapsed().as_secs_f64() * 1e6);
+            next.push(decision.state);
+            cmds[i] = Some(v2(decision.command.vel[0], decision.command.vel[1]));
+        }
+        std::mem::swap(&mut prev, &mut next);
+        sim::step(&mut state, &env, &cmds);
+        tick_us.push(t0.elapsed().as_secs_f64() * 1e6);
+    }
+    if let Some(mut l) = log {
+        l.record(&state);
+        l.finish()?;
+    }
+    Ok(Outcome {
+        summary: sim::summary(&state, &env),
+        wall_time_s: started.elapsed().as_secs_f64(),
+        tick_wall_us_p50: quantile(&tick_us, 0.5),
+        tick_wall_us_p99: quantile(&tick_us, 0.99),
+        decision_us_p50: quantile(&decision_us, 0.5),
+        decision_us_p99: quantile(&decision_us, 0.99),
+        decision_us_mean: world::metrics::mean(&decision_us),
+        shm_leftovers: 0,
+        orphan_processes: 0,
+        run_id: None,
+    })
+}
+
+/// A run id unique on this machine (short: it becomes a file-name prefix).
+pub fn new_run_id() -> String {
+    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0);
+    let mix = (nanos as u64) ^ (u64::from(std::process::id()) << 40);
+    format!("r{:012x}", mix & 0xffff_ffff_ffff)
+}
+
+/// Options of a process-mode episode.
+#[derive(Debug, Clone)]
+pub struct ProcessOptions {
+    pub realtime: bool,
+}
+
+/// Run an episode as a world process plus one agent process per UAV, supervised. The
+/// resolved scenario is written to `out/scenario.toml` and every child logs to `out/logs/`.
+pub fn run_process(scenario: &Scenario, specs: Vec<Pending>, out: &Path, opts: &ProcessOptions) -> Result<Outcome> {
+    let started = Instant::now();
+    let world_bin = supervisor::binary("world")?;
+    let agent_bin = supervisor::binary("uav-agent")?;
+    let n = scenario.n_uavs();
+    let run_id = new_run_id();
+    let prefix = RunConfig::file_prefix(&run_id);
+    let logs = out.join("logs");
+    std::fs::create_dir_all(&logs).with_context(|| format!("cannot create {}", logs.display()))?;
+    let scenario_path = out.join("scenario.toml");
+    std::fs::write(&scenario_path, scenario.to_toml())
+        .with_context(|| format!("cannot write {}", scenario_path.display()))?;
+    std::fs::write(out.join("run-id"), format!("{run_id}\n")).with_context(|| format!("cannot write {}", out.display()))?;
+    let interrupted = supervisor::interrupt_flag();
+
+    let result = (|| -> Result<WorldResult> {
+        let rc = RunConfig::new(&run_id, n)?;
+        let node = rc.node(ServiceNames::COORDINATOR_NODE)?;
+        let spec_pub = channels::publisher(&rc.task_spec(&node)?, &rc.names.task_spec)?;
+        let total = specs.len() as u32;
+        for (i, p) in specs.iter().enumerate() {
+            channels::send_copy(&spec_pub, world::wire::spec_to_msg(p, i as u32, total))
+                .map_err(|e| anyhow::anyhow!("cannot publish task spec: {e}"))?;
+        }
+        channels::send_copy(&spec_pub, world::wire::spec_end(total))
+            .map_err(|e| anyhow::anyhow!("cannot publish task specs: {e}"))?;
+
+        let mut sup = Supervisor::default();
+        let common = |extra: &[String]| {
+            let mut a = vec!["--run-id".to_owned(), run_id.clone(), "--scenario".to_owned(), scenario_path.display().to_string()];
+            a.extend_from_slice(extra);
+            a
+        };
+        let mut world_args = common(&["--out".to_owned(), out.display().to_string()]);
+        if opts.realtime {
+            world_args.push("--realtime".to_owned());
+        }
+        sup.spawn(Role::World, &world_bin, &world_args, &logs.join("world.log"))?;
+        for i in 0..n as u32 {
+            sup.spawn(Role::Agent(i), &agent_bin, &common(&["--id".to_owned(), i.to_string()]), &logs.join(format!("agent-{i}.log")))?;
+        }
+        let outcome = loop {
+            if interrupted.load(std::sync::atomic::Ordering::SeqCst) {
+                sup.shutdown(Duration::from_millis(200));
+                bail!("interrupted");
+            }
+            let _ = spec_pub.update_connections();
+            let ended = sup.reap();
+            if let Some((_, status)) = ended.iter().find(|(r, _)| *r == Role::World) {
+                if status.success() {
+                    break Ok(());
+                }
+                let tail = sup.log_tail(Role::World, 5);
+                break Err(anyhow::anyhow!("the world process failed ({status}):\n{tail}"));
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        };
+        sup.shutdown(Duration::from_secs(3));
+        drop(spec_pub);
+        drop(node);
+        outcome?;
+        let path = out.join("world-result.json");
+        let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
+        serde_json::from_str(&text).with_context(|| format!("{} is not a world result", path.display()))
+    })();
+    // Whatever happened, the run's shared memory goes.
+    supervisor::wipe_prefix(&prefix);
+    let left = supervisor::leftovers(&prefix);
+    let r = result?;
+    Ok(Outcome {
+        summary: r.summary,
+        wall_time_s: started.elapsed().as_secs_f64(),
+        tick_wall_us_p50: r.tick_wall_us_p50,
+        tick_wall_us_p99: r.tick_wall_us_p99,
+        decision_us_p50: r.decision_us_p50,
+        decision_us_p99: r.decision_us_p99,
+        decision_us_mean: r.decision_us_mean,
+        shm_leftovers: left,
+        orphan_processes: 0,
+        run_id: Some(run_id),
+    })
+}

@@ -1,0 +1,392 @@
+//! The wire layout of every CoordField IPC message, and the iceoryx2 service set-up.
+//!
+//! **Architecture invariant:** only this crate knows the wire layout. Every payload is
+//! `#[repr(C)]`, `Copy`, fixed-capacity and heap-free, derives [`ZeroCopySend`] and carries a
+//! stable `#[type_name]`, and starts with [`PROTOCOL_VERSION`] so that a peer built from an
+//! older layout is recognised and rejected instead of misread. Every service name is built by
+//! [`ServiceNames`] under one per-run namespace, and every service limit is decided by
+//! [`ServiceLimits::for_uavs`], so all processes of a run open the same services with the same
+//! settings. There is no simulation logic here.
+
+use iceoryx2::prelude::ZeroCopySend;
+
+pub mod channels;
+
+/// Bumped whenever any payload below changes its layout or meaning.
+pub const PROTOCOL_VERSION: u32 = 1;
+/// Most UAVs (and so agent processes) one run can have.
+pub const MAX_UAVS: usize = 256;
+/// Most live tasks the world publishes in one tick.
+pub const MAX_TASKS: usize = 128;
+/// Most task specs one run can queue before or during the episode.
+pub const MAX_SPECS: usize = 512;
+/// Patrol areas are swept cell by cell on an 8 × 8 grid over the area's bounding square.
+pub const PATROL_GRID: usize = 8;
+/// `PATROL_GRID²` cells, one bit each in [`TaskWire::cells`] and [`TaskWire::swept`].
+pub const PATROL_CELLS: usize = PATROL_GRID * PATROL_GRID;
+/// "No id" in any `u32` id field.
+pub const NONE_ID: u32 = u32::MAX;
+
+/// UAV types (`UavPose::kind`, `AgentState::kind`).
+pub mod uav_kind {
+    /// Wide-area scanning: patrol and inspection tasks.
+    pub const PATROL: u8 = 0;
+    /// Precise target following: tracking and inspection tasks.
+    pub const TRACKING: u8 = 1;
+}
+
+/// Task types (`TaskWire::kind`, `TaskSpecMsg::kind`). Also the index into capability vectors.
+pub mod task_kind {
+    pub const PATROL: u8 = 0;
+    pub const TRACKING: u8 = 1;
+    pub const INSPECTION: u8 = 2;
+    /// Number of task types.
+    pub const COUNT: usize = 3;
+}
+
+/// Task target classes (`TaskWire::target`, `TaskSpecMsg::target`).
+pub mod target_class {
+    pub const AREA: u8 = 0;
+    pub const POINT: u8 = 1;
+    pub const PEDESTRIAN: u8 = 2;
+    pub const CROWD: u8 = 3;
+    pub const VEHICLE: u8 = 4;
+    pub const TRAFFIC_LIGHT: u8 = 5;
+}
+
+/// UAV status as the world sees it (`UavPose::status`).
+pub mod uav_status {
+    /// Flying under its agent's commands.
+    pub const ALIVE: u8 = 0;
+    /// Its agent stopped answering: the world holds it in a hover.
+    pub const HOLDING: u8 = 1;
+    /// Given up: it no longer serves tasks and leaves the swarm's view.
+    pub const LOST: u8 = 2;
+}
+
+/// One UAV's true pose, as the world's sensors give it to that UAV's agent.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[type_name("coordfield::UavPose")]
+pub struct UavPose {
+    pub id: u32,
+    /// [`uav_kind`].
+    pub kind: u8,
+    /// [`uav_status`].
+    pub status: u8,
+    pub _pad: [u8; 2],
+    pub pos: [f64; 2],
+    pub vel: [f64; 2],
+}
+
+impl UavPose {
+    /// An all-zero pose (used to fill unused slots).
+    pub const EMPTY: Self = Self {
+        id: NONE_ID,
+        kind: 0,
+        status: uav_status::LOST,
+        _pad: [0; 2],
+        pos: [0.0; 2],
+        vel: [0.0; 2],
+    };
+}
+
+/// One live task as published by the world every tick.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[type_name("coordfield::TaskWire")]
+pub struct TaskWire {
+    pub id: u32,
+    /// [`task_kind`].
+    pub kind: u8,
+    /// [`target_class`].
+    pub target: u8,
+    pub _pad: [u8; 2],
+    /// The task's anchor (moves with its entity for tracking tasks), map metres.
+    pub pos: [f64; 2],
+    /// The anchor's velocity (m/s), non-zero for moving targets.
+    pub vel: [f64; 2],
+    /// Service radius (m): for patrol the area's radius.
+    pub radius: f64,
+    /// Influence radius σ of the task's potential (m).
+    pub sigma: f64,
+    /// Current urgency `w_j(t)`.
+    pub urgency: f64,
+    /// Service delivered so far, in `[0, 1]`.
+    pub progress: f64,
+    /// Patrol only: south-west corner of the sweep grid.
+    pub grid_origin: [f64; 2],
+    /// Patrol only: side of one sweep cell (m).
+    pub cell_size: f64,
+    /// Patrol only: bit `iy * PATROL_GRID + ix` set when that cell belongs to the area.
+    pub cells: u64,
+    /// Patrol only: bit set when that cell has been swept.
+    pub swept: u64,
+}
+
+impl TaskWire {
+    /// An unused slot.
+    pub const EMPTY: Self = Self {
+        id: NONE_ID,
+        kind: 0,
+        target: 0,
+        _pad: [0; 2],
+        pos: [0.0; 2],
+        vel: [0.0; 2],
+        radius: 0.0,
+        sigma: 0.0,
+        urgency: 0.0,
+        progress: 0.0,
+        grid_origin: [0.0; 2],
+        cell_size: 0.0,
+        cells: 0,
+        swept: 0,
+    };
+}
+
+/// Bits of [`TickMsg::flags`].
+pub mod tick_flags {
+    /// The episode is over: agents exit.
+    pub const STOP: u32 = 1;
+}
+
+/// The world's tick: time, the live tasks and every UAV's own pose. World → agents.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, ZeroCopySend)]
+#[type_name("coordfield::TickMsg")]
+pub struct TickMsg {
+    pub version: u32,
+    /// [`tick_flags`].
+    pub flags: u32,
+    pub tick: u64,
+    pub sim_time: f64,
+    pub dt: f64,
+    /// Wall-clock nanoseconds (CLOCK_MONOTONIC) when the world published this tick.
+    pub sent_ns: u64,
+    pub n_uavs: u32,
+    pub n_tasks: u32,
+    pub uavs: [UavPose; MAX_UAVS],
+    pub tasks: [TaskWire; MAX_TASKS],
+}
+
+impl TickMsg {
+    /// An empty tick message.
+    pub const EMPTY: Self = Self {
+        version: PROTOCOL_VERSION,
+        flags: 0,
+        tick: 0,
+        sim_time: 0.0,
+        dt: 0.0,
+        sent_ns: 0,
+        n_uavs: 0,
+        n_tasks: 0,
+        uavs: [UavPose::EMPTY; MAX_UAVS],
+        tasks: [TaskWire::EMPTY; MAX_TASKS],
+    };
+}
+
+/// Bits of [`AgentState::flags`].
+pub mod state_flags {
+    /// The agent is running its loop (a state without it is a hello before tick 0).
+    pub const ACTIVE: u8 = 1;
+    /// The UAV is within the service radius of its target task.
+    pub const SERVING: u8 = 2;
+}
+
+/// What each agent tells its neighbours (and the world) about itself after deciding tick
+/// `tick`. Agent → agents, world.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[type_name("coordfield::AgentState")]
+pub struct AgentState {
+    pub version: u32,
+    pub id: u32,
+    pub tick: u64,
+    /// [`uav_kind`].
+    pub kind: u8,
+    /// [`state_flags`].
+    pub flags: u8,
+    pub _pad: [u8; 2],
+    /// The task the agent's field currently pulls it to most ([`NONE_ID`] when idle).
+    pub target_task: u32,
+    pub pos: [f64; 2],
+    pub vel: [f64; 2],
+    /// Where that pull points: the attractor's position (a patrol cell or a task anchor).
+    pub target_pos: [f64; 2],
+    /// Geodesic distance (m) to `target_pos`, as this agent measured it.
+    pub target_dist: f64,
+    /// Capability per task type, indexed by [`task_kind`].
+    pub capability: [f64; task_kind::COUNT],
+    /// Scalar capability score `c_i(t)`.
+    pub capability_score: f64,
+    /// Circulation `Γ_i` of this UAV's vortex.
+    pub gamma: f64,
+    /// Local potential `φ(x_i)` the agent sampled.
+    pub phi: f64,
+    /// Wall-clock nanoseconds when published (latency measurement).
+    pub sent_ns: u64,
+}
+
+/// The velocity an agent wants its UAV to fly during tick `tick`. Agent → world.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[type_name("coordfield::AgentCommand")]
+pub struct AgentCommand {
+    pub version: u32,
+    pub id: u32,
+    pub tick: u64,
+    /// Desired velocity (m/s), map frame.
+    pub vel: [f64; 2],
+    /// Time the decision took (ns).
+    pub decision_ns: u64,
+    /// Wall-clock nanoseconds when published.
+    pub sent_ns: u64,
+}
+
+/// A task to create, from a parsed instruction. Coordinator → world.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[type_name("coordfield::TaskSpecMsg")]
+pub struct TaskSpecMsg {
+    pub version: u32,
+    /// Position of this spec in the batch, from 0.
+    pub seq: u32,
+    /// Size of the batch: the world starts once it holds all of them.
+    pub total: u32,
+    /// Which instruction (by order) this spec came from.
+    pub instruction: u32,
+    /// [`task_kind`].
+    pub kind: u8,
+    /// [`target_class`].
+    pub target: u8,
+    pub _pad: [u8; 6],
+    /// Sim time at which the task is released (s).
+    pub release_s: f64,
+    pub pos: [f64; 2],
+    pub radius: f64,
+    /// Base weight in (0, 1].
+    pub weight: f64,
+    /// Time from release to deadline (s); 0 takes the scenario's default.
+    pub deadline_s: f64,
+    /// Service needed (s of dwell or tracking); 0 takes the scenario's default.
+    pub service_s: f64,
+}
+
+/// Every service name of one run, under `cf/<run-id>/`.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ServiceNames {
+    pub tick: String,
+    pub tick_event: String,
+    pub agent_state: String,
+    pub agent_command: String,
+    pub command_event: String,
+    pub task_spec: String,
+}
+
+impl ServiceNames {
+    /// The names for run `run_id` (any printable text without `/`).
+    pub fn for_run(run_id: &str) -> Self {
+        let base = format!("cf/{run_id}");
+        Self {
+            tick: format!("{base}/tick"),
+            tick_event: format!("{base}/tick-event"),
+            agent_state: format!("{base}/agent-state"),
+            agent_command: format!("{base}/agent-command"),
+            command_event: format!("{base}/command-event"),
+            task_spec: format!("{base}/task-spec"),
+        }
+    }
+
+    /// The iceoryx2 node name of agent `id` (used to find it in `Node::list`).
+    pub fn agent_node(id: u32) -> String {
+        format!("cf-agent-{id}")
+    }
+
+    /// The iceoryx2 node name of the world process.
+    pub const WORLD_NODE: &'static str = "cf-world";
+    /// The iceoryx2 node name of the coordinator.
+    pub const COORDINATOR_NODE: &'static str = "cf-coordinator";
+}
+
+/// The limits every service of a run is created with. Decided here only.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ServiceLimits {
+    /// Nodes that may open any one service: agents, world, coordinator and two observers.
+    pub max_nodes: usize,
+    /// Publishers on the agent-state and agent-command services (one per agent, with spares
+    /// for restarted agents whose dead predecessor is not yet swept).
+    pub agent_publishers: usize,
+    /// Subscribers on the agent-state service (every agent, the world, observers).
+    pub state_subscribers: usize,
+    /// Queue length per publisher–subscriber connection for agent states: a reader must hold
+    /// a neighbour's state of tick k−1 while the same neighbour already published tick k.
+    pub state_buffer: usize,
+    /// Queue length per connection for commands.
+    pub command_buffer: usize,
+    /// Queue length per connection for ticks (agents read only the newest).
+    pub tick_buffer: usize,
+    /// Subscribers on the tick service.
+    pub tick_subscribers: usize,
+    /// Listeners on the tick event / notifiers on the command event.
+    pub event_peers: usize,
+    /// History (and buffer) of the task-spec service, so a world that connects late still
+    /// receives every spec.
+    pub spec_history: usize,
+}
+
+impl ServiceLimits {
+    /// Limits for a run of `n_uavs` agents.
+    pub fn for_uavs(n_uavs: usize) -> Self {
+        let n = n_uavs.clamp(1, MAX_UAVS);
+        let spares = 4 + n / 4;
+        Self {
+            max_nodes: n + spares + 4,
+            agent_publishers: n + spares,
+            state_subscribers: n + spares + 3,
+            state_buffer: 4,
+            command_buffer: 4,
+            tick_buffer: 2,
+            tick_subscribers: n + spares + 3,
+            event_peers: n + spares + 3,
+            spec_history: MAX_SPECS,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_service_name_lives_under_the_run_namespace() {
+        let sut = ServiceNames::for_run("r42");
+        for name in [
+            &sut.tick,
+            &sut.tick_event,
+            &sut.agent_state,
+            &sut.agent_command,
+            &sut.command_event,
+            &sut.task_spec,
+        ] {
+            assert!(name.starts_with("cf/r42/"), "{name}");
+        }
+        let other = ServiceNames::for_run("r43");
+        assert_ne!(sut.tick, other.tick);
+    }
+
+    #[test]
+    fn limits_grow_with_the_swarm_and_leave_room_for_restarts() {
+        let small = ServiceLimits::for_uavs(20);
+        let big = ServiceLimits::for_uavs(200);
+        assert!(small.agent_publishers > 20);
+        assert!(big.agent_publishers > 200);
+        assert!(big.max_nodes > big.agent_publishers);
+        assert!(small.state_subscribers > 20);
+    }
+
+    #[test]
+    fn the_tick_message_fits_comfortably_in_shared_memory() {
+        let size = std::mem::size_of::<TickMsg>();
+        assert!(size < 64 * 1024, "TickMsg is {size} bytes");
+    }
+}

@@ -1,0 +1,437 @@
+//! One UAV's decision: a pure function of its observation and its own memory.
+//!
+//! **Architecture invariant:** nothing here does I/O or reads a clock; the same observations
+//! give the same commands whether the agent runs in its own process or inside `--mode
+//! inproc`. No input tells the agent where to go: it samples its own field.
+//!
+//! The tick, for UAV i at position `x_i` with velocity `v_i`:
+//! 1. *Perception mapping*: every live task its type can serve becomes one or more
+//!    attractors (a patrol area decomposes into its unswept sweep cells).
+//! 2. *Workload*: an attractor that a neighbour already holds (it targets it and is closer, or
+//!    it is serving it) loses its pull for this UAV; patrol cells near other patrol UAVs are
+//!    discounted by a Gaussian workload field.
+//! 3. *Potential*: `φ_i(x) = Σ_a w'_a exp(−d_a(x)²/2σ²)` with `d_a` the geodesic distance
+//!    through free space; its direction is `∇ log φ_i`, its speed comes from the distance to
+//!    the dominant attractor (not from |∇φ|, whose tails vanish).
+//! 4. *Swarm fluid*: `dv/dt = k (v_pref − v) − (1/ρ)∇p + ν∇²v` with `p = κ ρ_uav`, density and
+//!    viscosity estimated from neighbour states (SPH; each UAV is one parcel).
+//! 5. *Vortices*: `v_new = v + Σ_{k≠i} v_θ,k(x_i)` from the neighbours' published Γ_k.
+//! 6. *Execution*: [`crate::execute::safe_setpoint`] turns `v_new` into a setpoint that never
+//!    enters a building.
+
+use std::collections::HashMap;
+use std::sync::Arc;
+
+use ipc_types::{
+    AgentCommand, AgentState, NONE_ID, PATROL_GRID, PROTOCOL_VERSION, TaskWire, UavPose, state_flags, task_kind,
+    uav_status,
+};
+use world::city::City;
+use world::geom::{Vec2, clamp_norm, finite, v2};
+use world::grid::DistanceField;
+use world::rng::hash_unit;
+use world::scenario::{FieldParams, Scenario};
+
+use crate::execute::{Limits, safe_setpoint};
+use crate::field;
+
+/// Everything the agent perceives at one tick.
+#[derive(Clone, Copy, Debug)]
+pub struct Observation<'a> {
+    pub tick: u64,
+    pub sim_time: f64,
+    pub dt: f64,
+    /// Its own true pose (from the world's sensors).
+    pub me: UavPose,
+    /// The live tasks.
+    pub tasks: &'a [TaskWire],
+    /// Neighbour states of tick − 1 it heard (see [`select_neighbours`]).
+    pub neighbours: &'a [AgentState],
+}
+
+/// What the agent publishes after deciding.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Decision {
+    pub state: AgentState,
+    pub command: AgentCommand,
+}
+
+/// The states of tick `tick − 1` that agent `me` hears: others, active, within the
+/// communication radius, minus the seeded packet loss. Deterministic.
+pub fn select_neighbours<'a>(
+    candidates: impl IntoIterator<Item = &'a AgentState>,
+    me: &UavPose,
+    tick: u64,
+    comm_radius: f64,
+    packet_loss: f64,
+    seed: u64,
+) -> Vec<AgentState> {
+    let p = v2(me.pos[0], me.pos[1]);
+    let mut out: Vec<AgentState> = candidates
+        .into_iter()
+        .filter(|s| {
+            s.version == PROTOCOL_VERSION
+                && s.id != me.id
+                && s.tick.checked_add(1) == Some(tick)
+                && s.flags & state_flags::ACTIVE != 0
+                && finite(v2(s.pos[0], s.pos[1]))
+                && (v2(s.pos[0], s.pos[1]) - p).norm() <= comm_radius
+                && (packet_loss <= 0.0 || hash_unit(&[seed, tick, u64::from(s.id), u64::from(me.id)]) >= packet_loss)
+        })
+        .copied()
+        .collect();
+    out.sort_by_key(|s| s.id);
+    out.dedup_by_key(|s| s.id);
+    out
+}
+
+/// One attractor of the field.
+#[derive(Clone, Copy, Debug)]
+struct Attractor {
+    task_id: u32,
+    kind: u8,
+    pos: Vec2,
+    vel: Vec2,
+    weight: f64,
+    sigma: f64,
+    dist: f64,
+    /// For SERVING: within this distance of `serve_centre`.
+    serve_radius: f64,
+    serve_centre: Vec2,
+}
+
+/// The agent's own memory between ticks (caches and what it published last).
+#[derive(Debug)]
+pub struct Agent {
+    pub id: u32,
+    kind: u8,
+    capability: [f64; task_kind::COUNT],
+    sensing: f64,
+    limits: Limits,
+    params: FieldParams,
+    city: Arc<City>,
+    /// Geodesic distance from (near) this UAV to everywhere, and when it was computed.
+    from_me: Option<(u64, Vec2, DistanceField)>,
+    /// Free points of patrol cells, by (task, cell).
+    cell_points: HashMap<(u32, u8), Vec2>,
+    last: Option<AgentState>,
+}
+
+impl Agent {
+    /// Agent `id` of `scenario`, over the scenario's `city`.
+    pub fn new(id: u32, scenario: &Scenario, city: Arc<City>) -> Option<Self> {
+        let types = scenario.uav_types();
+        let f = types.get(id as usize)?;
+        Some(Self {
+            id,
+            kind: f.kind.code(),
+            capability: f.capability.as_array(),
+            sensing: f.sensing_radius,
+            limits: Limits { max_speed: f.max_speed, max_accel: f.max_accel, dt: scenario.tick_s },
+            params: scenario.field,
+            city,
+            from_me: None,
+            cell_points: HashMap::new(),
+            last: None,
+        })
+    }
+
+    /// The state published last.
+    pub fn last_state(&self) -> Option<&AgentState> {
+        self.last.as_ref()
+    }
+
+    fn capability_score(&self) -> f64 {
+        self.capability.iter().sum::<f64>() / task_kind::COUNT as f64
+    }
+
+    fn can_serve(&self, kind: u8) -> f64 {
+        let c = self.capability.get(kind as usize).copied().unwrap_or(0.0);
+        if self.params.type_matching { c } else { c.max(1.0) }
+    }
+
+    /// Geodesic (or, in the ablation, Euclidean) distance from `p` to `q`.
+    fn distance(&self, p: Vec2, q: Vec2) -> f64 {
+        match (&self.from_me, self.params.geodesic) {
+            (Some((_, _, f)), true) => {
+                let d = f.distance(&self.city.grid, q);
+                if d.is_finite() { d } else { f64::INFINITY }
+            }
+            _ => (q - p).norm(),
+        }
+    }
+
+    /// Direction of shortest free travel from `p` to `q`.
+    fn direction(&self, p: Vec2, q: Vec2) -> Option<Vec2> {
+        let straight = q - p;
+        if straight.norm() < 0.5 {
+            return None;
+        }
+        if !self.params.geodesic || self.city.grid.line_of_sight(p, q) {
+            return Some(straight.normalize());
+        }
+        let (_, _, f) = self.from_me.as_ref()?;
+        // The field's goal is (near) this UAV: the path from q leads back here.
+        let path = f.path(&self.city.grid, q);
+        if path.is_empty() {
+            return Some(straight.normalize());
+        }
+        // From our end of the path, aim at the farthest waypoint we can see.
+        let mut aim = None;
+        for w in path.iter().rev().take(12) {
+            if (w - p).norm() > 0.5 && self.city.grid.line_of_sight(p, *w) {
+                aim = Some(*w);
+            }
+        }
+        aim.map(|w| (w - p).normalize()).or_else(|| {
+            path.iter().rev().find(|w| (*w - p).norm() > 0.5).map(|w| (w - p).normalize())
+        })
+    }
+
+    fn refresh_distances(&mut self, tick: u64, p: Vec2) {
+        if !self.params.geodesic {
+            return;
+        }
+        let stale = match &self.from_me {
+            None => true,
+            Some((t, at, _)) => {
+                tick >= t + u64::from(self.params.replan_ticks) || (at - p).norm() > 2.0 * self.city.grid.cell
+            }
+        };
+        if stale {
+            self.from_me = Some((tick, p, DistanceField::compute(&self.city.grid, p)));
+        }
+    }
+
+    fn cell_point(&mut self, task: &TaskWire, cell: usize) -> Vec2 {
+        let key = (task.id, cell as u8);
+        if let Some(p) = self.cell_points.get(&key) {
+            return *p;
+        }
+        let (ix, iy) = (cell % PATROL_GRID, cell / PATROL_GRID);
+        let c = v2(task.grid_origin[0], task.grid_origin[1])
+            + v2((ix as f64 + 0.5) * task.cell_size, (iy as f64 + 0.5) * task.cell_size);
+        let p = self.city.nearest_free(c);
+        self.cell_points.insert(key, p);
+        p
+    }
+
+    /// Decide tick `obs.tick`.
+    pub fn decide(&mut self, obs: &Observation<'_>) -> Decision {
+        let me = obs.me;
+        let p = v2(me.pos[0], me.pos[1]);
+        let v = v2(me.vel[0], me.vel[1]);
+        let fp = self.params;
+        let mut state = AgentState {
+            version: PROTOCOL_VERSION,
+            id: self.id,
+            tick: obs.tick,
+            kind: self.kind,
+            flags: state_flags::ACTIVE,
+            _pad: [0; 2],
+            target_task: NONE_ID,
+            pos: me.pos,
+            vel: me.vel,
+            target_pos: me.pos,
+            target_dist: 0.0,
+            capability: self.capability,
+            capability_score: self.capability_score(),
+            gamma: 0.0,
+            phi: 0.0,
+            sent_ns: 0,
+        };
+        let mut command =
+            AgentCommand { version: PROTOCOL_VERSION, id: self.id, tick: obs.tick, vel: [0.0; 2], decision_ns: 0, sent_ns: 0 };
+        if me.status == uav_status::LOST || !finite(p) || !finite(v) {
+            state.flags = 0;
+            self.last = Some(state);
+            return Decision { state, command };
+        }
+        self.refresh_distances(obs.tick, p);
+        if self.cell_points.len() > 4096 {
+            self.cell_points.clear();
+        }
+
+        // 1. Perception mapping: attractors of the tasks this type can serve.
+        let mut attractors: Vec<Attractor> = Vec::new();
+        for task in obs.tasks {
+            let cap = self.can_serve(task.kind);
+            if cap <= 0.0 || !(task.urgency.is_finite() && task.urgency > 0.0) {
+                continue;
+            }
+            let sigma = if task.sigma.is_finite() && task.sigma > 1.0 { task.sigma } else { fp.sigma };
+            let centre = v2(task.pos[0], task.pos[1]);
+            if !finite(centre) {
+                continue;
+            }
+            if task.kind == task_kind::PATROL {
+                let open = task.cells & !task.swept;
+                for cell in 0..ipc_types::PATROL_CELLS {
+                    if open & (1u64 << cell) == 0 {
+                        continue;
+                    }
+                    let q = self.cell_point(task, cell);
+                    attractors.push(Attractor {
+                        task_id: task.id,
+                        kind: task.kind,
+                        pos: q,
+                        vel: Vec2::zeros(),
+                        weight: task.urgency * cap,
+                        sigma,
+                        dist: 0.0,
+                        serve_radius: task.radius,
+                        serve_centre: centre,
+                    });
+                }
+            } else {
+                let serve_radius = if task.kind == task_kind::TRACKING { self.sensing.min(task.radius.max(1.0)) } else { task.radius };
+                attractors.push(Attractor {
+                    task_id: task.id,
+                    kind: task.kind,
+                    pos: centre,
+                    vel: v2(task.vel[0], task.vel[1]),
+                    weight: task.urgency * cap,
+                    sigma,
+                    dist: 0.0,
+                    serve_radius,
+                    serve_centre: centre,
+                });
+            }
+        }
+        for a in attractors.iter_mut() {
+            a.dist = self.distance(p, a.pos);
+        }
+
+        // 2. Workload: held attractors lose their pull; patrol cells near other patrol UAVs fade.
+        if fp.workload {
+            let my_last = self.last.filter(|s| s.tick.checked_add(1) == Some(obs.tick));
+            for a in attractors.iter_mut() {
+                let mine_before = my_last.is_some_and(|s| s.target_task == a.task_id && (v2(s.target_pos[0], s.target_pos[1]) - a.pos).norm() < 1.0);
+                let my_dist = match (mine_before, my_last) {
+                    (true, Some(s)) => s.target_dist,
+                    _ => a.dist,
+                };
+                let i_serve = a.kind != task_kind::PATROL && (p - a.serve_centre).norm() <= a.serve_radius;
+                for k in obs.neighbours {
+                    if k.capability.get(a.kind as usize).copied().unwrap_or(0.0) <= 0.0 {
+                        continue;
+                    }
+                    let same = k.target_task == a.task_id
+                        && (a.kind != task_kind::PATROL || (v2(k.target_pos[0], k.target_pos[1]) - a.pos).norm() < 1.0);
+                    if same {
+                        let k_serves = k.flags & state_flags::SERVING != 0;
+                        let k_closer = k.target_dist < my_dist || (k.target_dist == my_dist && k.id < self.id);
+                        if (k_serves && !i_serve) || (k_closer && (k_serves == i_serve)) {
+                            a.weight = 0.0;
+                            break;
+                        }
+                    }
+                    if a.kind == task_kind::PATROL && k.capability[task_kind::PATROL as usize] > 0.0 {
+                        let d2 = (v2(k.pos[0], k.pos[1]) - a.pos).norm_squared();
+                        let s = self.sensing.max(1.0);
+                        a.weight *= 1.0 - (-d2 / (2.0 * s * s)).exp();
+                    }
+                }
+            }
+        }
+
+        // 3. Potential: log-space φ, its dominant attractor and the direction of ∇ log φ.
+        let logs: Vec<f64> = attractors.iter().map(|a| field::log_term(a.weight, a.dist, a.sigma)).collect();
+        let log_phi = field::log_sum_exp(&logs);
+        let phi = if log_phi.is_finite() { log_phi.exp() } else { 0.0 };
+        let mut order: Vec<usize> = (0..attractors.len()).filter(|&i| logs[i].is_finite()).collect();
+        order.sort_by(|&a, &b| logs[b].total_cmp(&logs[a]).then(a.cmp(&b)));
+        let dominant = order.first().map(|&i| attractors[i]);
+
+        let v_max = self.limits.max_speed;
+        let mut v_pref = Vec2::zeros();
+        if let Some(star) = dominant {
+            let mut grad = Vec2::zeros();
+            for &i in order.iter().take(4) {
+                let a = &attractors[i];
+                let pi = (logs[i] - log_phi).exp();
+                if pi < 0.01 {
+                    continue;
+                }
+                if let Some(dir) = self.direction(p, a.pos) {
+                    grad += dir * (pi * a.dist.max(1.0) / (a.sigma * a.sigma));
+                }
+            }
+            let dir = if grad.norm() > 1e-12 { Some(grad.normalize()) } else { self.direction(p, star.pos) };
+            let d = star.dist;
+            let capture = 2.0 * fp.slow_radius;
+            if d <= capture && self.city.grid.line_of_sight(p, star.pos) {
+                // Near the peak the Gaussian's gradient is linear: a proportional capture,
+                // with the target's own motion fed forward.
+                v_pref = star.vel + (star.pos - p) * (v_max / capture);
+            } else if let Some(dir) = dir {
+                v_pref = dir * v_max;
+            }
+            // Never faster than a stop at the attractor allows.
+            let rel = (star.pos - p).norm();
+            let stop = (2.0 * self.limits.max_accel * rel).sqrt() + star.vel.norm();
+            v_pref = clamp_norm(v_pref, v_max.min(stop.max(0.5)));
+            state.target_task = star.task_id;
+            state.target_pos = [star.pos.x, star.pos.y];
+            state.target_dist = d;
+            if (p - star.serve_centre).norm() <= star.serve_radius {
+                state.flags |= state_flags::SERVING;
+            }
+        }
+
+        // 4. Swarm fluid terms from the neighbours (SPH, Gaussian kernel).
+        let h = fp.density_h;
+        let mut rho = 1.0; // self
+        let mut grad_rho = Vec2::zeros();
+        let mut visc = Vec2::zeros();
+        let mut sum_c = self.capability_score();
+        for k in obs.neighbours {
+            let xk = v2(k.pos[0], k.pos[1]);
+            let vk = v2(k.vel[0], k.vel[1]);
+            if !finite(xk) || !finite(vk) {
+                continue;
+            }
+            if k.capability_score.is_finite() && k.capability_score > 0.0 {
+                sum_c += k.capability_score;
+            }
+            let delta = p - xk;
+            let r = delta.norm();
+            if r > 3.0 * h {
+                continue;
+            }
+            let w = field::kernel(r, h);
+            rho += w;
+            grad_rho += field::kernel_grad(delta, h);
+            visc += (vk - v) * w;
+        }
+        let mut accel = (v_pref - v) * fp.k;
+        if fp.pressure {
+            // −(1/ρ)∇p with p = κρ: away from crowded places.
+            accel -= grad_rho * (fp.kappa / rho);
+        }
+        if fp.viscosity {
+            accel += visc * (fp.nu / rho);
+        }
+        let mut v_new = v + accel * obs.dt;
+
+        // 5. Vortices of the neighbours.
+        let gamma = field::circulation(fp.gamma_gain, self.capability_score(), phi, sum_c);
+        if fp.vortex {
+            for k in obs.neighbours {
+                let xk = v2(k.pos[0], k.pos[1]);
+                if finite(xk) && k.gamma.is_finite() && (p - xk).norm() < 5.0 * fp.r0 {
+                    v_new += field::vortex_velocity(p, xk, k.gamma, fp.r0);
+                }
+            }
+        }
+        let v_new = clamp_norm(v_new, v_max);
+
+        // 6. Execution: a setpoint that stays out of buildings.
+        let cmd = safe_setpoint(&self.city, &self.limits, p, v, v_new);
+        command.vel = [cmd.x, cmd.y];
+        state.gamma = gamma;
+        state.phi = phi;
+        self.last = Some(state);
+        Decision { state, command }
+    }
+}

@@ -1,0 +1,818 @@
+//! Occupancy grid, geodesic distance fields and line of sight.
+//!
+//! The grid covers `[0, nx·cell] × [0, ny·cell]` in map metres (origin at the south-west
+//! corner, x east, y north). Cells are stored row-major: `index = iy * nx + ix`.
+//! Everything here is pure, allocation-light and never panics on any input
+//! (non-finite points are simply "outside the map").
+
+use crate::geom::{Vec2, finite, v2};
+use std::cmp::Reverse;
+use std::collections::BinaryHeap;
+
+/// Upper bound on the number of cells along one axis; larger requests get coarser cells.
+const MAX_CELLS_PER_AXIS: usize = 4096;
+
+/// Relative tolerance (in segment parameter units) under which a grid traversal treats
+/// an x- and a y-boundary crossing as simultaneous, i.e. as passing through a corner.
+const CORNER_EPS: f64 = 1e-9;
+
+/// Chain length followed by [`DistanceField::direction`] when the goal is not visible.
+const DIRECTION_CHAIN: usize = 8;
+
+/// An occupancy grid over the map.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Grid {
+    /// Cell edge length in metres (always finite and positive).
+    pub cell: f64,
+    /// Number of cells along x (at least 1).
+    pub nx: usize,
+    /// Number of cells along y (at least 1).
+    pub ny: usize,
+    /// Row-major occupancy, `index = iy * nx + ix`; `true` means blocked.
+    pub blocked: Vec<bool>,
+}
+
+/// The 8-neighbourhood as `(dx, dy, diagonal)`; orthogonal moves first.
+const NEIGHBOURS: [(i64, i64, bool); 8] = [
+    (1, 0, false),
+    (-1, 0, false),
+    (0, 1, false),
+    (0, -1, false),
+    (1, 1, true),
+    (-1, 1, true),
+    (1, -1, true),
+    (-1, -1, true),
+];
+
+impl Grid {
+    /// An all-free grid covering `size_x × size_y` metres with square cells of `cell` metres.
+    ///
+    /// Non-finite or non-positive inputs are replaced by sane values (cell 1 m, one cell
+    /// per axis); cells are enlarged if more than 4096 would be needed along an axis.
+    pub fn new(size_x: f64, size_y: f64, cell: f64) -> Grid {
+        let mut cell = if cell.is_finite() && cell > 0.0 { cell } else { 1.0 };
+        let sx = if size_x.is_finite() && size_x > 0.0 { size_x } else { cell };
+        let sy = if size_y.is_finite() && size_y > 0.0 { size_y } else { cell };
+        cell = cell
+            .max(sx / MAX_CELLS_PER_AXIS as f64)
+            .max(sy / MAX_CELLS_PER_AXIS as f64);
+        let count = |s: f64| ((s / cell).ceil() as usize).clamp(1, MAX_CELLS_PER_AXIS);
+        let (nx, ny) = (count(sx), count(sy));
+        Grid { cell, nx, ny, blocked: vec![false; nx * ny] }
+    }
+
+    /// The cell containing `p`, or `None` when `p` is outside the grid or not finite.
+    /// Points on the far (east / north) border belong to the last cell.
+    pub fn cell_of(&self, p: Vec2) -> Option<(usize, usize)> {
+        if !finite(p) {
+            return None;
+        }
+        let fx = p.x / self.cell;
+        let fy = p.y / self.cell;
+        if fx < 0.0 || fy < 0.0 || fx > self.nx as f64 || fy > self.ny as f64 {
+            return None;
+        }
+        Some(((fx as usize).min(self.nx - 1), (fy as usize).min(self.ny - 1)))
+    }
+
+    /// The centre of cell `(ix, iy)` in map metres (not range-checked).
+    pub fn centre(&self, ix: usize, iy: usize) -> Vec2 {
+        v2((ix as f64 + 0.5) * self.cell, (iy as f64 + 0.5) * self.cell)
+    }
+
+    /// True when the cell is blocked; cells outside the grid count as blocked.
+    pub fn is_blocked_cell(&self, ix: usize, iy: usize) -> bool {
+        if ix >= self.nx || iy >= self.ny {
+            return true;
+        }
+        self.blocked[iy * self.nx + ix]
+    }
+
+    /// Marks one cell blocked or free (out-of-range cells are ignored).
+    pub fn set_blocked(&mut self, ix: usize, iy: usize, blocked: bool) {
+        if ix < self.nx && iy < self.ny {
+            self.blocked[iy * self.nx + ix] = blocked;
+        }
+    }
+
+    /// Calls `visit(ix, iy)` for every cell the segment `a–b` touches, in order from `a`
+    /// to `b` (Amanatides–Woo traversal). Where the segment passes exactly through a cell
+    /// corner both side cells are visited too, so the traversal is conservative.
+    /// Stops early and returns `false` as soon as `visit` returns `false`; also returns
+    /// `false` (visiting nothing) when either endpoint is outside the grid.
+    pub fn walk_segment(&self, a: Vec2, b: Vec2, mut visit: impl FnMut(usize, usize) -> bool) -> bool {
+        let (Some((ax, ay)), Some((bx, by))) = (self.cell_of(a), self.cell_of(b)) else {
+            return false;
+        };
+        if !visit(ax, ay) {
+            return false;
+        }
+        let d = b - a;
+        let (sx, tdx, mut tmx) = axis_setup(a.x, d.x, ax, self.cell);
+        let (sy, tdy, mut tmy) = axis_setup(a.y, d.y, ay, self.cell);
+        let (mut ix, mut iy) = (ax as i64, ay as i64);
+        let (nx, ny) = (self.nx as i64, self.ny as i64);
+        let in_range = |x: i64, y: i64| x >= 0 && y >= 0 && x < nx && y < ny;
+        let max_steps = ax.abs_diff(bx) + ay.abs_diff(by) + 4;
+        for _ in 0..max_steps {
+            if ix == bx as i64 && iy == by as i64 {
+                return true;
+            }
+            let tmin = tmx.min(tmy);
+            if !(tmin <= 1.0 + CORNER_EPS) {
+                return true; // numerically at the end already
+            }
+            if (tmx - tmy).abs() <= CORNER_EPS {
+                // Through a corner: be conservative and visit both side cells.
+                if in_range(ix + sx, iy) && !visit((ix + sx) as usize, iy as usize) {
+                    return false;
+                }
+                if in_range(ix, iy + sy) && !visit(ix as usize, (iy + sy) as usize) {
+                    return false;
+                }
+                ix += sx;
+                iy += sy;
+                tmx += tdx;
+                tmy += tdy;
+            } else if tmx < tmy {
+                ix += sx;
+                tmx += tdx;
+            } else {
+                iy += sy;
+                tmy += tdy;
+            }
+            if !in_range(ix, iy) {
+                return true; // only happens at the far border at t ≈ 1
+            }
+            if !visit(ix as usize, iy as usize) {
+                return false;
+            }
+        }
+        true
+    }
+
+    /// True when the segment `a–b` lies inside the grid and crosses no blocked cell
+    /// (exact grid traversal, conservative at corners).
+    pub fn line_of_sight(&self, a: Vec2, b: Vec2) -> bool {
+        self.walk_segment(a, b, |ix, iy| !self.blocked[iy * self.nx + ix])
+    }
+
+    /// The nearest free location to `p`: `p` itself when its cell is free, otherwise the
+    /// centre of the free cell whose centre is nearest to `p` (searched ring by ring).
+    /// Points outside the grid are first clamped onto it. `None` when `p` is not finite
+    /// or no cell is free.
+    pub fn nearest_free(&self, p: Vec2) -> Option<Vec2> {
+        if !finite(p) {
+            return None;
+        }
+        let q = v2(
+            p.x.clamp(0.0, self.nx as f64 * self.cell),
+            p.y.clamp(0.0, self.ny as f64 * self.cell),
+        );
+        let (cx, cy) = self.cell_of(q)?;
+        if !self.is_blocked_cell(cx, cy) {
+            return Some(q);
+        }
+        let (cx, cy) = (cx as i64, cy as i64);
+        let mut best: Option<(f64, Vec2)> = None;
+        let max_r = self.nx.max(self.ny) as i64;
+        for r in 1..=max_r {
+            if let Some((bd, _)) = best {
+                if (r as f64 - 0.5) * self.cell > bd {
+                    break;
+                }
+            }
+            let mut consider = |x: i64, y: i64| {
+                if x < 0 || y < 0 || x >= self.nx as i64 || y >= self.ny as i64 {
+                    return;
+                }
+                let (x, y) = (x as usize, y as usize);
+                if self.blocked[y * self.nx + x] {
+                    return;
+                }
+                let c = self.centre(x, y);
+                let d = (c - q).norm();
+                if best.is_none_or(|(bd, _)| d < bd) {
+                    best = Some((d, c));
+                }
+            };
+            for x in cx - r..=cx + r {
+                consider(x, cy - r);
+                consider(x, cy + r);
+            }
+            for y in cy - r + 1..=cy + r - 1 {
+                consider(cx - r, y);
+                consider(cx + r, y);
+            }
+        }
+        best.map(|(_, c)| c)
+    }
+
+    /// True when moving from cell `(ix, iy)` by `(dx, dy)` is an allowed 8-connected move:
+    /// the target is free and, for diagonals, both orthogonal neighbours are free too.
+    fn move_ok(&self, ix: usize, iy: usize, dx: i64, dy: i64, diagonal: bool) -> Option<usize> {
+        let x = ix as i64 + dx;
+        let y = iy as i64 + dy;
+        if x < 0 || y < 0 || x >= self.nx as i64 || y >= self.ny as i64 {
+            return None;
+        }
+        let (x, y) = (x as usize, y as usize);
+        if self.blocked[y * self.nx + x] {
+            return None;
+        }
+        if diagonal && (self.blocked[iy * self.nx + x] || self.blocked[y * self.nx + ix]) {
+            return None;
+        }
+        Some(y * self.nx + x)
+    }
+}
+
+/// `d` as an `f32` no smaller than `d` (for heap keys; `d` is finite and non-negative).
+fn round_up_f32(d: f64) -> f32 {
+    let f = d as f32;
+    if (f as f64) < d { f32::from_bits(f.to_bits() + 1) } else { f }
+}
+
+/// Amanatides–Woo set-up for one axis: (step, t per cell, t of the first boundary).
+fn axis_setup(a: f64, d: f64, i: usize, cell: f64) -> (i64, f64, f64) {
+    if d > 0.0 {
+        (1, cell / d, ((i + 1) as f64 * cell - a) / d)
+    } else if d < 0.0 {
+        (-1, -cell / d, (i as f64 * cell - a) / d)
+    } else {
+        (0, f64::INFINITY, f64::INFINITY)
+    }
+}
+
+/// Geodesic distance (metres) from every free cell to one goal, through free cells.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DistanceField {
+    goal: Vec2,
+    cell: f64,
+    nx: usize,
+    ny: usize,
+    /// Per-cell distance, `f64::INFINITY` for blocked or unreachable cells.
+    dist: Vec<f64>,
+    /// The cell the search was seeded from (`None`: nothing reachable).
+    seed: Option<usize>,
+}
+
+impl DistanceField {
+    /// Dijkstra over the 8-connected free cells of `grid` (diagonal moves only when both
+    /// orthogonal neighbours are free). The goal's cell starts at `|goal − centre|`; when
+    /// that cell is blocked (or the goal lies outside the grid) the search is seeded from
+    /// the nearest free cell with the straight distance to the goal added.
+    /// Unreachable cells hold `f64::INFINITY`.
+    pub fn compute(grid: &Grid, goal: Vec2) -> DistanceField {
+        let n = grid.nx * grid.ny;
+        let mut field = DistanceField {
+            goal,
+            cell: grid.cell,
+            nx: grid.nx,
+            ny: grid.ny,
+            dist: vec![f64::INFINITY; n],
+            seed: None,
+        };
+        if !finite(goal) {
+            return field;
+        }
+        let seed = match grid.cell_of(goal) {
+            Some((x, y)) if !grid.is_blocked_cell(x, y) => Some((x, y)),
+            _ => grid.nearest_free(goal).and_then(|p| grid.cell_of(p)),
+        };
+        let Some((sx, sy)) = seed else {
+            return field;
+        };
+        if grid.is_blocked_cell(sx, sy) {
+            return field;
+        }
+        let s = sy * grid.nx + sx;
+        field.seed = Some(s);
+        field.dist[s] = (goal - grid.centre(sx, sy)).norm();
+        let orth = grid.cell;
+        let diag = grid.cell * std::f64::consts::SQRT_2;
+        // Heap keys pack the distance rounded up to f32 (order-preserving bits for
+        // non-negative floats) above the cell index. Ties in the rounded key may pop a
+        // hair out of order; improved cells are simply pushed again (label-correcting),
+        // so the final distances are exact.
+        let key = |d: f64, i: usize| -> u64 { ((round_up_f32(d).to_bits() as u64) << 32) | i as u64 };
+        let mut heap: BinaryHeap<Reverse<u64>> = BinaryHeap::with_capacity(n.min(1 << 16));
+        heap.push(Reverse(key(field.dist[s], s)));
+        while let Some(Reverse(k)) = heap.pop() {
+            let idx = (k & 0xFFFF_FFFF) as usize;
+            let d = field.dist[idx];
+            if (k >> 32) as u32 != round_up_f32(d).to_bits() {
+                continue; // stale entry
+            }
+            let (ix, iy) = (idx % grid.nx, idx / grid.nx);
+            for &(dx, dy, diagonal) in &NEIGHBOURS {
+                if let Some(j) = grid.move_ok(ix, iy, dx, dy, diagonal) {
+                    let nd = d + if diagonal { diag } else { orth };
+                    if nd < field.dist[j] {
+                        field.dist[j] = nd;
+                        heap.push(Reverse(key(nd, j)));
+                    }
+                }
+            }
+        }
+        field
+    }
+
+    /// The goal this field leads to.
+    pub fn goal(&self) -> Vec2 {
+        self.goal
+    }
+
+    /// True when at least one cell can reach the goal.
+    pub fn is_reachable(&self) -> bool {
+        self.seed.is_some()
+    }
+
+    /// The stored distance of cell `(ix, iy)` (`f64::INFINITY` when blocked, unreachable
+    /// or out of range).
+    pub fn cell_distance(&self, ix: usize, iy: usize) -> f64 {
+        if ix >= self.nx || iy >= self.ny {
+            return f64::INFINITY;
+        }
+        self.dist[iy * self.nx + ix]
+    }
+
+    /// Line of sight from `p` to the goal, where the goal's own cell may be blocked
+    /// (a goal just outside a wall still counts as visible).
+    fn sees_goal(&self, grid: &Grid, p: Vec2) -> bool {
+        let gc = grid.cell_of(self.goal);
+        grid.walk_segment(p, self.goal, |ix, iy| {
+            Some((ix, iy)) == gc || !grid.blocked[iy * grid.nx + ix]
+        })
+    }
+
+    /// Geodesic distance from `p` to the goal: bilinear interpolation of the four
+    /// surrounding cell-centre values, ignoring non-finite ones (weights renormalised),
+    /// never less than the straight-line distance. Within 3 cells of a visible goal it is
+    /// exactly `|p − goal|`. `f64::INFINITY` when unreachable (or `p` is not finite).
+    pub fn distance(&self, grid: &Grid, p: Vec2) -> f64 {
+        if self.seed.is_none() || !finite(p) || !self.compatible(grid) {
+            return f64::INFINITY;
+        }
+        let dg = (p - self.goal).norm();
+        if dg <= 3.0 * self.cell && self.sees_goal(grid, p) {
+            return dg;
+        }
+        let u = p.x / self.cell - 0.5;
+        let v = p.y / self.cell - 0.5;
+        let (u0, v0) = (u.floor(), v.floor());
+        let (fu, fv) = (u - u0, v - v0);
+        let (i0, j0) = (u0 as i64, v0 as i64);
+        let mut sum = 0.0;
+        let mut wsum = 0.0;
+        let mut min_val = f64::INFINITY;
+        for (di, dj, w) in [
+            (0, 0, (1.0 - fu) * (1.0 - fv)),
+            (1, 0, fu * (1.0 - fv)),
+            (0, 1, (1.0 - fu) * fv),
+            (1, 1, fu * fv),
+        ] {
+            let (i, j) = (i0 + di, j0 + dj);
+            if i < 0 || j < 0 || i >= self.nx as i64 || j >= self.ny as i64 {
+                continue;
+            }
+            let val = self.dist[j as usize * self.nx + i as usize];
+            if val.is_finite() {
+                sum += w * val;
+                wsum += w;
+                min_val = min_val.min(val);
+            }
+        }
+        let r = if wsum > 1e-12 { sum / wsum } else { min_val };
+        if r.is_finite() { r.max(dg) } else { f64::INFINITY }
+    }
+
+    /// The neighbour of `idx` with the smallest distance, if strictly smaller (the parent).
+    fn parent(&self, grid: &Grid, idx: usize) -> Option<usize> {
+        let (ix, iy) = (idx % self.nx, idx / self.nx);
+        let mut best: Option<(f64, usize)> = None;
+        for &(dx, dy, diagonal) in &NEIGHBOURS {
+            if let Some(j) = grid.move_ok(ix, iy, dx, dy, diagonal) {
+                let d = self.dist[j];
+                if d < self.dist[idx] && best.is_none_or(|(bd, _)| d < bd) {
+                    best = Some((d, j));
+                }
+            }
+        }
+        best.map(|(_, j)| j)
+    }
+
+    fn compatible(&self, grid: &Grid) -> bool {
+        grid.nx == self.nx && grid.ny == self.ny && grid.blocked.len() == self.dist.len()
+    }
+
+    /// A unit vector from `p` along a shortest free path to the goal.
+    ///
+    /// With line of sight to the goal this is `(goal − p).normalize()`; otherwise the
+    /// parent chain is followed from `p`'s cell for up to 8 cells and the farthest chain
+    /// cell centre visible from `p` is aimed at. A direction is only returned when the
+    /// first 1 m step along it enters no blocked cell and stays on the map. When `p`'s
+    /// own cell is blocked (e.g. a point hugging a wall) the result points at the nearest
+    /// free cell centre instead, so the caller can escape.
+    /// `None` within 0.5 m of the goal, when unreachable, or when no safe direction exists.
+    pub fn direction(&self, grid: &Grid, p: Vec2) -> Option<Vec2> {
+        if self.seed.is_none() || !finite(p) || !self.compatible(grid) {
+            return None;
+        }
+        let dg = (self.goal - p).norm();
+        if dg <= 0.5 {
+            return None;
+        }
+        let (cx, cy) = grid.cell_of(p)?;
+        if grid.is_blocked_cell(cx, cy) {
+            let q = grid.nearest_free(p)?;
+            let (qx, qy) = grid.cell_of(q)?;
+            if !self.cell_distance(qx, qy).is_finite() {
+                return None;
+            }
+            let d = q - p;
+            let n = d.norm();
+            return if n > 1e-9 { Some(d / n) } else { None };
+        }
+        let start = cy * self.nx + cx;
+        if !self.dist[start].is_finite() {
+            return None;
+        }
+        let step_ok = |d: Vec2| grid.line_of_sight(p, p + d);
+        let aim = |target: Vec2| -> Option<Vec2> {
+            let d = target - p;
+            let n = d.norm();
+            if n > 1e-9 && finite(d) {
+                let u = d / n;
+                if step_ok(u) {
+                    return Some(u);
+                }
+            }
+            None
+        };
+        if self.sees_goal(grid, p) {
+            if let Some(u) = aim(self.goal) {
+                return Some(u);
+            }
+        }
+        let mut chain = [0usize; DIRECTION_CHAIN + 1];
+        let mut len = 1;
+        chain[0] = start;
+        while len <= DIRECTION_CHAIN {
+            match self.parent(grid, chain[len - 1]) {
+                Some(j) => {
+                    chain[len] = j;
+                    len += 1;
+                }
+                None => break,
+            }
+        }
+        for k in (0..len).rev() {
+            let c = grid.centre(chain[k] % self.nx, chain[k] / self.nx);
+            if grid.line_of_sight(p, c) {
+                if let Some(u) = aim(c) {
+                    return Some(u);
+                }
+            }
+        }
+        // Fallback: any allowed neighbour, best distance first.
+        let mut options: Vec<(f64, usize)> = NEIGHBOURS
+            .iter()
+            .filter_map(|&(dx, dy, diag)| grid.move_ok(cx, cy, dx, dy, diag))
+            .map(|j| (self.dist[j], j))
+            .filter(|(d, _)| d.is_finite())
+            .collect();
+        options.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        for (_, j) in options {
+            let c = grid.centre(j % self.nx, j / self.nx);
+            if grid.line_of_sight(p, c) {
+                if let Some(u) = aim(c) {
+                    return Some(u);
+                }
+            }
+        }
+        None
+    }
+
+    /// Waypoints from `from` to the goal: the parent chain from `from`'s cell (or from the
+    /// nearest free cell when that one is blocked), simplified greedily by line of sight,
+    /// ending at the goal. `from` itself is not included. Empty when unreachable.
+    pub fn path(&self, grid: &Grid, from: Vec2) -> Vec<Vec2> {
+        if self.seed.is_none() || !finite(from) || !self.compatible(grid) {
+            return Vec::new();
+        }
+        let mut out = Vec::new();
+        let mut cur = from;
+        let start = match grid.cell_of(from) {
+            Some((x, y)) if !grid.is_blocked_cell(x, y) => (x, y),
+            _ => {
+                let Some((x, y)) = grid.nearest_free(from).and_then(|q| grid.cell_of(q)) else {
+                    return Vec::new();
+                };
+                cur = grid.centre(x, y);
+                out.push(cur);
+                (x, y)
+            }
+        };
+        let mut idx = start.1 * self.nx + start.0;
+        if !self.dist[idx].is_finite() {
+            return Vec::new();
+        }
+        let mut pts = Vec::new();
+        for _ in 0..self.dist.len() {
+            match self.parent(grid, idx) {
+                Some(j) => {
+                    pts.push(grid.centre(j % self.nx, j / self.nx));
+                    idx = j;
+                }
+                None => break,
+            }
+        }
+        pts.push(self.goal);
+        let last = pts.len() - 1;
+        let visible = |a: Vec2, k: usize, pts: &[Vec2]| {
+            if k == last { self.sees_goal(grid, a) } else { grid.line_of_sight(a, pts[k]) }
+        };
+        let mut i = 0;
+        while i < pts.len() {
+            let mut j = i;
+            while j < last && visible(cur, j + 1, &pts) {
+                j += 1;
+            }
+            out.push(pts[j]);
+            cur = pts[j];
+            i = j + 1;
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 100 × 100 grid of 10 m cells with one 8 × 8-cell block in the middle
+    /// (x, y in [400, 480]).
+    fn grid_with_block() -> Grid {
+        let mut g = Grid::new(1000.0, 1000.0, 10.0);
+        for iy in 40..48 {
+            for ix in 40..48 {
+                g.set_blocked(ix, iy, true);
+            }
+        }
+        g
+    }
+
+    /// A grid that looks like a small city: 80 m blocks separated by 20 m roads.
+    fn blocky_grid() -> Grid {
+        let mut g = Grid::new(1000.0, 1000.0, 10.0);
+        for by in 0..9 {
+            for bx in 0..9 {
+                for iy in 0..8 {
+                    for ix in 0..8 {
+                        g.set_blocked(6 + bx * 10 + ix, 6 + by * 10 + iy, true);
+                    }
+                }
+            }
+        }
+        g
+    }
+
+    #[test]
+    fn a_new_grid_is_all_free_and_has_the_requested_size() {
+        let sut = Grid::new(1000.0, 500.0, 10.0);
+        assert_eq!((sut.nx, sut.ny), (100, 50));
+        assert!(sut.blocked.iter().all(|b| !b));
+    }
+
+    #[test]
+    fn silly_grid_parameters_do_not_panic() {
+        for (x, y, c) in [(f64::NAN, 1.0, 1.0), (0.0, 0.0, 0.0), (1e12, 1e12, 1e-9), (-5.0, 3.0, f64::INFINITY)] {
+            let sut = Grid::new(x, y, c);
+            assert!(sut.nx >= 1 && sut.ny >= 1 && sut.nx <= 4096 && sut.ny <= 4096);
+            assert!(sut.cell.is_finite() && sut.cell > 0.0);
+            let _ = sut.line_of_sight(v2(0.0, 0.0), v2(f64::NAN, 1.0));
+            let _ = sut.nearest_free(v2(1e300, -1e300));
+            let f = DistanceField::compute(&sut, v2(0.5, 0.5));
+            let _ = f.direction(&sut, v2(f64::INFINITY, 0.0));
+            let _ = f.path(&sut, v2(0.2, 0.7));
+        }
+    }
+
+    #[test]
+    fn cell_of_maps_points_and_rejects_outside_ones() {
+        let sut = Grid::new(1000.0, 1000.0, 10.0);
+        assert_eq!(sut.cell_of(v2(0.0, 0.0)), Some((0, 0)));
+        assert_eq!(sut.cell_of(v2(15.0, 25.0)), Some((1, 2)));
+        assert_eq!(sut.cell_of(v2(1000.0, 1000.0)), Some((99, 99)));
+        assert_eq!(sut.cell_of(v2(-0.1, 5.0)), None);
+        assert_eq!(sut.cell_of(v2(5.0, 1000.1)), None);
+        assert_eq!(sut.cell_of(v2(f64::NAN, 5.0)), None);
+        assert!(sut.is_blocked_cell(100, 0));
+        assert_eq!(sut.centre(1, 2), v2(15.0, 25.0));
+    }
+
+    #[test]
+    fn line_of_sight_is_blocked_by_an_occupied_cell_and_free_around_it() {
+        let sut = grid_with_block();
+        assert!(!sut.line_of_sight(v2(350.0, 445.0), v2(550.0, 445.0)));
+        assert!(sut.line_of_sight(v2(350.0, 495.0), v2(550.0, 495.0)));
+        assert!(!sut.line_of_sight(v2(350.0, 445.0), v2(-1.0, 445.0)));
+    }
+
+    #[test]
+    fn line_of_sight_is_conservative_when_passing_exactly_through_a_corner() {
+        let mut sut = Grid::new(100.0, 100.0, 10.0);
+        sut.set_blocked(1, 0, true); // cell [10,20]×[0,10]
+        // The diagonal from (5,5) to (25,25) passes through the corner (10,10), touching
+        // the blocked cell's corner.
+        assert!(!sut.line_of_sight(v2(5.0, 5.0), v2(25.0, 25.0)));
+        let mut clear = Grid::new(100.0, 100.0, 10.0);
+        clear.set_blocked(3, 0, true);
+        assert!(clear.line_of_sight(v2(5.0, 5.0), v2(25.0, 25.0)));
+    }
+
+    #[test]
+    fn nearest_free_returns_the_point_itself_or_a_free_cell_centre() {
+        let sut = grid_with_block();
+        assert_eq!(sut.nearest_free(v2(10.0, 10.0)), Some(v2(10.0, 10.0)));
+        let q = sut.nearest_free(v2(402.0, 441.0)).unwrap();
+        let (ix, iy) = sut.cell_of(q).unwrap();
+        assert!(!sut.is_blocked_cell(ix, iy));
+        assert_eq!(q, v2(395.0, 445.0));
+    }
+
+    #[test]
+    fn distance_is_euclidean_in_open_space_along_axes_and_diagonals() {
+        let g = Grid::new(1000.0, 1000.0, 10.0);
+        let goal = v2(505.0, 505.0);
+        let sut = DistanceField::compute(&g, goal);
+        for p in [v2(905.0, 505.0), v2(505.0, 105.0), v2(805.0, 805.0), v2(205.0, 805.0), v2(515.0, 495.0)] {
+            let d = sut.distance(&g, p);
+            assert!((d - (p - goal).norm()).abs() < 1e-9, "{p:?}: {d}");
+        }
+        // Elsewhere the 8-connected metric over-estimates by at most ~8.3 %.
+        for p in [v2(905.0, 705.0), v2(100.0, 130.0), v2(533.3, 517.7)] {
+            let e = (p - goal).norm();
+            let d = sut.distance(&g, p);
+            assert!(d >= e - 1e-9 && d <= e * 1.083 + 1e-9, "{p:?}: {d} vs {e}");
+        }
+    }
+
+    #[test]
+    fn distance_is_never_below_the_straight_line() {
+        let g = blocky_grid();
+        let goal = v2(555.0, 345.0);
+        let sut = DistanceField::compute(&g, goal);
+        let mut rng = crate::rng::Rng::new(5);
+        for _ in 0..2000 {
+            let p = v2(rng.range(0.0, 1000.0), rng.range(0.0, 1000.0));
+            let d = sut.distance(&g, p);
+            assert!(d >= (p - goal).norm() - 1e-9);
+        }
+    }
+
+    #[test]
+    fn distance_detours_around_a_block() {
+        let g = grid_with_block();
+        let goal = v2(495.0, 445.0);
+        let sut = DistanceField::compute(&g, goal);
+        let p = v2(385.0, 445.0);
+        let d = sut.distance(&g, p);
+        // Straight line is 110 m; the way round the 80 m block is much longer.
+        assert!(d > 150.0, "{d}");
+        assert!(d < 250.0, "{d}");
+        assert_eq!(sut.distance(&g, v2(445.0, 445.0)), f64::INFINITY);
+    }
+
+    #[test]
+    fn distance_is_exact_near_a_visible_goal() {
+        let g = grid_with_block();
+        let goal = v2(333.0, 222.0);
+        let sut = DistanceField::compute(&g, goal);
+        let p = v2(350.0, 240.0);
+        assert!((sut.distance(&g, p) - (p - goal).norm()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_goal_inside_a_block_is_seeded_from_the_nearest_free_cell() {
+        let g = grid_with_block();
+        let goal = v2(402.0, 441.0);
+        let sut = DistanceField::compute(&g, goal);
+        assert!(sut.is_reachable());
+        let v = sut.cell_distance(39, 44);
+        assert!((v - (goal - v2(395.0, 445.0)).norm()).abs() < 1e-12);
+        assert!(sut.distance(&g, v2(100.0, 100.0)).is_finite());
+    }
+
+    #[test]
+    fn unreachable_regions_have_infinite_distance_and_no_direction_or_path() {
+        let mut g = Grid::new(100.0, 100.0, 10.0);
+        for i in 0..10 {
+            g.set_blocked(5, i, true);
+        }
+        let sut = DistanceField::compute(&g, v2(15.0, 15.0));
+        let p = v2(85.0, 85.0);
+        assert_eq!(sut.distance(&g, p), f64::INFINITY);
+        assert_eq!(sut.direction(&g, p), None);
+        assert!(sut.path(&g, p).is_empty());
+    }
+
+    #[test]
+    fn direction_never_points_into_a_blocked_cell() {
+        let g = blocky_grid();
+        let sut = DistanceField::compute(&g, v2(555.0, 345.0));
+        let mut rng = crate::rng::Rng::new(11);
+        let mut checked = 0;
+        for _ in 0..5000 {
+            let p = v2(rng.range(0.0, 1000.0), rng.range(0.0, 1000.0));
+            let Some((ix, iy)) = g.cell_of(p) else { continue };
+            if g.is_blocked_cell(ix, iy) {
+                continue;
+            }
+            if let Some(d) = sut.direction(&g, p) {
+                assert!((d.norm() - 1.0).abs() < 1e-9);
+                assert!(g.line_of_sight(p, p + d), "{p:?} {d:?}");
+                checked += 1;
+            } else {
+                assert!((p - sut.goal()).norm() <= 0.5);
+            }
+        }
+        assert!(checked > 1000);
+    }
+
+    #[test]
+    fn following_the_direction_reaches_the_goal() {
+        let g = blocky_grid();
+        let goal = v2(555.0, 345.0);
+        let sut = DistanceField::compute(&g, goal);
+        let mut p = v2(52.0, 951.0);
+        let mut steps = 0;
+        while let Some(d) = sut.direction(&g, p) {
+            p += d;
+            steps += 1;
+            let (ix, iy) = g.cell_of(p).unwrap();
+            assert!(!g.is_blocked_cell(ix, iy));
+            assert!(steps < 3000, "stuck at {p:?}");
+        }
+        assert!((p - goal).norm() <= 0.5);
+        let straight = (v2(52.0, 951.0) - goal).norm();
+        assert!((steps as f64) < straight * 1.5);
+    }
+
+    #[test]
+    fn direction_points_straight_at_a_visible_goal() {
+        let g = grid_with_block();
+        let goal = v2(100.0, 100.0);
+        let sut = DistanceField::compute(&g, goal);
+        let p = v2(300.0, 100.0);
+        let d = sut.direction(&g, p).unwrap();
+        assert!((d - v2(-1.0, 0.0)).norm() < 1e-12);
+        assert_eq!(sut.direction(&g, v2(100.2, 100.2)), None);
+    }
+
+    #[test]
+    fn path_waypoints_are_mutually_visible_and_end_at_the_goal() {
+        let g = blocky_grid();
+        let goal = v2(555.0, 345.0);
+        let sut = DistanceField::compute(&g, goal);
+        let from = v2(52.0, 951.0);
+        let path = sut.path(&g, from);
+        assert_eq!(*path.last().unwrap(), goal);
+        let mut cur = from;
+        for w in &path {
+            assert!(g.line_of_sight(cur, *w), "{cur:?} -> {w:?}");
+            cur = *w;
+        }
+        let len: f64 = std::iter::once(from)
+            .chain(path.iter().copied())
+            .collect::<Vec<_>>()
+            .windows(2)
+            .map(|w| (w[1] - w[0]).norm())
+            .sum();
+        assert!(len <= sut.distance(&g, from) + 1e-6, "{len}");
+        assert!(path.len() < 12, "{}", path.len());
+    }
+
+    #[test]
+    #[ignore]
+    fn distance_field_compute_is_fast() {
+        let g = blocky_grid();
+        let n = 200;
+        let t0 = std::time::Instant::now();
+        let mut acc = 0.0;
+        for i in 0..n {
+            let sut = DistanceField::compute(&g, v2(55.0 + i as f64, 345.0));
+            acc += sut.cell_distance(0, 0);
+        }
+        let per = t0.elapsed().as_secs_f64() / n as f64;
+        let open = Grid::new(1000.0, 1000.0, 10.0);
+        let t1 = std::time::Instant::now();
+        for i in 0..n {
+            let sut = DistanceField::compute(&open, v2(55.0 + i as f64, 345.0));
+            acc += sut.cell_distance(0, 0);
+        }
+        let per_open = t1.elapsed().as_secs_f64() / n as f64;
+        println!("DistanceField::compute 100x100: city {:.1} us, open {:.1} us ({acc})", per * 1e6, per_open * 1e6);
+    }
+}

@@ -1,0 +1,615 @@
+//! Scenario files (TOML): everything a run is made of, with no constants hidden in code.
+//!
+//! Parsing is pure (text in, value or error out); reading the file is the caller's job.
+//! Errors name the key and the line.
+
+use serde::{Deserialize, Serialize};
+
+use crate::city::CityParams;
+use crate::traffic::TrafficParams;
+
+/// The built-in default scenario (the file `scenarios/default.toml` of the repository).
+pub const DEFAULT_SCENARIO: &str = include_str!("../../scenarios/default.toml");
+
+/// A whole scenario.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Short name, shown in reports.
+    pub name: String,
+    /// Seed of the city, the traffic and the emergent events.
+    pub seed: u64,
+    /// Episode length (s).
+    pub duration_s: f64,
+    /// Simulation step (s).
+    pub tick_s: f64,
+    /// Agents hear neighbours only within this radius (m).
+    pub comm_radius_m: f64,
+    /// Probability that one neighbour state is lost on its way, per tick and pair.
+    #[serde(default)]
+    pub packet_loss: f64,
+    #[serde(default)]
+    pub city: CityParams,
+    #[serde(default)]
+    pub traffic: TrafficParams,
+    /// The UAV fleet, one entry per type.
+    pub fleet: Vec<FleetEntry>,
+    #[serde(default)]
+    pub field: FieldParams,
+    #[serde(default)]
+    pub tasks: TaskParams,
+    #[serde(default)]
+    pub events: EventRates,
+    #[serde(default)]
+    pub lockstep: LockstepParams,
+    /// Timed natural-language instructions.
+    #[serde(default, rename = "instruction")]
+    pub instructions: Vec<Instruction>,
+}
+
+/// UAV type names in scenario files.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum UavType {
+    Patrol,
+    Tracking,
+}
+
+impl UavType {
+    /// The wire code of [`ipc_types::uav_kind`].
+    pub fn code(self) -> u8 {
+        match self {
+            UavType::Patrol => ipc_types::uav_kind::PATROL,
+            UavType::Tracking => ipc_types::uav_kind::TRACKING,
+        }
+    }
+}
+
+/// One type of UAV in the fleet.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FleetEntry {
+    #[serde(rename = "type")]
+    pub kind: UavType,
+    pub count: usize,
+    pub max_speed: f64,
+    pub max_accel: f64,
+    pub sensing_radius: f64,
+    /// Capability per task type.
+    pub capability: Capability,
+}
+
+/// Capability of a UAV type per task type, each in [0, 1]. Zero means it cannot serve it.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Capability {
+    pub patrol: f64,
+    pub tracking: f64,
+    pub inspection: f64,
+}
+
+impl Capability {
+    /// As an array indexed by [`ipc_types::task_kind`].
+    pub fn as_array(&self) -> [f64; 3] {
+        [self.patrol, self.tracking, self.inspection]
+    }
+}
+
+/// The coordination field's parameters (DESIGN.md §3).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FieldParams {
+    /// Attraction strength k of `F_task` (1/s).
+    pub k: f64,
+    /// Viscosity ν (1/s, SPH velocity smoothing).
+    pub nu: f64,
+    /// Pressure coefficient κ of `p = κ ρ_uav` (m²/s²).
+    pub kappa: f64,
+    /// Default influence radius σ of a point task (m).
+    pub sigma: f64,
+    /// Vortex influence radius r0 (m).
+    pub r0: f64,
+    /// Gain that gives the circulation Γ its units (m²/s).
+    pub gamma_gain: f64,
+    /// Smoothing length h of the UAV density kernel (m).
+    pub density_h: f64,
+    /// Distance at which a UAV starts to slow for its attractor (m).
+    pub slow_radius: f64,
+    /// Re-plan the geodesic distances every this many ticks.
+    pub replan_ticks: u32,
+    /// Terms that can be switched off (the ablation).
+    pub vortex: bool,
+    pub pressure: bool,
+    pub viscosity: bool,
+    pub type_matching: bool,
+    pub workload: bool,
+    /// Geodesic (through free space) distances in φ; off = Euclidean (the wall trap).
+    pub geodesic: bool,
+}
+
+impl Default for FieldParams {
+    fn default() -> Self {
+        Self {
+            k: 2.0,
+            nu: 0.5,
+            kappa: 30.0,
+            sigma: 150.0,
+            r0: 30.0,
+            gamma_gain: 400.0,
+            density_h: 40.0,
+            slow_radius: 30.0,
+            replan_ticks: 5,
+            vortex: true,
+            pressure: true,
+            viscosity: true,
+            type_matching: true,
+            workload: true,
+            geodesic: true,
+        }
+    }
+}
+
+/// Task lifecycle parameters (DESIGN.md §3).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TaskParams {
+    /// Urgency grows by this share of the base weight per second unserved.
+    pub aging_per_s: f64,
+    /// Urgency stops growing at this multiple of the base weight.
+    pub max_urgency_factor: f64,
+    /// Share of the urgency consumed by service (at full progress).
+    pub consumed_share: f64,
+    /// Default time from release to deadline (s).
+    pub deadline_s: f64,
+    /// Inspection: dwell needed within the service radius (s).
+    pub inspection_dwell_s: f64,
+    /// Inspection: service radius (m).
+    pub inspection_radius: f64,
+    /// A UAV counts as hovering below this speed (m/s).
+    pub hover_speed: f64,
+    /// Tracking: time the target must stay within a tracking UAV's sensing radius (s).
+    pub tracking_time_s: f64,
+    /// Patrol: share of the area's cells that must be swept.
+    pub patrol_coverage: f64,
+    /// Most tasks alive at once (new ones beyond this wait).
+    pub max_live: usize,
+}
+
+impl Default for TaskParams {
+    fn default() -> Self {
+        Self {
+            aging_per_s: 0.01,
+            max_urgency_factor: 3.0,
+            consumed_share: 0.5,
+            deadline_s: 300.0,
+            inspection_dwell_s: 30.0,
+            inspection_radius: 30.0,
+            hover_speed: 5.0,
+            tracking_time_s: 60.0,
+            patrol_coverage: 0.9,
+            max_live: ipc_types::MAX_TASKS,
+        }
+    }
+}
+
+/// Emergent events, per minute of simulated time (Poisson).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EventRates {
+    /// Crowd gatherings (an inspection task at the crowd).
+    pub crowd_per_min: f64,
+    /// Traffic incidents (a stalled vehicle, inspected).
+    pub incident_per_min: f64,
+    /// Signal faults (a dark traffic light, inspected).
+    pub signal_fault_per_min: f64,
+    /// Suspicious vehicles (a tracking task following one).
+    pub suspect_per_min: f64,
+    /// Weight of emergent tasks.
+    pub weight: f64,
+    /// No new emergent events after this sim time (s), so the episode can wind down.
+    pub until_s: f64,
+}
+
+impl Default for EventRates {
+    fn default() -> Self {
+        Self {
+            crowd_per_min: 0.3,
+            incident_per_min: 0.3,
+            signal_fault_per_min: 0.2,
+            suspect_per_min: 0.4,
+            weight: 0.5,
+            until_s: f64::MAX,
+        }
+    }
+}
+
+/// How the world waits for its agents in process mode.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LockstepParams {
+    /// Wall-clock wait for all live agents' commands per tick before the late ones are
+    /// counted as missing (ms).
+    pub deadline_ms: f64,
+    /// A UAV whose agent sent nothing keeps its last command this many ticks, then hovers.
+    pub hold_ticks: u32,
+    /// After this many ticks without a command the UAV is marked lost.
+    pub lost_after_ticks: u32,
+}
+
+impl Default for LockstepParams {
+    fn default() -> Self {
+        Self { deadline_ms: 2000.0, hold_ticks: 5, lost_after_ticks: 20 }
+    }
+}
+
+/// Task types in scenario files.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TaskType {
+    Patrol,
+    Tracking,
+    Inspection,
+}
+
+impl TaskType {
+    /// The wire code of [`ipc_types::task_kind`].
+    pub fn code(self) -> u8 {
+        match self {
+            TaskType::Patrol => ipc_types::task_kind::PATROL,
+            TaskType::Tracking => ipc_types::task_kind::TRACKING,
+            TaskType::Inspection => ipc_types::task_kind::INSPECTION,
+        }
+    }
+
+    /// The name used in files and reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            TaskType::Patrol => "patrol",
+            TaskType::Tracking => "tracking",
+            TaskType::Inspection => "inspection",
+        }
+    }
+}
+
+/// Target classes in scenario files.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Target {
+    Area,
+    Point,
+    Pedestrian,
+    Crowd,
+    Vehicle,
+    TrafficLight,
+}
+
+impl Target {
+    /// The wire code of [`ipc_types::target_class`].
+    pub fn code(self) -> u8 {
+        use ipc_types::target_class as t;
+        match self {
+            Target::Area => t::AREA,
+            Target::Point => t::POINT,
+            Target::Pedestrian => t::PEDESTRIAN,
+            Target::Crowd => t::CROWD,
+            Target::Vehicle => t::VEHICLE,
+            Target::TrafficLight => t::TRAFFIC_LIGHT,
+        }
+    }
+
+    /// The name used in files and reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Target::Area => "area",
+            Target::Point => "point",
+            Target::Pedestrian => "pedestrian",
+            Target::Crowd => "crowd",
+            Target::Vehicle => "vehicle",
+            Target::TrafficLight => "traffic_light",
+        }
+    }
+}
+
+/// A structured task `(x, y, weight, type)` with its target class and extent.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TaskSpec {
+    #[serde(rename = "type")]
+    pub kind: TaskType,
+    pub target: Target,
+    pub x: f64,
+    pub y: f64,
+    pub radius: f64,
+    pub weight: f64,
+    /// Time from release to deadline (s); absent = the scenario's default.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub deadline_s: Option<f64>,
+    /// Service needed (s); absent = the scenario's default.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub service_s: Option<f64>,
+}
+
+/// A timed instruction: its text, and (until the semantic parser is wired in, or to pin a
+/// parse) the tasks it stands for.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Instruction {
+    /// Sim time of the first release (s).
+    pub at_s: f64,
+    pub text: String,
+    /// Re-issue every this many seconds (standing orders such as patrols).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub repeat_every_s: Option<f64>,
+    #[serde(default)]
+    pub tasks: Vec<TaskSpec>,
+}
+
+/// A scenario that could not be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ScenarioError {
+    /// The text is not valid TOML or does not fit the schema (the message has the line).
+    #[error("{0}")]
+    Syntax(String),
+    /// A value is out of its allowed range.
+    #[error("key `{key}`{line}: {reason}")]
+    Invalid { key: String, line: String, reason: String },
+}
+
+impl Scenario {
+    /// The built-in default.
+    pub fn builtin() -> Self {
+        // The default file is tested by `the_builtin_scenario_parses_and_validates`.
+        match Self::parse(DEFAULT_SCENARIO) {
+            Ok(s) => s,
+            Err(e) => panic!("the built-in scenario is broken: {e}"),
+        }
+    }
+
+    /// Parse and validate a scenario from TOML text.
+    pub fn parse(text: &str) -> Result<Self, ScenarioError> {
+        let scenario: Scenario =
+            toml::from_str(text).map_err(|e| ScenarioError::Syntax(e.to_string().trim_end().to_owned()))?;
+        scenario.validate(Some(text))?;
+        Ok(scenario)
+    }
+
+    /// Serialise back to TOML (the resolved scenario every process of a run reads).
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).unwrap_or_default()
+    }
+
+    /// Number of UAVs in the fleet.
+    pub fn n_uavs(&self) -> usize {
+        self.fleet.iter().map(|f| f.count).sum()
+    }
+
+    /// Number of ticks in the episode.
+    pub fn n_ticks(&self) -> u64 {
+        (self.duration_s / self.tick_s).round().max(0.0) as u64
+    }
+
+    /// Rescale the fleet to `n` UAVs, keeping the types' shares (at least one of each type
+    /// that had any, when `n` allows).
+    pub fn set_uavs(&mut self, n: usize) {
+        let total = self.n_uavs().max(1);
+        let mut assigned = 0;
+        let len = self.fleet.len();
+        for (i, f) in self.fleet.iter_mut().enumerate() {
+            let c = if i + 1 == len { n.saturating_sub(assigned) } else { (f.count * n + total / 2) / total };
+            f.count = c;
+            assigned += c;
+        }
+    }
+
+    /// Fleet entry of each UAV id, in id order.
+    pub fn uav_types(&self) -> Vec<&FleetEntry> {
+        self.fleet.iter().flat_map(|f| std::iter::repeat_n(f, f.count)).collect()
+    }
+
+    /// Check ranges. `source` (the text) is used to name the line of a bad key.
+    pub fn validate(&self, source: Option<&str>) -> Result<(), ScenarioError> {
+        let bad = |key: &str, reason: String| {
+            let line = source.and_then(|s| line_of_key(s, key)).map(|l| format!(" (line {l})")).unwrap_or_default();
+            Err(ScenarioError::Invalid { key: key.to_owned(), line, reason })
+        };
+        let pos = |key: &str, v: f64| -> Result<(), ScenarioError> {
+            if v.is_finite() && v > 0.0 { Ok(()) } else { bad(key, format!("must be a positive number, got {v}")) }
+        };
+        let unit = |key: &str, v: f64| -> Result<(), ScenarioError> {
+            if (0.0..=1.0).contains(&v) { Ok(()) } else { bad(key, format!("must be within [0, 1], got {v}")) }
+        };
+        pos("duration_s", self.duration_s)?;
+        pos("tick_s", self.tick_s)?;
+        if self.tick_s > 1.0 {
+            return bad("tick_s", format!("must be at most 1 s, got {}", self.tick_s));
+        }
+        if self.duration_s / self.tick_s > 10_000_000.0 {
+            return bad("duration_s", "more than ten million ticks".into());
+        }
+        pos("comm_radius_m", self.comm_radius_m)?;
+        unit("packet_loss", self.packet_loss)?;
+        pos("size_m", self.city.size_m)?;
+        if self.city.size_m > 20_000.0 {
+            return bad("size_m", format!("at most 20000 m, got {}", self.city.size_m));
+        }
+        pos("grid_cell_m", self.city.grid_cell_m)?;
+        if self.fleet.is_empty() {
+            return bad("fleet", "the fleet has no entries".into());
+        }
+        let n = self.n_uavs();
+        if n == 0 || n > ipc_types::MAX_UAVS {
+            return bad("count", format!("the fleet must have 1 to {} UAVs, has {n}", ipc_types::MAX_UAVS));
+        }
+        for f in &self.fleet {
+            pos("max_speed", f.max_speed)?;
+            pos("max_accel", f.max_accel)?;
+            pos("sensing_radius", f.sensing_radius)?;
+            for (k, v) in [("patrol", f.capability.patrol), ("tracking", f.capability.tracking), ("inspection", f.capability.inspection)] {
+                unit(k, v)?;
+            }
+        }
+        let fp = &self.field;
+        for (k, v) in [("sigma", fp.sigma), ("r0", fp.r0), ("density_h", fp.density_h), ("slow_radius", fp.slow_radius)] {
+            pos(k, v)?;
+        }
+        for (k, v) in [("k", fp.k), ("nu", fp.nu), ("kappa", fp.kappa), ("gamma_gain", fp.gamma_gain)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(k, format!("must be a non-negative number, got {v}"));
+            }
+        }
+        if fp.replan_ticks == 0 {
+            return bad("replan_ticks", "must be at least 1".into());
+        }
+        let tp = &self.tasks;
+        for (k, v) in [
+            ("deadline_s", tp.deadline_s),
+            ("inspection_dwell_s", tp.inspection_dwell_s),
+            ("inspection_radius", tp.inspection_radius),
+            ("tracking_time_s", tp.tracking_time_s),
+            ("max_urgency_factor", tp.max_urgency_factor),
+            ("hover_speed", tp.hover_speed),
+        ] {
+            pos(k, v)?;
+        }
+        unit("patrol_coverage", tp.patrol_coverage)?;
+        unit("consumed_share", tp.consumed_share)?;
+        if !(tp.aging_per_s.is_finite() && tp.aging_per_s >= 0.0) {
+            return bad("aging_per_s", format!("must be a non-negative number, got {}", tp.aging_per_s));
+        }
+        let ev = &self.events;
+        for (k, v) in [
+            ("crowd_per_min", ev.crowd_per_min),
+            ("incident_per_min", ev.incident_per_min),
+            ("signal_fault_per_min", ev.signal_fault_per_min),
+            ("suspect_per_min", ev.suspect_per_min),
+        ] {
+            if !(v.is_finite() && (0.0..=600.0).contains(&v)) {
+                return bad(k, format!("must be within [0, 600] per minute, got {v}"));
+            }
+        }
+        if !(ev.weight > 0.0 && ev.weight <= 1.0) {
+            return bad("weight", format!("must be within (0, 1], got {}", ev.weight));
+        }
+        pos("deadline_ms", self.lockstep.deadline_ms)?;
+        let size = self.city.size_m;
+        let mut specs = 0usize;
+        for ins in &self.instructions {
+            if !(ins.at_s.is_finite() && ins.at_s >= 0.0) {
+                return bad("at_s", format!("must be a non-negative time, got {}", ins.at_s));
+            }
+            if let Some(r) = ins.repeat_every_s {
+                if !(r.is_finite() && r >= 1.0) {
+                    return bad("repeat_every_s", format!("must be at least 1 s, got {r}"));
+                }
+            }
+            for t in &ins.tasks {
+                specs += 1;
+                if !(t.x.is_finite() && t.y.is_finite() && (0.0..=size).contains(&t.x) && (0.0..=size).contains(&t.y)) {
+                    return bad("x", format!("task ({}, {}) of \"{}\" lies outside the {size} m map", t.x, t.y, ins.text));
+                }
+                pos("radius", t.radius)?;
+                if !(t.weight > 0.0 && t.weight <= 1.0) {
+                    return bad("weight", format!("must be within (0, 1], got {}", t.weight));
+                }
+                if let Some(d) = t.deadline_s {
+                    pos("deadline_s", d)?;
+                }
+                if let Some(d) = t.service_s {
+                    pos("service_s", d)?;
+                }
+            }
+        }
+        if specs > ipc_types::MAX_SPECS {
+            return bad("instruction", format!("at most {} tasks in all, got {specs}", ipc_types::MAX_SPECS));
+        }
+        Ok(())
+    }
+
+    /// Every task release of the episode in time order: (release time, instruction index,
+    /// spec), standing orders expanded.
+    pub fn releases(&self) -> Vec<(f64, u32, TaskSpec)> {
+        let mut out = Vec::new();
+        for (i, ins) in self.instructions.iter().enumerate() {
+            let mut t = ins.at_s;
+            loop {
+                if t >= self.duration_s {
+                    break;
+                }
+                for spec in &ins.tasks {
+                    out.push((t, i as u32, *spec));
+                }
+                match ins.repeat_every_s {
+                    Some(r) if r >= 1.0 => t += r,
+                    _ => break,
+                }
+                if out.len() >= ipc_types::MAX_SPECS {
+                    break;
+                }
+            }
+        }
+        out.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        out.truncate(ipc_types::MAX_SPECS);
+        out
+    }
+}
+
+/// The 1-based line of the first `key = ...` assignment in `text`.
+fn line_of_key(text: &str, key: &str) -> Option<usize> {
+    text.lines().position(|l| {
+        let l = l.trim_start();
+        l.strip_prefix(key).is_some_and(|rest| rest.trim_start().starts_with('='))
+    })
+    .map(|i| i + 1)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_builtin_scenario_parses_and_validates() {
+        let sut = Scenario::parse(DEFAULT_SCENARIO).expect("default scenario");
+        assert_eq!(sut.n_uavs(), 20);
+        assert!(!sut.instructions.is_empty());
+        assert!(!sut.releases().is_empty());
+    }
+
+    #[test]
+    fn a_bad_value_is_reported_with_its_key_and_line() {
+        let text = DEFAULT_SCENARIO.replace("tick_s = 0.1", "tick_s = -1.0");
+        let err = Scenario::parse(&text).expect_err("negative tick").to_string();
+        assert!(err.contains("tick_s"), "{err}");
+        assert!(err.contains("line"), "{err}");
+    }
+
+    #[test]
+    fn an_unknown_key_is_reported_with_its_line() {
+        let text = format!("{DEFAULT_SCENARIO}\n[field]\nbogus = 3\n");
+        let err = Scenario::parse(&text).expect_err("unknown key").to_string();
+        assert!(err.contains("line"), "{err}");
+    }
+
+    #[test]
+    fn a_task_outside_the_map_is_rejected() {
+        let text = DEFAULT_SCENARIO.replacen("x = 250.0", "x = 5000.0", 1);
+        let err = Scenario::parse(&text).expect_err("outside").to_string();
+        assert!(err.contains("outside"), "{err}");
+    }
+
+    #[test]
+    fn the_fleet_rescales_keeping_both_types() {
+        let mut sut = Scenario::builtin();
+        sut.set_uavs(8);
+        assert_eq!(sut.n_uavs(), 8);
+        assert!(sut.fleet.iter().all(|f| f.count == 4));
+        sut.set_uavs(101);
+        assert_eq!(sut.n_uavs(), 101);
+    }
+
+    #[test]
+    fn the_resolved_scenario_round_trips_through_toml() {
+        let sut = Scenario::builtin();
+        let back = Scenario::parse(&sut.to_toml()).expect("round trip");
+        assert_eq!(sut, back);
+    }
+}

@@ -1,0 +1,725 @@
+//! The simulation core: a pure, deterministic `step(&mut state, &env, &commands)` built from
+//! named stages.
+//!
+//! **Architecture invariant:** nothing here does I/O, reads a clock or draws randomness from
+//! anywhere but the seeded generators in [`WorldState`]. The same seed and the same commands
+//! give the same episode, bit for bit.
+
+use ipc_types::{MAX_TASKS, MAX_UAVS, TickMsg, UavPose, tick_flags, uav_status};
+
+use crate::city::City;
+use crate::geom::{Vec2, finite, v2};
+use crate::metrics::{MetricsAccum, Summary};
+use crate::rng::Rng;
+use crate::scenario::{Scenario, Target, TaskSpec, TaskType, UavType};
+use crate::task::{Entity, Origin, Status, Task, patrol_grid_for};
+use crate::traffic::Traffic;
+
+/// A command speed beyond this many times the UAV's limit is absurd: quarantined, not
+/// clamped.
+const ABSURD_SPEED_FACTOR: f64 = 10.0;
+
+/// Everything that does not change during an episode.
+#[derive(Debug)]
+pub struct Env {
+    pub scenario: Scenario,
+    /// Shared read-only with the in-process agents.
+    pub city: std::sync::Arc<City>,
+}
+
+impl Env {
+    /// Build the city of `scenario`.
+    pub fn new(scenario: Scenario) -> Self {
+        let city = std::sync::Arc::new(City::generate(&scenario.city, scenario.seed));
+        Self { scenario, city }
+    }
+}
+
+/// One UAV as the world simulates it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Uav {
+    pub id: u32,
+    pub kind: UavType,
+    pub pos: Vec2,
+    pub vel: Vec2,
+    pub last_cmd: Vec2,
+    /// Consecutive ticks without a command.
+    pub missing: u32,
+    /// [`uav_status`].
+    pub status: u8,
+    pub max_speed: f64,
+    pub max_accel: f64,
+    pub sensing: f64,
+    pub capability: [f64; 3],
+}
+
+impl Uav {
+    /// Alive or holding (not lost).
+    pub fn in_service(&self) -> bool {
+        self.status != uav_status::LOST
+    }
+}
+
+/// A queued release of a task spec.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Pending {
+    pub release_s: f64,
+    pub instruction: u32,
+    pub spec: TaskSpec,
+}
+
+/// The whole mutable state of an episode.
+#[derive(Clone, Debug)]
+pub struct WorldState {
+    pub tick: u64,
+    pub t: f64,
+    pub traffic: Traffic,
+    pub uavs: Vec<Uav>,
+    /// Every task ever released, in release order (ids are indices).
+    pub tasks: Vec<Task>,
+    pub pending: Vec<Pending>,
+    next_pending: usize,
+    rng_traffic: Rng,
+    rng_events: Rng,
+    rng_bind: Rng,
+    pub metrics: MetricsAccum,
+    /// Per UAV: serving a task at the last tick.
+    pub serving: Vec<bool>,
+}
+
+/// Stream labels of the generators (changing one subsystem's draws never shifts another's).
+mod stream {
+    pub const TRAFFIC: u64 = 1;
+    pub const EVENTS: u64 = 2;
+    pub const BIND: u64 = 3;
+    pub const SPAWN: u64 = 4;
+}
+
+/// The initial state of an episode of `env`.
+pub fn init(env: &Env) -> WorldState {
+    let sc = &env.scenario;
+    let mut rng_spawn = Rng::stream(sc.seed, stream::SPAWN);
+    let mut rng_traffic = Rng::stream(sc.seed, stream::TRAFFIC);
+    let traffic = Traffic::spawn(&env.city, &sc.traffic, &mut rng_traffic);
+    let types = sc.uav_types();
+    let starts = spawn_points(&env.city, types.len(), &mut rng_spawn);
+    let uavs = types
+        .iter()
+        .zip(starts)
+        .enumerate()
+        .map(|(i, (f, p))| Uav {
+            id: i as u32,
+            kind: f.kind,
+            pos: p,
+            vel: Vec2::zeros(),
+            last_cmd: Vec2::zeros(),
+            missing: 0,
+            status: uav_status::ALIVE,
+            max_speed: f.max_speed,
+            max_accel: f.max_accel,
+            sensing: f.sensing_radius,
+            capability: f.capability.as_array(),
+        })
+        .collect::<Vec<_>>();
+    let n = uavs.len();
+    WorldState {
+        tick: 0,
+        t: 0.0,
+        traffic,
+        uavs,
+        tasks: Vec::new(),
+        pending: Vec::new(),
+        next_pending: 0,
+        rng_traffic,
+        rng_events: Rng::stream(sc.seed, stream::EVENTS),
+        rng_bind: Rng::stream(sc.seed, stream::BIND),
+        metrics: MetricsAccum::new(n),
+        serving: vec![false; n],
+    }
+}
+
+/// Start points: intersections picked along a Halton sequence, so any N spreads over the
+/// city; types interleave because ids alternate through the fleet order.
+fn spawn_points(city: &City, n: usize, rng: &mut Rng) -> Vec<Vec2> {
+    let size = city.params.size_m;
+    let mut used = vec![false; city.intersections.len()];
+    let offset = rng.below(16);
+    (0..n)
+        .map(|i| {
+            let h = i + 1 + offset;
+            let target = v2(halton(h, 2) * size, halton(h, 3) * size);
+            let best = city
+                .intersections
+                .iter()
+                .enumerate()
+                .filter(|(k, _)| !used[*k])
+                .min_by(|a, b| (a.1.pos - target).norm().total_cmp(&(b.1.pos - target).norm()))
+                .map(|(k, x)| (k, x.pos));
+            match best {
+                Some((k, p)) => {
+                    used[k] = true;
+                    p
+                }
+                None => city.nearest_free(target),
+            }
+        })
+        .collect()
+}
+
+fn halton(mut i: usize, base: usize) -> f64 {
+    let mut f = 1.0;
+    let mut r = 0.0;
+    while i > 0 {
+        f /= base as f64;
+        r += f * (i % base) as f64;
+        i /= base;
+    }
+    r
+}
+
+/// Queue task specs for release at their times (all of them, before or during the episode).
+pub fn queue_specs(state: &mut WorldState, specs: impl IntoIterator<Item = Pending>) {
+    state.pending.extend(specs);
+    let done = state.next_pending;
+    state.pending[done..].sort_by(|a, b| a.release_s.total_cmp(&b.release_s).then(a.instruction.cmp(&b.instruction)));
+}
+
+/// The scenario's own timed instructions as queued releases.
+pub fn scenario_specs(sc: &Scenario) -> Vec<Pending> {
+    sc.releases().into_iter().map(|(release_s, instruction, spec)| Pending { release_s, instruction, spec }).collect()
+}
+
+/// Mark a UAV lost (its agent is known dead).
+pub fn mark_lost(state: &mut WorldState, id: u32) {
+    if let Some(u) = state.uavs.get_mut(id as usize) {
+        if u.status != uav_status::LOST {
+            u.status = uav_status::LOST;
+            u.vel = Vec2::zeros();
+            state.metrics.uavs_lost += 1;
+        }
+    }
+}
+
+/// Advance the episode by one tick. `commands[i]` is UAV i's desired velocity for this tick,
+/// `None` when its agent sent nothing.
+pub fn step(state: &mut WorldState, env: &Env, commands: &[Option<Vec2>]) {
+    let dt = env.scenario.tick_s;
+    let desired = stage_commands(state, env, commands);
+    stage_kinematics(state, env, &desired, dt);
+    state.traffic.step(&env.city, &env.scenario.traffic, dt, &mut state.rng_traffic);
+    stage_release(state, env);
+    stage_events(state, env, dt);
+    stage_follow_entities(state, env, dt);
+    stage_service(state, env, dt);
+    stage_accounting(state, dt);
+    state.tick += 1;
+    state.t = state.tick as f64 * dt;
+}
+
+/// Stage 1: validate commands (quarantine NaN and absurd values), apply the staleness policy.
+fn stage_commands(state: &mut WorldState, env: &Env, commands: &[Option<Vec2>]) -> Vec<Vec2> {
+    let ls = env.scenario.lockstep;
+    let m = &mut state.metrics;
+    let mut lost = Vec::new();
+    let out = state
+        .uavs
+        .iter_mut()
+        .map(|u| {
+            if u.status == uav_status::LOST {
+                return Vec2::zeros();
+            }
+            let mut cmd = commands.get(u.id as usize).copied().flatten();
+            if let Some(c) = cmd {
+                if !finite(c) || c.norm() > ABSURD_SPEED_FACTOR * u.max_speed {
+                    m.quarantined_commands += 1;
+                    cmd = None;
+                }
+            }
+            match cmd {
+                Some(c) => {
+                    u.missing = 0;
+                    u.status = uav_status::ALIVE;
+                    let c = if c.norm() > u.max_speed {
+                        m.clamped_commands += 1;
+                        c * (u.max_speed / c.norm())
+                    } else {
+                        c
+                    };
+                    u.last_cmd = c;
+                    c
+                }
+                None => {
+                    u.missing += 1;
+                    m.missing_commands += 1;
+                    if u.missing > ls.lost_after_ticks {
+                        lost.push(u.id);
+                        Vec2::zeros()
+                    } else if u.missing > ls.hold_ticks {
+                        u.status = uav_status::HOLDING;
+                        Vec2::zeros()
+                    } else {
+                        u.last_cmd
+                    }
+                }
+            }
+        })
+        .collect();
+    for id in lost {
+        mark_lost(state, id);
+    }
+    out
+}
+
+/// Stage 2: acceleration and speed limits; motion into a building stops at its edge.
+fn stage_kinematics(state: &mut WorldState, env: &Env, desired: &[Vec2], dt: f64) {
+    let city = &env.city;
+    for (u, want) in state.uavs.iter_mut().zip(desired) {
+        if u.status == uav_status::LOST {
+            continue;
+        }
+        let dv = crate::geom::clamp_norm(want - u.vel, u.max_accel * dt);
+        let mut v = crate::geom::clamp_norm(u.vel + dv, u.max_speed);
+        let mut next = u.pos + v * dt;
+        if !city.segment_free(u.pos, next) {
+            state.metrics.building_incursions += 1;
+            // Slide along the wall where one axis is still free, else stop at the edge.
+            let nx = v2(next.x, u.pos.y);
+            let ny = v2(u.pos.x, next.y);
+            if city.segment_free(u.pos, nx) {
+                next = nx;
+                v.y = 0.0;
+            } else if city.segment_free(u.pos, ny) {
+                next = ny;
+                v.x = 0.0;
+            } else {
+                next = city.clip_segment(u.pos, next);
+                v = Vec2::zeros();
+            }
+        }
+        if !finite(next) || !finite(v) {
+            state.metrics.nonfinite_values += 1;
+            next = u.pos;
+            v = Vec2::zeros();
+        }
+        state.metrics.distance_m[u.id as usize] += (next - u.pos).norm();
+        u.pos = next;
+        u.vel = v;
+    }
+}
+
+/// Stage 3: release the queued specs that are due.
+fn stage_release(state: &mut WorldState, env: &Env) {
+    while state.next_pending < state.pending.len() && state.pending[state.next_pending].release_s <= state.t + 1e-9 {
+        let p = state.pending[state.next_pending];
+        state.next_pending += 1;
+        release_spec(state, env, &p.spec, Origin::Instruction(p.instruction));
+    }
+}
+
+fn live_count(state: &WorldState) -> usize {
+    state.tasks.iter().filter(|t| t.status == Status::Live).count()
+}
+
+/// Create a live task from a spec, binding it to a matching entity of the world near its
+/// anchor.
+pub fn release_spec(state: &mut WorldState, env: &Env, spec: &TaskSpec, origin: Origin) {
+    let sc = &env.scenario;
+    let params = &sc.tasks;
+    if live_count(state) >= params.max_live.min(MAX_TASKS) {
+        return;
+    }
+    let t = state.t;
+    let anchor = v2(spec.x, spec.y);
+    let deadline = spec.deadline_s.unwrap_or(params.deadline_s);
+    let (entity, pos) = bind_entity(state, env, spec, anchor, t + deadline);
+    let min_sensing = |cap: usize| {
+        sc.fleet.iter().filter(|f| f.capability.as_array()[cap] > 0.0).map(|f| f.sensing_radius).fold(f64::INFINITY, f64::min)
+    };
+    let (radius, service_needed, patrol) = match spec.kind {
+        TaskType::Patrol => {
+            let reach = min_sensing(0).min(1e6);
+            (spec.radius, 0.0, Some(patrol_grid_for(&env.city, anchor, spec.radius, reach)))
+        }
+        TaskType::Inspection => (params.inspection_radius, spec.service_s.unwrap_or(params.inspection_dwell_s), None),
+        TaskType::Tracking => {
+            let r = min_sensing(1);
+            (if r.is_finite() { r } else { 30.0 }, spec.service_s.unwrap_or(params.tracking_time_s), None)
+        }
+    };
+    let id = state.tasks.len() as u32;
+    state.tasks.push(Task {
+        id,
+        kind: spec.kind,
+        target: spec.target,
+        origin,
+        entity,
+        pos,
+        vel: Vec2::zeros(),
+        radius,
+        sigma: sc.field.sigma,
+        base_weight: spec.weight,
+        urgency: spec.weight,
+        release_t: t,
+        deadline_t: t + deadline,
+        service_needed,
+        service_done: 0.0,
+        patrol,
+        status: Status::Live,
+        end_t: 0.0,
+        first_service_t: None,
+        unserved_s: 0.0,
+        covered: false,
+    });
+    state.metrics.tasks_released += 1;
+}
+
+/// Pick the entity a spec's target names within its extent (seeded choice), or the nearest.
+fn bind_entity(state: &mut WorldState, env: &Env, spec: &TaskSpec, anchor: Vec2, until: f64) -> (Entity, Vec2) {
+    let city = &env.city;
+    let extent = spec.radius.max(20.0);
+    let taken = |state: &WorldState, e: Entity| {
+        state.tasks.iter().any(|t| t.status == Status::Live && t.entity == e)
+    };
+    match spec.target {
+        Target::Vehicle => {
+            let ids: Vec<u32> = state
+                .traffic
+                .vehicles
+                .iter()
+                .filter(|v| (v.pos - anchor).norm() <= extent && !taken(state, Entity::Vehicle(v.id)))
+                .map(|v| v.id)
+                .collect();
+            let id = pick(&mut state.rng_bind, &ids).or_else(|| nearest_vehicle(state, anchor));
+            if let Some(id) = id {
+                if spec.kind == TaskType::Inspection {
+                    if let Some(v) = state.traffic.vehicles.iter_mut().find(|v| v.id == id) {
+                        v.stalled_until = v.stalled_until.max(until);
+                    }
+                }
+                if let Some(v) = state.traffic.vehicle(id) {
+                    return (Entity::Vehicle(id), v.pos);
+                }
+            }
+            (Entity::Fixed, city.nearest_free(anchor))
+        }
+        Target::Pedestrian => {
+            let ids: Vec<u32> = state
+                .traffic
+                .pedestrians
+                .iter()
+                .filter(|p| (p.pos - anchor).norm() <= extent && !taken(state, Entity::Pedestrian(p.id)))
+                .map(|p| p.id)
+                .collect();
+            let id = pick(&mut state.rng_bind, &ids).or_else(|| nearest_pedestrian(state, anchor));
+            if let Some(id) = id {
+                if spec.kind == TaskType::Inspection {
+                    if let Some(p) = state.traffic.pedestrians.iter_mut().find(|p| p.id == id) {
+                        p.hold_until = p.hold_until.max(until);
+                    }
+                }
+                if let Some(p) = state.traffic.pedestrian(id) {
+                    return (Entity::Pedestrian(id), p.pos);
+                }
+            }
+            (Entity::Fixed, city.nearest_free(anchor))
+        }
+        Target::TrafficLight => {
+            let idx: Vec<usize> = (0..state.traffic.lights.len())
+                .filter(|&i| (state.traffic.lights[i].pos - anchor).norm() <= extent && !taken(state, Entity::Light(i)))
+                .collect();
+            let chosen = pick(&mut state.rng_bind, &idx).or_else(|| {
+                (0..state.traffic.lights.len())
+                    .min_by(|&a, &b| {
+                        (state.traffic.lights[a].pos - anchor).norm().total_cmp(&(state.traffic.lights[b].pos - anchor).norm())
+                    })
+            });
+            match chosen {
+                Some(i) => (Entity::Light(i), state.traffic.lights[i].pos),
+                None => (Entity::Fixed, city.nearest_free(anchor)),
+            }
+        }
+        Target::Crowd => {
+            // A crowd gathers at a street corner within the extent; its people stand still.
+            let idx: Vec<usize> = (0..city.intersections.len())
+                .filter(|&i| (city.intersections[i].pos - anchor).norm() <= extent)
+                .collect();
+            let pos = match pick(&mut state.rng_bind, &idx) {
+                Some(i) => city.intersections[i].pos,
+                None => city.nearest_free(anchor),
+            };
+            gather_crowd(state, pos, until);
+            (Entity::Fixed, pos)
+        }
+        Target::Point | Target::Area => (Entity::Fixed, city.nearest_free(anchor)),
+    }
+}
+
+fn gather_crowd(state: &mut WorldState, pos: Vec2, until: f64) {
+    for p in state.traffic.pedestrians.iter_mut() {
+        if (p.pos - pos).norm() < 40.0 {
+            p.hold_until = p.hold_until.max(until);
+        }
+    }
+}
+
+fn pick<T: Copy>(rng: &mut Rng, xs: &[T]) -> Option<T> {
+    if xs.is_empty() { None } else { Some(xs[rng.below(xs.len())]) }
+}
+
+fn nearest_vehicle(state: &WorldState, p: Vec2) -> Option<u32> {
+    state.traffic.vehicles.iter().min_by(|a, b| (a.pos - p).norm().total_cmp(&(b.pos - p).norm())).map(|v| v.id)
+}
+
+fn nearest_pedestrian(state: &WorldState, p: Vec2) -> Option<u32> {
+    state.traffic.pedestrians.iter().min_by(|a, b| (a.pos - p).norm().total_cmp(&(b.pos - p).norm())).map(|v| v.id)
+}
+
+/// Stage 4: emergent events (crowds, incidents, signal faults, suspicious vehicles).
+fn stage_events(state: &mut WorldState, env: &Env, dt: f64) {
+    let ev = env.scenario.events;
+    if state.t >= ev.until_s {
+        return;
+    }
+    let size = env.city.params.size_m;
+    let kinds = [
+        (ev.crowd_per_min, Origin::Crowd),
+        (ev.incident_per_min, Origin::Incident),
+        (ev.signal_fault_per_min, Origin::SignalFault),
+        (ev.suspect_per_min, Origin::Suspect),
+    ];
+    for (rate, origin) in kinds {
+        if !state.rng_events.chance(rate / 60.0 * dt) {
+            continue;
+        }
+        let x = state.rng_events.range(0.0, size);
+        let y = state.rng_events.range(0.0, size);
+        let (kind, target) = match origin {
+            Origin::Crowd => (TaskType::Inspection, Target::Crowd),
+            Origin::Incident => (TaskType::Inspection, Target::Vehicle),
+            Origin::SignalFault => (TaskType::Inspection, Target::TrafficLight),
+            _ => (TaskType::Tracking, Target::Vehicle),
+        };
+        let spec = TaskSpec { kind, target, x, y, radius: 150.0, weight: ev.weight, deadline_s: None, service_s: None };
+        let before = state.tasks.len();
+        release_spec(state, env, &spec, origin);
+        if origin == Origin::SignalFault && state.tasks.len() > before {
+            if let Some(Entity::Light(i)) = state.tasks.last().map(|t| t.entity) {
+                let until = state.tasks[before].deadline_t;
+                state.traffic.lights[i].fault_until = state.traffic.lights[i].fault_until.max(until);
+            }
+        }
+    }
+}
+
+/// Stage 5: tasks bound to moving entities follow them.
+fn stage_follow_entities(state: &mut WorldState, env: &Env, dt: f64) {
+    let _ = env;
+    for i in 0..state.tasks.len() {
+        if state.tasks[i].status != Status::Live {
+            continue;
+        }
+        let now = match state.tasks[i].entity {
+            Entity::Vehicle(id) => state.traffic.vehicle(id).map(|v| v.pos),
+            Entity::Pedestrian(id) => state.traffic.pedestrian(id).map(|p| p.pos),
+            Entity::Light(_) | Entity::Fixed => None,
+        };
+        if let Some(p) = now {
+            if finite(p) {
+                let task = &mut state.tasks[i];
+                task.vel = (p - task.pos) / dt;
+                task.pos = p;
+            } else {
+                state.metrics.nonfinite_values += 1;
+            }
+        }
+    }
+}
+
+/// Stage 6: service, urgency, completion and expiry.
+fn stage_service(state: &mut WorldState, env: &Env, dt: f64) {
+    let params = env.scenario.tasks;
+    let t_after = state.t + dt;
+    for s in state.serving.iter_mut() {
+        *s = false;
+    }
+    let WorldState { tasks, uavs, serving, metrics, .. } = state;
+    for task in tasks.iter_mut().filter(|t| t.status == Status::Live) {
+        let cap = task.kind.code() as usize;
+        let mut covered = false;
+        let mut hovering = false;
+        for u in uavs.iter().filter(|u| u.status == uav_status::ALIVE && u.capability[cap] > 0.0) {
+            let d = (u.pos - task.pos).norm();
+            let inside = match task.kind {
+                TaskType::Patrol => d <= task.radius,
+                TaskType::Inspection => d <= task.radius,
+                TaskType::Tracking => d <= u.sensing,
+            };
+            if let (TaskType::Patrol, Some(g)) = (task.kind, task.patrol.as_mut()) {
+                sweep(g, u.pos, u.sensing);
+            }
+            if inside {
+                covered = true;
+                serving[u.id as usize] = true;
+                if u.vel.norm() <= params.hover_speed {
+                    hovering = true;
+                }
+            }
+        }
+        match task.kind {
+            TaskType::Patrol => {}
+            TaskType::Inspection => {
+                if hovering {
+                    task.service_done += dt;
+                }
+            }
+            TaskType::Tracking => {
+                if covered {
+                    task.service_done += dt;
+                }
+            }
+        }
+        if covered && task.first_service_t.is_none() {
+            task.first_service_t = Some(t_after);
+            metrics.response_times.push(t_after - task.release_t);
+        }
+        if !covered {
+            task.unserved_s += dt;
+        }
+        task.covered = covered;
+        task.urgency = task.compute_urgency(&params);
+        metrics.ce_den += task.urgency;
+        if covered {
+            metrics.ce_num += task.urgency;
+        }
+        if task.is_done(&params) {
+            task.status = Status::Completed;
+            task.end_t = t_after;
+            metrics.tasks_completed += 1;
+        } else if t_after >= task.deadline_t - 1e-9 {
+            task.status = Status::Expired;
+            task.end_t = t_after;
+            metrics.tasks_expired += 1;
+        }
+    }
+    // Entities released by ended tasks go back to normal life.
+    let _ = env;
+}
+
+/// Mark the patrol cells within `reach` of `p` as swept.
+fn sweep(g: &mut crate::task::PatrolGrid, p: Vec2, reach: f64) {
+    let n = ipc_types::PATROL_GRID;
+    let lo_x = ((p.x - reach - g.origin.x) / g.cell).floor().max(0.0) as usize;
+    let lo_y = ((p.y - reach - g.origin.y) / g.cell).floor().max(0.0) as usize;
+    let hi_x = (((p.x + reach - g.origin.x) / g.cell).floor().max(-1.0) as i64).min(n as i64 - 1);
+    let hi_y = (((p.y + reach - g.origin.y) / g.cell).floor().max(-1.0) as i64).min(n as i64 - 1);
+    if hi_x < 0 || hi_y < 0 {
+        return;
+    }
+    for iy in lo_y..=hi_y as usize {
+        for ix in lo_x..=hi_x as usize {
+            let bit = 1u64 << (iy * n + ix);
+            if g.cells & bit != 0 && (crate::task::PatrolGrid::centre_of(g.origin, g.cell, ix, iy) - p).norm() <= reach {
+                g.swept |= bit;
+            }
+        }
+    }
+}
+
+/// Stage 7: per-UAV and swarm-wide accounting.
+fn stage_accounting(state: &mut WorldState, dt: f64) {
+    let m = &mut state.metrics;
+    m.ticks += 1;
+    for u in &state.uavs {
+        if u.in_service() {
+            m.alive_s[u.id as usize] += dt;
+            if state.serving[u.id as usize] {
+                m.service_s[u.id as usize] += dt;
+            }
+        }
+    }
+    let alive: Vec<Vec2> = state.uavs.iter().filter(|u| u.in_service()).map(|u| u.pos).collect();
+    let mut best = m.min_separation_m;
+    for i in 0..alive.len() {
+        for j in i + 1..alive.len() {
+            let d = (alive[i] - alive[j]).norm_squared();
+            if d < best * best {
+                best = d.sqrt();
+            }
+        }
+    }
+    m.min_separation_m = best;
+}
+
+/// Fill the tick message for the current state (tick `state.tick`, before it is stepped).
+pub fn fill_tick(state: &WorldState, env: &Env, stop: bool, msg: &mut TickMsg) {
+    msg.version = ipc_types::PROTOCOL_VERSION;
+    msg.flags = if stop { tick_flags::STOP } else { 0 };
+    msg.tick = state.tick;
+    msg.sim_time = state.t;
+    msg.dt = env.scenario.tick_s;
+    let n = state.uavs.len().min(MAX_UAVS);
+    msg.n_uavs = n as u32;
+    for (slot, u) in msg.uavs.iter_mut().zip(&state.uavs) {
+        *slot = UavPose {
+            id: u.id,
+            kind: u.kind.code(),
+            status: u.status,
+            _pad: [0; 2],
+            pos: [u.pos.x, u.pos.y],
+            vel: [u.vel.x, u.vel.y],
+        };
+    }
+    let mut k = 0;
+    for task in state.tasks.iter().filter(|t| t.status == Status::Live) {
+        if k >= MAX_TASKS {
+            break;
+        }
+        msg.tasks[k] = task.to_wire();
+        k += 1;
+    }
+    msg.n_tasks = k as u32;
+}
+
+/// True once the episode has run its duration.
+pub fn finished(state: &WorldState, env: &Env) -> bool {
+    state.tick >= env.scenario.n_ticks()
+}
+
+/// The episode's summary so far.
+pub fn summary(state: &WorldState, env: &Env) -> Summary {
+    let never: Vec<f64> = state
+        .tasks
+        .iter()
+        .filter(|t| t.first_service_t.is_none())
+        .map(|t| (if t.status == Status::Live { state.t } else { t.end_t }) - t.release_t)
+        .collect();
+    let live = state.tasks.iter().filter(|t| t.status == Status::Live).count() as u64;
+    let _ = env;
+    state.metrics.summary(state.t, &never, live)
+}
+
+/// A compact fingerprint of the state (for determinism checks).
+pub fn fingerprint(state: &WorldState) -> u64 {
+    let mut h = 0xcbf2_9ce4_8422_2325u64;
+    let mut mix = |x: u64| {
+        h ^= x;
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    };
+    mix(state.tick);
+    for u in &state.uavs {
+        mix(u.pos.x.to_bits());
+        mix(u.pos.y.to_bits());
+        mix(u.vel.x.to_bits());
+        mix(u.vel.y.to_bits());
+    }
+    for t in &state.tasks {
+        mix(t.pos.x.to_bits());
+        mix(t.service_done.to_bits());
+        mix(t.status as u64);
+    }
+    for v in &state.traffic.vehicles {
+        mix(v.pos.x.to_bits());
+        mix(v.pos.y.to_bits());
+    }
+    h
+}

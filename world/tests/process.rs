@@ -1,0 +1,33 @@
+//! The `world` binary as a process (this test also makes cargo build it for the
+//! end-to-end tests).
+
+use std::process::Command;
+
+#[test]
+fn the_world_process_rejects_a_missing_scenario_with_a_clear_message() {
+    let out = Command::new(env!("CARGO_BIN_EXE_world"))
+        .args(["--run-id", "t1", "--scenario", "/nonexistent/scenario.toml", "--out", "/tmp"])
+        .output()
+        .expect("spawn world");
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("cannot read scenario"), "{err}");
+}
+
+#[test]
+fn the_world_process_rejects_a_bad_run_id() {
+    let dir = std::env::temp_dir().join(format!("cf-world-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("tmp");
+    let path = dir.join("s.toml");
+    std::fs::write(&path, world::scenario::DEFAULT_SCENARIO).expect("write");
+    let out = Command::new(env!("CARGO_BIN_EXE_world"))
+        .args(["--run-id", "bad/id", "--scenario"])
+        .arg(&path)
+        .args(["--out"])
+        .arg(&dir)
+        .output()
+        .expect("spawn world");
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("run id"), "{err}");
+}
