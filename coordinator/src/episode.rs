@@ -73,6 +73,11 @@ pub fn run_inproc(scenario: &Scenario, specs: Vec<Pending>, out: Option<&Path>) 
             let d0 = Instant::now();
             let decision = agent.decide(&obs);
             decision_us.push(d0.elapsed().as_secs_f64() * 1e6);
+            if std::env::var_os("CF_DEBUG").is_some() && msg.tick % 20 == 0 {
+                let st = &decision.state;
+                eprintln!("dbg t={:.0} uav={} pos=({:.0},{:.0}) v=({:.1},{:.1}) target={} tpos=({:.0},{:.0}) d={:.0} phi={:.3e} nb={} cmd=({:.1},{:.1})",
+                    msg.sim_time, i, st.pos[0], st.pos[1], st.vel[0], st.vel[1], st.target_task as i64, st.target_pos[0], st.target_pos[1], st.target_dist, st.phi, neighbours.len(), decision.command.vel[0], decision.command.vel[1]);
+            }
             next.push(decision.state);
             cmds[i] = Some(v2(decision.command.vel[0], decision.command.vel[1]));
         }
@@ -83,6 +88,11 @@ pub fn run_inproc(scenario: &Scenario, specs: Vec<Pending>, out: Option<&Path>) 
     if let Some(mut l) = log {
         l.record(&state);
         l.finish()?;
+    }
+    if let Some(dir) = out {
+        let path = dir.join("tasks.csv");
+        std::fs::write(&path, sim::task_csv(&sim::task_table(&state)))
+            .with_context(|| format!("cannot write {}", path.display()))?;
     }
     Ok(Outcome {
         summary: sim::summary(&state, &env),

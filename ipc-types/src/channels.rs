@@ -107,7 +107,7 @@ impl RunConfig {
             .max_subscribers(subscribers)
             .max_nodes(self.limits.max_nodes)
             .subscriber_max_buffer_size(buffer)
-            .subscriber_max_borrowed_samples(2)
+            .subscriber_max_borrowed_samples(1)
             .history_size(history)
             .enable_safe_overflow(true)
             .open_or_create()

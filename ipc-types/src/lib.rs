@@ -185,6 +185,30 @@ impl TickMsg {
     };
 }
 
+/// Most claims an agent relays in one state message.
+pub const MAX_CLAIMS: usize = 32;
+
+/// "UAV `holder` goes for task `task`, `dist` metres away (geodesic), as of tick `tick`":
+/// the workload information agents relay to each other, hop by hop, so that a task held by a
+/// UAV out of radio range still shows as held.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[type_name("coordfield::Claim")]
+pub struct Claim {
+    pub task: u32,
+    pub holder: u32,
+    pub tick: u64,
+    pub dist: f64,
+    /// 1 when the holder is serving the task (within its service radius).
+    pub serving: u8,
+    pub _pad: [u8; 7],
+}
+
+impl Claim {
+    /// An unused slot.
+    pub const EMPTY: Self = Self { task: NONE_ID, holder: NONE_ID, tick: 0, dist: 0.0, serving: 0, _pad: [0; 7] };
+}
+
 /// Bits of [`AgentState::flags`].
 pub mod state_flags {
     /// The agent is running its loop (a state without it is a hello before tick 0).
@@ -225,6 +249,11 @@ pub struct AgentState {
     pub phi: f64,
     /// Wall-clock nanoseconds when published (latency measurement).
     pub sent_ns: u64,
+    /// Number of valid entries in `claims`.
+    pub n_claims: u32,
+    pub _pad2: u32,
+    /// Claims this agent knows of (its own first), relayed to its neighbours.
+    pub claims: [Claim; MAX_CLAIMS],
 }
 
 /// The velocity an agent wants its UAV to fly during tick `tick`. Agent → world.
@@ -343,7 +372,7 @@ impl ServiceLimits {
             max_nodes: n + spares + 4,
             agent_publishers: n + spares,
             state_subscribers: n + spares + 3,
-            state_buffer: 4,
+            state_buffer: 3,
             command_buffer: 4,
             tick_buffer: 2,
             tick_subscribers: n + spares + 3,

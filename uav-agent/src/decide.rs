@@ -19,11 +19,11 @@
 //! 6. *Execution*: [`crate::execute::safe_setpoint`] turns `v_new` into a setpoint that never
 //!    enters a building.
 
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 use std::sync::Arc;
 
 use ipc_types::{
-    AgentCommand, AgentState, NONE_ID, PATROL_GRID, PROTOCOL_VERSION, TaskWire, UavPose, state_flags, task_kind,
+    AgentCommand, AgentState, Claim, MAX_CLAIMS, NONE_ID, PATROL_GRID, PROTOCOL_VERSION, TaskWire, UavPose, state_flags, task_kind,
     uav_status,
 };
 use world::city::City;
@@ -91,6 +91,8 @@ struct Attractor {
     task_id: u32,
     kind: u8,
     pos: Vec2,
+    /// Where to head while far: `pos`, or for a moving target the point it will be at.
+    aim: Vec2,
     vel: Vec2,
     weight: f64,
     sigma: f64,
@@ -115,6 +117,24 @@ pub struct Agent {
     /// Free points of patrol cells, by (task, cell).
     cell_points: HashMap<(u32, u8), Vec2>,
     last: Option<AgentState>,
+    /// Claims heard (directly or relayed), by task.
+    claims: BTreeMap<u32, Claim>,
+    /// The current target is a point task (claims are relayed for those only).
+    target_is_point: bool,
+}
+
+/// Relayed claims older than this many ticks are forgotten.
+const CLAIM_MAX_AGE: u64 = 10;
+
+/// Does claim `a` beat claim `b` for the same task? Serving first, then nearer, then lower id.
+fn claim_beats(a: &Claim, b: &Claim) -> bool {
+    if a.serving != b.serving {
+        return a.serving > b.serving;
+    }
+    if a.dist != b.dist {
+        return a.dist < b.dist;
+    }
+    a.holder < b.holder
 }
 
 impl Agent {
@@ -133,6 +153,8 @@ impl Agent {
             from_me: None,
             cell_points: HashMap::new(),
             last: None,
+            claims: BTreeMap::new(),
+            target_is_point: false,
         })
     }
 
@@ -170,6 +192,16 @@ impl Agent {
         if !self.params.geodesic || self.city.grid.line_of_sight(p, q) {
             return Some(straight.normalize());
         }
+        // In the strip along a wall (free, but in a blocked grid cell): step out first.
+        if let Some((ix, iy)) = self.city.grid.cell_of(p) {
+            if self.city.grid.is_blocked_cell(ix, iy) {
+                if let Some(out) = self.city.grid.nearest_free(p) {
+                    if (out - p).norm() > 0.1 {
+                        return Some((out - p).normalize());
+                    }
+                }
+            }
+        }
         let (_, _, f) = self.from_me.as_ref()?;
         // The field's goal is (near) this UAV: the path from q leads back here.
         let path = f.path(&self.city.grid, q);
@@ -195,7 +227,10 @@ impl Agent {
         let stale = match &self.from_me {
             None => true,
             Some((t, at, _)) => {
-                tick >= t + u64::from(self.params.replan_ticks) || (at - p).norm() > 2.0 * self.city.grid.cell
+                // Staggered by id so that the swarm's re-plans do not all land on one tick.
+                let every = u64::from(self.params.replan_ticks);
+                let due = tick >= t + every && (tick + u64::from(self.id)) % every == 0;
+                due || tick >= t + 2 * every || (at - p).norm() > 2.0 * self.city.grid.cell
             }
         };
         if stale {
@@ -211,7 +246,8 @@ impl Agent {
         let (ix, iy) = (cell % PATROL_GRID, cell / PATROL_GRID);
         let c = v2(task.grid_origin[0], task.grid_origin[1])
             + v2((ix as f64 + 0.5) * task.cell_size, (iy as f64 + 0.5) * task.cell_size);
-        let p = self.city.nearest_free(c);
+        // A free cell centre, not the 1 m strip along a wall.
+        let p = self.city.grid.nearest_free(c).unwrap_or_else(|| self.city.nearest_free(c));
         self.cell_points.insert(key, p);
         p
     }
@@ -239,6 +275,9 @@ impl Agent {
             gamma: 0.0,
             phi: 0.0,
             sent_ns: 0,
+            n_claims: 0,
+            _pad2: 0,
+            claims: [Claim::EMPTY; MAX_CLAIMS],
         };
         let mut command =
             AgentCommand { version: PROTOCOL_VERSION, id: self.id, tick: obs.tick, vel: [0.0; 2], decision_ns: 0, sent_ns: 0 };
@@ -251,6 +290,8 @@ impl Agent {
         if self.cell_points.len() > 4096 {
             self.cell_points.clear();
         }
+        self.merge_claims(obs.tick, obs.neighbours);
+        self.target_is_point = false;
 
         // 1. Perception mapping: attractors of the tasks this type can serve.
         let mut attractors: Vec<Attractor> = Vec::new();
@@ -275,6 +316,7 @@ impl Agent {
                         task_id: task.id,
                         kind: task.kind,
                         pos: q,
+                        aim: q,
                         vel: Vec2::zeros(),
                         weight: task.urgency * cap,
                         sigma,
@@ -289,6 +331,7 @@ impl Agent {
                     task_id: task.id,
                     kind: task.kind,
                     pos: centre,
+                    aim: centre,
                     vel: v2(task.vel[0], task.vel[1]),
                     weight: task.urgency * cap,
                     sigma,
@@ -300,6 +343,16 @@ impl Agent {
         }
         for a in attractors.iter_mut() {
             a.dist = self.distance(p, a.pos);
+            // A moving target is led: aim where it will be when we could get there (a few
+            // seconds ahead at most), if that point is free.
+            let speed = a.vel.norm();
+            if speed > 0.5 && a.dist.is_finite() {
+                let tau = (a.dist / self.limits.max_speed).min(8.0);
+                let ahead = a.pos + a.vel * tau;
+                if self.city.is_free(ahead) {
+                    a.aim = ahead;
+                }
+            }
         }
 
         // 2. Workload: held attractors lose their pull; patrol cells near other patrol UAVs fade.
@@ -312,12 +365,22 @@ impl Agent {
                     _ => a.dist,
                 };
                 let i_serve = a.kind != task_kind::PATROL && (p - a.serve_centre).norm() <= a.serve_radius;
+                if a.kind != task_kind::PATROL {
+                    let mine = Claim { task: a.task_id, holder: self.id, tick: obs.tick, dist: my_dist, serving: u8::from(i_serve), _pad: [0; 7] };
+                    if let Some(c) = self.claims.get(&a.task_id) {
+                        if c.holder != self.id && claim_beats(c, &mine) {
+                            a.weight = 0.0;
+                            continue;
+                        }
+                    }
+                }
                 for k in obs.neighbours {
                     if k.capability.get(a.kind as usize).copied().unwrap_or(0.0) <= 0.0 {
                         continue;
                     }
                     let same = k.target_task == a.task_id
-                        && (a.kind != task_kind::PATROL || (v2(k.target_pos[0], k.target_pos[1]) - a.pos).norm() < 1.0);
+                        && a.kind == task_kind::PATROL
+                        && (v2(k.target_pos[0], k.target_pos[1]) - a.pos).norm() < 1.0;
                     if same {
                         let k_serves = k.flags & state_flags::SERVING != 0;
                         let k_closer = k.target_dist < my_dist || (k.target_dist == my_dist && k.id < self.id);
@@ -353,13 +416,13 @@ impl Agent {
                 if pi < 0.01 {
                     continue;
                 }
-                if let Some(dir) = self.direction(p, a.pos) {
+                if let Some(dir) = self.direction(p, a.aim) {
                     grad += dir * (pi * a.dist.max(1.0) / (a.sigma * a.sigma));
                 }
             }
-            let dir = if grad.norm() > 1e-12 { Some(grad.normalize()) } else { self.direction(p, star.pos) };
+            let dir = if grad.norm() > 1e-12 { Some(grad.normalize()) } else { self.direction(p, star.aim) };
             let d = star.dist;
-            let capture = 2.0 * fp.slow_radius;
+            let capture = fp.slow_radius;
             if d <= capture && self.city.grid.line_of_sight(p, star.pos) {
                 // Near the peak the Gaussian's gradient is linear: a proportional capture,
                 // with the target's own motion fed forward.
@@ -372,10 +435,28 @@ impl Agent {
             let stop = (2.0 * self.limits.max_accel * rel).sqrt() + star.vel.norm();
             v_pref = clamp_norm(v_pref, v_max.min(stop.max(0.5)));
             state.target_task = star.task_id;
+            self.target_is_point = star.kind != task_kind::PATROL;
             state.target_pos = [star.pos.x, star.pos.y];
             state.target_dist = d;
             if (p - star.serve_centre).norm() <= star.serve_radius {
                 state.flags |= state_flags::SERVING;
+            }
+        }
+
+        // Idle (no demand it can serve): drift away from the other idle-or-not UAVs, so that
+        // the free part of the swarm spreads over the city and the next task is near someone.
+        if dominant.is_none() && fp.pressure {
+            let mut away = Vec2::zeros();
+            for k in obs.neighbours {
+                let xk = v2(k.pos[0], k.pos[1]);
+                if finite(xk) {
+                    away -= field::spiky_grad(p - xk, fp.idle_spread_m);
+                }
+            }
+            if away.norm() > 1e-9 {
+                let dir = away.normalize();
+                let s = (away.norm() * fp.idle_spread_m / 3.0).min(1.0) * v_max * 0.4;
+                v_pref = dir * s;
             }
         }
 
@@ -401,10 +482,12 @@ impl Agent {
             }
             let w = field::kernel(r, h);
             rho += w;
-            grad_rho += field::kernel_grad(delta, h);
+            grad_rho += field::spiky_grad(delta, h);
             visc += (vk - v) * w;
         }
-        let mut accel = (v_pref - v) * fp.k;
+        // The task force saturates at the vehicle's acceleration, so that pressure and
+        // viscosity are never drowned by it.
+        let mut accel = clamp_norm((v_pref - v) * fp.k, self.limits.max_accel);
         if fp.pressure {
             // −(1/ρ)∇p with p = κρ: away from crowded places.
             accel -= grad_rho * (fp.kappa / rho);
@@ -425,13 +508,60 @@ impl Agent {
             }
         }
         let v_new = clamp_norm(v_new, v_max);
+        if std::env::var_os("CF_DEBUG2").is_some() && obs.tick % 20 == 0 {
+            eprintln!("dbg2 t={:.0} uav={} vpref=({:.1},{:.1}) accel=({:.1},{:.1}) vnew=({:.1},{:.1}) rho={:.2} natt={}", obs.sim_time, self.id, v_pref.x, v_pref.y, accel.x, accel.y, v_new.x, v_new.y, rho, attractors.len());
+        }
 
         // 6. Execution: a setpoint that stays out of buildings.
         let cmd = safe_setpoint(&self.city, &self.limits, p, v, v_new);
         command.vel = [cmd.x, cmd.y];
         state.gamma = gamma;
         state.phi = phi;
+        self.publish_claims(&mut state, obs.tick);
         self.last = Some(state);
         Decision { state, command }
+    }
+
+    /// Fold the claims heard from neighbours into the table; forget stale ones.
+    fn merge_claims(&mut self, tick: u64, neighbours: &[AgentState]) {
+        self.claims.retain(|_, c| c.tick + CLAIM_MAX_AGE >= tick && c.holder != self.id);
+        for k in neighbours {
+            let n = (k.n_claims as usize).min(MAX_CLAIMS);
+            for c in &k.claims[..n] {
+                if c.holder == self.id || c.task == NONE_ID || c.tick + CLAIM_MAX_AGE < tick || !c.dist.is_finite() {
+                    continue;
+                }
+                match self.claims.get(&c.task) {
+                    None => {
+                        self.claims.insert(c.task, *c);
+                    }
+                    Some(old) => {
+                        let replace = if old.holder == c.holder { c.tick > old.tick } else { claim_beats(c, old) };
+                        if replace {
+                            self.claims.insert(c.task, *c);
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Own claim first, then the freshest relayed ones.
+    fn publish_claims(&self, state: &mut AgentState, tick: u64) {
+        let mut n = 0;
+        if state.target_task != NONE_ID {
+            let serving = u8::from(state.flags & state_flags::SERVING != 0);
+            if self.target_is_point {
+                state.claims[0] = Claim { task: state.target_task, holder: self.id, tick, dist: state.target_dist, serving, _pad: [0; 7] };
+                n = 1;
+            }
+        }
+        let mut rest: Vec<&Claim> = self.claims.values().filter(|c| c.task != state.target_task).collect();
+        rest.sort_by(|a, b| b.tick.cmp(&a.tick).then(a.task.cmp(&b.task)));
+        for c in rest.into_iter().take(MAX_CLAIMS - n) {
+            state.claims[n] = *c;
+            n += 1;
+        }
+        state.n_claims = n as u32;
     }
 }

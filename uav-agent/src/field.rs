@@ -54,6 +54,18 @@ pub fn kernel_grad(delta: Vec2, h: f64) -> Vec2 {
     delta * (-2.0 / (h * h) * (-r2 / (h * h)).exp())
 }
 
+/// Gradient of the "spiky" kernel `W(r) = (1 − r/h)³` (SPH pressure kernel, Müller et al.
+/// 2003): unlike the Gaussian its gradient does not vanish as `r → 0`, so pressure keeps
+/// UAVs apart at close range.
+pub fn spiky_grad(delta: Vec2, h: f64) -> Vec2 {
+    let r = delta.norm();
+    if r >= h || r <= 1e-9 {
+        return Vec2::zeros();
+    }
+    let q = 1.0 - r / h;
+    delta * (-3.0 * q * q / (h * r))
+}
+
 /// Tangential speed of a Lamb–Oseen vortex of circulation `gamma` at distance `r`.
 pub fn vortex_speed(gamma: f64, r: f64, r0: f64) -> f64 {
     if r <= 1e-9 {
@@ -132,6 +144,20 @@ mod tests {
         // Tangential: perpendicular to the radius, counter-clockwise.
         let v = vortex_velocity(v2(10.0, 0.0), v2(0.0, 0.0), g, r0);
         assert!(v.x.abs() < 1e-12 && v.y > 0.0);
+    }
+
+    #[test]
+    fn spiky_gradient_matches_finite_differences_and_points_inward() {
+        let d = v2(8.0, 5.0);
+        let h = 40.0;
+        let w = |d: Vec2| (1.0 - d.norm() / h).max(0.0).powi(3);
+        let g = spiky_grad(d, h);
+        let e = 1e-6;
+        let gx = (w(d + v2(e, 0.0)) - w(d - v2(e, 0.0))) / (2.0 * e);
+        let gy = (w(d + v2(0.0, e)) - w(d - v2(0.0, e))) / (2.0 * e);
+        assert!((g.x - gx).abs() < 1e-7 && (g.y - gy).abs() < 1e-7);
+        assert!(g.dot(&d) < 0.0);
+        assert_eq!(spiky_grad(v2(50.0, 0.0), h), Vec2::zeros());
     }
 
     #[test]

@@ -50,15 +50,32 @@ impl Grid {
     /// Non-finite or non-positive inputs are replaced by sane values (cell 1 m, one cell
     /// per axis); cells are enlarged if more than 4096 would be needed along an axis.
     pub fn new(size_x: f64, size_y: f64, cell: f64) -> Grid {
-        let mut cell = if cell.is_finite() && cell > 0.0 { cell } else { 1.0 };
-        let sx = if size_x.is_finite() && size_x > 0.0 { size_x } else { cell };
-        let sy = if size_y.is_finite() && size_y > 0.0 { size_y } else { cell };
+        let mut cell = if cell.is_finite() && cell > 0.0 {
+            cell
+        } else {
+            1.0
+        };
+        let sx = if size_x.is_finite() && size_x > 0.0 {
+            size_x
+        } else {
+            cell
+        };
+        let sy = if size_y.is_finite() && size_y > 0.0 {
+            size_y
+        } else {
+            cell
+        };
         cell = cell
             .max(sx / MAX_CELLS_PER_AXIS as f64)
             .max(sy / MAX_CELLS_PER_AXIS as f64);
         let count = |s: f64| ((s / cell).ceil() as usize).clamp(1, MAX_CELLS_PER_AXIS);
         let (nx, ny) = (count(sx), count(sy));
-        Grid { cell, nx, ny, blocked: vec![false; nx * ny] }
+        Grid {
+            cell,
+            nx,
+            ny,
+            blocked: vec![false; nx * ny],
+        }
     }
 
     /// The cell containing `p`, or `None` when `p` is outside the grid or not finite.
@@ -72,7 +89,10 @@ impl Grid {
         if fx < 0.0 || fy < 0.0 || fx > self.nx as f64 || fy > self.ny as f64 {
             return None;
         }
-        Some(((fx as usize).min(self.nx - 1), (fy as usize).min(self.ny - 1)))
+        Some((
+            (fx as usize).min(self.nx - 1),
+            (fy as usize).min(self.ny - 1),
+        ))
     }
 
     /// The centre of cell `(ix, iy)` in map metres (not range-checked).
@@ -100,7 +120,12 @@ impl Grid {
     /// corner both side cells are visited too, so the traversal is conservative.
     /// Stops early and returns `false` as soon as `visit` returns `false`; also returns
     /// `false` (visiting nothing) when either endpoint is outside the grid.
-    pub fn walk_segment(&self, a: Vec2, b: Vec2, mut visit: impl FnMut(usize, usize) -> bool) -> bool {
+    pub fn walk_segment(
+        &self,
+        a: Vec2,
+        b: Vec2,
+        mut visit: impl FnMut(usize, usize) -> bool,
+    ) -> bool {
         let (Some((ax, ay)), Some((bx, by))) = (self.cell_of(a), self.cell_of(b)) else {
             return false;
         };
@@ -119,7 +144,7 @@ impl Grid {
                 return true;
             }
             let tmin = tmx.min(tmy);
-            if !(tmin <= 1.0 + CORNER_EPS) {
+            if tmin.is_nan() || tmin > 1.0 + CORNER_EPS {
                 return true; // numerically at the end already
             }
             if (tmx - tmy).abs() <= CORNER_EPS {
@@ -177,10 +202,10 @@ impl Grid {
         let mut best: Option<(f64, Vec2)> = None;
         let max_r = self.nx.max(self.ny) as i64;
         for r in 1..=max_r {
-            if let Some((bd, _)) = best {
-                if (r as f64 - 0.5) * self.cell > bd {
-                    break;
-                }
+            if let Some((bd, _)) = best
+                && (r as f64 - 0.5) * self.cell > bd
+            {
+                break;
             }
             let mut consider = |x: i64, y: i64| {
                 if x < 0 || y < 0 || x >= self.nx as i64 || y >= self.ny as i64 {
@@ -230,7 +255,11 @@ impl Grid {
 /// `d` as an `f32` no smaller than `d` (for heap keys; `d` is finite and non-negative).
 fn round_up_f32(d: f64) -> f32 {
     let f = d as f32;
-    if (f as f64) < d { f32::from_bits(f.to_bits() + 1) } else { f }
+    if (f as f64) < d {
+        f32::from_bits(f.to_bits() + 1)
+    } else {
+        f
+    }
 }
 
 /// Amanatides–Woo set-up for one axis: (step, t per cell, t of the first boundary).
@@ -291,29 +320,64 @@ impl DistanceField {
         field.dist[s] = (goal - grid.centre(sx, sy)).norm();
         let orth = grid.cell;
         let diag = grid.cell * std::f64::consts::SQRT_2;
+        // Work on a copy padded with a blocked border so neighbours need no bounds checks.
+        let pw = grid.nx + 2;
+        let mut free = vec![false; pw * (grid.ny + 2)];
+        for iy in 0..grid.ny {
+            for ix in 0..grid.nx {
+                free[(iy + 1) * pw + ix + 1] = !grid.blocked[iy * grid.nx + ix];
+            }
+        }
+        let mut pd = vec![f64::INFINITY; free.len()];
+        let pw_i = pw as isize;
+        let orth_moves = [1isize, -1, pw_i, -pw_i];
+        // (diagonal offset, its two orthogonal components)
+        let diag_moves = [
+            (pw_i + 1, 1isize, pw_i),
+            (pw_i - 1, -1, pw_i),
+            (-pw_i + 1, 1, -pw_i),
+            (-pw_i - 1, -1, -pw_i),
+        ];
         // Heap keys pack the distance rounded up to f32 (order-preserving bits for
         // non-negative floats) above the cell index. Ties in the rounded key may pop a
         // hair out of order; improved cells are simply pushed again (label-correcting),
         // so the final distances are exact.
-        let key = |d: f64, i: usize| -> u64 { ((round_up_f32(d).to_bits() as u64) << 32) | i as u64 };
+        let key =
+            |d: f64, i: usize| -> u64 { ((round_up_f32(d).to_bits() as u64) << 32) | i as u64 };
+        let ps = (sy + 1) * pw + sx + 1;
+        pd[ps] = field.dist[s];
         let mut heap: BinaryHeap<Reverse<u64>> = BinaryHeap::with_capacity(n.min(1 << 16));
-        heap.push(Reverse(key(field.dist[s], s)));
+        heap.push(Reverse(key(pd[ps], ps)));
         while let Some(Reverse(k)) = heap.pop() {
             let idx = (k & 0xFFFF_FFFF) as usize;
-            let d = field.dist[idx];
+            let d = pd[idx];
             if (k >> 32) as u32 != round_up_f32(d).to_bits() {
                 continue; // stale entry
             }
-            let (ix, iy) = (idx % grid.nx, idx / grid.nx);
-            for &(dx, dy, diagonal) in &NEIGHBOURS {
-                if let Some(j) = grid.move_ok(ix, iy, dx, dy, diagonal) {
-                    let nd = d + if diagonal { diag } else { orth };
-                    if nd < field.dist[j] {
-                        field.dist[j] = nd;
-                        heap.push(Reverse(key(nd, j)));
-                    }
+            let nd = d + orth;
+            for o in orth_moves {
+                let j = idx.wrapping_add_signed(o);
+                if free[j] && nd < pd[j] {
+                    pd[j] = nd;
+                    heap.push(Reverse(key(nd, j)));
                 }
             }
+            let nd = d + diag;
+            for (o, a, b) in diag_moves {
+                let j = idx.wrapping_add_signed(o);
+                if free[j]
+                    && nd < pd[j]
+                    && free[idx.wrapping_add_signed(a)]
+                    && free[idx.wrapping_add_signed(b)]
+                {
+                    pd[j] = nd;
+                    heap.push(Reverse(key(nd, j)));
+                }
+            }
+        }
+        for iy in 0..grid.ny {
+            let row = (iy + 1) * pw + 1;
+            field.dist[iy * grid.nx..(iy + 1) * grid.nx].copy_from_slice(&pd[row..row + grid.nx]);
         }
         field
     }
@@ -384,7 +448,11 @@ impl DistanceField {
             }
         }
         let r = if wsum > 1e-12 { sum / wsum } else { min_val };
-        if r.is_finite() { r.max(dg) } else { f64::INFINITY }
+        if r.is_finite() {
+            r.max(dg)
+        } else {
+            f64::INFINITY
+        }
     }
 
     /// The neighbour of `idx` with the smallest distance, if strictly smaller (the parent).
@@ -450,10 +518,10 @@ impl DistanceField {
             }
             None
         };
-        if self.sees_goal(grid, p) {
-            if let Some(u) = aim(self.goal) {
-                return Some(u);
-            }
+        if self.sees_goal(grid, p)
+            && let Some(u) = aim(self.goal)
+        {
+            return Some(u);
         }
         let mut chain = [0usize; DIRECTION_CHAIN + 1];
         let mut len = 1;
@@ -469,10 +537,10 @@ impl DistanceField {
         }
         for k in (0..len).rev() {
             let c = grid.centre(chain[k] % self.nx, chain[k] / self.nx);
-            if grid.line_of_sight(p, c) {
-                if let Some(u) = aim(c) {
-                    return Some(u);
-                }
+            if grid.line_of_sight(p, c)
+                && let Some(u) = aim(c)
+            {
+                return Some(u);
             }
         }
         // Fallback: any allowed neighbour, best distance first.
@@ -485,10 +553,10 @@ impl DistanceField {
         options.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         for (_, j) in options {
             let c = grid.centre(j % self.nx, j / self.nx);
-            if grid.line_of_sight(p, c) {
-                if let Some(u) = aim(c) {
-                    return Some(u);
-                }
+            if grid.line_of_sight(p, c)
+                && let Some(u) = aim(c)
+            {
+                return Some(u);
             }
         }
         None
@@ -531,7 +599,11 @@ impl DistanceField {
         pts.push(self.goal);
         let last = pts.len() - 1;
         let visible = |a: Vec2, k: usize, pts: &[Vec2]| {
-            if k == last { self.sees_goal(grid, a) } else { grid.line_of_sight(a, pts[k]) }
+            if k == last {
+                self.sees_goal(grid, a)
+            } else {
+                grid.line_of_sight(a, pts[k])
+            }
         };
         let mut i = 0;
         while i < pts.len() {
@@ -548,6 +620,7 @@ impl DistanceField {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)] // tests may panic on purpose
 mod tests {
     use super::*;
 
@@ -587,7 +660,12 @@ mod tests {
 
     #[test]
     fn silly_grid_parameters_do_not_panic() {
-        for (x, y, c) in [(f64::NAN, 1.0, 1.0), (0.0, 0.0, 0.0), (1e12, 1e12, 1e-9), (-5.0, 3.0, f64::INFINITY)] {
+        for (x, y, c) in [
+            (f64::NAN, 1.0, 1.0),
+            (0.0, 0.0, 0.0),
+            (1e12, 1e12, 1e-9),
+            (-5.0, 3.0, f64::INFINITY),
+        ] {
             let sut = Grid::new(x, y, c);
             assert!(sut.nx >= 1 && sut.ny >= 1 && sut.nx <= 4096 && sut.ny <= 4096);
             assert!(sut.cell.is_finite() && sut.cell > 0.0);
@@ -647,7 +725,13 @@ mod tests {
         let g = Grid::new(1000.0, 1000.0, 10.0);
         let goal = v2(505.0, 505.0);
         let sut = DistanceField::compute(&g, goal);
-        for p in [v2(905.0, 505.0), v2(505.0, 105.0), v2(805.0, 805.0), v2(205.0, 805.0), v2(515.0, 495.0)] {
+        for p in [
+            v2(905.0, 505.0),
+            v2(505.0, 105.0),
+            v2(805.0, 805.0),
+            v2(205.0, 805.0),
+            v2(515.0, 495.0),
+        ] {
             let d = sut.distance(&g, p);
             assert!((d - (p - goal).norm()).abs() < 1e-9, "{p:?}: {d}");
         }
@@ -726,7 +810,9 @@ mod tests {
         let mut checked = 0;
         for _ in 0..5000 {
             let p = v2(rng.range(0.0, 1000.0), rng.range(0.0, 1000.0));
-            let Some((ix, iy)) = g.cell_of(p) else { continue };
+            let Some((ix, iy)) = g.cell_of(p) else {
+                continue;
+            };
             if g.is_blocked_cell(ix, iy) {
                 continue;
             }
@@ -797,22 +883,27 @@ mod tests {
     #[test]
     #[ignore]
     fn distance_field_compute_is_fast() {
-        let g = blocky_grid();
-        let n = 200;
-        let t0 = std::time::Instant::now();
-        let mut acc = 0.0;
-        for i in 0..n {
-            let sut = DistanceField::compute(&g, v2(55.0 + i as f64, 345.0));
-            acc += sut.cell_distance(0, 0);
-        }
-        let per = t0.elapsed().as_secs_f64() / n as f64;
-        let open = Grid::new(1000.0, 1000.0, 10.0);
-        let t1 = std::time::Instant::now();
-        for i in 0..n {
-            let sut = DistanceField::compute(&open, v2(55.0 + i as f64, 345.0));
-            acc += sut.cell_distance(0, 0);
-        }
-        let per_open = t1.elapsed().as_secs_f64() / n as f64;
-        println!("DistanceField::compute 100x100: city {:.1} us, open {:.1} us ({acc})", per * 1e6, per_open * 1e6);
+        // Best and median of 30 batches of 20 computations (the box may be shared).
+        let time = |g: &Grid| {
+            let mut per: Vec<f64> = (0..30)
+                .map(|b| {
+                    let t0 = std::time::Instant::now();
+                    let mut acc = 0.0;
+                    for i in 0..20 {
+                        let sut = DistanceField::compute(g, v2(55.0 + (b * 20 + i) as f64, 345.0));
+                        acc += sut.cell_distance(0, 0);
+                    }
+                    assert!(acc.is_finite());
+                    t0.elapsed().as_secs_f64() / 20.0 * 1e6
+                })
+                .collect();
+            per.sort_by(f64::total_cmp);
+            (per[0], per[15])
+        };
+        let (cb, cm) = time(&blocky_grid());
+        let (ob, om) = time(&Grid::new(1000.0, 1000.0, 10.0));
+        println!(
+            "DistanceField::compute 100x100 (best/median us): city {cb:.1}/{cm:.1}, open {ob:.1}/{om:.1}"
+        );
     }
 }

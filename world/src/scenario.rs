@@ -113,6 +113,10 @@ pub struct FieldParams {
     pub gamma_gain: f64,
     /// Smoothing length h of the UAV density kernel (m).
     pub density_h: f64,
+    /// Urgency diffuses while a task waits: `σ_j² = σ² + 2 D t_unserved` (m²/s).
+    pub sigma_diffusion: f64,
+    /// Idle UAVs spread until their neighbours are this far (m).
+    pub idle_spread_m: f64,
     /// Distance at which a UAV starts to slow for its attractor (m).
     pub slow_radius: f64,
     /// Re-plan the geodesic distances every this many ticks.
@@ -131,12 +135,14 @@ impl Default for FieldParams {
     fn default() -> Self {
         Self {
             k: 2.0,
-            nu: 0.5,
+            nu: 0.1,
             kappa: 30.0,
             sigma: 150.0,
             r0: 30.0,
             gamma_gain: 400.0,
             density_h: 40.0,
+            sigma_diffusion: 400.0,
+            idle_spread_m: 250.0,
             slow_radius: 30.0,
             replan_ticks: 5,
             vortex: true,
@@ -449,10 +455,10 @@ impl Scenario {
             }
         }
         let fp = &self.field;
-        for (k, v) in [("sigma", fp.sigma), ("r0", fp.r0), ("density_h", fp.density_h), ("slow_radius", fp.slow_radius)] {
+        for (k, v) in [("sigma", fp.sigma), ("r0", fp.r0), ("density_h", fp.density_h), ("slow_radius", fp.slow_radius), ("idle_spread_m", fp.idle_spread_m)] {
             pos(k, v)?;
         }
-        for (k, v) in [("k", fp.k), ("nu", fp.nu), ("kappa", fp.kappa), ("gamma_gain", fp.gamma_gain)] {
+        for (k, v) in [("k", fp.k), ("nu", fp.nu), ("kappa", fp.kappa), ("gamma_gain", fp.gamma_gain), ("sigma_diffusion", fp.sigma_diffusion)] {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(k, format!("must be a non-negative number, got {v}"));
             }

@@ -166,6 +166,9 @@ pub fn run(args: &WorldArgs) -> Result<()> {
     }
     log.record(&state);
     log.finish()?;
+    let tasks_path = args.out.join("tasks.csv");
+    std::fs::write(&tasks_path, sim::task_csv(&sim::task_table(&state)))
+        .with_context(|| format!("cannot write {}", tasks_path.display()))?;
     let result = WorldResult {
         summary: sim::summary(&state, &env),
         tick_wall_us_p50: quantile(&tick_us, 0.5),

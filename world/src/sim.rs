@@ -369,6 +369,7 @@ pub fn release_spec(state: &mut WorldState, env: &Env, spec: &TaskSpec, origin: 
         first_service_t: None,
         unserved_s: 0.0,
         covered: false,
+        covered_s: 0.0,
     });
     state.metrics.tasks_released += 1;
 }
@@ -538,6 +539,7 @@ fn stage_follow_entities(state: &mut WorldState, env: &Env, dt: f64) {
 /// Stage 6: service, urgency, completion and expiry.
 fn stage_service(state: &mut WorldState, env: &Env, dt: f64) {
     let params = env.scenario.tasks;
+    let (sigma0, diffusion) = (env.scenario.field.sigma, env.scenario.field.sigma_diffusion);
     let t_after = state.t + dt;
     for s in state.serving.iter_mut() {
         *s = false;
@@ -582,11 +584,14 @@ fn stage_service(state: &mut WorldState, env: &Env, dt: f64) {
             task.first_service_t = Some(t_after);
             metrics.response_times.push(t_after - task.release_t);
         }
-        if !covered {
+        if covered {
+            task.covered_s += dt;
+        } else {
             task.unserved_s += dt;
         }
         task.covered = covered;
         task.urgency = task.compute_urgency(&params);
+        task.sigma = (sigma0 * sigma0 + 2.0 * diffusion * task.unserved_s).sqrt();
         metrics.ce_den += task.urgency;
         if covered {
             metrics.ce_num += task.urgency;
@@ -722,4 +727,69 @@ pub fn fingerprint(state: &WorldState) -> u64 {
         mix(v.pos.y.to_bits());
     }
     h
+}
+
+/// One row of `tasks.csv`: a task's life in numbers.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct TaskRow {
+    pub id: u32,
+    pub kind: &'static str,
+    pub target: &'static str,
+    pub origin: String,
+    pub status: Status,
+    pub release_s: f64,
+    pub end_s: f64,
+    pub first_service_s: Option<f64>,
+    pub covered_s: f64,
+    pub progress: f64,
+    pub x: f64,
+    pub y: f64,
+}
+
+/// Every task of the episode as a table row.
+pub fn task_table(state: &WorldState) -> Vec<TaskRow> {
+    state
+        .tasks
+        .iter()
+        .map(|t| TaskRow {
+            id: t.id,
+            kind: t.kind.name(),
+            target: t.target.name(),
+            origin: match t.origin {
+                Origin::Instruction(i) => format!("instruction {i}"),
+                o => format!("{o:?}").to_lowercase(),
+            },
+            status: t.status,
+            release_s: t.release_t,
+            end_s: if t.status == Status::Live { state.t } else { t.end_t },
+            first_service_s: t.first_service_t,
+            covered_s: t.covered_s,
+            progress: t.progress(),
+            x: t.pos.x,
+            y: t.pos.y,
+        })
+        .collect()
+}
+
+/// `tasks.csv` text for `rows`.
+pub fn task_csv(rows: &[TaskRow]) -> String {
+    let mut s = String::from("id,kind,target,origin,status,release_s,end_s,first_service_s,covered_s,progress,x,y\n");
+    for r in rows {
+        s.push_str(&format!(
+            "{},{},{},{},{:?},{:.1},{:.1},{},{:.1},{:.3},{:.1},{:.1}\n",
+            r.id,
+            r.kind,
+            r.target,
+            r.origin,
+            r.status,
+            r.release_s,
+            r.end_s,
+            r.first_service_s.map(|v| format!("{v:.1}")).unwrap_or_default(),
+            r.covered_s,
+            r.progress,
+            r.x,
+            r.y
+        ));
+    }
+    s
 }

@@ -109,6 +109,8 @@ pub struct Task {
     pub unserved_s: f64,
     /// Covered at the last tick (a capable UAV within the service radius).
     pub covered: bool,
+    /// Seconds covered so far.
+    pub covered_s: f64,
 }
 
 impl Task {
@@ -217,6 +219,7 @@ mod tests {
             first_service_t: None,
             unserved_s: 0.0,
             covered: false,
+            covered_s: 0.0,
         };
         let w0 = sut.compute_urgency(&params);
         sut.unserved_s = 50.0;

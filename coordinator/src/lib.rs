@@ -1,0 +1,6 @@
+//! The `coordfield` command as a library: the command line, episodes in both modes, and
+//! the supervisor. `main.rs` only calls [`cli::main_exit`].
+
+pub mod cli;
+pub mod episode;
+pub mod supervisor;
