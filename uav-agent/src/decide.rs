@@ -318,7 +318,7 @@ impl Agent {
                         pos: q,
                         aim: q,
                         vel: Vec2::zeros(),
-                        weight: task.urgency * cap,
+                        weight: task.urgency * cap * fp.patrol_cell_weight,
                         sigma,
                         dist: 0.0,
                         serve_radius: task.radius,
@@ -504,6 +504,28 @@ impl Agent {
                 let xk = v2(k.pos[0], k.pos[1]);
                 if finite(xk) && k.gamma.is_finite() && (p - xk).norm() < 5.0 * fp.r0 {
                     v_new += field::vortex_velocity(p, xk, k.gamma, fp.r0);
+                }
+            }
+        }
+        // Hard-core separation: neighbours closer than `separation_m` push apart directly
+        // (their last published positions; ties broken by id so that two UAVs at one point
+        // still split).
+        if fp.separation_m > 0.0 {
+            for k in obs.neighbours {
+                let xk = v2(k.pos[0], k.pos[1]);
+                if !finite(xk) {
+                    continue;
+                }
+                let d = p - xk;
+                let r = d.norm();
+                if r < fp.separation_m {
+                    let dir = if r > 1e-6 {
+                        d / r
+                    } else {
+                        let a = f64::from(self.id.wrapping_mul(2_654_435_761) % 360).to_radians();
+                        v2(a.cos(), a.sin())
+                    };
+                    v_new += dir * ((fp.separation_m - r) * 1.5);
                 }
             }
         }

@@ -117,6 +117,11 @@ pub struct FieldParams {
     pub sigma_diffusion: f64,
     /// Idle UAVs spread until their neighbours are this far (m).
     pub idle_spread_m: f64,
+    /// Weight of one sweep cell of a patrol area, as a share of the area's urgency: below 1
+    /// point tasks (inspection, tracking) take precedence over sweeping.
+    pub patrol_cell_weight: f64,
+    /// Neighbours closer than this push apart directly (m); 0 switches it off.
+    pub separation_m: f64,
     /// Distance at which a UAV starts to slow for its attractor (m).
     pub slow_radius: f64,
     /// Re-plan the geodesic distances every this many ticks.
@@ -141,8 +146,10 @@ impl Default for FieldParams {
             r0: 30.0,
             gamma_gain: 400.0,
             density_h: 40.0,
-            sigma_diffusion: 400.0,
+            sigma_diffusion: 0.0,
             idle_spread_m: 250.0,
+            patrol_cell_weight: 0.15,
+            separation_m: 8.0,
             slow_radius: 30.0,
             replan_ticks: 5,
             vortex: true,
@@ -455,8 +462,11 @@ impl Scenario {
             }
         }
         let fp = &self.field;
-        for (k, v) in [("sigma", fp.sigma), ("r0", fp.r0), ("density_h", fp.density_h), ("slow_radius", fp.slow_radius), ("idle_spread_m", fp.idle_spread_m)] {
+        for (k, v) in [("sigma", fp.sigma), ("r0", fp.r0), ("density_h", fp.density_h), ("slow_radius", fp.slow_radius), ("idle_spread_m", fp.idle_spread_m), ("patrol_cell_weight", fp.patrol_cell_weight)] {
             pos(k, v)?;
+        }
+        if !(fp.separation_m.is_finite() && fp.separation_m >= 0.0) {
+            return bad("separation_m", format!("must be a non-negative number, got {}", fp.separation_m));
         }
         for (k, v) in [("k", fp.k), ("nu", fp.nu), ("kappa", fp.kappa), ("gamma_gain", fp.gamma_gain), ("sigma_diffusion", fp.sigma_diffusion)] {
             if !(v.is_finite() && v >= 0.0) {

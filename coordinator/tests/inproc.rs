@@ -1,0 +1,31 @@
+//! Whole episodes with every agent in this process (`run --mode inproc`): reproducible.
+
+use coordinator::cli::load_scenario;
+use coordinator::episode::run_inproc;
+use world::metrics::Summary;
+use world::sim::scenario_specs;
+
+/// The built-in scenario, six UAVs, 30 s, in process.
+fn episode(seed: u64) -> Summary {
+    let sc = load_scenario(None, Some(6), Some(seed), Some(30.0)).expect("built-in scenario");
+    let specs = scenario_specs(&sc);
+    assert!(!specs.is_empty());
+    run_inproc(&sc, specs, None).expect("episode").summary
+}
+
+#[test]
+fn the_same_short_scenario_run_twice_in_process_gives_identical_summaries() {
+    let sut = episode(3);
+    let again = episode(3);
+    assert_eq!(sut.ticks, 300);
+    assert!(sut.tasks_released > 0, "{sut:?}");
+    assert!(sut.distance_per_completed_task_m > 0.0, "{sut:?}");
+    assert_eq!(sut, again);
+}
+
+#[test]
+fn a_different_seed_gives_a_different_in_process_episode() {
+    let sut = episode(3);
+    let other = episode(4);
+    assert_ne!(sut, other);
+}
