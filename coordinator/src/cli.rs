@@ -30,6 +30,12 @@ pub struct Cli {
 pub enum Command {
     /// Run one episode: the world process plus one process per UAV (or all in one process).
     Run(RunArgs),
+    /// The world process of a run (started by `run`; also the `world` binary).
+    #[command(hide = true)]
+    World(world::shell::WorldArgs),
+    /// One agent process of a run (started by `run`; also the `uav-agent` binary).
+    #[command(hide = true)]
+    Agent(uav_agent::shell::AgentArgs),
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -156,6 +162,11 @@ pub fn main_exit() -> std::process::ExitCode {
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Run(args) => cmd_run(args),
+        Command::World(args) => world::shell::run(&args),
+        Command::Agent(args) => {
+            let id = args.id;
+            uav_agent::shell::run(&args).with_context(|| format!("uav-agent {id}"))
+        }
     }
 }
 

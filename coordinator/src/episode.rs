@@ -73,11 +73,6 @@ pub fn run_inproc(scenario: &Scenario, specs: Vec<Pending>, out: Option<&Path>) 
             let d0 = Instant::now();
             let decision = agent.decide(&obs);
             decision_us.push(d0.elapsed().as_secs_f64() * 1e6);
-            if std::env::var_os("CF_DEBUG").is_some() && msg.tick % 20 == 0 {
-                let st = &decision.state;
-                eprintln!("dbg t={:.0} uav={} pos=({:.0},{:.0}) v=({:.1},{:.1}) target={} tpos=({:.0},{:.0}) d={:.0} phi={:.3e} nb={} cmd=({:.1},{:.1})",
-                    msg.sim_time, i, st.pos[0], st.pos[1], st.vel[0], st.vel[1], st.target_task as i64, st.target_pos[0], st.target_pos[1], st.target_dist, st.phi, neighbours.len(), decision.command.vel[0], decision.command.vel[1]);
-            }
             next.push(decision.state);
             cmds[i] = Some(v2(decision.command.vel[0], decision.command.vel[1]));
         }
@@ -125,8 +120,9 @@ pub struct ProcessOptions {
 /// resolved scenario is written to `out/scenario.toml` and every child logs to `out/logs/`.
 pub fn run_process(scenario: &Scenario, specs: Vec<Pending>, out: &Path, opts: &ProcessOptions) -> Result<Outcome> {
     let started = Instant::now();
-    let world_bin = supervisor::binary("world")?;
-    let agent_bin = supervisor::binary("uav-agent")?;
+    // The world and the agents are this same executable run with the hidden `world` and
+    // `agent` subcommands: one binary to build and ship, always of one version.
+    let me = std::env::current_exe().context("cannot locate the coordfield executable")?;
     let n = scenario.n_uavs();
     let run_id = new_run_id();
     let prefix = RunConfig::file_prefix(&run_id);
@@ -156,13 +152,16 @@ pub fn run_process(scenario: &Scenario, specs: Vec<Pending>, out: &Path, opts: &
             a.extend_from_slice(extra);
             a
         };
-        let mut world_args = common(&["--out".to_owned(), out.display().to_string()]);
+        let mut world_args = vec!["world".to_owned()];
+        world_args.extend(common(&["--out".to_owned(), out.display().to_string()]));
         if opts.realtime {
             world_args.push("--realtime".to_owned());
         }
-        sup.spawn(Role::World, &world_bin, &world_args, &logs.join("world.log"))?;
+        sup.spawn(Role::World, &me, &world_args, &logs.join("world.log"))?;
         for i in 0..n as u32 {
-            sup.spawn(Role::Agent(i), &agent_bin, &common(&["--id".to_owned(), i.to_string()]), &logs.join(format!("agent-{i}.log")))?;
+            let mut agent_args = vec!["agent".to_owned()];
+            agent_args.extend(common(&["--id".to_owned(), i.to_string()]));
+            sup.spawn(Role::Agent(i), &me, &agent_args, &logs.join(format!("agent-{i}.log")))?;
         }
         let outcome = loop {
             if interrupted.load(std::sync::atomic::Ordering::SeqCst) {

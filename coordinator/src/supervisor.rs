@@ -46,28 +46,6 @@ pub struct Supervisor {
     pub children: Vec<Supervised>,
 }
 
-/// Where the `world` and `uav-agent` binaries are: beside this executable, or in
-/// `COORDFIELD_BIN_DIR`.
-pub fn bin_dir() -> Result<PathBuf> {
-    if let Some(dir) = std::env::var_os("COORDFIELD_BIN_DIR") {
-        return Ok(PathBuf::from(dir));
-    }
-    let exe = std::env::current_exe().context("cannot locate the coordfield executable")?;
-    Ok(exe.parent().map(Path::to_path_buf).unwrap_or_default())
-}
-
-/// The path of binary `name`, or an error that says how to build it.
-pub fn binary(name: &str) -> Result<PathBuf> {
-    let path = bin_dir()?.join(name);
-    if !path.is_file() {
-        anyhow::bail!(
-            "cannot find the `{name}` binary at {} (build the whole workspace: cargo build --release)",
-            path.display()
-        );
-    }
-    Ok(path)
-}
-
 impl Supervisor {
     /// Spawn `program args...` as `role`, its stdout and stderr to `log`.
     pub fn spawn(&mut self, role: Role, program: &Path, args: &[String], log: &Path) -> Result<()> {

@@ -161,7 +161,7 @@ pub struct TickMsg {
     pub tick: u64,
     pub sim_time: f64,
     pub dt: f64,
-    /// Wall-clock nanoseconds (CLOCK_MONOTONIC) when the world published this tick.
+    /// Wall-clock nanoseconds (since the Unix epoch) when the world published this tick.
     pub sent_ns: u64,
     pub n_uavs: u32,
     pub n_tasks: u32,

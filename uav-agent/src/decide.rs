@@ -530,9 +530,6 @@ impl Agent {
             }
         }
         let v_new = clamp_norm(v_new, v_max);
-        if std::env::var_os("CF_DEBUG2").is_some() && obs.tick % 20 == 0 {
-            eprintln!("dbg2 t={:.0} uav={} vpref=({:.1},{:.1}) accel=({:.1},{:.1}) vnew=({:.1},{:.1}) rho={:.2} natt={}", obs.sim_time, self.id, v_pref.x, v_pref.y, accel.x, accel.y, v_new.x, v_new.y, rho, attractors.len());
-        }
 
         // 6. Execution: a setpoint that stays out of buildings.
         let cmd = safe_setpoint(&self.city, &self.limits, p, v, v_new);

@@ -43,6 +43,18 @@ pub fn grad_phi_euclidean(p: Vec2, sources: &[(Vec2, f64, f64)]) -> Vec2 {
         .fold(Vec2::zeros(), |a, b| a + b)
 }
 
+/// φ at `x` for tasks given as `(distance field from the task, weight, sigma)`: the
+/// Gaussian of the distance through free space, and exactly zero inside buildings (the paper:
+/// "obstacles such as buildings are excluded from the field domain").
+pub fn phi_geodesic(city: &world::city::City, x: Vec2, sources: &[(&world::grid::DistanceField, f64, f64)]) -> f64 {
+    if !city.is_free(x) {
+        return 0.0;
+    }
+    let ls: Vec<f64> = sources.iter().map(|(f, w, s)| log_term(*w, f.distance(&city.grid, x), *s)).collect();
+    let l = log_sum_exp(&ls);
+    if l.is_finite() { l.exp() } else { 0.0 }
+}
+
 /// The density kernel `W(r) = exp(−r²/h²)`.
 pub fn kernel(r: f64, h: f64) -> f64 {
     (-(r * r) / (h * h)).exp()
@@ -131,6 +143,22 @@ mod tests {
         let far = [log_term(1.0, 3000.0, 60.0), log_term(0.5, 3100.0, 60.0)];
         assert!(log_sum_exp(&far).is_finite());
         assert_eq!((-(3000.0f64 * 3000.0) / (2.0 * 60.0 * 60.0)).exp(), 0.0);
+    }
+
+    #[test]
+    fn phi_is_zero_inside_buildings_and_follows_the_streets_outside() {
+        let city = world::city::City::generate(&world::city::CityParams::default(), 1);
+        let task = v2(450.0, 550.0); // an intersection
+        let f = world::grid::DistanceField::compute(&city.grid, task);
+        let sources = [(&f, 1.0, 150.0)];
+        let inside = city.buildings[0].centre();
+        assert_eq!(phi_geodesic(&city, inside, &sources), 0.0);
+        let at = phi_geodesic(&city, task, &sources);
+        assert!((at - 1.0).abs() < 1e-6, "{at}");
+        // Along the street the potential decays with the distance travelled.
+        let near = phi_geodesic(&city, v2(450.0, 500.0), &sources);
+        let far = phi_geodesic(&city, v2(450.0, 350.0), &sources);
+        assert!(at > near && near > far && far > 0.0);
     }
 
     #[test]
