@@ -90,11 +90,10 @@ fn processes_mentioning(needle: &str) -> Vec<u32> {
         if pid == std::process::id() {
             continue;
         }
-        if let Ok(cmd) = std::fs::read(e.path().join("cmdline")) {
-            if String::from_utf8_lossy(&cmd).contains(needle) {
+        if let Ok(cmd) = std::fs::read(e.path().join("cmdline"))
+            && String::from_utf8_lossy(&cmd).contains(needle) {
                 found.push(pid);
             }
-        }
     }
     found
 }
@@ -117,7 +116,7 @@ fn shm_files_of(run_id: &str) -> Vec<String> {
     found
 }
 
-fn assert_clean_after(doc: &Value, out: &PathBuf) {
+fn assert_clean_after(doc: &Value, out: &std::path::Path) {
     let run_id = doc["run_id"].as_str().expect("run_id");
     assert!(shm_files_of(run_id).is_empty(), "leftover files: {:?}", shm_files_of(run_id));
     let needle = out.display().to_string();

@@ -193,15 +193,12 @@ impl Agent {
             return Some(straight.normalize());
         }
         // In the strip along a wall (free, but in a blocked grid cell): step out first.
-        if let Some((ix, iy)) = self.city.grid.cell_of(p) {
-            if self.city.grid.is_blocked_cell(ix, iy) {
-                if let Some(out) = self.city.grid.nearest_free(p) {
-                    if (out - p).norm() > 0.1 {
+        if let Some((ix, iy)) = self.city.grid.cell_of(p)
+            && self.city.grid.is_blocked_cell(ix, iy)
+                && let Some(out) = self.city.grid.nearest_free(p)
+                    && (out - p).norm() > 0.1 {
                         return Some((out - p).normalize());
                     }
-                }
-            }
-        }
         let (_, _, f) = self.from_me.as_ref()?;
         // The field's goal is (near) this UAV: the path from q leads back here.
         let path = f.path(&self.city.grid, q);
@@ -229,8 +226,10 @@ impl Agent {
             Some((t, at, _)) => {
                 // Staggered by id so that the swarm's re-plans do not all land on one tick.
                 let every = u64::from(self.params.replan_ticks);
-                let due = tick >= t + every && (tick + u64::from(self.id)) % every == 0;
-                due || tick >= t + 2 * every || (at - p).norm() > 2.0 * self.city.grid.cell
+                // A UAV that has not left its spot keeps its distances: they are still exact.
+                let moved = (at - p).norm();
+                let due = tick >= t + every && (tick + u64::from(self.id)).is_multiple_of(every);
+                (moved > 0.25 * self.city.grid.cell && (due || tick >= t + 2 * every)) || moved > 2.0 * self.city.grid.cell
             }
         };
         if stale {
@@ -367,12 +366,11 @@ impl Agent {
                 let i_serve = a.kind != task_kind::PATROL && (p - a.serve_centre).norm() <= a.serve_radius;
                 if a.kind != task_kind::PATROL {
                     let mine = Claim { task: a.task_id, holder: self.id, tick: obs.tick, dist: my_dist, serving: u8::from(i_serve), _pad: [0; 7] };
-                    if let Some(c) = self.claims.get(&a.task_id) {
-                        if c.holder != self.id && claim_beats(c, &mine) {
+                    if let Some(c) = self.claims.get(&a.task_id)
+                        && c.holder != self.id && claim_beats(c, &mine) {
                             a.weight = 0.0;
                             continue;
                         }
-                    }
                 }
                 for k in obs.neighbours {
                     if k.capability.get(a.kind as usize).copied().unwrap_or(0.0) <= 0.0 {

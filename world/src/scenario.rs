@@ -513,11 +513,10 @@ impl Scenario {
             if !(ins.at_s.is_finite() && ins.at_s >= 0.0) {
                 return bad("at_s", format!("must be a non-negative time, got {}", ins.at_s));
             }
-            if let Some(r) = ins.repeat_every_s {
-                if !(r.is_finite() && r >= 1.0) {
+            if let Some(r) = ins.repeat_every_s
+                && !(r.is_finite() && r >= 1.0) {
                     return bad("repeat_every_s", format!("must be at least 1 s, got {r}"));
                 }
-            }
             for t in &ins.tasks {
                 specs += 1;
                 if !(t.x.is_finite() && t.y.is_finite() && (0.0..=size).contains(&t.x) && (0.0..=size).contains(&t.y)) {

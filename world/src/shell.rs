@@ -125,11 +125,10 @@ pub fn run(args: &WorldArgs) -> Result<()> {
             loop {
                 drain_commands(&cmd_sub, n, &mut newest, &mut decision_us, &mut rejected, |t| t == k);
                 for (c, latest) in cmds.iter_mut().zip(&newest) {
-                    if let Some((t, v)) = latest {
-                        if *t == k {
+                    if let Some((t, v)) = latest
+                        && *t == k {
                             *c = Some(*v);
                         }
-                    }
                 }
                 let waiting: Vec<u32> = state
                     .uavs
@@ -296,16 +295,14 @@ fn drain_commands(
 fn dead_agents(rc: &RunConfig, waiting: &[u32]) -> Vec<u32> {
     let mut dead = Vec::new();
     let _ = Node::<channels::Svc>::list(&rc.config, |node_state| {
-        if let NodeState::Dead(view) = &node_state {
-            if let Some(details) = view.details() {
+        if let NodeState::Dead(view) = &node_state
+            && let Some(details) = view.details() {
                 let name = details.name().as_str().to_owned();
-                if let Some(id) = name.strip_prefix("cf-agent-").and_then(|s| s.parse::<u32>().ok()) {
-                    if waiting.contains(&id) {
+                if let Some(id) = name.strip_prefix("cf-agent-").and_then(|s| s.parse::<u32>().ok())
+                    && waiting.contains(&id) {
                         dead.push(id);
                     }
-                }
             }
-        }
         CallbackProgression::Continue
     });
     dead.sort_unstable();
@@ -333,7 +330,7 @@ impl TrajectoryLog {
 
     /// Append the UAVs of `state` (every tenth tick).
     pub fn record(&mut self, state: &WorldState) {
-        if state.tick % self.every != 0 {
+        if !state.tick.is_multiple_of(self.every) {
             return;
         }
         for u in &state.uavs {

@@ -191,13 +191,12 @@ pub fn scenario_specs(sc: &Scenario) -> Vec<Pending> {
 
 /// Mark a UAV lost (its agent is known dead).
 pub fn mark_lost(state: &mut WorldState, id: u32) {
-    if let Some(u) = state.uavs.get_mut(id as usize) {
-        if u.status != uav_status::LOST {
+    if let Some(u) = state.uavs.get_mut(id as usize)
+        && u.status != uav_status::LOST {
             u.status = uav_status::LOST;
             u.vel = Vec2::zeros();
             state.metrics.uavs_lost += 1;
         }
-    }
 }
 
 /// Advance the episode by one tick. `commands[i]` is UAV i's desired velocity for this tick,
@@ -229,12 +228,11 @@ fn stage_commands(state: &mut WorldState, env: &Env, commands: &[Option<Vec2>]) 
                 return Vec2::zeros();
             }
             let mut cmd = commands.get(u.id as usize).copied().flatten();
-            if let Some(c) = cmd {
-                if !finite(c) || c.norm() > ABSURD_SPEED_FACTOR * u.max_speed {
+            if let Some(c) = cmd
+                && (!finite(c) || c.norm() > ABSURD_SPEED_FACTOR * u.max_speed) {
                     m.quarantined_commands += 1;
                     cmd = None;
                 }
-            }
             match cmd {
                 Some(c) => {
                     u.missing = 0;
@@ -392,11 +390,10 @@ fn bind_entity(state: &mut WorldState, env: &Env, spec: &TaskSpec, anchor: Vec2,
                 .collect();
             let id = pick(&mut state.rng_bind, &ids).or_else(|| nearest_vehicle(state, anchor));
             if let Some(id) = id {
-                if spec.kind == TaskType::Inspection {
-                    if let Some(v) = state.traffic.vehicles.iter_mut().find(|v| v.id == id) {
+                if spec.kind == TaskType::Inspection
+                    && let Some(v) = state.traffic.vehicles.iter_mut().find(|v| v.id == id) {
                         v.stalled_until = v.stalled_until.max(until);
                     }
-                }
                 if let Some(v) = state.traffic.vehicle(id) {
                     return (Entity::Vehicle(id), v.pos);
                 }
@@ -413,11 +410,10 @@ fn bind_entity(state: &mut WorldState, env: &Env, spec: &TaskSpec, anchor: Vec2,
                 .collect();
             let id = pick(&mut state.rng_bind, &ids).or_else(|| nearest_pedestrian(state, anchor));
             if let Some(id) = id {
-                if spec.kind == TaskType::Inspection {
-                    if let Some(p) = state.traffic.pedestrians.iter_mut().find(|p| p.id == id) {
+                if spec.kind == TaskType::Inspection
+                    && let Some(p) = state.traffic.pedestrians.iter_mut().find(|p| p.id == id) {
                         p.hold_until = p.hold_until.max(until);
                     }
-                }
                 if let Some(p) = state.traffic.pedestrian(id) {
                     return (Entity::Pedestrian(id), p.pos);
                 }
@@ -503,12 +499,11 @@ fn stage_events(state: &mut WorldState, env: &Env, dt: f64) {
         let spec = TaskSpec { kind, target, x, y, radius: 150.0, weight: ev.weight, deadline_s: None, service_s: None };
         let before = state.tasks.len();
         release_spec(state, env, &spec, origin);
-        if origin == Origin::SignalFault && state.tasks.len() > before {
-            if let Some(Entity::Light(i)) = state.tasks.last().map(|t| t.entity) {
+        if origin == Origin::SignalFault && state.tasks.len() > before
+            && let Some(Entity::Light(i)) = state.tasks.last().map(|t| t.entity) {
                 let until = state.tasks[before].deadline_t;
                 state.traffic.lights[i].fault_until = state.traffic.lights[i].fault_until.max(until);
             }
-        }
     }
 }
 
