@@ -125,7 +125,8 @@ fn assert_clean_after(doc: &Value, out: &std::path::Path) {
 
 #[test]
 fn a_process_run_completes_tasks_and_matches_the_inproc_run_exactly() {
-    let args = ["--uavs", "8", "--duration", "150", "--seed", "3"];
+    let scenario = concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/short.toml");
+    let args = ["--scenario", scenario, "--seed", "3"];
     let out_p = out_dir("proc");
     let process = run_json(&[&args[..], &["--mode", "process"]].concat(), &out_p);
     let inproc = run_json(&[&args[..], &["--mode", "inproc"]].concat(), &out_dir("inproc"));
