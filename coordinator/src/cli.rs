@@ -10,6 +10,19 @@ use world::sim;
 
 use crate::episode::{self, Outcome, ProcessOptions};
 
+/// Print a line on stdout; a closed pipe (`coordfield ... | head`) ends the output quietly
+/// instead of panicking like `println!`.
+macro_rules! outln {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let mut out = std::io::stdout().lock();
+        match writeln!(out, $($arg)*) {
+            Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => std::process::exit(0),
+            _ => {}
+        }
+    }};
+}
+
 /// Bad input from the user: exit code 2.
 #[derive(Debug, thiserror::Error)]
 #[error("{0}")]
@@ -30,6 +43,8 @@ pub struct Cli {
 pub enum Command {
     /// Run one episode: the world process plus one process per UAV (or all in one process).
     Run(RunArgs),
+    /// The city's named places (the gazetteer instructions can name).
+    Map(MapArgs),
     /// The world process of a run (started by `run`; also the `world` binary).
     #[command(hide = true)]
     World(world::shell::WorldArgs),
@@ -84,6 +99,59 @@ pub struct RunArgs {
     /// Print exactly one JSON document on stdout.
     #[arg(long)]
     pub json: bool,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct MapArgs {
+    /// List every named place with its coordinates.
+    #[arg(long)]
+    pub gazetteer: bool,
+    /// Scenario whose city to describe (the built-in default when absent).
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+    /// City seed (default: the scenario's).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Print exactly one JSON document on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn cmd_map(args: MapArgs) -> Result<()> {
+    if !args.gazetteer {
+        return Err(bad("map needs --gazetteer (the only view so far)"));
+    }
+    let sc = load_scenario(args.scenario.as_ref(), None, args.seed, None)?;
+    let city = world::city::City::generate(&sc.city, sc.seed);
+    let places: Vec<serde_json::Value> = city
+        .places
+        .iter()
+        .map(|p| {
+            json!({
+                "name": p.name,
+                "kind": format!("{:?}", p.kind).to_lowercase(),
+                "x": (p.pos.x * 10.0).round() / 10.0,
+                "y": (p.pos.y * 10.0).round() / 10.0,
+                "radius": p.radius,
+            })
+        })
+        .collect();
+    if args.json {
+        outln!("{}", serde_json::to_string(&json!({ "seed": sc.seed, "size_m": sc.city.size_m, "places": places }))?);
+    } else {
+        outln!("{} named places in the {} m city of seed {}:", places.len(), sc.city.size_m, sc.seed);
+        for p in &places {
+            outln!(
+                "  {:<34} {:<12} ({:>6.1}, {:>6.1})  r {:>4}",
+                p["name"].as_str().unwrap_or(""),
+                p["kind"].as_str().unwrap_or(""),
+                p["x"].as_f64().unwrap_or(0.0),
+                p["y"].as_f64().unwrap_or(0.0),
+                p["radius"]
+            );
+        }
+    }
+    Ok(())
 }
 
 /// Algorithms this build can run.
@@ -162,6 +230,7 @@ pub fn main_exit() -> std::process::ExitCode {
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Run(args) => cmd_run(args),
+        Command::Map(args) => cmd_map(args),
         Command::World(args) => world::shell::run(&args),
         Command::Agent(args) => {
             let id = args.id;
@@ -208,7 +277,7 @@ fn cmd_run(args: RunArgs) -> Result<()> {
     let path = out.join("summary.json");
     std::fs::write(&path, serde_json::to_string_pretty(&doc)?).with_context(|| format!("cannot write {}", path.display()))?;
     if args.json {
-        println!("{}", serde_json::to_string(&doc)?);
+        outln!("{}", serde_json::to_string(&doc)?);
     } else {
         print_human(&doc);
     }
@@ -260,19 +329,19 @@ pub fn run_json(args: &RunArgs, sc: &Scenario, o: &Outcome, out: &std::path::Pat
 fn print_human(doc: &serde_json::Value) {
     let g = |k: &str| doc.get(k).cloned().unwrap_or(serde_json::Value::Null);
     let f = |k: &str| g(k).as_f64().unwrap_or(f64::NAN);
-    println!("CoordField run — scenario {}, algorithm {}, mode {}", g("scenario"), g("algorithm"), g("mode"));
-    println!("  UAVs {}   seed {}   {} s simulated in {:.1} s wall ({} ticks)", g("uavs"), g("seed"), f("duration_s"), f("wall_time_s"), g("ticks"));
-    println!("  tasks: {} released, {} completed, {} expired, {} live at the end, {} never served",
+    outln!("CoordField run — scenario {}, algorithm {}, mode {}", g("scenario"), g("algorithm"), g("mode"));
+    outln!("  UAVs {}   seed {}   {} s simulated in {:.1} s wall ({} ticks)", g("uavs"), g("seed"), f("duration_s"), f("wall_time_s"), g("ticks"));
+    outln!("  tasks: {} released, {} completed, {} expired, {} live at the end, {} never served",
         g("tasks_released"), g("tasks_completed"), g("tasks_expired"), g("tasks_live_at_end"), g("tasks_never_served"));
-    println!("  completion rate (CR)      {:>7.3}", f("completion_rate"));
-    println!("  coverage efficiency (CE)  {:>7.3}", f("coverage_efficiency"));
-    println!("  load balance (TLB, CV)    {:>7.3}   Jain {:.3}", f("load_balance_cv"), f("jain_index"));
-    println!("  utilization (UUR)         {:>7.3}", f("utilization"));
-    println!("  response time             mean {:.1} s, p95 {:.1} s", f("response_time_mean_s"), f("response_time_p95_s"));
-    println!("  distance per completed task {:.0} m", f("distance_per_completed_task_m"));
-    println!("  min separation {:.1} m, building incursions {}", f("min_separation_m"), g("building_incursions"));
-    println!("  tick wall time p50 {:.0} µs, p99 {:.0} µs; agent decision p50 {:.0} µs", f("tick_wall_us_p50"), f("tick_wall_us_p99"), f("decision_us_p50"));
-    println!("  results in {}", g("out_dir").as_str().unwrap_or(""));
+    outln!("  completion rate (CR)      {:>7.3}", f("completion_rate"));
+    outln!("  coverage efficiency (CE)  {:>7.3}", f("coverage_efficiency"));
+    outln!("  load balance (TLB, CV)    {:>7.3}   Jain {:.3}", f("load_balance_cv"), f("jain_index"));
+    outln!("  utilization (UUR)         {:>7.3}", f("utilization"));
+    outln!("  response time             mean {:.1} s, p95 {:.1} s", f("response_time_mean_s"), f("response_time_p95_s"));
+    outln!("  distance per completed task {:.0} m", f("distance_per_completed_task_m"));
+    outln!("  min separation {:.1} m, building incursions {}", f("min_separation_m"), g("building_incursions"));
+    outln!("  tick wall time p50 {:.0} µs, p99 {:.0} µs; agent decision p50 {:.0} µs", f("tick_wall_us_p50"), f("tick_wall_us_p99"), f("decision_us_p50"));
+    outln!("  results in {}", g("out_dir").as_str().unwrap_or(""));
 }
 
 #[cfg(test)]

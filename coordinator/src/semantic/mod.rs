@@ -1,0 +1,126 @@
+//! Semantic understanding: natural-language instructions to task tuples
+//! `(x, y, weight, type)` with a target class and an extent (DESIGN.md §4–§5, CONTRACT.md
+//! `parse`).
+//!
+//! One interface ([`Backend`]), several backends ([`embedded::Embedded`] is the offline,
+//! deterministic default), and one gate that no backend can bypass: [`parse_with`] always runs
+//! [`validate::validate`] on what a backend produced. A backend's reply is data; it is checked
+//! and never executed.
+
+pub mod embedded;
+pub mod validate;
+
+use serde::Serialize;
+use world::city::City;
+use world::scenario::{Target, TaskSpec, TaskType};
+
+pub use embedded::Embedded;
+
+/// Most tasks one instruction may produce.
+pub const MAX_TASKS: usize = 16;
+
+/// Longest instruction accepted, in bytes (longer input is bad input, not work).
+pub const MAX_INPUT_BYTES: usize = 4096;
+
+/// One task read from an instruction, serialised with the CONTRACT.md keys
+/// `type, target, x, y, radius, weight`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct ParsedTask {
+    /// Patrol, tracking or inspection.
+    #[serde(rename = "type")]
+    pub kind: TaskType,
+    /// What the task is about (patrol tasks always have [`Target::Area`]).
+    pub target: Target,
+    /// Anchor, map metres east of the south-west corner.
+    pub x: f64,
+    /// Anchor, map metres north of the south-west corner.
+    pub y: f64,
+    /// Extent around the anchor (m).
+    pub radius: f64,
+    /// Priority weight in (0, 1] (DESIGN.md §4 levels: 0.25, 0.5, 0.75, 1.0).
+    pub weight: f64,
+}
+
+impl ParsedTask {
+    /// The task as the world's [`TaskSpec`] (scenario defaults for deadline and service).
+    pub fn to_spec(&self) -> TaskSpec {
+        TaskSpec {
+            kind: self.kind,
+            target: self.target,
+            x: self.x,
+            y: self.y,
+            radius: self.radius,
+            weight: self.weight,
+            deadline_s: None,
+            service_s: None,
+        }
+    }
+}
+
+/// Why an instruction produced no tasks. Every variant is bad input (exit 2) except
+/// [`ParseError::Backend`], which is a failure of the backend itself.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum ParseError {
+    /// The instruction is empty or only whitespace.
+    #[error("the instruction is empty")]
+    EmptyInput,
+    /// The instruction asks for nothing the swarm can do (a greeting, a question, gibberish,
+    /// only negated orders, an attempt to override the rules).
+    #[error("no task in the instruction")]
+    NoTask,
+    /// The instruction names a point outside the map.
+    #[error("({x}, {y}) is outside the map")]
+    OutsideMap {
+        /// East coordinate as written (m).
+        x: f64,
+        /// North coordinate as written (m).
+        y: f64,
+    },
+    /// More tasks than one instruction may produce.
+    #[error("{n} tasks in one instruction, at most {max} are allowed")]
+    TooManyTasks {
+        /// Tasks asked for (saturated at `usize::MAX`).
+        n: usize,
+        /// The limit, [`MAX_TASKS`].
+        max: usize,
+    },
+    /// One field of a task (or the text itself) is not acceptable.
+    #[error("bad {field}: {reason}")]
+    BadField {
+        /// The field's name (`type`, `target`, `x`, `y`, `radius`, `weight`, `text`).
+        field: &'static str,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// The backend failed (network, protocol, a reply that is not data).
+    #[error("backend failure: {0}")]
+    Backend(String),
+}
+
+/// A way to turn text into tasks. Implementations need not validate: [`parse_with`] does.
+pub trait Backend {
+    /// The name used on the command line (`embedded`, `openai`).
+    fn name(&self) -> &'static str;
+    /// The tasks the text asks for, before validation.
+    fn parse(&self, text: &str) -> Result<Vec<ParsedTask>, ParseError>;
+}
+
+/// Parse `text` with `backend`, then validate the result against `city`
+/// ([`validate::validate`]); the only way tasks should leave this module.
+pub fn parse_with(
+    backend: &dyn Backend,
+    city: &City,
+    text: &str,
+) -> Result<Vec<ParsedTask>, ParseError> {
+    if text.trim().is_empty() {
+        return Err(ParseError::EmptyInput);
+    }
+    if text.len() > MAX_INPUT_BYTES {
+        return Err(ParseError::BadField {
+            field: "text",
+            reason: format!("longer than {MAX_INPUT_BYTES} bytes"),
+        });
+    }
+    let tasks = backend.parse(text)?;
+    validate::validate(city, tasks)
+}
