@@ -154,8 +154,13 @@ fn cmd_map(args: MapArgs) -> Result<()> {
     Ok(())
 }
 
-/// Algorithms this build can run.
-pub const ALGORITHMS: &[&str] = &["coordfield"];
+/// Algorithms this build can run (the others of CONTRACT.md are not built yet).
+pub fn available_algorithms() -> Vec<world::scenario::Algorithm> {
+    world::scenario::Algorithm::ALL
+        .into_iter()
+        .filter(|a| *a == world::scenario::Algorithm::Coordfield || crate::planner::allocator_for(*a).is_some())
+        .collect()
+}
 
 /// Load the scenario of `path` (or the built-in) and apply the command-line overrides.
 pub fn load_scenario(path: Option<&PathBuf>, uavs: Option<usize>, seed: Option<u64>, duration: Option<f64>) -> Result<Scenario> {
@@ -240,17 +245,23 @@ pub fn run(cli: Cli) -> Result<()> {
 }
 
 fn cmd_run(args: RunArgs) -> Result<()> {
-    if !ALGORITHMS.contains(&args.algorithm.as_str()) {
-        return Err(bad(format!(
-            "unknown or unavailable algorithm {:?}; this build has: {}",
-            args.algorithm,
-            ALGORITHMS.join(", ")
-        )));
-    }
+    let available = available_algorithms();
+    let algorithm = match world::scenario::Algorithm::from_name(&args.algorithm) {
+        Some(a) if available.contains(&a) => a,
+        _ => {
+            let names: Vec<&str> = available.iter().map(|a| a.name()).collect();
+            return Err(bad(format!(
+                "unknown or unavailable algorithm {:?}; this build has: {}",
+                args.algorithm,
+                names.join(", ")
+            )));
+        }
+    };
     if args.realtime && args.mode == Mode::Inproc {
         return Err(bad("--realtime needs --mode process"));
     }
-    let sc = load_scenario(args.scenario.as_ref(), args.uavs, args.seed, args.duration)?;
+    let mut sc = load_scenario(args.scenario.as_ref(), args.uavs, args.seed, args.duration)?;
+    sc.algorithm = algorithm;
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("out").join(format!("run-{}", timestamp())));
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create output folder {}", out.display()))?;
     let specs = sim::scenario_specs(&sc);
@@ -323,6 +334,10 @@ pub fn run_json(args: &RunArgs, sc: &Scenario, o: &Outcome, out: &std::path::Pat
         "decision_us_mean": o.decision_us_mean,
         "shm_leftovers": o.shm_leftovers,
         "run_id": o.run_id,
+        "replans": o.plan_ms.len(),
+        "plan_ms_p50": world::metrics::quantile(&o.plan_ms, 0.5),
+        "plan_ms_p99": world::metrics::quantile(&o.plan_ms, 0.99),
+        "plan_ms_mean": world::metrics::mean(&o.plan_ms),
     })
 }
 

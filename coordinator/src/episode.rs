@@ -34,6 +34,8 @@ pub struct Outcome {
     pub orphan_processes: usize,
     /// Process mode: the run id (the namespace of its services and files).
     pub run_id: Option<String>,
+    /// Centralized baselines: compute time of each re-plan (ms).
+    pub plan_ms: Vec<f64>,
 }
 
 /// Run an episode with every agent in this process (no IPC). Writes `trajectories.csv` to
@@ -57,6 +59,15 @@ pub fn run_inproc(scenario: &Scenario, specs: Vec<Pending>, out: Option<&Path>) 
     let mut cmds: Vec<Option<Vec2>> = vec![None; n];
     let mut tick_us = Vec::new();
     let mut decision_us = Vec::new();
+    let mut planner = if scenario.algorithm.is_centralized() {
+        let alloc = crate::planner::allocator_for(scenario.algorithm)
+            .with_context(|| format!("algorithm {} is not built yet", scenario.algorithm.name()))?;
+        Some(crate::planner::Planner::new(scenario, Arc::clone(&env.city), alloc))
+    } else {
+        None
+    };
+    let mut current_plan: Vec<u32> = vec![ipc_types::NONE_ID; n];
+    let mut plan_ms: Vec<f64> = Vec::new();
     while !sim::finished(&state, &env) {
         let t0 = Instant::now();
         if let Some(l) = log.as_mut() {
@@ -69,7 +80,8 @@ pub fn run_inproc(scenario: &Scenario, specs: Vec<Pending>, out: Option<&Path>) 
             let me = msg.uavs[i];
             let neighbours =
                 select_neighbours(prev.iter(), &me, msg.tick, scenario.comm_radius_m, scenario.packet_loss, scenario.seed);
-            let obs = Observation { tick: msg.tick, sim_time: msg.sim_time, dt: msg.dt, me, tasks, neighbours: &neighbours };
+            let assignment = planner.as_ref().map(|_| current_plan.get(i).copied().unwrap_or(ipc_types::NONE_ID));
+            let obs = Observation { tick: msg.tick, sim_time: msg.sim_time, dt: msg.dt, me, tasks, neighbours: &neighbours, assignment };
             let d0 = Instant::now();
             let decision = agent.decide(&obs);
             decision_us.push(d0.elapsed().as_secs_f64() * 1e6);
@@ -77,6 +89,15 @@ pub fn run_inproc(scenario: &Scenario, specs: Vec<Pending>, out: Option<&Path>) 
             cmds[i] = Some(v2(decision.command.vel[0], decision.command.vel[1]));
         }
         std::mem::swap(&mut prev, &mut next);
+        if let Some(p) = planner.as_mut() {
+            // Planned from this tick, used from the next (as in process mode).
+            let p0 = Instant::now();
+            let outcome = p.on_tick(&msg);
+            if outcome.replanned {
+                plan_ms.push(p0.elapsed().as_secs_f64() * 1e3);
+            }
+            current_plan = outcome.task_of;
+        }
         sim::step(&mut state, &env, &cmds);
         tick_us.push(t0.elapsed().as_secs_f64() * 1e6);
     }
@@ -100,6 +121,7 @@ pub fn run_inproc(scenario: &Scenario, specs: Vec<Pending>, out: Option<&Path>) 
         shm_leftovers: 0,
         orphan_processes: 0,
         run_id: None,
+        plan_ms,
     })
 }
 
@@ -133,6 +155,7 @@ pub fn run_process(scenario: &Scenario, specs: Vec<Pending>, out: &Path, opts: &
         .with_context(|| format!("cannot write {}", scenario_path.display()))?;
     std::fs::write(out.join("run-id"), format!("{run_id}\n")).with_context(|| format!("cannot write {}", out.display()))?;
     let interrupted = supervisor::interrupt_flag();
+    let plan_ms_out: std::sync::Mutex<Vec<f64>> = std::sync::Mutex::new(Vec::new());
 
     let result = (|| -> Result<WorldResult> {
         let rc = RunConfig::new(&run_id, n)?;
@@ -146,6 +169,16 @@ pub fn run_process(scenario: &Scenario, specs: Vec<Pending>, out: &Path, opts: &
         channels::send_copy(&spec_pub, world::wire::spec_end(total))
             .map_err(|e| anyhow::anyhow!("cannot publish task specs: {e}"))?;
 
+        // Centralized baselines: the planning agent runs in its own thread of this process.
+        let planner_stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let planner_thread = if scenario.algorithm.is_centralized() {
+            let alloc = crate::planner::allocator_for(scenario.algorithm)
+                .with_context(|| format!("algorithm {} is not built yet", scenario.algorithm.name()))?;
+            let (sc, rid, stop) = (scenario.clone(), run_id.clone(), Arc::clone(&planner_stop));
+            Some(std::thread::spawn(move || planner_loop(&sc, &rid, alloc, &stop)))
+        } else {
+            None
+        };
         let mut sup = Supervisor::default();
         let common = |extra: &[String]| {
             let mut a = vec!["--run-id".to_owned(), run_id.clone(), "--scenario".to_owned(), scenario_path.display().to_string()];
@@ -180,6 +213,14 @@ pub fn run_process(scenario: &Scenario, specs: Vec<Pending>, out: &Path, opts: &
             std::thread::sleep(Duration::from_millis(20));
         };
         sup.shutdown(Duration::from_secs(3));
+        planner_stop.store(true, std::sync::atomic::Ordering::SeqCst);
+        if let Some(h) = planner_thread {
+            match h.join() {
+                Ok(Ok(ms)) => *plan_ms_out.lock().unwrap_or_else(|e| e.into_inner()) = ms,
+                Ok(Err(e)) => eprintln!("coordfield: planner: {e:#}"),
+                Err(_) => eprintln!("coordfield: the planner thread panicked"),
+            }
+        }
         drop(spec_pub);
         drop(node);
         outcome?;
@@ -202,5 +243,74 @@ pub fn run_process(scenario: &Scenario, specs: Vec<Pending>, out: &Path, opts: &
         shm_leftovers: left,
         orphan_processes: 0,
         run_id: Some(run_id),
+        plan_ms: plan_ms_out.into_inner().unwrap_or_else(|e| e.into_inner()),
     })
+}
+
+/// The planning agent of a centralized baseline, in process mode: plans from each tick,
+/// publishes the assignment, wakes the world. Returns the re-plan compute times (ms).
+fn planner_loop(
+    scenario: &Scenario,
+    run_id: &str,
+    alloc: Box<dyn crate::planner::Allocator>,
+    stop: &std::sync::atomic::AtomicBool,
+) -> Result<Vec<f64>> {
+    let n = scenario.n_uavs();
+    let rc = RunConfig::new(run_id, n)?;
+    let node = rc.node("cf-planner")?;
+    let names = rc.names.clone();
+    let tick_sub = channels::subscriber(&rc.tick(&node)?, &names.tick)?;
+    let tick_listener = channels::listener(&rc.tick_event(&node)?, &names.tick_event)?;
+    let assign_pub = channels::publisher(&rc.assignment(&node)?, &names.assignment)?;
+    let notifier = channels::notifier(&rc.command_event(&node)?, &names.command_event)?;
+    let city = Arc::new(world::city::City::generate(&scenario.city, scenario.seed));
+    let mut planner = crate::planner::Planner::new(scenario, city, alloc);
+    let mut plan_ms = Vec::new();
+    let mut last: Option<u64> = None;
+    let mut last_hello = Instant::now() - Duration::from_secs(1);
+    while !stop.load(std::sync::atomic::Ordering::SeqCst) {
+        if last.is_none() && last_hello.elapsed() > Duration::from_millis(100) {
+            channels::send_with(&assign_pub, |slot| {
+                let m = slot.write(ipc_types::AssignmentMsg::EMPTY);
+                m.plan_tick = u64::MAX;
+            })
+            .map_err(|e| anyhow::anyhow!("planner hello: {e}"))?;
+            let _ = notifier.notify();
+            last_hello = Instant::now();
+        }
+        let mut planned = false;
+        while let Some(sample) = tick_sub.receive().map_err(|e| anyhow::anyhow!("planner tick receive: {e:?}"))? {
+            let msg: &TickMsg = &sample;
+            if msg.version != ipc_types::PROTOCOL_VERSION || last.is_some_and(|t| msg.tick <= t) {
+                continue;
+            }
+            if msg.flags & ipc_types::tick_flags::STOP != 0 {
+                return Ok(plan_ms);
+            }
+            let t0 = Instant::now();
+            let outcome = planner.on_tick(msg);
+            let took = t0.elapsed();
+            if outcome.replanned {
+                plan_ms.push(took.as_secs_f64() * 1e3);
+            }
+            let tick = msg.tick;
+            channels::send_with(&assign_pub, |slot| {
+                let m = slot.write(ipc_types::AssignmentMsg::EMPTY);
+                m.plan_tick = tick;
+                m.n_uavs = outcome.task_of.len().min(ipc_types::MAX_UAVS) as u32;
+                m.compute_ns = if outcome.replanned { took.as_nanos() as u64 } else { 0 };
+                for (slot, t) in m.task_of.iter_mut().zip(&outcome.task_of) {
+                    *slot = *t;
+                }
+            })
+            .map_err(|e| anyhow::anyhow!("planner publish: {e}"))?;
+            let _ = notifier.notify();
+            last = Some(tick);
+            planned = true;
+        }
+        if !planned {
+            let _ = tick_listener.timed_wait(|_| {}, Duration::from_millis(20));
+        }
+    }
+    Ok(plan_ms)
 }

@@ -3,4 +3,6 @@
 
 pub mod cli;
 pub mod episode;
+pub mod planner;
+pub mod semantic;
 pub mod supervisor;

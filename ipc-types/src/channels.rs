@@ -13,7 +13,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event as event_factory, publish_subscribe as ps_factory};
 
-use crate::{AgentCommand, AgentState, ServiceLimits, ServiceNames, TaskSpecMsg, TickMsg};
+use crate::{AgentCommand, AgentState, AssignmentMsg, ServiceLimits, ServiceNames, TaskSpecMsg, TickMsg};
 
 /// The iceoryx2 service flavour every process uses (inter-process, single-threaded ports).
 pub type Svc = ipc::Service;
@@ -151,6 +151,12 @@ impl RunConfig {
     pub fn task_spec(&self, node: &Node<Svc>) -> Result<ps_factory::PortFactory<Svc, TaskSpecMsg, ()>, ChannelError> {
         let l = &self.limits;
         self.pubsub(node, &self.names.task_spec, 2, 4, l.spec_history, l.spec_history)
+    }
+
+    /// The assignment service (coordinator's planner → agents, world), centralized baselines.
+    pub fn assignment(&self, node: &Node<Svc>) -> Result<ps_factory::PortFactory<Svc, AssignmentMsg, ()>, ChannelError> {
+        let l = &self.limits;
+        self.pubsub(node, &self.names.assignment, 2, l.tick_subscribers, l.tick_buffer + 2, 0)
     }
 
     /// The event that wakes agents when a tick is published.

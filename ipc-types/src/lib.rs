@@ -272,6 +272,29 @@ pub struct AgentCommand {
     pub sent_ns: u64,
 }
 
+/// A centralized baseline's plan: the task each UAV is to serve. Coordinator → agents and
+/// world. Only the centralized baselines use it; in `coordfield` mode nothing is published
+/// here.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[type_name("coordfield::AssignmentMsg")]
+pub struct AssignmentMsg {
+    pub version: u32,
+    /// Number of valid entries in `task_of`.
+    pub n_uavs: u32,
+    /// The tick whose state the plan was computed from; agents use it from the next tick.
+    pub plan_tick: u64,
+    /// Wall time the planner spent on this plan (ns; 0 when it only confirmed the last one).
+    pub compute_ns: u64,
+    /// Task id per UAV ([`NONE_ID`] = no task).
+    pub task_of: [u32; MAX_UAVS],
+}
+
+impl AssignmentMsg {
+    /// No assignment for anyone.
+    pub const EMPTY: Self = Self { version: PROTOCOL_VERSION, n_uavs: 0, plan_tick: 0, compute_ns: 0, task_of: [NONE_ID; MAX_UAVS] };
+}
+
 /// A task to create, from a parsed instruction. Coordinator → world.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
@@ -310,6 +333,7 @@ pub struct ServiceNames {
     pub agent_command: String,
     pub command_event: String,
     pub task_spec: String,
+    pub assignment: String,
 }
 
 impl ServiceNames {
@@ -323,6 +347,7 @@ impl ServiceNames {
             agent_command: format!("{base}/agent-command"),
             command_event: format!("{base}/command-event"),
             task_spec: format!("{base}/task-spec"),
+            assignment: format!("{base}/assignment"),
         }
     }
 
@@ -396,6 +421,7 @@ mod tests {
             &sut.agent_command,
             &sut.command_event,
             &sut.task_spec,
+            &sut.assignment,
         ] {
             assert!(name.starts_with("cf/r42/"), "{name}");
         }

@@ -146,6 +146,23 @@ fn a_process_run_completes_tasks_and_matches_the_inproc_run_exactly() {
 }
 
 #[test]
+fn a_centralized_baseline_runs_its_planner_over_ipc_with_the_same_result_as_inproc() {
+    let scenario = concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/short.toml");
+    let args = ["--scenario", scenario, "--seed", "5", "--algorithm", "hungarian"];
+    let out_p = out_dir("hung");
+    let process = run_json(&[&args[..], &["--mode", "process"]].concat(), &out_p);
+    let inproc = run_json(&[&args[..], &["--mode", "inproc"]].concat(), &out_dir("hung-in"));
+    assert_eq!(process["algorithm"], "hungarian");
+    assert!(process["tasks_completed"].as_u64().unwrap_or(0) > 0, "{process}");
+    assert!(process["replans"].as_u64().unwrap_or(0) > 0, "{process}");
+    assert_eq!(process["building_incursions"], 0);
+    for k in METRIC_KEYS {
+        assert_eq!(process[*k], inproc[*k], "metric {k} differs between process and inproc");
+    }
+    assert_clean_after(&process, &out_p);
+}
+
+#[test]
 fn two_runs_at_once_do_not_cross_talk() {
     let spawn = |seed: &str, out: &PathBuf| {
         coordfield()

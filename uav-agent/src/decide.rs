@@ -47,6 +47,9 @@ pub struct Observation<'a> {
     pub tasks: &'a [TaskWire],
     /// Neighbour states of tick − 1 it heard (see [`select_neighbours`]).
     pub neighbours: &'a [AgentState],
+    /// Centralized baselines only: the task the planner assigned to this UAV (`NONE_ID` for
+    /// none), from the newest plan of an earlier tick. `None` in decentralized modes.
+    pub assignment: Option<u32>,
 }
 
 /// What the agent publishes after deciding.
@@ -121,6 +124,7 @@ pub struct Agent {
     claims: BTreeMap<u32, Claim>,
     /// The current target is a point task (claims are relayed for those only).
     target_is_point: bool,
+    algorithm: world::scenario::Algorithm,
 }
 
 /// Relayed claims older than this many ticks are forgotten.
@@ -155,6 +159,7 @@ impl Agent {
             last: None,
             claims: BTreeMap::new(),
             target_is_point: false,
+            algorithm: scenario.algorithm,
         })
     }
 
@@ -292,9 +297,21 @@ impl Agent {
         self.merge_claims(obs.tick, obs.neighbours);
         self.target_is_point = false;
 
+        // A centralized baseline's agent follows its assignment: the same field machinery and
+        // execution, over the one task it was given (grid shortest paths, no claims).
+        let follow = self.algorithm.is_centralized();
+        let assigned: Vec<TaskWire>;
+        let tasks_view: &[TaskWire] = if follow {
+            let mine = obs.assignment.unwrap_or(NONE_ID);
+            assigned = obs.tasks.iter().filter(|t| t.id == mine && mine != NONE_ID).copied().collect();
+            &assigned
+        } else {
+            obs.tasks
+        };
+
         // 1. Perception mapping: attractors of the tasks this type can serve.
         let mut attractors: Vec<Attractor> = Vec::new();
-        for task in obs.tasks {
+        for task in tasks_view {
             let cap = self.can_serve(task.kind);
             if cap <= 0.0 || !(task.urgency.is_finite() && task.urgency > 0.0) {
                 continue;
@@ -364,7 +381,7 @@ impl Agent {
                     _ => a.dist,
                 };
                 let i_serve = a.kind != task_kind::PATROL && (p - a.serve_centre).norm() <= a.serve_radius;
-                if a.kind != task_kind::PATROL {
+                if a.kind != task_kind::PATROL && !follow {
                     let mine = Claim { task: a.task_id, holder: self.id, tick: obs.tick, dist: my_dist, serving: u8::from(i_serve), _pad: [0; 7] };
                     if let Some(c) = self.claims.get(&a.task_id)
                         && c.holder != self.id && claim_beats(c, &mine) {

@@ -95,6 +95,13 @@ pub fn run(args: &AgentArgs) -> Result<()> {
     let state_sub = channels::subscriber(&state_factory, &names.agent_state)?;
     let cmd_pub = channels::publisher(&rc.agent_command(&node)?, &names.agent_command)?;
     let cmd_notifier = channels::notifier(&rc.command_event(&node)?, &names.command_event)?;
+    // Centralized baselines: the planner's assignments.
+    let assign_sub = if scenario.algorithm.is_centralized() {
+        Some(channels::subscriber(&rc.assignment(&node)?, &names.assignment)?)
+    } else {
+        None
+    };
+    let mut plans: Vec<ipc_types::AssignmentMsg> = Vec::new();
 
     let hello = AgentCommand { version: PROTOCOL_VERSION, id: args.id, tick: u64::MAX, vel: [0.0; 2], decision_ns: 0, sent_ns: 0 };
     let mut table = NeighbourTable::new(n);
@@ -152,7 +159,22 @@ pub fn run(args: &AgentArgs) -> Result<()> {
         let t0 = Instant::now();
         let neighbours =
             select_neighbours(table.iter(), &me, tick, scenario.comm_radius_m, scenario.packet_loss, scenario.seed);
-        let obs = Observation { tick, sim_time, dt, me, tasks: &tasks, neighbours: &neighbours };
+        let assignment = match &assign_sub {
+            Some(sub) => {
+                while let Ok(Some(a)) = sub.receive() {
+                    if a.version == PROTOCOL_VERSION {
+                        plans.push(*a);
+                    }
+                }
+                // The newest plan made from an earlier tick (the one the world waited for).
+                plans.retain(|p| p.plan_tick + 2 >= tick || p.plan_tick < tick);
+                let best = plans.iter().filter(|p| p.plan_tick < tick).max_by_key(|p| p.plan_tick).copied();
+                plans.retain(|p| best.is_none_or(|b| p.plan_tick >= b.plan_tick));
+                Some(best.map_or(ipc_types::NONE_ID, |p| p.task_of.get(args.id as usize).copied().unwrap_or(ipc_types::NONE_ID)))
+            }
+            None => None,
+        };
+        let obs = Observation { tick, sim_time, dt, me, tasks: &tasks, neighbours: &neighbours, assignment };
         let mut decision = agent.decide(&obs);
         let took = t0.elapsed().as_nanos() as u64;
         decision.state.sent_ns = channels::wall_ns();

@@ -74,7 +74,7 @@ impl Harness {
         for (i, agent) in self.agents.iter_mut().enumerate() {
             let me = msg.uavs[i];
             let neighbours = select_neighbours(self.prev.iter(), &me, msg.tick, sc.comm_radius_m, sc.packet_loss, sc.seed);
-            let obs = Observation { tick: msg.tick, sim_time: msg.sim_time, dt: msg.dt, me, tasks, neighbours: &neighbours };
+            let obs = Observation { tick: msg.tick, sim_time: msg.sim_time, dt: msg.dt, me, tasks, neighbours: &neighbours, assignment: None };
             let d = agent.decide(&obs);
             each(i, &obs, &d);
             decisions.push(d);
@@ -339,13 +339,13 @@ fn a_lost_or_non_finite_uav_gets_a_zero_command_and_an_inactive_state() {
         pose(uav_status::ALIVE, [p.x, p.y], [f64::INFINITY, 0.0]),
     ];
     for (k, me) in cases.into_iter().enumerate() {
-        let obs = Observation { tick: k as u64, sim_time: 0.0, dt: 0.1, me, tasks: &[task], neighbours: &[] };
+        let obs = Observation { tick: k as u64, sim_time: 0.0, dt: 0.1, me, tasks: &[task], neighbours: &[], assignment: None };
         let d = sut.decide(&obs);
         assert_eq!(d.command.vel, [0.0, 0.0], "case {k}");
         assert_eq!(d.state.flags & state_flags::ACTIVE, 0, "case {k}");
     }
     // The same agent, healthy again, does fly to the task.
-    let obs = Observation { tick: 5, sim_time: 0.5, dt: 0.1, me: pose(uav_status::ALIVE, [p.x, p.y], [0.0, 0.0]), tasks: &[task], neighbours: &[] };
+    let obs = Observation { tick: 5, sim_time: 0.5, dt: 0.1, me: pose(uav_status::ALIVE, [p.x, p.y], [0.0, 0.0]), tasks: &[task], neighbours: &[], assignment: None };
     let d = sut.decide(&obs);
     assert!(d.command.vel[0] > 0.0, "{:?}", d.command.vel);
     assert_ne!(d.state.flags & state_flags::ACTIVE, 0);

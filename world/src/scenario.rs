@@ -42,9 +42,96 @@ pub struct Scenario {
     pub events: EventRates,
     #[serde(default)]
     pub lockstep: LockstepParams,
+    /// The allocation strategy (`coordfield` or a baseline).
+    #[serde(default)]
+    pub algorithm: Algorithm,
+    #[serde(default)]
+    pub planner: PlannerParams,
     /// Timed natural-language instructions.
     #[serde(default, rename = "instruction")]
     pub instructions: Vec<Instruction>,
+}
+
+/// Allocation strategies. Everything else (world, agents, kinematics, tasks, metrics) is the
+/// same for all of them.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Algorithm {
+    /// The coordination field, fully decentralized.
+    #[default]
+    Coordfield,
+    /// Nearest-first greedy assignment on A* path cost (centralized).
+    Astar,
+    /// Ant colony optimisation over the assignment (centralized).
+    Aco,
+    /// Grey wolf optimiser (centralized).
+    Gwo,
+    /// Whale optimisation algorithm (centralized).
+    Woa,
+    /// Consensus-based bundle algorithm (decentralized).
+    Cbba,
+    /// Optimal one-task-per-UAV assignment per re-plan epoch (centralized).
+    Hungarian,
+    /// φ-weighted Voronoi centroids (decentralized).
+    Lloyd,
+}
+
+impl Algorithm {
+    /// Every strategy, in report order.
+    pub const ALL: [Algorithm; 8] = [
+        Algorithm::Coordfield,
+        Algorithm::Astar,
+        Algorithm::Aco,
+        Algorithm::Gwo,
+        Algorithm::Woa,
+        Algorithm::Cbba,
+        Algorithm::Hungarian,
+        Algorithm::Lloyd,
+    ];
+
+    /// The name on the command line and in reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Algorithm::Coordfield => "coordfield",
+            Algorithm::Astar => "astar",
+            Algorithm::Aco => "aco",
+            Algorithm::Gwo => "gwo",
+            Algorithm::Woa => "woa",
+            Algorithm::Cbba => "cbba",
+            Algorithm::Hungarian => "hungarian",
+            Algorithm::Lloyd => "lloyd",
+        }
+    }
+
+    /// Parse a command-line name.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|a| a.name() == name)
+    }
+
+    /// Does a central planner in the coordinator assign tasks?
+    pub fn is_centralized(self) -> bool {
+        matches!(self, Algorithm::Astar | Algorithm::Aco | Algorithm::Gwo | Algorithm::Woa | Algorithm::Hungarian)
+    }
+}
+
+/// When the centralized planner re-plans.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlannerParams {
+    /// Re-plan at least this often (s), and whenever the set of live tasks changes.
+    pub replan_s: f64,
+    /// Horizon (s) of the waiting cost: leaving task j unserved costs `w_j · horizon`.
+    pub horizon_s: f64,
+    /// Sweep cells per extra UAV a patrol area may take (its capacity).
+    pub patrol_cells_per_uav: u32,
+    /// Most UAVs one patrol area may take.
+    pub patrol_max_uavs: u32,
+}
+
+impl Default for PlannerParams {
+    fn default() -> Self {
+        Self { replan_s: 5.0, horizon_s: 300.0, patrol_cells_per_uav: 12, patrol_max_uavs: 3 }
+    }
 }
 
 /// UAV type names in scenario files.
@@ -507,6 +594,11 @@ impl Scenario {
             return bad("weight", format!("must be within (0, 1], got {}", ev.weight));
         }
         pos("deadline_ms", self.lockstep.deadline_ms)?;
+        pos("replan_s", self.planner.replan_s)?;
+        pos("horizon_s", self.planner.horizon_s)?;
+        if self.planner.patrol_cells_per_uav == 0 || self.planner.patrol_max_uavs == 0 {
+            return bad("patrol_cells_per_uav", "planner capacities must be at least 1".into());
+        }
         let size = self.city.size_m;
         let mut specs = 0usize;
         for ins in &self.instructions {

@@ -78,11 +78,31 @@ pub fn run(args: &WorldArgs) -> Result<()> {
     let cmd_sub = channels::subscriber(&rc.agent_command(&node)?, &names.agent_command)?;
     let cmd_listener = channels::listener(&rc.command_event(&node)?, &names.command_event)?;
     let spec_sub = channels::subscriber(&rc.task_spec(&node)?, &names.task_spec)?;
+    // Centralized baselines: the world also waits for the planner's plan of each tick.
+    let centralized = env.scenario.algorithm.is_centralized();
+    let assign_sub = if centralized { Some(channels::subscriber(&rc.assignment(&node)?, &names.assignment)?) } else { None };
+    let mut planned_tick: Option<u64> = None;
 
     let deadline = Instant::now() + Duration::from_secs_f64(args.startup_timeout_s);
     let specs = receive_specs(&spec_sub, env.city.params.size_m, deadline)?;
     sim::queue_specs(&mut state, specs);
     wait_for_hellos(&cmd_sub, &cmd_listener, n, deadline)?;
+    if let Some(sub) = &assign_sub {
+        // The planner says hello with plan_tick = u64::MAX until the first tick.
+        loop {
+            let mut hello = false;
+            while let Ok(Some(a)) = sub.receive() {
+                hello |= a.plan_tick == u64::MAX;
+            }
+            if hello {
+                break;
+            }
+            if Instant::now() > deadline {
+                bail!("timed out waiting for the planner to connect");
+            }
+            let _ = cmd_listener.timed_wait(|_| {}, Duration::from_millis(10));
+        }
+    }
 
     let mut log = TrajectoryLog::new(&args.out)?;
     let mut cmds: Vec<Option<Vec2>> = vec![None; n];
@@ -130,13 +150,21 @@ pub fn run(args: &WorldArgs) -> Result<()> {
                             *c = Some(*v);
                         }
                 }
+                if let Some(sub) = &assign_sub {
+                    while let Ok(Some(a)) = sub.receive() {
+                        if a.version == ipc_types::PROTOCOL_VERSION && a.plan_tick != u64::MAX {
+                            planned_tick = planned_tick.max(Some(a.plan_tick));
+                        }
+                    }
+                }
+                let plan_ready = !centralized || planned_tick.is_some_and(|t| t >= k);
                 let waiting: Vec<u32> = state
                     .uavs
                     .iter()
                     .filter(|u| u.status != uav_status::LOST && cmds[u.id as usize].is_none())
                     .map(|u| u.id)
                     .collect();
-                if waiting.is_empty() {
+                if waiting.is_empty() && plan_ready {
                     break;
                 }
                 let now = Instant::now();
