@@ -23,6 +23,11 @@ macro_rules! outln {
     }};
 }
 
+/// Print one line on stdout (see `outln!`).
+pub fn print_line(text: &str) {
+    outln!("{text}");
+}
+
 /// Bad input from the user: exit code 2.
 #[derive(Debug, thiserror::Error)]
 #[error("{0}")]
@@ -43,8 +48,14 @@ pub struct Cli {
 pub enum Command {
     /// Run one episode: the world process plus one process per UAV (or all in one process).
     Run(RunArgs),
+    /// The semantic module alone: an instruction to task tuples.
+    Parse(crate::parse_cmd::ParseArgs),
+    /// The semantic module's accuracy on a labeled dataset (TPA).
+    ParseBench(crate::parse_cmd::ParseBenchArgs),
     /// The city's named places (the gazetteer instructions can name).
     Map(MapArgs),
+    /// Many rounds of many algorithms, with confidence intervals.
+    Bench(crate::bench::BenchArgs),
     /// The world process of a run (started by `run`; also the `world` binary).
     #[command(hide = true)]
     World(world::shell::WorldArgs),
@@ -96,6 +107,12 @@ pub struct RunArgs {
     /// Output folder (default `out/run-<timestamp>`).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// An instruction released at the start (repeatable); parsed by `--backend`.
+    #[arg(long = "instruction", value_name = "TEXT")]
+    pub instructions: Vec<String>,
+    /// Parser backend for `--instruction` and for scenario instructions without tasks.
+    #[arg(long, value_enum, default_value_t = crate::parse_cmd::BackendName::Embedded)]
+    pub backend: crate::parse_cmd::BackendName,
     /// Print exactly one JSON document on stdout.
     #[arg(long)]
     pub json: bool,
@@ -158,7 +175,7 @@ fn cmd_map(args: MapArgs) -> Result<()> {
 pub fn available_algorithms() -> Vec<world::scenario::Algorithm> {
     world::scenario::Algorithm::ALL
         .into_iter()
-        .filter(|a| *a == world::scenario::Algorithm::Coordfield || crate::planner::allocator_for(*a).is_some())
+        .filter(|a| !a.is_centralized() || crate::planner::allocator_for(*a).is_some())
         .collect()
 }
 
@@ -231,11 +248,57 @@ pub fn main_exit() -> std::process::ExitCode {
     }
 }
 
+/// Turn the scenario's instructions that carry no task list, and the command line's
+/// `--instruction`s (released at t = 0), into tasks with the semantic parser; then expand the
+/// timed releases. An instruction with no task, or naming a place outside the map, is bad
+/// input that names it.
+pub fn resolve_instructions(
+    sc: &mut Scenario,
+    extra: &[String],
+    backend: crate::parse_cmd::BackendName,
+) -> Result<Vec<sim::Pending>> {
+    let needs_parser = !extra.is_empty() || sc.instructions.iter().any(|i| i.tasks.is_empty());
+    if needs_parser {
+        let city = world::city::City::generate(&sc.city, sc.seed);
+        let parser = crate::parse_cmd::Parser::new(backend, &city)?;
+        for text in extra {
+            sc.instructions.push(world::scenario::Instruction {
+                at_s: 0.0,
+                text: text.clone(),
+                repeat_every_s: None,
+                deadline_s: None,
+                service_s: None,
+                tasks: Vec::new(),
+            });
+        }
+        for ins in sc.instructions.iter_mut().filter(|i| i.tasks.is_empty()) {
+            let parsed = parser.parse(&city, &ins.text).result.map_err(|e| match e {
+                crate::semantic::ParseError::Backend(m) => anyhow::anyhow!("instruction {:?}: the parser failed: {m}", ins.text),
+                e => bad(format!("instruction {:?}: {e}", ins.text)),
+            })?;
+            ins.tasks = parsed
+                .iter()
+                .map(|t| {
+                    let mut spec = t.to_spec();
+                    spec.deadline_s = ins.deadline_s;
+                    spec.service_s = ins.service_s;
+                    spec
+                })
+                .collect();
+        }
+        sc.validate(None).map_err(|e| bad(e.to_string()))?;
+    }
+    Ok(sim::scenario_specs(sc))
+}
+
 /// Run the parsed command.
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Run(args) => cmd_run(args),
         Command::Map(args) => cmd_map(args),
+        Command::Parse(args) => crate::parse_cmd::cmd_parse(args),
+        Command::ParseBench(args) => crate::parse_cmd::cmd_parse_bench(args),
+        Command::Bench(args) => crate::bench::cmd_bench(args),
         Command::World(args) => world::shell::run(&args),
         Command::Agent(args) => {
             let id = args.id;
@@ -264,7 +327,7 @@ fn cmd_run(args: RunArgs) -> Result<()> {
     sc.algorithm = algorithm;
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("out").join(format!("run-{}", timestamp())));
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create output folder {}", out.display()))?;
-    let specs = sim::scenario_specs(&sc);
+    let specs = resolve_instructions(&mut sc, &args.instructions, args.backend)?;
     if !args.json {
         eprintln!(
             "coordfield: {} UAVs, {} s, seed {}, mode {}, {} timed tasks -> {}",

@@ -125,6 +125,11 @@ pub struct Agent {
     /// The current target is a point task (claims are relayed for those only).
     target_is_point: bool,
     algorithm: world::scenario::Algorithm,
+    /// CBBA baseline: bundle and winning-bid beliefs.
+    cbba: crate::cbba::Cbba,
+    /// Lloyd baseline: the last centroid and the tick it was computed at.
+    lloyd: Option<(u64, Vec2)>,
+    comm_radius: f64,
 }
 
 /// Relayed claims older than this many ticks are forgotten.
@@ -160,6 +165,9 @@ impl Agent {
             claims: BTreeMap::new(),
             target_is_point: false,
             algorithm: scenario.algorithm,
+            cbba: crate::cbba::Cbba::default(),
+            lloyd: None,
+            comm_radius: scenario.comm_radius_m,
         })
     }
 
@@ -299,10 +307,30 @@ impl Agent {
 
         // A centralized baseline's agent follows its assignment: the same field machinery and
         // execution, over the one task it was given (grid shortest paths, no claims).
-        let follow = self.algorithm.is_centralized();
+        use world::scenario::Algorithm;
+        let mut cbba_claims: Option<Vec<Claim>> = None;
+        if self.algorithm == Algorithm::Cbba {
+            let view: Vec<crate::cbba::CbbaTask> = obs
+                .tasks
+                .iter()
+                .map(|t| {
+                    let q = v2(t.pos[0], t.pos[1]);
+                    let value = if t.urgency.is_finite() { t.urgency.max(0.0) * self.can_serve(t.kind) } else { 0.0 };
+                    crate::cbba::CbbaTask { id: t.id, value, pos: t.pos, reach_s: self.distance(p, q) / self.limits.max_speed }
+                })
+                .collect();
+            let heard: Vec<&[Claim]> =
+                obs.neighbours.iter().map(|k| &k.claims[..(k.n_claims as usize).min(MAX_CLAIMS)]).collect();
+            cbba_claims = Some(self.cbba.step(self.id, obs.tick, self.limits.max_speed, &view, &heard));
+        }
+        let follow = self.algorithm.is_centralized() || self.algorithm == Algorithm::Cbba;
         let assigned: Vec<TaskWire>;
         let tasks_view: &[TaskWire] = if follow {
-            let mine = obs.assignment.unwrap_or(NONE_ID);
+            let mine = if self.algorithm == Algorithm::Cbba {
+                self.cbba.current().unwrap_or(NONE_ID)
+            } else {
+                obs.assignment.unwrap_or(NONE_ID)
+            };
             assigned = obs.tasks.iter().filter(|t| t.id == mine && mine != NONE_ID).copied().collect();
             &assigned
         } else {
@@ -371,8 +399,35 @@ impl Agent {
             }
         }
 
+        // Lloyd baseline: the only attractor is the φ-weighted centroid of the Voronoi cell.
+        if self.algorithm == Algorithm::Lloyd {
+            let due = self.lloyd.is_none_or(|(t, _)| obs.tick >= t + 2 * u64::from(fp.replan_ticks));
+            if due {
+                // A sharp density (σ ≤ 50 m): a cell that holds a task pulls its UAV onto it.
+                let sources: Vec<(Vec2, f64, f64)> = attractors.iter().map(|a| (a.pos, a.weight, a.sigma.min(50.0))).collect();
+                let others: Vec<Vec2> = obs.neighbours.iter().map(|k| v2(k.pos[0], k.pos[1])).filter(|q| finite(*q)).collect();
+                let reach = (self.comm_radius * 0.4).clamp(50.0, 200.0);
+                self.lloyd = crate::lloyd::weighted_centroid(&self.city, p, &others, &sources, reach).map(|c| (obs.tick, c));
+            }
+            attractors = match self.lloyd {
+                Some((_, c)) => vec![Attractor {
+                    task_id: NONE_ID,
+                    kind: task_kind::INSPECTION,
+                    pos: c,
+                    aim: c,
+                    vel: Vec2::zeros(),
+                    weight: 1.0,
+                    sigma: fp.sigma,
+                    dist: self.distance(p, c),
+                    serve_radius: 0.0,
+                    serve_centre: c,
+                }],
+                None => Vec::new(),
+            };
+        }
+
         // 2. Workload: held attractors lose their pull; patrol cells near other patrol UAVs fade.
-        if fp.workload {
+        if fp.workload && self.algorithm != Algorithm::Lloyd {
             let my_last = self.last.filter(|s| s.tick.checked_add(1) == Some(obs.tick));
             for a in attractors.iter_mut() {
                 let mine_before = my_last.is_some_and(|s| s.target_task == a.task_id && (v2(s.target_pos[0], s.target_pos[1]) - a.pos).norm() < 1.0);
@@ -551,7 +606,15 @@ impl Agent {
         command.vel = [cmd.x, cmd.y];
         state.gamma = gamma;
         state.phi = phi;
-        self.publish_claims(&mut state, obs.tick);
+        match cbba_claims {
+            Some(claims) => {
+                let n = claims.len().min(MAX_CLAIMS);
+                state.claims[..n].copy_from_slice(&claims[..n]);
+                state.n_claims = n as u32;
+            }
+            None if self.algorithm == Algorithm::Coordfield => self.publish_claims(&mut state, obs.tick),
+            None => {}
+        }
         self.last = Some(state);
         Decision { state, command }
     }

@@ -5,7 +5,9 @@
 //! its own process ([`shell`]) and inside `coordfield run --mode inproc`, with the same
 //! result.
 
+pub mod cbba;
 pub mod decide;
 pub mod execute;
 pub mod field;
+pub mod lloyd;
 pub mod shell;

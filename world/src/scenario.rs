@@ -440,6 +440,12 @@ pub struct Instruction {
     /// Re-issue every this many seconds (standing orders such as patrols).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub repeat_every_s: Option<f64>,
+    /// Deadline (s after release) of the tasks the parser reads from `text`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub deadline_s: Option<f64>,
+    /// Service time (s) of the tasks the parser reads from `text`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub service_s: Option<f64>,
     #[serde(default)]
     pub tasks: Vec<TaskSpec>,
 }

@@ -11,8 +11,11 @@
 //! **Architecture invariant:** planning is pure (problem in, assignment out, seeded
 //! randomness only); the shell that runs it in its own thread lives in `episode.rs`.
 
+pub mod aco;
 pub mod greedy;
+pub mod gwo;
 pub mod hungarian;
+pub mod woa;
 
 use std::collections::HashMap;
 use std::sync::Arc;
@@ -123,11 +126,16 @@ pub trait Allocator: Send {
 }
 
 /// The allocator of a centralized algorithm (`None` for decentralized ones and for
-/// algorithms not built yet).
+/// algorithms not built yet). The metaheuristics use fixed seeds (`aco::DEFAULT_SEED`,
+/// ...); each run mixes the seed with a fingerprint of its problem, so a plan depends only
+/// on the problem.
 pub fn allocator_for(algorithm: Algorithm) -> Option<Box<dyn Allocator>> {
     match algorithm {
         Algorithm::Hungarian => Some(Box::new(hungarian::Hungarian)),
         Algorithm::Astar => Some(Box::new(greedy::NearestFirst)),
+        Algorithm::Aco => Some(Box::new(aco::Aco::new(aco::DEFAULT_SEED))),
+        Algorithm::Gwo => Some(Box::new(gwo::Gwo::new(gwo::DEFAULT_SEED))),
+        Algorithm::Woa => Some(Box::new(woa::Woa::new(woa::DEFAULT_SEED))),
         _ => None,
     }
 }

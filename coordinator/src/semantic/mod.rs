@@ -8,6 +8,7 @@
 //! and never executed.
 
 pub mod embedded;
+pub mod openai;
 pub mod validate;
 
 use serde::Serialize;

@@ -1,0 +1,197 @@
+//! Figures as PNG files (plotters on its bitmap backend). The text uses DejaVu Sans, embedded
+//! in the binary (`assets/DejaVuSans.ttf`, licence in `assets/README.md`), so a chart looks the
+//! same on every machine and needs no system font.
+
+use std::path::Path;
+use std::sync::OnceLock;
+
+use anyhow::{Result, anyhow};
+use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
+use plotters::style::{FontStyle, register_font};
+
+/// DejaVu Sans, the one font of every chart.
+static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+
+/// The font family name charts use (registered on first use).
+pub const FAMILY: &str = "sans-serif";
+
+/// Register the embedded font with plotters (once per process).
+pub fn ensure_font() -> Result<()> {
+    static REGISTERED: OnceLock<bool> = OnceLock::new();
+    let ok = *REGISTERED.get_or_init(|| {
+        // Under the generic family every default text style of plotters asks for, and under
+        // its own name.
+        register_font(FAMILY, FontStyle::Normal, FONT).is_ok()
+            && register_font("DejaVu Sans", FontStyle::Normal, FONT).is_ok()
+    });
+    if ok { Ok(()) } else { Err(anyhow!("the embedded chart font does not parse")) }
+}
+
+/// Width and height (pixels) of the bench chart.
+pub const BENCH_CHART_SIZE: (u32, u32) = (1200, 700);
+
+/// Distinct colours for the bars of up to 16 series (then they repeat).
+const COLOURS: [RGBColor; 16] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
+    RGBColor(57, 59, 121),
+    RGBColor(173, 73, 74),
+    RGBColor(99, 121, 57),
+    RGBColor(206, 109, 189),
+    RGBColor(140, 162, 82),
+    RGBColor(107, 110, 207),
+];
+
+/// One bar of a grouped chart: its height and the half-width of its error bar.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Bar {
+    pub value: f64,
+    pub err: f64,
+}
+
+/// A grouped bar chart: `groups` along x (e.g. metrics), one bar per series in each group
+/// (e.g. algorithms, `values[series][group]`), error bars, the series in a legend on the right.
+#[derive(Debug, Clone)]
+pub struct GroupedBars<'a> {
+    pub title: &'a str,
+    pub x_desc: &'a str,
+    pub y_desc: &'a str,
+    pub groups: &'a [String],
+    pub series: &'a [String],
+    pub values: &'a [Vec<Bar>],
+    /// The values' upper bound (e.g. 1 for rates): the axis ends just above it and the error
+    /// bars are cut there. None: the axis fits the tallest error bar.
+    pub bound: Option<f64>,
+}
+
+/// Draw `chart` into the PNG `path`, `size` pixels.
+pub fn grouped_bars_png(path: &Path, size: (u32, u32), chart: &GroupedBars<'_>) -> Result<()> {
+    ensure_font()?;
+    let err = |e: &dyn std::fmt::Display| anyhow!("cannot draw {}: {e}", path.display());
+    let n_groups = chart.groups.len().max(1);
+    let n_series = chart.series.len().max(1);
+    let root = BitMapBackend::new(path, size).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(&e))?;
+    let (title_area, body) = root.split_vertically(56);
+    title_area
+        .draw(&Text::new(
+            chart.title.to_owned(),
+            (size.0 as i32 / 2, 28),
+            (FAMILY, 22).into_font().color(&BLACK).pos(Pos::new(HPos::Center, VPos::Center)),
+        ))
+        .map_err(|e| err(&e))?;
+    let legend_w = 250u32.min(size.0 / 3);
+    let (plot_area, legend_area) = body.split_horizontally(size.0 - legend_w);
+
+    let fitted = chart
+        .values
+        .iter()
+        .flatten()
+        .map(|b| if b.value.is_finite() { b.value + b.err.max(0.0) } else { 0.0 })
+        .fold(1.0f64, f64::max)
+        * 1.05;
+    let top = chart.bound.map_or(fitted, |b| b * 1.05);
+    let clip = chart.bound.unwrap_or(f64::INFINITY);
+    let mut cc = ChartBuilder::on(&plot_area)
+        .margin_left(10)
+        .margin_right(10)
+        .margin_bottom(10)
+        .x_label_area_size(50)
+        .y_label_area_size(70)
+        .build_cartesian_2d(-0.5f64..n_groups as f64 - 0.5, 0f64..top)
+        .map_err(|e| err(&e))?;
+    cc.configure_mesh()
+        .disable_x_mesh()
+        .x_desc(chart.x_desc)
+        .y_desc(chart.y_desc)
+        .x_labels(0)
+        .y_label_formatter(&|y: &f64| format!("{y:.1}"))
+        .y_label_style((FAMILY, 14))
+        .axis_desc_style((FAMILY, 16))
+        .draw()
+        .map_err(|e| err(&e))?;
+
+    // Group names under the axis, centred on their groups (absolute pixel positions).
+    for (g, name) in chart.groups.iter().enumerate() {
+        let (px, py) = cc.backend_coord(&(g as f64, 0.0));
+        root.draw(&Text::new(name.clone(), (px, py + 8), (FAMILY, 16).into_font().color(&BLACK).pos(Pos::new(HPos::Center, VPos::Top))))
+            .map_err(|e| err(&e))?;
+    }
+
+    // Bars: each group spans 0.8 of its unit, split among the series.
+    let span = 0.8;
+    let w = span / n_series as f64;
+    for (s, bars) in chart.values.iter().enumerate() {
+        let colour = COLOURS[s % COLOURS.len()];
+        for (g, bar) in bars.iter().enumerate().take(n_groups) {
+            if !bar.value.is_finite() {
+                continue;
+            }
+            let x0 = g as f64 - span / 2.0 + s as f64 * w;
+            let x1 = x0 + w * 0.9;
+            cc.draw_series(std::iter::once(Rectangle::new([(x0, 0.0), (x1, bar.value)], colour.filled())))
+                .map_err(|e| err(&e))?;
+            if bar.err > 0.0 && bar.err.is_finite() {
+                let xm = (x0 + x1) / 2.0;
+                let cap = w * 0.25;
+                let (lo, hi) = ((bar.value - bar.err).max(0.0), bar.value + bar.err);
+                let style = BLACK.stroke_width(1);
+                let mut whisker = vec![
+                    PathElement::new(vec![(xm, lo), (xm, hi.min(clip))], style),
+                    PathElement::new(vec![(xm - cap, lo), (xm + cap, lo)], style),
+                ];
+                // A cut whisker has no cap at its top.
+                if hi <= clip {
+                    whisker.push(PathElement::new(vec![(xm - cap, hi), (xm + cap, hi)], style));
+                }
+                cc.draw_series(whisker).map_err(|e| err(&e))?;
+            }
+        }
+    }
+
+    // The legend: one swatch and name per series, top right.
+    let row = 24i32;
+    legend_area
+        .draw(&Text::new("algorithm".to_owned(), (12, 14), (FAMILY, 16).into_font().color(&BLACK)))
+        .map_err(|e| err(&e))?;
+    for (s, name) in chart.series.iter().enumerate() {
+        let y = 44 + s as i32 * row;
+        let colour = COLOURS[s % COLOURS.len()];
+        legend_area.draw(&Rectangle::new([(12, y), (30, y + 16)], colour.filled())).map_err(|e| err(&e))?;
+        legend_area
+            .draw(&Text::new(name.clone(), (38, y), (FAMILY, 15).into_font().color(&BLACK)))
+            .map_err(|e| err(&e))?;
+    }
+    let note_y = 44 + chart.series.len() as i32 * row + 12;
+    let mut notes = vec!["bars: mean", "whiskers: 95% CI"];
+    if chart.bound.is_some() {
+        notes.push("(whiskers cut at the bound)");
+    }
+    for (k, note) in notes.iter().enumerate() {
+        legend_area
+            .draw(&Text::new((*note).to_owned(), (12, note_y + 18 * k as i32), (FAMILY, 13).into_font().color(&BLACK)))
+            .map_err(|e| err(&e))?;
+    }
+    root.present().map_err(|e| err(&e))?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_embedded_font_registers() {
+        ensure_font().expect("font");
+        ensure_font().expect("font twice");
+    }
+}

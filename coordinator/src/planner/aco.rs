@@ -1,0 +1,292 @@
+//! The paper's ACO baseline: ant colony optimisation (Dorigo's Ant System with an elitist,
+//! ACS-style global update by the best-so-far ant) over the task → UAV assignment.
+//!
+//! **Construction:** each ant visits the UAVs in its own random order and gives each one a
+//! task with free capacity, or "idle", with probability `∝ τ_uk^α · η_uk^β`. Capacities are
+//! respected during construction, and a pair whose cost is not below idle's (type mismatch,
+//! unreachable, or travel beyond the horizon) is never offered, so every ant's plan is
+//! feasible ([`Problem::repair`] is still applied, as a no-op guard).
+//!
+//! **Heuristic:** `η_ut = g_ut / g_max` with `g_ut = −cost(u, t) = w_t (H − T_ut/cap)`, the
+//! gain of the pair over leaving the UAV idle (exactly its contribution to the objective),
+//! normalised by the largest gain of the problem; idle has `η = 0.1`. (The gain is used
+//! rather than `1 / (1 + w T/cap)`, which would steer ants towards low-urgency tasks.)
+//!
+//! **Fitness** (minimised): [`Problem::objective`] of the plan, as GWO and WOA.
+//!
+//! **Parameters:** `α = 1`, `β = 2`, evaporation `ρ = 0.1`, 20 ants × 30 iterations,
+//! `τ0 = 1` on every (UAV, task or idle) pair. After each iteration every `τ` evaporates,
+//! `τ ← (1 − ρ) τ`, and the best-so-far plan deposits `ρ · 1` on each of its pairs.
+//!
+//! **Initial best:** the greedy nearest-first plan ([`super::greedy::NearestFirst`]) is the
+//! initial best-so-far, so it deposits from the first iteration on (common practice; the
+//! colony never returns a plan worse than the greedy one).
+//!
+//! **Randomness:** one run generator per call from the seed and a fingerprint of the
+//! problem ([`super::gwo::run_rng`]); [`super::allocator_for`] uses [`DEFAULT_SEED`].
+
+use super::greedy::NearestFirst;
+use super::gwo::{Search, run_rng};
+use super::{Allocator, INFEASIBLE, Problem};
+
+/// The seed of the allocator built by [`super::allocator_for`].
+pub const DEFAULT_SEED: u64 = 0xAC0_1996;
+
+/// Stream label mixed into the seed.
+const STREAM: u64 = 0x61_63_6F; // "aco"
+
+/// The heuristic desirability of leaving a UAV idle (a pair's is at most 1).
+const IDLE_HEURISTIC: f64 = 0.1;
+
+/// Ant colony optimisation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Aco {
+    pub seed: u64,
+    pub ants: usize,
+    pub iterations: usize,
+    /// Pheromone exponent.
+    pub alpha: f64,
+    /// Heuristic exponent.
+    pub beta: f64,
+    /// Evaporation rate.
+    pub rho: f64,
+    /// Start from the greedy plan as the best-so-far.
+    pub seed_with_greedy: bool,
+}
+
+impl Aco {
+    /// The standard parameters (α = 1, β = 2, ρ = 0.1, 20 ants × 30 iterations,
+    /// greedy-seeded) with `seed`.
+    pub fn new(seed: u64) -> Self {
+        Self { seed, ants: 20, iterations: 30, alpha: 1.0, beta: 2.0, rho: 0.1, seed_with_greedy: true }
+    }
+
+    /// The search with its trace (`trace[0]`: the best after the first colony, greedy plan
+    /// included; then after each further iteration).
+    pub fn search(&self, problem: &Problem) -> Search {
+        let n = problem.uavs.len();
+        let m = problem.tasks.len();
+        if n == 0 || m == 0 {
+            return Search::empty(n);
+        }
+        let mut rng = run_rng(self.seed, STREAM, problem);
+        // η^β, 0 for pairs never offered; column m is idle.
+        let gain: Vec<Vec<f64>> = (0..n)
+            .map(|u| {
+                (0..m)
+                    .map(|t| {
+                        let c = problem.cost(u, t);
+                        if c < INFEASIBLE && c < 0.0 { -c } else { 0.0 }
+                    })
+                    .collect()
+            })
+            .collect();
+        let g_max = gain.iter().flatten().copied().fold(0.0, f64::max);
+        let eta_beta: Vec<Vec<f64>> = gain
+            .iter()
+            .map(|row| {
+                row.iter()
+                    .map(|&g| if g > 0.0 { (g / g_max).powf(self.beta) } else { 0.0 })
+                    .chain(std::iter::once(IDLE_HEURISTIC.powf(self.beta)))
+                    .collect()
+            })
+            .collect();
+        let mut tau = vec![vec![1.0_f64; m + 1]; n];
+
+        let (mut best_plan, mut best_f) = if self.seed_with_greedy {
+            let mut plan = NearestFirst.assign(problem);
+            plan.resize(n, None);
+            problem.repair(&mut plan);
+            let f = problem.objective(&plan);
+            (plan, f)
+        } else {
+            (vec![None; n], f64::INFINITY)
+        };
+        let mut trace = Vec::with_capacity(self.iterations);
+        let mut weight = vec![vec![0.0; m + 1]; n];
+        let mut order: Vec<usize> = (0..n).collect();
+        let mut load = vec![0usize; m];
+        let mut plan = vec![None; n];
+        let mut choice = vec![0.0; m + 1];
+        for _ in 0..self.iterations.max(1) {
+            for u in 0..n {
+                for k in 0..=m {
+                    weight[u][k] = if eta_beta[u][k] > 0.0 { tau[u][k].powf(self.alpha) * eta_beta[u][k] } else { 0.0 };
+                }
+            }
+            for _ in 0..self.ants.max(1) {
+                // Fisher–Yates shuffle of the UAV order.
+                for i in (1..n).rev() {
+                    order.swap(i, rng.below(i + 1));
+                }
+                load.fill(0);
+                for &u in &order {
+                    let mut total = 0.0;
+                    for k in 0..=m {
+                        let open = k == m || load[k] < problem.tasks[k].capacity;
+                        choice[k] = if open { weight[u][k] } else { 0.0 };
+                        total += choice[k];
+                    }
+                    let mut r = rng.unit() * total;
+                    let mut pick = m;
+                    for (k, &w) in choice.iter().enumerate() {
+                        if w > 0.0 {
+                            pick = k;
+                            if r < w {
+                                break;
+                            }
+                            r -= w;
+                        }
+                    }
+                    if pick < m {
+                        load[pick] += 1;
+                        plan[u] = Some(pick);
+                    } else {
+                        plan[u] = None;
+                    }
+                }
+                problem.repair(&mut plan);
+                let f = problem.objective(&plan);
+                if f < best_f {
+                    best_f = f;
+                    best_plan.clone_from(&plan);
+                }
+            }
+            // Evaporation everywhere, elitist deposit on the best-so-far pairs.
+            for row in tau.iter_mut() {
+                for v in row.iter_mut() {
+                    *v *= 1.0 - self.rho;
+                }
+            }
+            for (u, t) in best_plan.iter().enumerate() {
+                tau[u][t.unwrap_or(m)] += self.rho;
+            }
+            trace.push(best_f);
+        }
+        Search { best: problem.objective(&best_plan), plan: best_plan, trace }
+    }
+}
+
+impl Allocator for Aco {
+    fn name(&self) -> &'static str {
+        "aco"
+    }
+
+    fn assign(&mut self, problem: &Problem) -> Vec<Option<usize>> {
+        self.search(problem).plan
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::planner::tests::random_problem;
+
+    fn assert_feasible(problem: &Problem, plan: &[Option<usize>]) {
+        assert_eq!(plan.len(), problem.uavs.len());
+        let mut load = vec![0usize; problem.tasks.len()];
+        for (u, t) in plan.iter().enumerate() {
+            if let Some(t) = *t {
+                assert!(problem.cost(u, t) < INFEASIBLE, "infeasible pair {u} → {t}");
+                load[t] += 1;
+            }
+        }
+        for (t, l) in load.iter().enumerate() {
+            assert!(*l <= problem.tasks[t].capacity, "task {t} over capacity");
+        }
+    }
+
+    #[test]
+    fn the_best_fitness_never_gets_worse_than_the_first_colony_and_improves_somewhere() {
+        let mut improved = 0;
+        for seed in 0..6 {
+            let problem = random_problem(seed, 8, 12);
+            let sut = Aco::new(7);
+            let run = sut.search(&problem);
+            assert_eq!(run.trace.len(), sut.iterations);
+            assert!(run.trace.windows(2).all(|w| w[1] <= w[0]), "trace not monotone: {:?}", run.trace);
+            assert!(run.best <= run.trace[0]);
+            assert_eq!(run.best, problem.objective(&run.plan));
+            if run.best < run.trace[0] - 1e-9 {
+                improved += 1;
+            }
+        }
+        assert!(improved >= 1, "no instance improved on its first colony");
+    }
+
+    #[test]
+    fn the_colony_beats_or_matches_the_greedy_plan_and_beats_it_somewhere() {
+        let mut better = 0;
+        for seed in 0..6 {
+            let problem = random_problem(seed, 20, 40);
+            let greedy = problem.objective(&NearestFirst.assign(&problem));
+            let run = Aco::new(1).search(&problem);
+            assert!(run.best <= greedy);
+            if run.best < greedy - 1e-9 {
+                better += 1;
+            }
+        }
+        assert!(better >= 1);
+    }
+
+    #[test]
+    fn the_returned_plan_is_feasible_even_with_incapable_uavs_and_shared_tasks() {
+        let mut problem = random_problem(5, 10, 4);
+        problem.uavs[2].capability = [0.0; 3];
+        problem.uavs[7].alive = false;
+        problem.tasks[1].capacity = 3;
+        problem.travel_s[4][0] = f64::INFINITY;
+        let mut sut = Aco::new(1);
+        let plan = sut.assign(&problem);
+        assert_feasible(&problem, &plan);
+        assert_eq!(plan[2], None);
+        assert_eq!(plan[7], None);
+        // Every ant respects capacities by construction, even without the greedy seed.
+        let run = Aco { seed_with_greedy: false, ..Aco::new(2) }.search(&problem);
+        assert_feasible(&problem, &run.plan);
+        assert!(run.best < INFEASIBLE);
+    }
+
+    #[test]
+    fn the_same_seed_and_problem_give_the_same_plan() {
+        let problem = random_problem(9, 15, 10);
+        let mut sut = Aco::new(42);
+        let first = sut.assign(&problem);
+        let _ = sut.assign(&random_problem(10, 15, 10));
+        assert_eq!(sut.assign(&problem), first);
+        assert_eq!(Aco::new(42).assign(&problem), first);
+    }
+
+    #[test]
+    fn an_empty_problem_gives_a_plan_of_the_right_length() {
+        let mut sut = Aco::new(1);
+        assert_eq!(sut.assign(&random_problem(1, 0, 5)), Vec::<Option<usize>>::new());
+        assert_eq!(sut.assign(&random_problem(1, 4, 0)), vec![None; 4]);
+        assert_eq!(sut.assign(&random_problem(1, 0, 0)), Vec::<Option<usize>>::new());
+    }
+}
+#[cfg(test)]
+mod tmp_diag {
+    use super::*;
+    use crate::planner::tests::random_problem;
+    #[test]
+    fn tmp_diag() {
+        for (n, m) in [(12, 8), (8, 12), (20, 40), (20, 10)] {
+            for seed in 0..4 {
+                let p = random_problem(seed, n, m);
+                let g = p.objective(&NearestFirst.assign(&p));
+                let h = p.objective(&crate::planner::hungarian::Hungarian.assign(&p));
+                let a = Aco::new(1).search(&p);
+                let w = crate::planner::gwo::Gwo::new(1).search(&p);
+                let z = crate::planner::woa::Woa::new(1).search(&p);
+                let t0 = std::time::Instant::now();
+                let _ = Aco::new(1).search(&p); let ta = t0.elapsed().as_secs_f64()*1e3;
+                let t0 = std::time::Instant::now();
+                let _ = crate::planner::gwo::Gwo::new(1).search(&p); let tg = t0.elapsed().as_secs_f64()*1e3;
+                let t0 = std::time::Instant::now();
+                let _ = crate::planner::woa::Woa::new(1).search(&p); let tw = t0.elapsed().as_secs_f64()*1e3;
+                println!("{n}x{m} s{seed}: greedy {g:.1} hung {h:.1} | aco {:.1} ({:.1}) {ta:.2}ms | gwo {:.1} ({:.1}) {tg:.2}ms | woa {:.1} ({:.1}) {tw:.2}ms", a.best, a.trace[0], w.best, w.trace[0], z.best, z.trace[0]);
+            }
+        }
+    }
+}

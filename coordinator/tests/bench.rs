@@ -1,0 +1,162 @@
+//! `coordfield bench` end to end: the real binary on a tiny scenario.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use serde_json::Value;
+
+const ALGORITHMS: [&str; 2] = ["coordfield", "hungarian"];
+
+/// Every metric key of `run --json` that the bench summarises.
+const METRICS: [&str; 14] = [
+    "completion_rate",
+    "coverage_efficiency",
+    "load_balance_cv",
+    "jain_index",
+    "utilization",
+    "response_time_mean_s",
+    "response_time_p95_s",
+    "tasks_never_served",
+    "distance_per_completed_task_m",
+    "min_separation_m",
+    "building_incursions",
+    "wall_time_s",
+    "plan_ms_mean",
+    "decision_us_mean",
+];
+
+/// Keys that measure the machine (compute and wall time), not the allocation.
+const TIMING: [&str; 3] = ["wall_time_s", "plan_ms_mean", "decision_us_mean"];
+
+fn tmp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("cf-bench-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+/// The tiny bench of the brief, into `out`.
+fn tiny_bench(out: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_coordfield"))
+        .args(["bench", "--rounds", "2", "--algorithms", "coordfield,hungarian", "--uavs", "6", "--duration", "40", "--json", "--out"])
+        .arg(out)
+        .output()
+        .expect("spawn coordfield")
+}
+
+fn json_of(out: &Output) -> Value {
+    assert!(out.status.success(), "bench failed: {}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8(out.stdout.clone()).expect("utf-8 stdout");
+    assert_eq!(text.trim_end().lines().count(), 1, "stdout must be one JSON document: {text}");
+    serde_json::from_str(&text).expect("stdout is JSON")
+}
+
+/// The document without the timing keys (top level and per metric).
+fn without_timing(mut doc: Value) -> Value {
+    let top = doc.as_object_mut().expect("object");
+    top.remove("wall_time_s");
+    if let Some(Value::Object(algs)) = top.get_mut("algorithms") {
+        for metrics in algs.values_mut() {
+            let m = metrics.as_object_mut().expect("metrics object");
+            for t in TIMING {
+                assert!(m.remove(t).is_some(), "timing metric {t} is missing");
+            }
+        }
+    }
+    doc
+}
+
+#[test]
+fn the_same_seeds_give_the_same_document_with_every_algorithm_and_metric() {
+    let (d1, d2) = (tmp("a"), tmp("b"));
+    let first = json_of(&tiny_bench(&d1));
+    let second = json_of(&tiny_bench(&d2));
+
+    assert_eq!(first["rounds"], 2);
+    let algs = first["algorithms"].as_object().expect("algorithms object");
+    assert_eq!(algs.len(), ALGORITHMS.len(), "{algs:?}");
+    for a in ALGORITHMS {
+        let metrics = algs.get(a).and_then(Value::as_object).unwrap_or_else(|| panic!("algorithm {a} missing"));
+        for m in METRICS {
+            let s = metrics.get(m).and_then(Value::as_object).unwrap_or_else(|| panic!("{a}: metric {m} missing"));
+            for k in ["mean", "ci95", "min", "max"] {
+                let v = s.get(k).and_then(Value::as_f64).unwrap_or_else(|| panic!("{a}.{m}.{k} is not a number: {s:?}"));
+                assert!(v.is_finite(), "{a}.{m}.{k} = {v}");
+            }
+            let (mean, ci, min, max) = (s["mean"].as_f64().unwrap(), s["ci95"].as_f64().unwrap(), s["min"].as_f64().unwrap(), s["max"].as_f64().unwrap());
+            assert!(min <= mean + 1e-12 && mean <= max + 1e-12 && ci >= 0.0, "{a}.{m}: {s:?}");
+        }
+        assert_eq!(metrics["building_incursions"]["max"], 0.0, "{a} entered a building");
+    }
+    assert_eq!(without_timing(first), without_timing(second), "identical seeds must give identical results");
+
+    // The other outputs: the document, one CSV row per algorithm × round, one per algorithm × metric.
+    let saved: Value = serde_json::from_str(&std::fs::read_to_string(d1.join("bench.json")).expect("bench.json")).expect("JSON");
+    assert_eq!(saved["rounds"], 2);
+    let rounds = std::fs::read_to_string(d1.join("rounds.csv")).expect("rounds.csv");
+    assert_eq!(rounds.lines().count(), 1 + 2 * ALGORITHMS.len(), "{rounds}");
+    let header = rounds.lines().next().unwrap_or_default();
+    for m in METRICS {
+        assert!(header.split(',').any(|h| h == m), "rounds.csv lacks {m}: {header}");
+    }
+    let summary = std::fs::read_to_string(d1.join("summary.csv")).expect("summary.csv");
+    assert_eq!(summary.lines().count(), 1 + METRICS.len() * ALGORITHMS.len());
+
+    check_chart(&d1.join("bench.png"));
+    let _ = std::fs::remove_dir_all(&d1);
+    let _ = std::fs::remove_dir_all(&d2);
+}
+
+/// The chart is a real 1200×700 PNG with a drawing on it: bars in several colours, text.
+fn check_chart(path: &Path) {
+    let bytes = std::fs::read(path).expect("bench.png");
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "PNG signature");
+    assert_eq!(&bytes[12..16], b"IHDR");
+    let w = u32::from_be_bytes(bytes[16..20].try_into().unwrap());
+    let h = u32::from_be_bytes(bytes[20..24].try_into().unwrap());
+    assert_eq!((w, h), (1200, 700));
+
+    let mut decoder = png::Decoder::new(std::io::Cursor::new(&bytes));
+    decoder.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
+    let mut reader = decoder.read_info().expect("PNG header");
+    let mut buf = vec![0; reader.output_buffer_size()];
+    let frame = reader.next_frame(&mut buf).expect("PNG data");
+    assert_eq!((frame.width, frame.height), (1200, 700));
+    let channels = frame.color_type.samples();
+    assert!(channels >= 3, "colour image expected, got {:?}", frame.color_type);
+    let pixels: Vec<&[u8]> = buf[..frame.buffer_size()].chunks(channels).collect();
+    let white = pixels.iter().filter(|p| p[..3] == [255, 255, 255]).count();
+    let dark = pixels.iter().filter(|p| p[..3].iter().all(|c| *c < 80)).count();
+    let coloured = pixels
+        .iter()
+        .filter(|p| {
+            let (mx, mn) = (p[..3].iter().max().copied().unwrap_or(0), p[..3].iter().min().copied().unwrap_or(0));
+            mx - mn > 60
+        })
+        .count();
+    let distinct: std::collections::HashSet<[u8; 3]> = pixels.iter().map(|p| [p[0], p[1], p[2]]).collect();
+    let n = pixels.len();
+    assert!(white > n / 2, "mostly white background expected: {white} of {n}");
+    assert!(coloured > n / 100, "bars expected: only {coloured} coloured pixels of {n}");
+    assert!(dark > 1000, "text and axes expected: only {dark} dark pixels");
+    assert!(distinct.len() > 20, "anti-aliased text and several colours expected: {} colours", distinct.len());
+}
+
+#[test]
+fn a_bad_algorithm_name_is_bad_input_that_names_it() {
+    let out = Command::new(env!("CARGO_BIN_EXE_coordfield"))
+        .args(["bench", "--rounds", "1", "--algorithms", "coordfield,warpdrive", "--json", "--out"])
+        .arg(tmp("bad"))
+        .output()
+        .expect("spawn coordfield");
+    assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("warpdrive"), "{err}");
+    assert!(out.stdout.is_empty(), "nothing on stdout on bad input");
+}
+
+#[test]
+fn zero_rounds_are_bad_input() {
+    let out = Command::new(env!("CARGO_BIN_EXE_coordfield")).args(["bench", "--rounds", "0", "--json"]).output().expect("spawn");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--rounds"));
+}
