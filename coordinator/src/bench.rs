@@ -18,11 +18,11 @@ use anyhow::{Context, Result, anyhow};
 use serde::Serialize;
 use serde::ser::SerializeMap;
 use world::scenario::{Algorithm, Scenario};
-use world::sim;
 
 use crate::charts::{self, Bar, GroupedBars};
-use crate::cli::{BadInput, Mode, available_algorithms, load_scenario};
+use crate::cli::{BadInput, Mode, available_algorithms, load_scenario, resolve_instructions};
 use crate::episode::{self, Outcome, ProcessOptions};
+use crate::parse_cmd::BackendName;
 
 /// Print a line on stdout; a closed pipe ends the output quietly (as `cli.rs` does).
 macro_rules! outln {
@@ -487,7 +487,7 @@ fn run_queue(base: &Scenario, variants: &[Variant], queue: &[Job], jobs: usize, 
                 std::thread::Builder::new()
                     .name(format!("bench-{k}"))
                     .stack_size(32 << 20)
-                    .spawn_scoped(s, &worker)
+                    .spawn_scoped(s, worker)
                     .context("cannot start a bench worker thread")
             })
             .collect::<Result<Vec<_>>>()?;
@@ -514,7 +514,9 @@ fn run_one(base: &Scenario, variant: &Variant, job: Job, mode: Mode, out: &Path)
     let mut sc = base.clone();
     sc.seed = job.seed;
     variant.apply(&mut sc);
-    let specs = sim::scenario_specs(&sc);
+    // Instructions without pinned tasks go through the semantic parser, as in `run`: the
+    // embedded backend (offline, deterministic), over this round's city.
+    let specs = resolve_instructions(&mut sc, &[], BackendName::Embedded)?;
     match mode {
         Mode::Inproc => episode::run_inproc(&sc, specs, None),
         Mode::Process => {
@@ -619,8 +621,8 @@ fn print_table(doc: &BenchDoc<'_>, variants: &[Variant], table: &[Vec<Stats>], o
     );
     outln!("mean ± 95% CI over the rounds");
     const PER_BLOCK: usize = 4;
-    let cell = variants.iter().map(|v| v.name.len()).max().unwrap_or(0).max(20);
     for (block, chunk) in variants.chunks(PER_BLOCK).enumerate() {
+        let cell = chunk.iter().map(|v| v.name.len()).max().unwrap_or(0).max(20);
         outln!();
         let mut head = format!("{:<31}", "metric");
         for v in chunk {
@@ -658,6 +660,7 @@ fn timestamp() -> String {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)] // tests may panic on purpose
 mod tests {
     use super::*;
 

@@ -26,7 +26,7 @@ pub enum BackendName {
 
 /// A backend ready to parse, over the city of the chosen scenario.
 pub enum Parser {
-    Embedded(Embedded),
+    Embedded(Box<Embedded>),
     OpenAi(Box<OpenAi>),
 }
 
@@ -51,7 +51,7 @@ impl Parser {
     /// The backend `name` over `city`; the LLM backend needs its key in the environment.
     pub fn new(name: BackendName, city: &City) -> Result<Self> {
         Ok(match name {
-            BackendName::Embedded => Parser::Embedded(Embedded::new(city)),
+            BackendName::Embedded => Parser::Embedded(Box::new(Embedded::new(city))),
             BackendName::Openai => {
                 let b = OpenAi::from_env().map_err(|e| anyhow::Error::new(BadInput(e.to_string())))?;
                 Parser::OpenAi(Box::new(b.with_city(city)))
@@ -62,7 +62,7 @@ impl Parser {
     /// Parse and validate one instruction.
     pub fn parse(&self, city: &City, text: &str) -> Parsed {
         match self {
-            Parser::Embedded(b) => Parsed { result: parse_with(b, city, text), valid_json: None },
+            Parser::Embedded(b) => Parsed { result: parse_with(b.as_ref(), city, text), valid_json: None },
             Parser::OpenAi(b) => {
                 if text.trim().is_empty() {
                     return Parsed { result: Err(ParseError::EmptyInput), valid_json: None };

@@ -1,5 +1,7 @@
 //! `coordfield bench` end to end: the real binary on a tiny scenario.
 
+#![allow(clippy::unwrap_used)] // tests may panic on purpose
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 

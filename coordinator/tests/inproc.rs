@@ -3,12 +3,12 @@
 use coordinator::cli::load_scenario;
 use coordinator::episode::run_inproc;
 use world::metrics::Summary;
-use world::sim::scenario_specs;
 
 /// The built-in scenario, six UAVs, 30 s, in process.
 fn episode(seed: u64) -> Summary {
-    let sc = load_scenario(None, Some(6), Some(seed), Some(30.0)).expect("built-in scenario");
-    let specs = scenario_specs(&sc);
+    let mut sc = load_scenario(None, Some(6), Some(seed), Some(30.0)).expect("built-in scenario");
+    let specs = coordinator::cli::resolve_instructions(&mut sc, &[], coordinator::parse_cmd::BackendName::Embedded)
+        .expect("the built-in instructions parse");
     assert!(!specs.is_empty());
     run_inproc(&sc, specs, None).expect("episode").summary
 }

@@ -21,7 +21,9 @@ use world::task::Origin;
 
 /// The built-in scenario with six UAVs, shortened.
 fn short_scenario() -> Scenario {
-    let mut sc = Scenario::builtin();
+    // The end-to-end tests' short scenario: its instructions pin their tasks (the world
+    // and the agents never parse text; the coordinator does).
+    let mut sc = Scenario::parse(include_str!("../../tests/scenarios/short.toml")).expect("short scenario");
     sc.duration_s = 60.0;
     sc.set_uavs(6);
     sc

@@ -683,8 +683,10 @@ mod tests {
     fn the_builtin_scenario_parses_and_validates() {
         let sut = Scenario::parse(DEFAULT_SCENARIO).expect("default scenario");
         assert_eq!(sut.n_uavs(), 20);
-        assert!(!sut.instructions.is_empty());
-        assert!(!sut.releases().is_empty());
+        assert!(sut.instructions.len() >= 10);
+        // Its instructions are text for the semantic parser; none pins its tasks.
+        assert!(sut.instructions.iter().all(|i| !i.text.is_empty() && i.tasks.is_empty()));
+        assert!(sut.instructions.iter().any(|i| i.repeat_every_s.is_some()));
     }
 
     #[test]
@@ -704,7 +706,9 @@ mod tests {
 
     #[test]
     fn a_task_outside_the_map_is_rejected() {
-        let text = DEFAULT_SCENARIO.replacen("x = 250.0", "x = 5000.0", 1);
+        let text = format!(
+            "{DEFAULT_SCENARIO}\n[[instruction]]\nat_s = 1.0\ntext = \"inspect far away\"\ntasks = [{{ type = \"inspection\", target = \"point\", x = 5000.0, y = 10.0, radius = 20.0, weight = 0.5 }}]\n"
+        );
         let err = Scenario::parse(&text).expect_err("outside").to_string();
         assert!(err.contains("outside"), "{err}");
     }

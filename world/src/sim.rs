@@ -237,7 +237,7 @@ fn stage_commands(state: &mut WorldState, env: &Env, commands: &[Option<Vec2>]) 
                 Some(c) => {
                     u.missing = 0;
                     u.status = uav_status::ALIVE;
-                    let c = if c.norm() > u.max_speed {
+                    let c = if c.norm() > u.max_speed * (1.0 + 1e-9) {
                         m.clamped_commands += 1;
                         c * (u.max_speed / c.norm())
                     } else {

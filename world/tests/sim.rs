@@ -13,7 +13,9 @@ use world::task::{Entity, Origin, PatrolGrid, Status};
 
 /// The built-in scenario, shortened to a minute and six UAVs.
 fn short_scenario(seed: u64) -> Scenario {
-    let mut sc = Scenario::builtin();
+    // The end-to-end tests' short scenario: its instructions pin their tasks (the world
+    // and the agents never parse text; the coordinator does).
+    let mut sc = Scenario::parse(include_str!("../../tests/scenarios/short.toml")).expect("short scenario");
     sc.seed = seed;
     sc.duration_s = 60.0;
     sc.set_uavs(6);

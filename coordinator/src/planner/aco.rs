@@ -27,7 +27,7 @@
 
 use super::greedy::NearestFirst;
 use super::gwo::{Search, run_rng};
-use super::{Allocator, INFEASIBLE, Problem};
+use super::{Allocator, Problem};
 
 /// The seed of the allocator built by [`super::allocator_for`].
 pub const DEFAULT_SEED: u64 = 0xAC0_1996;
@@ -70,13 +70,13 @@ impl Aco {
             return Search::empty(n);
         }
         let mut rng = run_rng(self.seed, STREAM, problem);
-        // η^β, 0 for pairs never offered; column m is idle.
+        // η^β, 0 for pairs never offered (cost ≥ 0, which includes INFEASIBLE); column m is idle.
         let gain: Vec<Vec<f64>> = (0..n)
             .map(|u| {
                 (0..m)
                     .map(|t| {
                         let c = problem.cost(u, t);
-                        if c < INFEASIBLE && c < 0.0 { -c } else { 0.0 }
+                        if c < 0.0 { -c } else { 0.0 }
                     })
                     .collect()
             })
@@ -180,6 +180,7 @@ impl Allocator for Aco {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::planner::INFEASIBLE;
     use crate::planner::tests::random_problem;
 
     fn assert_feasible(problem: &Problem, plan: &[Option<usize>]) {
@@ -263,30 +264,5 @@ mod tests {
         assert_eq!(sut.assign(&random_problem(1, 0, 5)), Vec::<Option<usize>>::new());
         assert_eq!(sut.assign(&random_problem(1, 4, 0)), vec![None; 4]);
         assert_eq!(sut.assign(&random_problem(1, 0, 0)), Vec::<Option<usize>>::new());
-    }
-}
-#[cfg(test)]
-mod tmp_diag {
-    use super::*;
-    use crate::planner::tests::random_problem;
-    #[test]
-    fn tmp_diag() {
-        for (n, m) in [(12, 8), (8, 12), (20, 40), (20, 10)] {
-            for seed in 0..4 {
-                let p = random_problem(seed, n, m);
-                let g = p.objective(&NearestFirst.assign(&p));
-                let h = p.objective(&crate::planner::hungarian::Hungarian.assign(&p));
-                let a = Aco::new(1).search(&p);
-                let w = crate::planner::gwo::Gwo::new(1).search(&p);
-                let z = crate::planner::woa::Woa::new(1).search(&p);
-                let t0 = std::time::Instant::now();
-                let _ = Aco::new(1).search(&p); let ta = t0.elapsed().as_secs_f64()*1e3;
-                let t0 = std::time::Instant::now();
-                let _ = crate::planner::gwo::Gwo::new(1).search(&p); let tg = t0.elapsed().as_secs_f64()*1e3;
-                let t0 = std::time::Instant::now();
-                let _ = crate::planner::woa::Woa::new(1).search(&p); let tw = t0.elapsed().as_secs_f64()*1e3;
-                println!("{n}x{m} s{seed}: greedy {g:.1} hung {h:.1} | aco {:.1} ({:.1}) {ta:.2}ms | gwo {:.1} ({:.1}) {tg:.2}ms | woa {:.1} ({:.1}) {tw:.2}ms", a.best, a.trace[0], w.best, w.trace[0], z.best, z.trace[0]);
-            }
-        }
     }
 }

@@ -99,11 +99,10 @@ impl Problem {
     /// cheapest UAVs on each task).
     pub fn repair(&self, plan: &mut [Option<usize>]) {
         for (u, t) in plan.iter_mut().enumerate() {
-            if let Some(ti) = *t {
-                if ti >= self.tasks.len() || self.cost(u, ti) >= INFEASIBLE {
+            if let Some(ti) = *t
+                && (ti >= self.tasks.len() || self.cost(u, ti) >= INFEASIBLE) {
                     *t = None;
                 }
-            }
         }
         for t in 0..self.tasks.len() {
             let mut on: Vec<usize> = (0..plan.len()).filter(|&u| plan[u] == Some(t)).collect();

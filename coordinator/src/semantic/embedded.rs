@@ -127,6 +127,9 @@ struct Clause {
     after_split: bool,
     /// The clause opens with a target or a place (", the museum and the stadium").
     list_like: bool,
+    /// "another", "a second", "one more": a task identical to an earlier one is wanted
+    /// again (two vehicles to track in one area), not a repetition to drop.
+    another: bool,
 }
 
 /// A gazetteer entry for a landmark or park (or an alias of one).
@@ -1569,6 +1572,10 @@ impl Embedded {
         let aux = matches!(first_word, Some(Sym::Word(w)) if matches!(w.as_str(),
             "is" | "are" | "was" | "were" | "does" | "did" | "has" | "have" | "do" | "am"));
         c.question = wh || (aux && question_mark);
+        c.another = syms.windows(2).any(|w| {
+            matches!(&w[0], Sym::Word(a) if a == "another")
+                || matches!((&w[0], &w[1]), (Sym::Word(a), Sym::Word(b)) if (a == "a" && b == "second") || (a == "one" && b == "more"))
+        }) || matches!(syms.last(), Some(Sym::Word(a)) if a == "another");
         c.list_like = matches!(
             syms.iter().find(|s| {
                 !matches!(s, Sym::Lex(Lex::Filler))
@@ -1703,7 +1710,7 @@ impl Embedded {
                             radius: l.r,
                             weight,
                         };
-                        if !tasks.iter().any(|o| {
+                        if c.another || !tasks.iter().any(|o| {
                             o.kind == task.kind
                                 && o.target == task.target
                                 && o.x == task.x
