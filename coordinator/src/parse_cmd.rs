@@ -27,14 +27,16 @@ pub enum BackendName {
 /// A backend ready to parse, over the city of the chosen scenario.
 pub enum Parser {
     Embedded(Box<Embedded>),
-    OpenAi(Box<OpenAi>),
+    /// The LLM, and the embedded parser to fall back on when the LLM itself fails and
+    /// `COORDFIELD_LLM_FALLBACK=embedded` is set.
+    OpenAi(Box<OpenAi>, Option<Box<Embedded>>),
 }
 
 impl std::fmt::Debug for Parser {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(match self {
             Parser::Embedded(_) => "Parser::Embedded",
-            Parser::OpenAi(_) => "Parser::OpenAi",
+            Parser::OpenAi(..) => "Parser::OpenAi",
         })
     }
 }
@@ -54,7 +56,16 @@ impl Parser {
             BackendName::Embedded => Parser::Embedded(Box::new(Embedded::new(city))),
             BackendName::Openai => {
                 let b = OpenAi::from_env().map_err(|e| anyhow::Error::new(BadInput(e.to_string())))?;
-                Parser::OpenAi(Box::new(b.with_city(city)))
+                let fallback = match std::env::var("COORDFIELD_LLM_FALLBACK").ok().as_deref() {
+                    None | Some("") | Some("none") => None,
+                    Some("embedded") => Some(Box::new(Embedded::new(city))),
+                    Some(other) => {
+                        return Err(anyhow::Error::new(BadInput(format!(
+                            "COORDFIELD_LLM_FALLBACK must be `embedded` or `none`, got {other:?}"
+                        ))));
+                    }
+                };
+                Parser::OpenAi(Box::new(b.with_city(city)), fallback)
             }
         })
     }
@@ -63,12 +74,18 @@ impl Parser {
     pub fn parse(&self, city: &City, text: &str) -> Parsed {
         match self {
             Parser::Embedded(b) => Parsed { result: parse_with(b.as_ref(), city, text), valid_json: None },
-            Parser::OpenAi(b) => {
+            Parser::OpenAi(b, fallback) => {
                 if text.trim().is_empty() {
                     return Parsed { result: Err(ParseError::EmptyInput), valid_json: None };
                 }
                 let (raw, stats) = b.parse_detailed(text);
-                let result = raw.and_then(|tasks| crate::semantic::validate::validate(city, tasks));
+                let result = match (raw, fallback) {
+                    (Err(ParseError::Backend(why)), Some(e)) => {
+                        eprintln!("coordfield: the LLM failed ({why}); falling back to the embedded parser");
+                        return Parsed { result: parse_with(e.as_ref(), city, text), valid_json: Some(stats.valid_json) };
+                    }
+                    (raw, _) => raw.and_then(|tasks| crate::semantic::validate::validate(city, tasks)),
+                };
                 Parsed { result, valid_json: Some(stats.valid_json) }
             }
         }
@@ -78,7 +95,7 @@ impl Parser {
     pub fn name(&self) -> &'static str {
         match self {
             Parser::Embedded(b) => b.name(),
-            Parser::OpenAi(b) => b.name(),
+            Parser::OpenAi(b, _) => b.name(),
         }
     }
 }

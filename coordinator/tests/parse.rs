@@ -92,3 +92,31 @@ fn run_accepts_an_instruction_and_rejects_one_without_a_task() {
     assert_eq!(bad.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("lovely day"));
 }
+
+#[test]
+fn a_failing_llm_falls_back_to_the_embedded_parser_when_configured() {
+    // Nothing listens on this port: every attempt fails at once.
+    let out = Command::new(env!("CARGO_BIN_EXE_coordfield"))
+        .args(["parse", "--backend", "openai", "--json", "patrol downtown"])
+        .env("COORDFIELD_LLM_API_KEY", "test-key")
+        .env("COORDFIELD_LLM_BASE_URL", "http://127.0.0.1:9/v1")
+        .env("COORDFIELD_LLM_RETRIES", "0")
+        .env("COORDFIELD_LLM_TIMEOUT_S", "2")
+        .env("COORDFIELD_LLM_FALLBACK", "embedded")
+        .output()
+        .expect("spawn");
+    let doc = json_of(&out);
+    assert_eq!(doc["tasks"][0]["type"], "patrol");
+    assert!(String::from_utf8_lossy(&out.stderr).contains("falling back"));
+    // Without the fallback the same failure is an internal error (exit 1), not bad input.
+    let out = Command::new(env!("CARGO_BIN_EXE_coordfield"))
+        .args(["parse", "--backend", "openai", "patrol downtown"])
+        .env("COORDFIELD_LLM_API_KEY", "test-key")
+        .env("COORDFIELD_LLM_BASE_URL", "http://127.0.0.1:9/v1")
+        .env("COORDFIELD_LLM_RETRIES", "0")
+        .env("COORDFIELD_LLM_TIMEOUT_S", "2")
+        .env_remove("COORDFIELD_LLM_FALLBACK")
+        .output()
+        .expect("spawn");
+    assert_eq!(out.status.code(), Some(1));
+}

@@ -403,8 +403,18 @@ impl Agent {
         if self.algorithm == Algorithm::Lloyd {
             let due = self.lloyd.is_none_or(|(t, _)| obs.tick >= t + 2 * u64::from(fp.replan_ticks));
             if due {
-                // A sharp density (σ ≤ 50 m): a cell that holds a task pulls its UAV onto it.
-                let sources: Vec<(Vec2, f64, f64)> = attractors.iter().map(|a| (a.pos, a.weight, a.sigma.min(50.0))).collect();
+                // One source per task this type can serve, sharp (σ ≤ 50 m) so that a cell
+                // holding a point task pulls its UAV onto it; a patrol area spreads over half
+                // its radius.
+                let sources: Vec<(Vec2, f64, f64)> = tasks_view
+                    .iter()
+                    .filter(|t| self.can_serve(t.kind) > 0.0 && t.urgency.is_finite() && t.urgency > 0.0)
+                    .map(|t| {
+                        let s = if t.kind == task_kind::PATROL { (t.radius * 0.5).max(50.0) } else { 50.0 };
+                        (v2(t.pos[0], t.pos[1]), t.urgency * self.can_serve(t.kind), s)
+                    })
+                    .filter(|(q, _, _)| finite(*q))
+                    .collect();
                 let others: Vec<Vec2> = obs.neighbours.iter().map(|k| v2(k.pos[0], k.pos[1])).filter(|q| finite(*q)).collect();
                 let reach = (self.comm_radius * 0.4).clamp(50.0, 200.0);
                 self.lloyd = crate::lloyd::weighted_centroid(&self.city, p, &others, &sources, reach).map(|c| (obs.tick, c));
