@@ -1,0 +1,78 @@
+//! Per-tick decision cost of one agent and per-re-plan cost of each centralized baseline,
+//! on the default scenario at t = 200 s (`cargo bench -p coordinator --bench decision`).
+
+use std::sync::Arc;
+
+use coordinator::planner::{Planner, allocator_for};
+use ipc_types::{AgentState, MAX_TASKS, TickMsg};
+use uav_agent::decide::{Agent, Observation, select_neighbours};
+use world::geom::{Vec2, v2};
+use world::grid::DistanceField;
+use world::scenario::{Algorithm, Scenario};
+use world::sim::{self, Env};
+
+/// The default scenario, its instructions parsed, run with CoordField agents to `until_s`.
+fn episode_at(until_s: f64) -> (Scenario, Env, Box<TickMsg>, Vec<AgentState>, Vec<Agent>) {
+    let mut sc = Scenario::builtin();
+    let specs = coordinator::cli::resolve_instructions(&mut sc, &[], coordinator::parse_cmd::BackendName::Embedded)
+        .expect("the built-in instructions parse");
+    let env = Env::new(sc.clone());
+    let mut state = sim::init(&env);
+    sim::queue_specs(&mut state, specs);
+    let n = state.uavs.len();
+    let mut agents: Vec<Agent> = (0..n as u32).map(|i| Agent::new(i, &sc, Arc::clone(&env.city)).expect("agent")).collect();
+    let mut msg = Box::new(TickMsg::EMPTY);
+    let mut prev: Vec<AgentState> = Vec::new();
+    let mut cmds: Vec<Option<Vec2>> = vec![None; n];
+    while state.t < until_s {
+        sim::fill_tick(&state, &env, false, &mut msg);
+        let tasks = &msg.tasks[..(msg.n_tasks as usize).min(MAX_TASKS)];
+        let mut next = Vec::with_capacity(n);
+        for (i, a) in agents.iter_mut().enumerate() {
+            let me = msg.uavs[i];
+            let nb = select_neighbours(prev.iter(), &me, msg.tick, sc.comm_radius_m, sc.packet_loss, sc.seed);
+            let obs = Observation { tick: msg.tick, sim_time: msg.sim_time, dt: msg.dt, me, tasks, neighbours: &nb, assignment: None };
+            let d = a.decide(&obs);
+            next.push(d.state);
+            cmds[i] = Some(v2(d.command.vel[0], d.command.vel[1]));
+        }
+        prev = next;
+        sim::step(&mut state, &env, &cmds);
+    }
+    sim::fill_tick(&state, &env, false, &mut msg);
+    (sc, env, msg, prev, agents)
+}
+
+fn main() {
+    divan::main();
+}
+
+#[divan::bench(sample_count = 200)]
+fn coordfield_agent_decision(bencher: divan::Bencher) {
+    let (sc, _env, msg, prev, mut agents) = episode_at(200.0);
+    let tasks = msg.tasks[..(msg.n_tasks as usize).min(MAX_TASKS)].to_vec();
+    let me = msg.uavs[0];
+    let nb = select_neighbours(prev.iter(), &me, msg.tick, sc.comm_radius_m, sc.packet_loss, sc.seed);
+    let agent = &mut agents[0];
+    bencher.bench_local(|| {
+        let obs = Observation { tick: msg.tick, sim_time: msg.sim_time, dt: msg.dt, me, tasks: &tasks, neighbours: &nb, assignment: None };
+        divan::black_box(agent.decide(&obs))
+    });
+}
+
+#[divan::bench(sample_count = 100)]
+fn geodesic_distance_field(bencher: divan::Bencher) {
+    let (_sc, env, msg, _prev, _agents) = episode_at(1.0);
+    let p = v2(msg.uavs[0].pos[0], msg.uavs[0].pos[1]);
+    bencher.bench_local(|| divan::black_box(DistanceField::compute(&env.city.grid, p)));
+}
+
+#[divan::bench(args = ["astar", "hungarian", "aco", "gwo", "woa"], sample_count = 30)]
+fn centralized_replan(bencher: divan::Bencher, name: &str) {
+    let (sc, env, msg, _prev, _agents) = episode_at(200.0);
+    let algorithm = Algorithm::from_name(name).expect("algorithm");
+    let Some(mut alloc) = allocator_for(algorithm) else { return };
+    let mut planner = Planner::new(&sc, Arc::clone(&env.city), allocator_for(algorithm).expect("alloc"));
+    let problem = planner.problem(&msg);
+    bencher.bench_local(|| divan::black_box(alloc.assign(&problem)));
+}
