@@ -20,7 +20,8 @@ fn episode_at(until_s: f64) -> (Scenario, Env, Box<TickMsg>, Vec<AgentState>, Ve
     let mut state = sim::init(&env);
     sim::queue_specs(&mut state, specs);
     let n = state.uavs.len();
-    let mut agents: Vec<Agent> = (0..n as u32).map(|i| Agent::new(i, &sc, Arc::clone(&env.city)).expect("agent")).collect();
+    let mut agents: Vec<Agent> =
+        (0..n as u32).map(|i| Agent::new(i, &sc, Arc::clone(&env.city)).expect("agent")).collect();
     let mut msg = Box::new(TickMsg::EMPTY);
     let mut prev: Vec<AgentState> = Vec::new();
     let mut cmds: Vec<Option<Vec2>> = vec![None; n];
@@ -31,7 +32,15 @@ fn episode_at(until_s: f64) -> (Scenario, Env, Box<TickMsg>, Vec<AgentState>, Ve
         for (i, a) in agents.iter_mut().enumerate() {
             let me = msg.uavs[i];
             let nb = select_neighbours(prev.iter(), &me, msg.tick, sc.comm_radius_m, sc.packet_loss, sc.seed);
-            let obs = Observation { tick: msg.tick, sim_time: msg.sim_time, dt: msg.dt, me, tasks, neighbours: &nb, assignment: None };
+            let obs = Observation {
+                tick: msg.tick,
+                sim_time: msg.sim_time,
+                dt: msg.dt,
+                me,
+                tasks,
+                neighbours: &nb,
+                assignment: None,
+            };
             let d = a.decide(&obs);
             next.push(d.state);
             cmds[i] = Some(v2(d.command.vel[0], d.command.vel[1]));
@@ -55,7 +64,15 @@ fn coordfield_agent_decision(bencher: divan::Bencher) {
     let nb = select_neighbours(prev.iter(), &me, msg.tick, sc.comm_radius_m, sc.packet_loss, sc.seed);
     let agent = &mut agents[0];
     bencher.bench_local(|| {
-        let obs = Observation { tick: msg.tick, sim_time: msg.sim_time, dt: msg.dt, me, tasks: &tasks, neighbours: &nb, assignment: None };
+        let obs = Observation {
+            tick: msg.tick,
+            sim_time: msg.sim_time,
+            dt: msg.dt,
+            me,
+            tasks: &tasks,
+            neighbours: &nb,
+            assignment: None,
+        };
         divan::black_box(agent.decide(&obs))
     });
 }

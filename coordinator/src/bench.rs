@@ -152,7 +152,9 @@ impl Variant {
 
 /// The ablation set: CoordField as configured, then one variant per switched-off term.
 pub fn ablation_variants() -> Vec<Variant> {
-    std::iter::once(Variant::plain(Algorithm::Coordfield)).chain(Ablation::ALL.into_iter().map(Variant::ablated)).collect()
+    std::iter::once(Variant::plain(Algorithm::Coordfield))
+        .chain(Ablation::ALL.into_iter().map(Variant::ablated))
+        .collect()
 }
 
 /// The variants a bench runs, from `--algorithms` and `--ablation`, in order, without
@@ -407,14 +409,22 @@ pub fn cmd_bench(args: BenchArgs) -> Result<()> {
             values[job.variant][m].push(*v);
         }
         let cells: Vec<String> = vals.iter().map(|v| v.to_string()).collect();
-        rounds_csv.push_str(&format!("{},{},{},{}\n", variants[job.variant].name, job.round, job.seed, cells.join(",")));
+        rounds_csv.push_str(&format!(
+            "{},{},{},{}\n",
+            variants[job.variant].name,
+            job.round,
+            job.seed,
+            cells.join(",")
+        ));
     }
-    let table: Vec<Vec<Stats>> = values.iter().map(|per_metric| per_metric.iter().map(|xs| stats(xs)).collect()).collect();
+    let table: Vec<Vec<Stats>> =
+        values.iter().map(|per_metric| per_metric.iter().map(|xs| stats(xs)).collect()).collect();
 
     let mut summary_csv = String::from("algorithm,metric,rounds,mean,ci95,min,max\n");
     for (v, row) in variants.iter().zip(&table) {
         for (key, s) in METRICS.iter().zip(row) {
-            summary_csv.push_str(&format!("{},{},{},{},{},{},{}\n", v.name, key, args.rounds, s.mean, s.ci95, s.min, s.max));
+            summary_csv
+                .push_str(&format!("{},{},{},{},{},{},{}\n", v.name, key, args.rounds, s.mean, s.ci95, s.min, s.max));
         }
     }
     let doc = BenchDoc {
@@ -423,7 +433,12 @@ pub fn cmd_bench(args: BenchArgs) -> Result<()> {
             variants
                 .iter()
                 .zip(&table)
-                .map(|(v, row)| (v.name.clone(), Ordered(METRICS.iter().map(|k| (*k).to_owned()).zip(row.iter().copied()).collect())))
+                .map(|(v, row)| {
+                    (
+                        v.name.clone(),
+                        Ordered(METRICS.iter().map(|k| (*k).to_owned()).zip(row.iter().copied()).collect()),
+                    )
+                })
                 .collect(),
         ),
         seed_base: args.seed_base,
@@ -466,7 +481,14 @@ pub fn cmd_bench(args: BenchArgs) -> Result<()> {
 }
 
 /// Run every job of `queue` on `jobs` threads; the outcomes come back in queue order.
-fn run_queue(base: &Scenario, variants: &[Variant], queue: &[Job], jobs: usize, mode: Mode, out: &Path) -> Result<Vec<Outcome>> {
+fn run_queue(
+    base: &Scenario,
+    variants: &[Variant],
+    queue: &[Job],
+    jobs: usize,
+    mode: Mode,
+    out: &Path,
+) -> Result<Vec<Outcome>> {
     let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
     let failed = AtomicBool::new(false);
@@ -478,15 +500,16 @@ fn run_queue(base: &Scenario, variants: &[Variant], queue: &[Job], jobs: usize, 
             let i = next.fetch_add(1, Ordering::SeqCst);
             let Some(job) = queue.get(i).copied() else { break };
             let variant = &variants[job.variant];
-            let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run_one(base, variant, job, mode, out)))
-                .unwrap_or_else(|p| {
-                    let msg = p
-                        .downcast_ref::<&str>()
-                        .map(|s| (*s).to_owned())
-                        .or_else(|| p.downcast_ref::<String>().cloned())
-                        .unwrap_or_else(|| "panic".to_owned());
-                    Err(anyhow!("panicked: {msg}"))
-                });
+            let result =
+                std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run_one(base, variant, job, mode, out)))
+                    .unwrap_or_else(|p| {
+                        let msg = p
+                            .downcast_ref::<&str>()
+                            .map(|s| (*s).to_owned())
+                            .or_else(|| p.downcast_ref::<String>().cloned())
+                            .unwrap_or_else(|| "panic".to_owned());
+                        Err(anyhow!("panicked: {msg}"))
+                    });
             match result {
                 Ok(o) => {
                     *slots[i].lock().unwrap_or_else(|e| e.into_inner()) = Some(o);
@@ -524,7 +547,9 @@ fn run_queue(base: &Scenario, variants: &[Variant], queue: &[Job], jobs: usize, 
         .into_iter()
         .enumerate()
         .map(|(i, m)| {
-            m.into_inner().unwrap_or_else(|e| e.into_inner()).ok_or_else(|| anyhow!("episode {i} of the bench produced nothing"))
+            m.into_inner()
+                .unwrap_or_else(|e| e.into_inner())
+                .ok_or_else(|| anyhow!("episode {i} of the bench produced nothing"))
         })
         .collect()
 }
@@ -727,7 +752,10 @@ mod tests {
         let avail = [Algorithm::Coordfield, Algorithm::Astar, Algorithm::Hungarian];
         let names = |v: Vec<Variant>| v.into_iter().map(|v| v.name).collect::<Vec<_>>();
         assert_eq!(names(select_variants(None, false, &avail).unwrap()), ["coordfield", "astar", "hungarian"]);
-        assert_eq!(names(select_variants(Some("hungarian, coordfield,hungarian"), false, &avail).unwrap()), ["hungarian", "coordfield"]);
+        assert_eq!(
+            names(select_variants(Some("hungarian, coordfield,hungarian"), false, &avail).unwrap()),
+            ["hungarian", "coordfield"]
+        );
         let abl = names(select_variants(None, true, &avail).unwrap());
         assert_eq!(abl.len(), 6);
         assert_eq!(abl[0], "coordfield");
@@ -735,7 +763,10 @@ mod tests {
         let both = names(select_variants(Some("hungarian,coordfield"), true, &avail).unwrap());
         assert_eq!(both.len(), 7);
         assert_eq!(&both[..2], ["hungarian", "coordfield"]);
-        assert_eq!(names(select_variants(Some("coordfield-no-vortex"), false, &avail).unwrap()), ["coordfield-no-vortex"]);
+        assert_eq!(
+            names(select_variants(Some("coordfield-no-vortex"), false, &avail).unwrap()),
+            ["coordfield-no-vortex"]
+        );
         for wrong in ["nope", "cbba", ""] {
             let e = select_variants(Some(wrong), false, &avail).unwrap_err();
             assert!(e.downcast_ref::<BadInput>().is_some(), "{wrong}: {e}");
@@ -777,7 +808,12 @@ mod tests {
             wall_time_s: 0.0,
         };
         let text = serde_json::to_string(&doc).unwrap();
-        assert!(text.starts_with(r#"{"rounds":2,"algorithms":{"zeta":{"b":{"mean":1.0,"ci95":0.0,"min":1.0,"max":1.0}},"alpha":"#), "{text}");
+        assert!(
+            text.starts_with(
+                r#"{"rounds":2,"algorithms":{"zeta":{"b":{"mean":1.0,"ci95":0.0,"min":1.0,"max":1.0}},"alpha":"#
+            ),
+            "{text}"
+        );
     }
 
     #[test]
@@ -807,7 +843,9 @@ const PAGE_METRICS: [(&str, &str, bool); 12] = [
 fn machine_line() -> String {
     let cpu = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
-        .and_then(|t| t.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_owned()))
+        .and_then(|t| {
+            t.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_owned())
+        })
         .unwrap_or_else(|| "unknown CPU".into());
     let mem = std::fs::read_to_string("/proc/meminfo")
         .ok()
@@ -860,7 +898,12 @@ pub fn write_markdown(path: &std::path::Path, doc: &serde_json::Value, out: &std
     for (key, label, higher) in PAGE_METRICS {
         let cells: Vec<(f64, f64)> = names
             .iter()
-            .map(|n| (algos[n.as_str()][key]["mean"].as_f64().unwrap_or(f64::NAN), algos[n.as_str()][key]["ci95"].as_f64().unwrap_or(0.0)))
+            .map(|n| {
+                (
+                    algos[n.as_str()][key]["mean"].as_f64().unwrap_or(f64::NAN),
+                    algos[n.as_str()][key]["ci95"].as_f64().unwrap_or(0.0),
+                )
+            })
             .collect();
         let best = cells
             .iter()
@@ -873,7 +916,13 @@ pub fn write_markdown(path: &std::path::Path, doc: &serde_json::Value, out: &std
                 md.push_str(" — |");
                 continue;
             }
-            let digits = if m.abs() >= 100.0 { 0 } else if m.abs() >= 10.0 { 1 } else { 3 };
+            let digits = if m.abs() >= 100.0 {
+                0
+            } else if m.abs() >= 10.0 {
+                1
+            } else {
+                3
+            };
             let cell = format!("{m:.digits$} ± {ci:.digits$}");
             if key != "plan_ms_mean" && best.is_some_and(|b| (b - m).abs() < 1e-12) && names.len() > 1 {
                 md.push_str(&format!(" **{cell}** |"));

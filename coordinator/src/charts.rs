@@ -123,8 +123,12 @@ pub fn grouped_bars_png(path: &Path, size: (u32, u32), chart: &GroupedBars<'_>) 
     // Group names under the axis, centred on their groups (absolute pixel positions).
     for (g, name) in chart.groups.iter().enumerate() {
         let (px, py) = cc.backend_coord(&(g as f64, 0.0));
-        root.draw(&Text::new(name.clone(), (px, py + 8), (FAMILY, 16).into_font().color(&BLACK).pos(Pos::new(HPos::Center, VPos::Top))))
-            .map_err(|e| err(&e))?;
+        root.draw(&Text::new(
+            name.clone(),
+            (px, py + 8),
+            (FAMILY, 16).into_font().color(&BLACK).pos(Pos::new(HPos::Center, VPos::Top)),
+        ))
+        .map_err(|e| err(&e))?;
     }
 
     // Bars: each group spans 0.8 of its unit, split among the series.

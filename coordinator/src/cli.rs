@@ -38,7 +38,11 @@ fn bad(msg: impl Into<String>) -> anyhow::Error {
 }
 
 #[derive(Debug, Parser)]
-#[command(name = "coordfield", version, about = "CoordField: coordination-field task allocation for a heterogeneous UAV swarm")]
+#[command(
+    name = "coordfield",
+    version,
+    about = "CoordField: coordination-field task allocation for a heterogeneous UAV swarm"
+)]
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,
@@ -180,10 +184,16 @@ pub fn available_algorithms() -> Vec<world::scenario::Algorithm> {
 }
 
 /// Load the scenario of `path` (or the built-in) and apply the command-line overrides.
-pub fn load_scenario(path: Option<&PathBuf>, uavs: Option<usize>, seed: Option<u64>, duration: Option<f64>) -> Result<Scenario> {
+pub fn load_scenario(
+    path: Option<&PathBuf>,
+    uavs: Option<usize>,
+    seed: Option<u64>,
+    duration: Option<f64>,
+) -> Result<Scenario> {
     let mut sc = match path {
         Some(p) => {
-            let text = std::fs::read_to_string(p).map_err(|e| bad(format!("cannot read scenario {}: {e}", p.display())))?;
+            let text =
+                std::fs::read_to_string(p).map_err(|e| bad(format!("cannot read scenario {}: {e}", p.display())))?;
             Scenario::parse(&text).map_err(|e| bad(format!("scenario {}: {e}", p.display())))?
         }
         None => Scenario::builtin(),
@@ -273,7 +283,9 @@ pub fn resolve_instructions(
         }
         for ins in sc.instructions.iter_mut().filter(|i| i.tasks.is_empty()) {
             let parsed = parser.parse(&city, &ins.text).result.map_err(|e| match e {
-                crate::semantic::ParseError::Backend(m) => anyhow::anyhow!("instruction {:?}: the parser failed: {m}", ins.text),
+                crate::semantic::ParseError::Backend(m) => {
+                    anyhow::anyhow!("instruction {:?}: the parser failed: {m}", ins.text)
+                }
                 e => bad(format!("instruction {:?}: {e}", ins.text)),
             })?;
             ins.tasks = parsed
@@ -349,7 +361,8 @@ fn cmd_run(args: RunArgs) -> Result<()> {
     };
     let doc = run_json(&args, &sc, &outcome, &out);
     let path = out.join("summary.json");
-    std::fs::write(&path, serde_json::to_string_pretty(&doc)?).with_context(|| format!("cannot write {}", path.display()))?;
+    std::fs::write(&path, serde_json::to_string_pretty(&doc)?)
+        .with_context(|| format!("cannot write {}", path.display()))?;
     if args.json {
         outln!("{}", serde_json::to_string(&doc)?);
     } else {
@@ -408,17 +421,39 @@ fn print_human(doc: &serde_json::Value) {
     let g = |k: &str| doc.get(k).cloned().unwrap_or(serde_json::Value::Null);
     let f = |k: &str| g(k).as_f64().unwrap_or(f64::NAN);
     outln!("CoordField run — scenario {}, algorithm {}, mode {}", g("scenario"), g("algorithm"), g("mode"));
-    outln!("  UAVs {}   seed {}   {} s simulated in {:.1} s wall ({} ticks)", g("uavs"), g("seed"), f("duration_s"), f("wall_time_s"), g("ticks"));
-    outln!("  tasks: {} released, {} completed, {} expired, {} live at the end, {} never served",
-        g("tasks_released"), g("tasks_completed"), g("tasks_expired"), g("tasks_live_at_end"), g("tasks_never_served"));
+    outln!(
+        "  UAVs {}   seed {}   {} s simulated in {:.1} s wall ({} ticks)",
+        g("uavs"),
+        g("seed"),
+        f("duration_s"),
+        f("wall_time_s"),
+        g("ticks")
+    );
+    outln!(
+        "  tasks: {} released, {} completed, {} expired, {} live at the end, {} never served",
+        g("tasks_released"),
+        g("tasks_completed"),
+        g("tasks_expired"),
+        g("tasks_live_at_end"),
+        g("tasks_never_served")
+    );
     outln!("  completion rate (CR)      {:>7.3}", f("completion_rate"));
     outln!("  coverage efficiency (CE)  {:>7.3}", f("coverage_efficiency"));
     outln!("  load balance (TLB, CV)    {:>7.3}   Jain {:.3}", f("load_balance_cv"), f("jain_index"));
     outln!("  utilization (UUR)         {:>7.3}", f("utilization"));
-    outln!("  response time             mean {:.1} s, p95 {:.1} s", f("response_time_mean_s"), f("response_time_p95_s"));
+    outln!(
+        "  response time             mean {:.1} s, p95 {:.1} s",
+        f("response_time_mean_s"),
+        f("response_time_p95_s")
+    );
     outln!("  distance per completed task {:.0} m", f("distance_per_completed_task_m"));
     outln!("  min separation {:.1} m, building incursions {}", f("min_separation_m"), g("building_incursions"));
-    outln!("  tick wall time p50 {:.0} µs, p99 {:.0} µs; agent decision p50 {:.0} µs", f("tick_wall_us_p50"), f("tick_wall_us_p99"), f("decision_us_p50"));
+    outln!(
+        "  tick wall time p50 {:.0} µs, p99 {:.0} µs; agent decision p50 {:.0} µs",
+        f("tick_wall_us_p50"),
+        f("tick_wall_us_p99"),
+        f("decision_us_p50")
+    );
     outln!("  results in {}", g("out_dir").as_str().unwrap_or(""));
 }
 

@@ -78,10 +78,24 @@ pub fn run_inproc(scenario: &Scenario, specs: Vec<Pending>, out: Option<&Path>) 
         next.clear();
         for (i, agent) in agents.iter_mut().enumerate() {
             let me = msg.uavs[i];
-            let neighbours =
-                select_neighbours(prev.iter(), &me, msg.tick, scenario.comm_radius_m, scenario.packet_loss, scenario.seed);
+            let neighbours = select_neighbours(
+                prev.iter(),
+                &me,
+                msg.tick,
+                scenario.comm_radius_m,
+                scenario.packet_loss,
+                scenario.seed,
+            );
             let assignment = planner.as_ref().map(|_| current_plan.get(i).copied().unwrap_or(ipc_types::NONE_ID));
-            let obs = Observation { tick: msg.tick, sim_time: msg.sim_time, dt: msg.dt, me, tasks, neighbours: &neighbours, assignment };
+            let obs = Observation {
+                tick: msg.tick,
+                sim_time: msg.sim_time,
+                dt: msg.dt,
+                me,
+                tasks,
+                neighbours: &neighbours,
+                assignment,
+            };
             let d0 = Instant::now();
             let decision = agent.decide(&obs);
             decision_us.push(d0.elapsed().as_secs_f64() * 1e6);
@@ -153,7 +167,8 @@ pub fn run_process(scenario: &Scenario, specs: Vec<Pending>, out: &Path, opts: &
     let scenario_path = out.join("scenario.toml");
     std::fs::write(&scenario_path, scenario.to_toml())
         .with_context(|| format!("cannot write {}", scenario_path.display()))?;
-    std::fs::write(out.join("run-id"), format!("{run_id}\n")).with_context(|| format!("cannot write {}", out.display()))?;
+    std::fs::write(out.join("run-id"), format!("{run_id}\n"))
+        .with_context(|| format!("cannot write {}", out.display()))?;
     let interrupted = supervisor::interrupt_flag();
     let plan_ms_out: std::sync::Mutex<Vec<f64>> = std::sync::Mutex::new(Vec::new());
 
@@ -181,7 +196,12 @@ pub fn run_process(scenario: &Scenario, specs: Vec<Pending>, out: &Path, opts: &
         };
         let mut sup = Supervisor::default();
         let common = |extra: &[String]| {
-            let mut a = vec!["--run-id".to_owned(), run_id.clone(), "--scenario".to_owned(), scenario_path.display().to_string()];
+            let mut a = vec![
+                "--run-id".to_owned(),
+                run_id.clone(),
+                "--scenario".to_owned(),
+                scenario_path.display().to_string(),
+            ];
             a.extend_from_slice(extra);
             a
         };

@@ -82,7 +82,10 @@ impl Parser {
                 let result = match (raw, fallback) {
                     (Err(ParseError::Backend(why)), Some(e)) => {
                         eprintln!("coordfield: the LLM failed ({why}); falling back to the embedded parser");
-                        return Parsed { result: parse_with(e.as_ref(), city, text), valid_json: Some(stats.valid_json) };
+                        return Parsed {
+                            result: parse_with(e.as_ref(), city, text),
+                            valid_json: Some(stats.valid_json),
+                        };
                     }
                     (raw, _) => raw.and_then(|tasks| crate::semantic::validate::validate(city, tasks)),
                 };
@@ -211,9 +214,8 @@ pub fn load_dataset(path: &std::path::Path) -> Result<Vec<Labeled>> {
         if line.trim().is_empty() {
             continue;
         }
-        let l: Labeled = serde_json::from_str(line).map_err(|e| {
-            anyhow::Error::new(BadInput(format!("dataset {} line {}: {e}", path.display(), i + 1)))
-        })?;
+        let l: Labeled = serde_json::from_str(line)
+            .map_err(|e| anyhow::Error::new(BadInput(format!("dataset {} line {}: {e}", path.display(), i + 1))))?;
         out.push(l);
     }
     Ok(out)
@@ -307,7 +309,12 @@ pub struct BenchFigures {
 }
 
 /// Score `parser` on `lines`; `on_wrong` sees every instruction scored wrong.
-pub fn bench(parser: &Parser, city: &City, lines: &[Labeled], mut on_wrong: impl FnMut(&Labeled, &Parsed)) -> BenchFigures {
+pub fn bench(
+    parser: &Parser,
+    city: &City,
+    lines: &[Labeled],
+    mut on_wrong: impl FnMut(&Labeled, &Parsed),
+) -> BenchFigures {
     let mut sums = [0usize; 5];
     let mut latencies = Vec::with_capacity(lines.len());
     let mut json_ok = (0usize, 0usize);
@@ -356,7 +363,10 @@ pub fn cmd_parse_bench(args: ParseBenchArgs) -> Result<()> {
     if let Some(split) = &args.split {
         lines.retain(|l| &l.split == split);
         if lines.is_empty() {
-            return Err(anyhow::Error::new(BadInput(format!("no line of split {split:?} in {}", args.dataset.display()))));
+            return Err(anyhow::Error::new(BadInput(format!(
+                "no line of split {split:?} in {}",
+                args.dataset.display()
+            ))));
         }
     }
     let parser = Parser::new(args.backend, &city)?;
@@ -377,7 +387,11 @@ pub fn cmd_parse_bench(args: ParseBenchArgs) -> Result<()> {
         crate::cli::print_line(&serde_json::to_string(&doc)?);
     } else {
         let split = args.split.as_deref().unwrap_or("all");
-        crate::cli::print_line(&format!("parse-bench — {} backend, {} instructions ({split})", parser.name(), figures.instructions));
+        crate::cli::print_line(&format!(
+            "parse-bench — {} backend, {} instructions ({split})",
+            parser.name(),
+            figures.instructions
+        ));
         crate::cli::print_line(&format!("  TPA (whole parse right)  {:.3}", figures.tpa));
         crate::cli::print_line(&format!(
             "  per field: type {:.3}, target {:.3}, location {:.3}, weight {:.3}",
@@ -387,7 +401,10 @@ pub fn cmd_parse_bench(args: ParseBenchArgs) -> Result<()> {
         if let Some(v) = figures.valid_json_rate {
             crate::cli::print_line(&format!("  valid JSON replies {v:.3}"));
         }
-        crate::cli::print_line(&format!("  latency p50 {:.3} ms, p95 {:.3} ms", figures.latency_p50_ms, figures.latency_p95_ms));
+        crate::cli::print_line(&format!(
+            "  latency p50 {:.3} ms, p95 {:.3} ms",
+            figures.latency_p50_ms, figures.latency_p95_ms
+        ));
     }
     Ok(())
 }

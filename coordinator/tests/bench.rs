@@ -39,7 +39,19 @@ fn tmp(name: &str) -> PathBuf {
 /// The tiny bench of the brief, into `out`.
 fn tiny_bench(out: &Path) -> Output {
     Command::new(env!("CARGO_BIN_EXE_coordfield"))
-        .args(["bench", "--rounds", "2", "--algorithms", "coordfield,hungarian", "--uavs", "6", "--duration", "40", "--json", "--out"])
+        .args([
+            "bench",
+            "--rounds",
+            "2",
+            "--algorithms",
+            "coordfield,hungarian",
+            "--uavs",
+            "6",
+            "--duration",
+            "40",
+            "--json",
+            "--out",
+        ])
         .arg(out)
         .output()
         .expect("spawn coordfield")
@@ -81,10 +93,16 @@ fn the_same_seeds_give_the_same_document_with_every_algorithm_and_metric() {
         for m in METRICS {
             let s = metrics.get(m).and_then(Value::as_object).unwrap_or_else(|| panic!("{a}: metric {m} missing"));
             for k in ["mean", "ci95", "min", "max"] {
-                let v = s.get(k).and_then(Value::as_f64).unwrap_or_else(|| panic!("{a}.{m}.{k} is not a number: {s:?}"));
+                let v =
+                    s.get(k).and_then(Value::as_f64).unwrap_or_else(|| panic!("{a}.{m}.{k} is not a number: {s:?}"));
                 assert!(v.is_finite(), "{a}.{m}.{k} = {v}");
             }
-            let (mean, ci, min, max) = (s["mean"].as_f64().unwrap(), s["ci95"].as_f64().unwrap(), s["min"].as_f64().unwrap(), s["max"].as_f64().unwrap());
+            let (mean, ci, min, max) = (
+                s["mean"].as_f64().unwrap(),
+                s["ci95"].as_f64().unwrap(),
+                s["min"].as_f64().unwrap(),
+                s["max"].as_f64().unwrap(),
+            );
             assert!(min <= mean + 1e-12 && mean <= max + 1e-12 && ci >= 0.0, "{a}.{m}: {s:?}");
         }
         assert_eq!(metrics["building_incursions"]["max"], 0.0, "{a} entered a building");
@@ -92,7 +110,8 @@ fn the_same_seeds_give_the_same_document_with_every_algorithm_and_metric() {
     assert_eq!(without_timing(first), without_timing(second), "identical seeds must give identical results");
 
     // The other outputs: the document, one CSV row per algorithm × round, one per algorithm × metric.
-    let saved: Value = serde_json::from_str(&std::fs::read_to_string(d1.join("bench.json")).expect("bench.json")).expect("JSON");
+    let saved: Value =
+        serde_json::from_str(&std::fs::read_to_string(d1.join("bench.json")).expect("bench.json")).expect("JSON");
     assert_eq!(saved["rounds"], 2);
     let rounds = std::fs::read_to_string(d1.join("rounds.csv")).expect("rounds.csv");
     assert_eq!(rounds.lines().count(), 1 + 2 * ALGORITHMS.len(), "{rounds}");
@@ -158,7 +177,10 @@ fn a_bad_algorithm_name_is_bad_input_that_names_it() {
 
 #[test]
 fn zero_rounds_are_bad_input() {
-    let out = Command::new(env!("CARGO_BIN_EXE_coordfield")).args(["bench", "--rounds", "0", "--json"]).output().expect("spawn");
+    let out = Command::new(env!("CARGO_BIN_EXE_coordfield"))
+        .args(["bench", "--rounds", "0", "--json"])
+        .output()
+        .expect("spawn");
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--rounds"));
 }

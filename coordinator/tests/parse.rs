@@ -18,7 +18,17 @@ const DATASET: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/data/instructions.js
 #[test]
 fn parse_bench_on_the_test_split_rejects_every_bad_instruction_and_scores_every_field() {
     let sut = json_of(&coordfield(&["parse-bench", "--dataset", DATASET, "--split", "test", "--json"]));
-    for key in ["instructions", "tpa", "type_accuracy", "target_accuracy", "location_accuracy", "weight_accuracy", "valid_json_rate", "latency_p50_ms", "latency_p95_ms"] {
+    for key in [
+        "instructions",
+        "tpa",
+        "type_accuracy",
+        "target_accuracy",
+        "location_accuracy",
+        "weight_accuracy",
+        "valid_json_rate",
+        "latency_p50_ms",
+        "latency_p95_ms",
+    ] {
         assert!(sut.get(key).is_some(), "missing {key}");
     }
     assert!(sut["instructions"].as_u64().unwrap_or(0) >= 100);
@@ -30,7 +40,11 @@ fn parse_bench_on_the_test_split_rejects_every_bad_instruction_and_scores_every_
 
 #[test]
 fn a_multi_task_instruction_gives_each_task_with_its_place_and_priority() {
-    let sut = json_of(&coordfield(&["parse", "--json", "Please inspect the crowd and vehicles near the north-east quadrant, urgent"]));
+    let sut = json_of(&coordfield(&[
+        "parse",
+        "--json",
+        "Please inspect the crowd and vehicles near the north-east quadrant, urgent",
+    ]));
     let tasks = sut["tasks"].as_array().expect("tasks");
     assert_eq!(tasks.len(), 2);
     let targets: Vec<&str> = tasks.iter().map(|t| t["target"].as_str().unwrap_or("")).collect();
@@ -49,7 +63,13 @@ fn explicit_coordinates_and_a_misspelled_landmark_are_understood() {
     assert_eq!(sut["tasks"][0]["type"], "inspection");
     assert!((sut["tasks"][0]["x"].as_f64().unwrap_or(0.0) - 420.0).abs() < 25.0);
     let gaz = json_of(&coordfield(&["map", "--gazetteer", "--json"]));
-    let hall = gaz["places"].as_array().expect("places").iter().find(|p| p["name"] == "City Hall").cloned().expect("City Hall");
+    let hall = gaz["places"]
+        .as_array()
+        .expect("places")
+        .iter()
+        .find(|p| p["name"] == "City Hall")
+        .cloned()
+        .expect("City Hall");
     let sut = json_of(&coordfield(&["parse", "--json", "patrol around city hal"]));
     let t = &sut["tasks"][0];
     let d = (t["x"].as_f64().unwrap_or(0.0) - hall["x"].as_f64().unwrap_or(0.0))
@@ -82,13 +102,32 @@ fn the_openai_backend_without_a_key_is_a_clear_error() {
 fn run_accepts_an_instruction_and_rejects_one_without_a_task() {
     let dir = std::env::temp_dir().join(format!("cf-parse-run-{}", std::process::id()));
     let out = coordfield(&[
-        "run", "--mode", "inproc", "--uavs", "6", "--duration", "30", "--json",
-        "--instruction", "inspect the traffic light at 5th Avenue & Oak Street, urgent",
-        "--out", &dir.display().to_string(),
+        "run",
+        "--mode",
+        "inproc",
+        "--uavs",
+        "6",
+        "--duration",
+        "30",
+        "--json",
+        "--instruction",
+        "inspect the traffic light at 5th Avenue & Oak Street, urgent",
+        "--out",
+        &dir.display().to_string(),
     ]);
     let doc = json_of(&out);
     assert!(doc["tasks_released"].as_u64().unwrap_or(0) > 0);
-    let bad = coordfield(&["run", "--mode", "inproc", "--duration", "10", "--instruction", "what a lovely day", "--out", &dir.display().to_string()]);
+    let bad = coordfield(&[
+        "run",
+        "--mode",
+        "inproc",
+        "--duration",
+        "10",
+        "--instruction",
+        "what a lovely day",
+        "--out",
+        &dir.display().to_string(),
+    ]);
     assert_eq!(bad.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("lovely day"));
 }

@@ -154,7 +154,10 @@ impl RunConfig {
     }
 
     /// The assignment service (coordinator's planner → agents, world), centralized baselines.
-    pub fn assignment(&self, node: &Node<Svc>) -> Result<ps_factory::PortFactory<Svc, AssignmentMsg, ()>, ChannelError> {
+    pub fn assignment(
+        &self,
+        node: &Node<Svc>,
+    ) -> Result<ps_factory::PortFactory<Svc, AssignmentMsg, ()>, ChannelError> {
         let l = &self.limits;
         self.pubsub(node, &self.names.assignment, 2, l.tick_subscribers, l.tick_buffer + 2, 0)
     }

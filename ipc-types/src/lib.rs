@@ -81,14 +81,8 @@ pub struct UavPose {
 
 impl UavPose {
     /// An all-zero pose (used to fill unused slots).
-    pub const EMPTY: Self = Self {
-        id: NONE_ID,
-        kind: 0,
-        status: uav_status::LOST,
-        _pad: [0; 2],
-        pos: [0.0; 2],
-        vel: [0.0; 2],
-    };
+    pub const EMPTY: Self =
+        Self { id: NONE_ID, kind: 0, status: uav_status::LOST, _pad: [0; 2], pos: [0.0; 2], vel: [0.0; 2] };
 }
 
 /// One live task as published by the world every tick.
@@ -292,7 +286,8 @@ pub struct AssignmentMsg {
 
 impl AssignmentMsg {
     /// No assignment for anyone.
-    pub const EMPTY: Self = Self { version: PROTOCOL_VERSION, n_uavs: 0, plan_tick: 0, compute_ns: 0, task_of: [NONE_ID; MAX_UAVS] };
+    pub const EMPTY: Self =
+        Self { version: PROTOCOL_VERSION, n_uavs: 0, plan_tick: 0, compute_ns: 0, task_of: [NONE_ID; MAX_UAVS] };
 }
 
 /// A task to create, from a parsed instruction. Coordinator → world.

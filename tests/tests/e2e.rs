@@ -26,14 +26,8 @@ fn out_dir(name: &str) -> PathBuf {
 
 /// Run `coordfield run ... --json` and parse its one JSON document.
 fn run_json(args: &[&str], out: &PathBuf) -> Value {
-    let output = coordfield()
-        .arg("run")
-        .args(args)
-        .arg("--out")
-        .arg(out)
-        .arg("--json")
-        .output()
-        .expect("spawn coordfield");
+    let output =
+        coordfield().arg("run").args(args).arg("--out").arg(out).arg("--json").output().expect("spawn coordfield");
     let stdout = String::from_utf8_lossy(&output.stdout);
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(output.status.success(), "coordfield failed: {stderr}");
@@ -91,9 +85,10 @@ fn processes_mentioning(needle: &str) -> Vec<u32> {
             continue;
         }
         if let Ok(cmd) = std::fs::read(e.path().join("cmdline"))
-            && String::from_utf8_lossy(&cmd).contains(needle) {
-                found.push(pid);
-            }
+            && String::from_utf8_lossy(&cmd).contains(needle)
+        {
+            found.push(pid);
+        }
     }
     found
 }

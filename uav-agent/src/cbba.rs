@@ -179,8 +179,9 @@ mod tests {
     fn simulate(seed: u64, n: usize, m: usize, rounds: u64) -> Vec<Cbba> {
         let mut rng = Rng::new(seed);
         let agents: Vec<[f64; 2]> = (0..n).map(|_| [rng.range(0.0, 1000.0), rng.range(0.0, 1000.0)]).collect();
-        let tasks: Vec<(u32, [f64; 2], f64)> =
-            (0..m).map(|j| (j as u32, [rng.range(0.0, 1000.0), rng.range(0.0, 1000.0)], rng.range(0.25, 1.0))).collect();
+        let tasks: Vec<(u32, [f64; 2], f64)> = (0..m)
+            .map(|j| (j as u32, [rng.range(0.0, 1000.0), rng.range(0.0, 1000.0)], rng.range(0.25, 1.0)))
+            .collect();
         let mut sut: Vec<Cbba> = vec![Cbba::default(); n];
         let mut published: Vec<Vec<Claim>> = vec![Vec::new(); n];
         for tick in 1..=rounds {
@@ -212,7 +213,12 @@ mod tests {
             let total = held.len();
             held.sort_unstable();
             held.dedup();
-            assert_eq!(held.len(), total, "seed {seed}: a task is in two bundles: {:?}", sut.iter().map(|a| &a.bundle).collect::<Vec<_>>());
+            assert_eq!(
+                held.len(),
+                total,
+                "seed {seed}: a task is in two bundles: {:?}",
+                sut.iter().map(|a| &a.bundle).collect::<Vec<_>>()
+            );
             assert!(total > 0);
         }
     }
@@ -229,8 +235,9 @@ mod tests {
     #[test]
     fn an_outbid_task_and_the_ones_after_it_are_released() {
         let mut sut = Cbba::default();
-        let tasks: Vec<CbbaTask> =
-            (0..3).map(|j| CbbaTask { id: j, value: 1.0, pos: [j as f64 * 10.0, 0.0], reach_s: 1.0 + j as f64 }).collect();
+        let tasks: Vec<CbbaTask> = (0..3)
+            .map(|j| CbbaTask { id: j, value: 1.0, pos: [j as f64 * 10.0, 0.0], reach_s: 1.0 + j as f64 })
+            .collect();
         sut.step(5, 1, 10.0, &tasks, &[]);
         assert_eq!(sut.bundle.len(), 3);
         let first = sut.bundle[0];

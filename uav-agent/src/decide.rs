@@ -23,8 +23,8 @@ use std::collections::{BTreeMap, HashMap};
 use std::sync::Arc;
 
 use ipc_types::{
-    AgentCommand, AgentState, Claim, MAX_CLAIMS, NONE_ID, PATROL_GRID, PROTOCOL_VERSION, TaskWire, UavPose, state_flags, task_kind,
-    uav_status,
+    AgentCommand, AgentState, Claim, MAX_CLAIMS, NONE_ID, PATROL_GRID, PROTOCOL_VERSION, TaskWire, UavPose,
+    state_flags, task_kind, uav_status,
 };
 use world::city::City;
 use world::geom::{Vec2, clamp_norm, finite, v2};
@@ -208,10 +208,11 @@ impl Agent {
         // In the strip along a wall (free, but in a blocked grid cell): step out first.
         if let Some((ix, iy)) = self.city.grid.cell_of(p)
             && self.city.grid.is_blocked_cell(ix, iy)
-                && let Some(out) = self.city.grid.nearest_free(p)
-                    && (out - p).norm() > 0.1 {
-                        return Some((out - p).normalize());
-                    }
+            && let Some(out) = self.city.grid.nearest_free(p)
+            && (out - p).norm() > 0.1
+        {
+            return Some((out - p).normalize());
+        }
         let (_, _, f) = self.from_me.as_ref()?;
         // The field's goal is (near) this UAV: the path from q leads back here.
         let path = f.path(&self.city.grid, q);
@@ -225,9 +226,8 @@ impl Agent {
                 aim = Some(*w);
             }
         }
-        aim.map(|w| (w - p).normalize()).or_else(|| {
-            path.iter().rev().find(|w| (*w - p).norm() > 0.5).map(|w| (w - p).normalize())
-        })
+        aim.map(|w| (w - p).normalize())
+            .or_else(|| path.iter().rev().find(|w| (*w - p).norm() > 0.5).map(|w| (w - p).normalize()))
     }
 
     fn refresh_distances(&mut self, tick: u64, p: Vec2) {
@@ -242,7 +242,8 @@ impl Agent {
                 // A UAV that has not left its spot keeps its distances: they are still exact.
                 let moved = (at - p).norm();
                 let due = tick >= t + every && (tick + u64::from(self.id)).is_multiple_of(every);
-                (moved > 0.25 * self.city.grid.cell && (due || tick >= t + 2 * every)) || moved > 2.0 * self.city.grid.cell
+                (moved > 0.25 * self.city.grid.cell && (due || tick >= t + 2 * every))
+                    || moved > 2.0 * self.city.grid.cell
             }
         };
         if stale {
@@ -291,8 +292,14 @@ impl Agent {
             _pad2: 0,
             claims: [Claim::EMPTY; MAX_CLAIMS],
         };
-        let mut command =
-            AgentCommand { version: PROTOCOL_VERSION, id: self.id, tick: obs.tick, vel: [0.0; 2], decision_ns: 0, sent_ns: 0 };
+        let mut command = AgentCommand {
+            version: PROTOCOL_VERSION,
+            id: self.id,
+            tick: obs.tick,
+            vel: [0.0; 2],
+            decision_ns: 0,
+            sent_ns: 0,
+        };
         if me.status == uav_status::LOST || !finite(p) || !finite(v) {
             state.flags = 0;
             self.last = Some(state);
@@ -316,7 +323,12 @@ impl Agent {
                 .map(|t| {
                     let q = v2(t.pos[0], t.pos[1]);
                     let value = if t.urgency.is_finite() { t.urgency.max(0.0) * self.can_serve(t.kind) } else { 0.0 };
-                    crate::cbba::CbbaTask { id: t.id, value, pos: t.pos, reach_s: self.distance(p, q) / self.limits.max_speed }
+                    crate::cbba::CbbaTask {
+                        id: t.id,
+                        value,
+                        pos: t.pos,
+                        reach_s: self.distance(p, q) / self.limits.max_speed,
+                    }
                 })
                 .collect();
             let heard: Vec<&[Claim]> =
@@ -370,7 +382,8 @@ impl Agent {
                     });
                 }
             } else {
-                let serve_radius = if task.kind == task_kind::TRACKING { self.sensing.min(task.radius.max(1.0)) } else { task.radius };
+                let serve_radius =
+                    if task.kind == task_kind::TRACKING { self.sensing.min(task.radius.max(1.0)) } else { task.radius };
                 attractors.push(Attractor {
                     task_id: task.id,
                     kind: task.kind,
@@ -415,9 +428,11 @@ impl Agent {
                     })
                     .filter(|(q, _, _)| finite(*q))
                     .collect();
-                let others: Vec<Vec2> = obs.neighbours.iter().map(|k| v2(k.pos[0], k.pos[1])).filter(|q| finite(*q)).collect();
+                let others: Vec<Vec2> =
+                    obs.neighbours.iter().map(|k| v2(k.pos[0], k.pos[1])).filter(|q| finite(*q)).collect();
                 let reach = (self.comm_radius * 0.4).clamp(50.0, 200.0);
-                self.lloyd = crate::lloyd::weighted_centroid(&self.city, p, &others, &sources, reach).map(|c| (obs.tick, c));
+                self.lloyd =
+                    crate::lloyd::weighted_centroid(&self.city, p, &others, &sources, reach).map(|c| (obs.tick, c));
             }
             attractors = match self.lloyd {
                 Some((_, c)) => vec![Attractor {
@@ -440,19 +455,30 @@ impl Agent {
         if fp.workload && self.algorithm != Algorithm::Lloyd {
             let my_last = self.last.filter(|s| s.tick.checked_add(1) == Some(obs.tick));
             for a in attractors.iter_mut() {
-                let mine_before = my_last.is_some_and(|s| s.target_task == a.task_id && (v2(s.target_pos[0], s.target_pos[1]) - a.pos).norm() < 1.0);
+                let mine_before = my_last.is_some_and(|s| {
+                    s.target_task == a.task_id && (v2(s.target_pos[0], s.target_pos[1]) - a.pos).norm() < 1.0
+                });
                 let my_dist = match (mine_before, my_last) {
                     (true, Some(s)) => s.target_dist,
                     _ => a.dist,
                 };
                 let i_serve = a.kind != task_kind::PATROL && (p - a.serve_centre).norm() <= a.serve_radius;
                 if a.kind != task_kind::PATROL && !follow {
-                    let mine = Claim { task: a.task_id, holder: self.id, tick: obs.tick, dist: my_dist, serving: u8::from(i_serve), _pad: [0; 7] };
+                    let mine = Claim {
+                        task: a.task_id,
+                        holder: self.id,
+                        tick: obs.tick,
+                        dist: my_dist,
+                        serving: u8::from(i_serve),
+                        _pad: [0; 7],
+                    };
                     if let Some(c) = self.claims.get(&a.task_id)
-                        && c.holder != self.id && claim_beats(c, &mine) {
-                            a.weight = 0.0;
-                            continue;
-                        }
+                        && c.holder != self.id
+                        && claim_beats(c, &mine)
+                    {
+                        a.weight = 0.0;
+                        continue;
+                    }
                 }
                 for k in obs.neighbours {
                     if k.capability.get(a.kind as usize).copied().unwrap_or(0.0) <= 0.0 {
@@ -659,7 +685,14 @@ impl Agent {
         if state.target_task != NONE_ID {
             let serving = u8::from(state.flags & state_flags::SERVING != 0);
             if self.target_is_point {
-                state.claims[0] = Claim { task: state.target_task, holder: self.id, tick, dist: state.target_dist, serving, _pad: [0; 7] };
+                state.claims[0] = Claim {
+                    task: state.target_task,
+                    holder: self.id,
+                    tick,
+                    dist: state.target_dist,
+                    serving,
+                    _pad: [0; 7],
+                };
                 n = 1;
             }
         }

@@ -17,7 +17,13 @@ pub const DENSITY_FLOOR: f64 = 1e-3;
 /// The φ-weighted centroid of the Voronoi cell of the UAV at `me` among `others`, over free
 /// grid cells within `reach`; `sources` are `(position, weight, sigma)`. `None` when the cell
 /// has no free grid cell.
-pub fn weighted_centroid(city: &City, me: Vec2, others: &[Vec2], sources: &[(Vec2, f64, f64)], reach: f64) -> Option<Vec2> {
+pub fn weighted_centroid(
+    city: &City,
+    me: Vec2,
+    others: &[Vec2],
+    sources: &[(Vec2, f64, f64)],
+    reach: f64,
+) -> Option<Vec2> {
     let g = &city.grid;
     let (cx, cy) = g.cell_of(me)?;
     let r = (reach / g.cell).ceil() as i64;

@@ -103,7 +103,14 @@ pub fn run(args: &AgentArgs) -> Result<()> {
     };
     let mut plans: Vec<ipc_types::AssignmentMsg> = Vec::new();
 
-    let hello = AgentCommand { version: PROTOCOL_VERSION, id: args.id, tick: u64::MAX, vel: [0.0; 2], decision_ns: 0, sent_ns: 0 };
+    let hello = AgentCommand {
+        version: PROTOCOL_VERSION,
+        id: args.id,
+        tick: u64::MAX,
+        vel: [0.0; 2],
+        decision_ns: 0,
+        sent_ns: 0,
+    };
     let mut table = NeighbourTable::new(n);
     let mut tasks: Vec<TaskWire> = Vec::with_capacity(MAX_TASKS);
     let mut last_tick: Option<u64> = None;
@@ -170,7 +177,9 @@ pub fn run(args: &AgentArgs) -> Result<()> {
                 plans.retain(|p| p.plan_tick + 2 >= tick || p.plan_tick < tick);
                 let best = plans.iter().filter(|p| p.plan_tick < tick).max_by_key(|p| p.plan_tick).copied();
                 plans.retain(|p| best.is_none_or(|b| p.plan_tick >= b.plan_tick));
-                Some(best.map_or(ipc_types::NONE_ID, |p| p.task_of.get(args.id as usize).copied().unwrap_or(ipc_types::NONE_ID)))
+                Some(best.map_or(ipc_types::NONE_ID, |p| {
+                    p.task_of.get(args.id as usize).copied().unwrap_or(ipc_types::NONE_ID)
+                }))
             }
             None => None,
         };

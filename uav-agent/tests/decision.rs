@@ -5,7 +5,8 @@
 use std::sync::Arc;
 
 use ipc_types::{
-    AgentState, Claim, MAX_CLAIMS, MAX_TASKS, NONE_ID, PROTOCOL_VERSION, TickMsg, UavPose, state_flags, task_kind, uav_status,
+    AgentState, Claim, MAX_CLAIMS, MAX_TASKS, NONE_ID, PROTOCOL_VERSION, TickMsg, UavPose, state_flags, task_kind,
+    uav_status,
 };
 use uav_agent::decide::{Agent, Decision, Observation, select_neighbours};
 use uav_agent::execute::{Limits, predict, safe_setpoint};
@@ -34,7 +35,13 @@ fn quiet_scenario(n_uavs: usize) -> Scenario {
     let mut sc = short_scenario();
     sc.set_uavs(n_uavs);
     sc.instructions.clear();
-    sc.events = EventRates { crowd_per_min: 0.0, incident_per_min: 0.0, signal_fault_per_min: 0.0, suspect_per_min: 0.0, ..sc.events };
+    sc.events = EventRates {
+        crowd_per_min: 0.0,
+        incident_per_min: 0.0,
+        signal_fault_per_min: 0.0,
+        suspect_per_min: 0.0,
+        ..sc.events
+    };
     sc
 }
 
@@ -75,8 +82,17 @@ impl Harness {
         let mut decisions = Vec::with_capacity(self.agents.len());
         for (i, agent) in self.agents.iter_mut().enumerate() {
             let me = msg.uavs[i];
-            let neighbours = select_neighbours(self.prev.iter(), &me, msg.tick, sc.comm_radius_m, sc.packet_loss, sc.seed);
-            let obs = Observation { tick: msg.tick, sim_time: msg.sim_time, dt: msg.dt, me, tasks, neighbours: &neighbours, assignment: None };
+            let neighbours =
+                select_neighbours(self.prev.iter(), &me, msg.tick, sc.comm_radius_m, sc.packet_loss, sc.seed);
+            let obs = Observation {
+                tick: msg.tick,
+                sim_time: msg.sim_time,
+                dt: msg.dt,
+                me,
+                tasks,
+                neighbours: &neighbours,
+                assignment: None,
+            };
             let d = agent.decide(&obs);
             each(i, &obs, &d);
             decisions.push(d);
@@ -341,13 +357,29 @@ fn a_lost_or_non_finite_uav_gets_a_zero_command_and_an_inactive_state() {
         pose(uav_status::ALIVE, [p.x, p.y], [f64::INFINITY, 0.0]),
     ];
     for (k, me) in cases.into_iter().enumerate() {
-        let obs = Observation { tick: k as u64, sim_time: 0.0, dt: 0.1, me, tasks: &[task], neighbours: &[], assignment: None };
+        let obs = Observation {
+            tick: k as u64,
+            sim_time: 0.0,
+            dt: 0.1,
+            me,
+            tasks: &[task],
+            neighbours: &[],
+            assignment: None,
+        };
         let d = sut.decide(&obs);
         assert_eq!(d.command.vel, [0.0, 0.0], "case {k}");
         assert_eq!(d.state.flags & state_flags::ACTIVE, 0, "case {k}");
     }
     // The same agent, healthy again, does fly to the task.
-    let obs = Observation { tick: 5, sim_time: 0.5, dt: 0.1, me: pose(uav_status::ALIVE, [p.x, p.y], [0.0, 0.0]), tasks: &[task], neighbours: &[], assignment: None };
+    let obs = Observation {
+        tick: 5,
+        sim_time: 0.5,
+        dt: 0.1,
+        me: pose(uav_status::ALIVE, [p.x, p.y], [0.0, 0.0]),
+        tasks: &[task],
+        neighbours: &[],
+        assignment: None,
+    };
     let d = sut.decide(&obs);
     assert!(d.command.vel[0] > 0.0, "{:?}", d.command.vel);
     assert_ne!(d.state.flags & state_flags::ACTIVE, 0);
@@ -396,17 +428,17 @@ fn select_neighbours_keeps_only_the_previous_ticks_active_states_of_others_withi
     let mut inactive = neighbour(7, 9, [520.0, 500.0]);
     inactive.flags = 0;
     let candidates = vec![
-        neighbour(3, 9, [600.0, 500.0]),          // kept
-        neighbour(2, 8, [500.0, 510.0]),          // a tick too old
-        neighbour(4, 10, [500.0, 520.0]),         // this tick's: not yet heard
-        neighbour(9, u64::MAX, [500.0, 530.0]),   // from the far future (no overflow)
-        neighbour(0, 9, [500.0, 500.0]),          // itself
-        neighbour(5, 9, [500.0, 900.5]),          // 400.5 m away
+        neighbour(3, 9, [600.0, 500.0]),        // kept
+        neighbour(2, 8, [500.0, 510.0]),        // a tick too old
+        neighbour(4, 10, [500.0, 520.0]),       // this tick's: not yet heard
+        neighbour(9, u64::MAX, [500.0, 530.0]), // from the far future (no overflow)
+        neighbour(0, 9, [500.0, 500.0]),        // itself
+        neighbour(5, 9, [500.0, 900.5]),        // 400.5 m away
         wrong_version,
         inactive,
-        neighbour(8, 9, [f64::NAN, 500.0]),       // nowhere
-        neighbour(1, 9, [500.0, 100.5]),          // 399.5 m away: kept
-        neighbour(3, 9, [610.0, 500.0]),          // a duplicate of 3
+        neighbour(8, 9, [f64::NAN, 500.0]), // nowhere
+        neighbour(1, 9, [500.0, 100.5]),    // 399.5 m away: kept
+        neighbour(3, 9, [610.0, 500.0]),    // a duplicate of 3
     ];
     let sut = select_neighbours(candidates.iter(), &me, tick, 400.0, 0.0, 1);
     assert_eq!(ids(&sut), vec![1, 3]);

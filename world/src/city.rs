@@ -17,8 +17,8 @@ const WALL_EPS: f64 = 0.01;
 
 /// Street names, south to north (the first ten are the default city's).
 const STREET_NAMES: [&str; 20] = [
-    "Ash", "Birch", "Cedar", "Elm", "Maple", "Oak", "Pine", "Spruce", "Walnut", "Willow", "Alder",
-    "Beech", "Chestnut", "Cypress", "Hazel", "Hickory", "Linden", "Poplar", "Sycamore", "Yew",
+    "Ash", "Birch", "Cedar", "Elm", "Maple", "Oak", "Pine", "Spruce", "Walnut", "Willow", "Alder", "Beech", "Chestnut",
+    "Cypress", "Hazel", "Hickory", "Linden", "Poplar", "Sycamore", "Yew",
 ];
 
 /// Landmarks that sit on building blocks, in placement order.
@@ -69,21 +69,11 @@ impl CityParams {
         let d = CityParams::default();
         let pick = |v: f64, def: f64| if v.is_finite() { v } else { def };
         let size_m = pick(self.size_m, d.size_m).clamp(100.0, 10_000.0);
-        let street_spacing_m =
-            pick(self.street_spacing_m, d.street_spacing_m).clamp(20.0, size_m / 2.0);
-        let road_width_m =
-            pick(self.road_width_m, d.road_width_m).clamp(4.0, 0.8 * street_spacing_m);
+        let street_spacing_m = pick(self.street_spacing_m, d.street_spacing_m).clamp(20.0, size_m / 2.0);
+        let road_width_m = pick(self.road_width_m, d.road_width_m).clamp(4.0, 0.8 * street_spacing_m);
         let park_fraction = pick(self.park_fraction, d.park_fraction).clamp(0.0, 1.0);
-        let grid_cell_m = pick(self.grid_cell_m, d.grid_cell_m)
-            .clamp(1.0, street_spacing_m)
-            .max(size_m / 2000.0);
-        CityParams {
-            size_m,
-            street_spacing_m,
-            road_width_m,
-            park_fraction,
-            grid_cell_m,
-        }
+        let grid_cell_m = pick(self.grid_cell_m, d.grid_cell_m).clamp(1.0, street_spacing_m).max(size_m / 2000.0);
+        CityParams { size_m, street_spacing_m, road_width_m, park_fraction, grid_cell_m }
     }
 }
 
@@ -216,12 +206,7 @@ fn shuffle<T>(v: &mut [T], rng: &mut Rng) {
 fn segment_rect_entry(a: Vec2, d: Vec2, r: &Rect) -> Option<f64> {
     let mut t0: f64 = 0.0;
     let mut t1: f64 = 1.0;
-    for (p, q) in [
-        (-d.x, a.x - r.x0),
-        (d.x, r.x1 - a.x),
-        (-d.y, a.y - r.y0),
-        (d.y, r.y1 - a.y),
-    ] {
+    for (p, q) in [(-d.x, a.x - r.x0), (d.x, r.x1 - a.x), (-d.y, a.y - r.y0), (d.y, r.y1 - a.y)] {
         if p == 0.0 {
             if q < 0.0 {
                 return None;
@@ -257,22 +242,10 @@ impl City {
 
         let mut roads = Vec::with_capacity(2 * n);
         for i in 0..n {
-            roads.push(Road {
-                id: i,
-                name: avenue_name(i),
-                axis: Axis::NorthSouth,
-                coord: coord(i),
-                width: w,
-            });
+            roads.push(Road { id: i, name: avenue_name(i), axis: Axis::NorthSouth, coord: coord(i), width: w });
         }
         for j in 0..n {
-            roads.push(Road {
-                id: n + j,
-                name: street_name(j),
-                axis: Axis::EastWest,
-                coord: coord(j),
-                width: w,
-            });
+            roads.push(Road { id: n + j, name: street_name(j), axis: Axis::EastWest, coord: coord(j), width: w });
         }
         let mut intersections = Vec::with_capacity(n * n);
         for j in 0..n {
@@ -297,8 +270,7 @@ impl City {
         };
         let mut rng = Rng::stream(seed, 0xC17E);
         let total_blocks = nb * nb;
-        let n_parks =
-            ((params.park_fraction * total_blocks as f64).round() as usize).min(total_blocks);
+        let n_parks = ((params.park_fraction * total_blocks as f64).round() as usize).min(total_blocks);
         let mut is_park = vec![false; total_blocks];
         let mut central_park: Option<usize> = None;
         if n_parks > 0 {
@@ -309,12 +281,7 @@ impl City {
                 for dj in -1i64..=1 {
                     for di in -1i64..=1 {
                         let (bi, bj) = (c as i64 + di, c as i64 + dj);
-                        if (di, dj) != (0, 0)
-                            && bi >= 0
-                            && bj >= 0
-                            && (bi as usize) < nb
-                            && (bj as usize) < nb
-                        {
+                        if (di, dj) != (0, 0) && bi >= 0 && bj >= 0 && (bi as usize) < nb && (bj as usize) < nb {
                             cands.push((bi as usize, bj as usize));
                         }
                     }
@@ -420,46 +387,22 @@ impl City {
                 2 => v2(c.x, r.y0 - WALL_EPS),
                 _ => v2(c.x, r.y1 + WALL_EPS),
             };
-            let pos = if city.is_free(pos) {
-                pos
-            } else {
-                city.nearest_free(c)
-            };
-            places.push(Place {
-                name: name.to_string(),
-                kind: PlaceKind::Landmark,
-                pos,
-                radius: 60.0,
-            });
+            let pos = if city.is_free(pos) { pos } else { city.nearest_free(c) };
+            places.push(Place { name: name.to_string(), kind: PlaceKind::Landmark, pos, radius: 60.0 });
         }
         if let Some(k) = central_park {
             let r = block(k % nb, k / nb);
-            places.push(Place {
-                name: "Central Park".into(),
-                kind: PlaceKind::Park,
-                pos: r.centre(),
-                radius: 60.0,
-            });
+            places.push(Place { name: "Central Park".into(), kind: PlaceKind::Park, pos: r.centre(), radius: 60.0 });
         }
         for it in &city.intersections {
-            places.push(Place {
-                name: it.name.clone(),
-                kind: PlaceKind::Intersection,
-                pos: it.pos,
-                radius: 20.0,
-            });
+            places.push(Place { name: it.name.clone(), kind: PlaceKind::Intersection, pos: it.pos, radius: 20.0 });
         }
         for r in &city.roads {
             let pos = match r.axis {
                 Axis::NorthSouth => v2(r.coord, size / 2.0),
                 Axis::EastWest => v2(size / 2.0, r.coord),
             };
-            places.push(Place {
-                name: r.name.clone(),
-                kind: PlaceKind::Road,
-                pos,
-                radius: size / 2.0,
-            });
+            places.push(Place { name: r.name.clone(), kind: PlaceKind::Road, pos, radius: size / 2.0 });
         }
         city.places = places;
         city
@@ -498,11 +441,7 @@ impl City {
     /// True when `p` is inside the map and not inside (or on the wall of) any building.
     /// O(1) via the per-cell building index.
     pub fn is_free(&self, p: Vec2) -> bool {
-        self.in_map(p)
-            && !self
-                .buildings_near(p)
-                .iter()
-                .any(|&b| self.buildings[b as usize].contains(p))
+        self.in_map(p) && !self.buildings_near(p).iter().any(|&b| self.buildings[b as usize].contains(p))
     }
 
     /// True when the straight segment `a–b` stays in the map and touches no building
@@ -588,12 +527,9 @@ impl City {
             if !r.contains(q) {
                 continue;
             }
-            for cand in [
-                v2(r.x0 - WALL_EPS, q.y),
-                v2(r.x1 + WALL_EPS, q.y),
-                v2(q.x, r.y0 - WALL_EPS),
-                v2(q.x, r.y1 + WALL_EPS),
-            ] {
+            for cand in
+                [v2(r.x0 - WALL_EPS, q.y), v2(r.x1 + WALL_EPS, q.y), v2(q.x, r.y0 - WALL_EPS), v2(q.x, r.y1 + WALL_EPS)]
+            {
                 let dd = (cand - q).norm();
                 if best.is_none_or(|(bd, _)| dd < bd) && self.is_free(cand) {
                     best = Some((dd, cand));
@@ -611,9 +547,7 @@ impl City {
 
     /// The place with exactly this name, ignoring ASCII case.
     pub fn place(&self, name: &str) -> Option<&Place> {
-        self.places
-            .iter()
-            .find(|p| p.name.eq_ignore_ascii_case(name))
+        self.places.iter().find(|p| p.name.eq_ignore_ascii_case(name))
     }
 
     /// The id of the intersection nearest to `p` if it is within `tol` metres.
@@ -727,10 +661,7 @@ mod tests {
         let hall = sut.place("city hall").unwrap();
         assert_eq!((hall.kind, hall.radius), (PlaceKind::Landmark, 60.0));
         let road = sut.place("oak street").unwrap();
-        assert_eq!(
-            (road.kind, road.radius, road.pos),
-            (PlaceKind::Road, 500.0, v2(500.0, 550.0))
-        );
+        assert_eq!((road.kind, road.radius, road.pos), (PlaceKind::Road, 500.0, v2(500.0, 550.0)));
     }
 
     #[test]
@@ -882,20 +813,10 @@ mod tests {
     fn city_params_deserialize_with_defaults_and_reject_unknown_fields() {
         use serde::Deserialize;
         use serde::de::value::{Error, MapDeserializer};
-        let sut = CityParams::deserialize(MapDeserializer::<_, Error>::new(
-            vec![("size_m", 500.0)].into_iter(),
-        ))
-        .unwrap();
-        assert_eq!(
-            sut,
-            CityParams {
-                size_m: 500.0,
-                ..CityParams::default()
-            }
-        );
-        let bad = CityParams::deserialize(MapDeserializer::<_, Error>::new(
-            vec![("size", 500.0)].into_iter(),
-        ));
+        let sut =
+            CityParams::deserialize(MapDeserializer::<_, Error>::new(vec![("size_m", 500.0)].into_iter())).unwrap();
+        assert_eq!(sut, CityParams { size_m: 500.0, ..CityParams::default() });
+        let bad = CityParams::deserialize(MapDeserializer::<_, Error>::new(vec![("size", 500.0)].into_iter()));
         assert!(bad.is_err());
         assert_eq!(CityParams::default().sanitized(), CityParams::default());
     }

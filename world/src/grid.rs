@@ -50,32 +50,13 @@ impl Grid {
     /// Non-finite or non-positive inputs are replaced by sane values (cell 1 m, one cell
     /// per axis); cells are enlarged if more than 4096 would be needed along an axis.
     pub fn new(size_x: f64, size_y: f64, cell: f64) -> Grid {
-        let mut cell = if cell.is_finite() && cell > 0.0 {
-            cell
-        } else {
-            1.0
-        };
-        let sx = if size_x.is_finite() && size_x > 0.0 {
-            size_x
-        } else {
-            cell
-        };
-        let sy = if size_y.is_finite() && size_y > 0.0 {
-            size_y
-        } else {
-            cell
-        };
-        cell = cell
-            .max(sx / MAX_CELLS_PER_AXIS as f64)
-            .max(sy / MAX_CELLS_PER_AXIS as f64);
+        let mut cell = if cell.is_finite() && cell > 0.0 { cell } else { 1.0 };
+        let sx = if size_x.is_finite() && size_x > 0.0 { size_x } else { cell };
+        let sy = if size_y.is_finite() && size_y > 0.0 { size_y } else { cell };
+        cell = cell.max(sx / MAX_CELLS_PER_AXIS as f64).max(sy / MAX_CELLS_PER_AXIS as f64);
         let count = |s: f64| ((s / cell).ceil() as usize).clamp(1, MAX_CELLS_PER_AXIS);
         let (nx, ny) = (count(sx), count(sy));
-        Grid {
-            cell,
-            nx,
-            ny,
-            blocked: vec![false; nx * ny],
-        }
+        Grid { cell, nx, ny, blocked: vec![false; nx * ny] }
     }
 
     /// The cell containing `p`, or `None` when `p` is outside the grid or not finite.
@@ -89,10 +70,7 @@ impl Grid {
         if fx < 0.0 || fy < 0.0 || fx > self.nx as f64 || fy > self.ny as f64 {
             return None;
         }
-        Some((
-            (fx as usize).min(self.nx - 1),
-            (fy as usize).min(self.ny - 1),
-        ))
+        Some(((fx as usize).min(self.nx - 1), (fy as usize).min(self.ny - 1)))
     }
 
     /// The centre of cell `(ix, iy)` in map metres (not range-checked).
@@ -120,12 +98,7 @@ impl Grid {
     /// corner both side cells are visited too, so the traversal is conservative.
     /// Stops early and returns `false` as soon as `visit` returns `false`; also returns
     /// `false` (visiting nothing) when either endpoint is outside the grid.
-    pub fn walk_segment(
-        &self,
-        a: Vec2,
-        b: Vec2,
-        mut visit: impl FnMut(usize, usize) -> bool,
-    ) -> bool {
+    pub fn walk_segment(&self, a: Vec2, b: Vec2, mut visit: impl FnMut(usize, usize) -> bool) -> bool {
         let (Some((ax, ay)), Some((bx, by))) = (self.cell_of(a), self.cell_of(b)) else {
             return false;
         };
@@ -190,10 +163,7 @@ impl Grid {
         if !finite(p) {
             return None;
         }
-        let q = v2(
-            p.x.clamp(0.0, self.nx as f64 * self.cell),
-            p.y.clamp(0.0, self.ny as f64 * self.cell),
-        );
+        let q = v2(p.x.clamp(0.0, self.nx as f64 * self.cell), p.y.clamp(0.0, self.ny as f64 * self.cell));
         let (cx, cy) = self.cell_of(q)?;
         if !self.is_blocked_cell(cx, cy) {
             return Some(q);
@@ -255,11 +225,7 @@ impl Grid {
 /// `d` as an `f32` no smaller than `d` (for heap keys; `d` is finite and non-negative).
 fn round_up_f32(d: f64) -> f32 {
     let f = d as f32;
-    if (f as f64) < d {
-        f32::from_bits(f.to_bits() + 1)
-    } else {
-        f
-    }
+    if (f as f64) < d { f32::from_bits(f.to_bits() + 1) } else { f }
 }
 
 /// Amanatides–Woo set-up for one axis: (step, t per cell, t of the first boundary).
@@ -294,14 +260,8 @@ impl DistanceField {
     /// Unreachable cells hold `f64::INFINITY`.
     pub fn compute(grid: &Grid, goal: Vec2) -> DistanceField {
         let n = grid.nx * grid.ny;
-        let mut field = DistanceField {
-            goal,
-            cell: grid.cell,
-            nx: grid.nx,
-            ny: grid.ny,
-            dist: vec![f64::INFINITY; n],
-            seed: None,
-        };
+        let mut field =
+            DistanceField { goal, cell: grid.cell, nx: grid.nx, ny: grid.ny, dist: vec![f64::INFINITY; n], seed: None };
         if !finite(goal) {
             return field;
         }
@@ -332,18 +292,13 @@ impl DistanceField {
         let pw_i = pw as isize;
         let orth_moves = [1isize, -1, pw_i, -pw_i];
         // (diagonal offset, its two orthogonal components)
-        let diag_moves = [
-            (pw_i + 1, 1isize, pw_i),
-            (pw_i - 1, -1, pw_i),
-            (-pw_i + 1, 1, -pw_i),
-            (-pw_i - 1, -1, -pw_i),
-        ];
+        let diag_moves =
+            [(pw_i + 1, 1isize, pw_i), (pw_i - 1, -1, pw_i), (-pw_i + 1, 1, -pw_i), (-pw_i - 1, -1, -pw_i)];
         // Heap keys pack the distance rounded up to f32 (order-preserving bits for
         // non-negative floats) above the cell index. Ties in the rounded key may pop a
         // hair out of order; improved cells are simply pushed again (label-correcting),
         // so the final distances are exact.
-        let key =
-            |d: f64, i: usize| -> u64 { ((round_up_f32(d).to_bits() as u64) << 32) | i as u64 };
+        let key = |d: f64, i: usize| -> u64 { ((round_up_f32(d).to_bits() as u64) << 32) | i as u64 };
         let ps = (sy + 1) * pw + sx + 1;
         pd[ps] = field.dist[s];
         let mut heap: BinaryHeap<Reverse<u64>> = BinaryHeap::with_capacity(n.min(1 << 16));
@@ -365,11 +320,7 @@ impl DistanceField {
             let nd = d + diag;
             for (o, a, b) in diag_moves {
                 let j = idx.wrapping_add_signed(o);
-                if free[j]
-                    && nd < pd[j]
-                    && free[idx.wrapping_add_signed(a)]
-                    && free[idx.wrapping_add_signed(b)]
-                {
+                if free[j] && nd < pd[j] && free[idx.wrapping_add_signed(a)] && free[idx.wrapping_add_signed(b)] {
                     pd[j] = nd;
                     heap.push(Reverse(key(nd, j)));
                 }
@@ -405,9 +356,7 @@ impl DistanceField {
     /// (a goal just outside a wall still counts as visible).
     fn sees_goal(&self, grid: &Grid, p: Vec2) -> bool {
         let gc = grid.cell_of(self.goal);
-        grid.walk_segment(p, self.goal, |ix, iy| {
-            Some((ix, iy)) == gc || !grid.blocked[iy * grid.nx + ix]
-        })
+        grid.walk_segment(p, self.goal, |ix, iy| Some((ix, iy)) == gc || !grid.blocked[iy * grid.nx + ix])
     }
 
     /// Geodesic distance from `p` to the goal: bilinear interpolation of the four
@@ -430,12 +379,9 @@ impl DistanceField {
         let mut sum = 0.0;
         let mut wsum = 0.0;
         let mut min_val = f64::INFINITY;
-        for (di, dj, w) in [
-            (0, 0, (1.0 - fu) * (1.0 - fv)),
-            (1, 0, fu * (1.0 - fv)),
-            (0, 1, (1.0 - fu) * fv),
-            (1, 1, fu * fv),
-        ] {
+        for (di, dj, w) in
+            [(0, 0, (1.0 - fu) * (1.0 - fv)), (1, 0, fu * (1.0 - fv)), (0, 1, (1.0 - fu) * fv), (1, 1, fu * fv)]
+        {
             let (i, j) = (i0 + di, j0 + dj);
             if i < 0 || j < 0 || i >= self.nx as i64 || j >= self.ny as i64 {
                 continue;
@@ -448,11 +394,7 @@ impl DistanceField {
             }
         }
         let r = if wsum > 1e-12 { sum / wsum } else { min_val };
-        if r.is_finite() {
-            r.max(dg)
-        } else {
-            f64::INFINITY
-        }
+        if r.is_finite() { r.max(dg) } else { f64::INFINITY }
     }
 
     /// The neighbour of `idx` with the smallest distance, if strictly smaller (the parent).
@@ -599,11 +541,7 @@ impl DistanceField {
         pts.push(self.goal);
         let last = pts.len() - 1;
         let visible = |a: Vec2, k: usize, pts: &[Vec2]| {
-            if k == last {
-                self.sees_goal(grid, a)
-            } else {
-                grid.line_of_sight(a, pts[k])
-            }
+            if k == last { self.sees_goal(grid, a) } else { grid.line_of_sight(a, pts[k]) }
         };
         let mut i = 0;
         while i < pts.len() {
@@ -660,12 +598,7 @@ mod tests {
 
     #[test]
     fn silly_grid_parameters_do_not_panic() {
-        for (x, y, c) in [
-            (f64::NAN, 1.0, 1.0),
-            (0.0, 0.0, 0.0),
-            (1e12, 1e12, 1e-9),
-            (-5.0, 3.0, f64::INFINITY),
-        ] {
+        for (x, y, c) in [(f64::NAN, 1.0, 1.0), (0.0, 0.0, 0.0), (1e12, 1e12, 1e-9), (-5.0, 3.0, f64::INFINITY)] {
             let sut = Grid::new(x, y, c);
             assert!(sut.nx >= 1 && sut.ny >= 1 && sut.nx <= 4096 && sut.ny <= 4096);
             assert!(sut.cell.is_finite() && sut.cell > 0.0);
@@ -725,13 +658,7 @@ mod tests {
         let g = Grid::new(1000.0, 1000.0, 10.0);
         let goal = v2(505.0, 505.0);
         let sut = DistanceField::compute(&g, goal);
-        for p in [
-            v2(905.0, 505.0),
-            v2(505.0, 105.0),
-            v2(805.0, 805.0),
-            v2(205.0, 805.0),
-            v2(515.0, 495.0),
-        ] {
+        for p in [v2(905.0, 505.0), v2(505.0, 105.0), v2(805.0, 805.0), v2(205.0, 805.0), v2(515.0, 495.0)] {
             let d = sut.distance(&g, p);
             assert!((d - (p - goal).norm()).abs() < 1e-9, "{p:?}: {d}");
         }
@@ -902,8 +829,6 @@ mod tests {
         };
         let (cb, cm) = time(&blocky_grid());
         let (ob, om) = time(&Grid::new(1000.0, 1000.0, 10.0));
-        println!(
-            "DistanceField::compute 100x100 (best/median us): city {cb:.1}/{cm:.1}, open {ob:.1}/{om:.1}"
-        );
+        println!("DistanceField::compute 100x100 (best/median us): city {cb:.1}/{cm:.1}, open {ob:.1}/{om:.1}");
     }
 }

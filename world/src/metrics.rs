@@ -116,13 +116,8 @@ impl MetricsAccum {
         let mut responses = self.response_times.clone();
         responses.extend_from_slice(never_served_waits);
         let utilization = {
-            let shares: Vec<f64> = self
-                .service_s
-                .iter()
-                .zip(&self.alive_s)
-                .filter(|(_, a)| **a > 0.0)
-                .map(|(s, a)| s / a)
-                .collect();
+            let shares: Vec<f64> =
+                self.service_s.iter().zip(&self.alive_s).filter(|(_, a)| **a > 0.0).map(|(s, a)| s / a).collect();
             mean(&shares)
         };
         let total_distance: f64 = self.distance_m.iter().sum();

@@ -550,18 +550,35 @@ impl Scenario {
             pos("max_speed", f.max_speed)?;
             pos("max_accel", f.max_accel)?;
             pos("sensing_radius", f.sensing_radius)?;
-            for (k, v) in [("patrol", f.capability.patrol), ("tracking", f.capability.tracking), ("inspection", f.capability.inspection)] {
+            for (k, v) in [
+                ("patrol", f.capability.patrol),
+                ("tracking", f.capability.tracking),
+                ("inspection", f.capability.inspection),
+            ] {
                 unit(k, v)?;
             }
         }
         let fp = &self.field;
-        for (k, v) in [("sigma", fp.sigma), ("r0", fp.r0), ("density_h", fp.density_h), ("slow_radius", fp.slow_radius), ("idle_spread_m", fp.idle_spread_m), ("patrol_cell_weight", fp.patrol_cell_weight)] {
+        for (k, v) in [
+            ("sigma", fp.sigma),
+            ("r0", fp.r0),
+            ("density_h", fp.density_h),
+            ("slow_radius", fp.slow_radius),
+            ("idle_spread_m", fp.idle_spread_m),
+            ("patrol_cell_weight", fp.patrol_cell_weight),
+        ] {
             pos(k, v)?;
         }
         if !(fp.separation_m.is_finite() && fp.separation_m >= 0.0) {
             return bad("separation_m", format!("must be a non-negative number, got {}", fp.separation_m));
         }
-        for (k, v) in [("k", fp.k), ("nu", fp.nu), ("kappa", fp.kappa), ("gamma_gain", fp.gamma_gain), ("sigma_diffusion", fp.sigma_diffusion)] {
+        for (k, v) in [
+            ("k", fp.k),
+            ("nu", fp.nu),
+            ("kappa", fp.kappa),
+            ("gamma_gain", fp.gamma_gain),
+            ("sigma_diffusion", fp.sigma_diffusion),
+        ] {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(k, format!("must be a non-negative number, got {v}"));
             }
@@ -612,13 +629,17 @@ impl Scenario {
                 return bad("at_s", format!("must be a non-negative time, got {}", ins.at_s));
             }
             if let Some(r) = ins.repeat_every_s
-                && !(r.is_finite() && r >= 1.0) {
-                    return bad("repeat_every_s", format!("must be at least 1 s, got {r}"));
-                }
+                && !(r.is_finite() && r >= 1.0)
+            {
+                return bad("repeat_every_s", format!("must be at least 1 s, got {r}"));
+            }
             for t in &ins.tasks {
                 specs += 1;
                 if !(t.x.is_finite() && t.y.is_finite() && (0.0..=size).contains(&t.x) && (0.0..=size).contains(&t.y)) {
-                    return bad("x", format!("task ({}, {}) of \"{}\" lies outside the {size} m map", t.x, t.y, ins.text));
+                    return bad(
+                        "x",
+                        format!("task ({}, {}) of \"{}\" lies outside the {size} m map", t.x, t.y, ins.text),
+                    );
                 }
                 pos("radius", t.radius)?;
                 if !(t.weight > 0.0 && t.weight <= 1.0) {
@@ -668,11 +689,12 @@ impl Scenario {
 
 /// The 1-based line of the first `key = ...` assignment in `text`.
 fn line_of_key(text: &str, key: &str) -> Option<usize> {
-    text.lines().position(|l| {
-        let l = l.trim_start();
-        l.strip_prefix(key).is_some_and(|rest| rest.trim_start().starts_with('='))
-    })
-    .map(|i| i + 1)
+    text.lines()
+        .position(|l| {
+            let l = l.trim_start();
+            l.strip_prefix(key).is_some_and(|rest| rest.trim_start().starts_with('='))
+        })
+        .map(|i| i + 1)
 }
 
 #[cfg(test)]

@@ -80,7 +80,8 @@ pub fn run(args: &WorldArgs) -> Result<()> {
     let spec_sub = channels::subscriber(&rc.task_spec(&node)?, &names.task_spec)?;
     // Centralized baselines: the world also waits for the planner's plan of each tick.
     let centralized = env.scenario.algorithm.is_centralized();
-    let assign_sub = if centralized { Some(channels::subscriber(&rc.assignment(&node)?, &names.assignment)?) } else { None };
+    let assign_sub =
+        if centralized { Some(channels::subscriber(&rc.assignment(&node)?, &names.assignment)?) } else { None };
     let mut planned_tick: Option<u64> = None;
 
     let deadline = Instant::now() + Duration::from_secs_f64(args.startup_timeout_s);
@@ -146,9 +147,10 @@ pub fn run(args: &WorldArgs) -> Result<()> {
                 drain_commands(&cmd_sub, n, &mut newest, &mut decision_us, &mut rejected, |t| t == k);
                 for (c, latest) in cmds.iter_mut().zip(&newest) {
                     if let Some((t, v)) = latest
-                        && *t == k {
-                            *c = Some(*v);
-                        }
+                        && *t == k
+                    {
+                        *c = Some(*v);
+                    }
                 }
                 if let Some(sub) = &assign_sub {
                     while let Ok(Some(a)) = sub.receive() {
@@ -324,13 +326,15 @@ fn dead_agents(rc: &RunConfig, waiting: &[u32]) -> Vec<u32> {
     let mut dead = Vec::new();
     let _ = Node::<channels::Svc>::list(&rc.config, |node_state| {
         if let NodeState::Dead(view) = &node_state
-            && let Some(details) = view.details() {
-                let name = details.name().as_str().to_owned();
-                if let Some(id) = name.strip_prefix("cf-agent-").and_then(|s| s.parse::<u32>().ok())
-                    && waiting.contains(&id) {
-                        dead.push(id);
-                    }
+            && let Some(details) = view.details()
+        {
+            let name = details.name().as_str().to_owned();
+            if let Some(id) = name.strip_prefix("cf-agent-").and_then(|s| s.parse::<u32>().ok())
+                && waiting.contains(&id)
+            {
+                dead.push(id);
             }
+        }
         CallbackProgression::Continue
     });
     dead.sort_unstable();

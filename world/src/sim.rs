@@ -192,11 +192,12 @@ pub fn scenario_specs(sc: &Scenario) -> Vec<Pending> {
 /// Mark a UAV lost (its agent is known dead).
 pub fn mark_lost(state: &mut WorldState, id: u32) {
     if let Some(u) = state.uavs.get_mut(id as usize)
-        && u.status != uav_status::LOST {
-            u.status = uav_status::LOST;
-            u.vel = Vec2::zeros();
-            state.metrics.uavs_lost += 1;
-        }
+        && u.status != uav_status::LOST
+    {
+        u.status = uav_status::LOST;
+        u.vel = Vec2::zeros();
+        state.metrics.uavs_lost += 1;
+    }
 }
 
 /// Advance the episode by one tick. `commands[i]` is UAV i's desired velocity for this tick,
@@ -229,10 +230,11 @@ fn stage_commands(state: &mut WorldState, env: &Env, commands: &[Option<Vec2>]) 
             }
             let mut cmd = commands.get(u.id as usize).copied().flatten();
             if let Some(c) = cmd
-                && (!finite(c) || c.norm() > ABSURD_SPEED_FACTOR * u.max_speed) {
-                    m.quarantined_commands += 1;
-                    cmd = None;
-                }
+                && (!finite(c) || c.norm() > ABSURD_SPEED_FACTOR * u.max_speed)
+            {
+                m.quarantined_commands += 1;
+                cmd = None;
+            }
             match cmd {
                 Some(c) => {
                     u.missing = 0;
@@ -331,7 +333,11 @@ pub fn release_spec(state: &mut WorldState, env: &Env, spec: &TaskSpec, origin: 
     let deadline = spec.deadline_s.unwrap_or(params.deadline_s);
     let (entity, pos) = bind_entity(state, env, spec, anchor, t + deadline);
     let min_sensing = |cap: usize| {
-        sc.fleet.iter().filter(|f| f.capability.as_array()[cap] > 0.0).map(|f| f.sensing_radius).fold(f64::INFINITY, f64::min)
+        sc.fleet
+            .iter()
+            .filter(|f| f.capability.as_array()[cap] > 0.0)
+            .map(|f| f.sensing_radius)
+            .fold(f64::INFINITY, f64::min)
     };
     let (radius, service_needed, patrol) = match spec.kind {
         TaskType::Patrol => {
@@ -376,9 +382,7 @@ pub fn release_spec(state: &mut WorldState, env: &Env, spec: &TaskSpec, origin: 
 fn bind_entity(state: &mut WorldState, env: &Env, spec: &TaskSpec, anchor: Vec2, until: f64) -> (Entity, Vec2) {
     let city = &env.city;
     let extent = spec.radius.max(20.0);
-    let taken = |state: &WorldState, e: Entity| {
-        state.tasks.iter().any(|t| t.status == Status::Live && t.entity == e)
-    };
+    let taken = |state: &WorldState, e: Entity| state.tasks.iter().any(|t| t.status == Status::Live && t.entity == e);
     match spec.target {
         Target::Vehicle => {
             let ids: Vec<u32> = state
@@ -391,9 +395,10 @@ fn bind_entity(state: &mut WorldState, env: &Env, spec: &TaskSpec, anchor: Vec2,
             let id = pick(&mut state.rng_bind, &ids).or_else(|| nearest_vehicle(state, anchor));
             if let Some(id) = id {
                 if spec.kind == TaskType::Inspection
-                    && let Some(v) = state.traffic.vehicles.iter_mut().find(|v| v.id == id) {
-                        v.stalled_until = v.stalled_until.max(until);
-                    }
+                    && let Some(v) = state.traffic.vehicles.iter_mut().find(|v| v.id == id)
+                {
+                    v.stalled_until = v.stalled_until.max(until);
+                }
                 if let Some(v) = state.traffic.vehicle(id) {
                     return (Entity::Vehicle(id), v.pos);
                 }
@@ -411,9 +416,10 @@ fn bind_entity(state: &mut WorldState, env: &Env, spec: &TaskSpec, anchor: Vec2,
             let id = pick(&mut state.rng_bind, &ids).or_else(|| nearest_pedestrian(state, anchor));
             if let Some(id) = id {
                 if spec.kind == TaskType::Inspection
-                    && let Some(p) = state.traffic.pedestrians.iter_mut().find(|p| p.id == id) {
-                        p.hold_until = p.hold_until.max(until);
-                    }
+                    && let Some(p) = state.traffic.pedestrians.iter_mut().find(|p| p.id == id)
+                {
+                    p.hold_until = p.hold_until.max(until);
+                }
                 if let Some(p) = state.traffic.pedestrian(id) {
                     return (Entity::Pedestrian(id), p.pos);
                 }
@@ -425,10 +431,11 @@ fn bind_entity(state: &mut WorldState, env: &Env, spec: &TaskSpec, anchor: Vec2,
                 .filter(|&i| (state.traffic.lights[i].pos - anchor).norm() <= extent && !taken(state, Entity::Light(i)))
                 .collect();
             let chosen = pick(&mut state.rng_bind, &idx).or_else(|| {
-                (0..state.traffic.lights.len())
-                    .min_by(|&a, &b| {
-                        (state.traffic.lights[a].pos - anchor).norm().total_cmp(&(state.traffic.lights[b].pos - anchor).norm())
-                    })
+                (0..state.traffic.lights.len()).min_by(|&a, &b| {
+                    (state.traffic.lights[a].pos - anchor)
+                        .norm()
+                        .total_cmp(&(state.traffic.lights[b].pos - anchor).norm())
+                })
             });
             match chosen {
                 Some(i) => (Entity::Light(i), state.traffic.lights[i].pos),
@@ -499,11 +506,13 @@ fn stage_events(state: &mut WorldState, env: &Env, dt: f64) {
         let spec = TaskSpec { kind, target, x, y, radius: 150.0, weight: ev.weight, deadline_s: None, service_s: None };
         let before = state.tasks.len();
         release_spec(state, env, &spec, origin);
-        if origin == Origin::SignalFault && state.tasks.len() > before
-            && let Some(Entity::Light(i)) = state.tasks.last().map(|t| t.entity) {
-                let until = state.tasks[before].deadline_t;
-                state.traffic.lights[i].fault_until = state.traffic.lights[i].fault_until.max(until);
-            }
+        if origin == Origin::SignalFault
+            && state.tasks.len() > before
+            && let Some(Entity::Light(i)) = state.tasks.last().map(|t| t.entity)
+        {
+            let until = state.tasks[before].deadline_t;
+            state.traffic.lights[i].fault_until = state.traffic.lights[i].fault_until.max(until);
+        }
     }
 }
 
@@ -618,7 +627,8 @@ fn sweep(g: &mut crate::task::PatrolGrid, p: Vec2, reach: f64) {
     for iy in lo_y..=hi_y as usize {
         for ix in lo_x..=hi_x as usize {
             let bit = 1u64 << (iy * n + ix);
-            if g.cells & bit != 0 && (crate::task::PatrolGrid::centre_of(g.origin, g.cell, ix, iy) - p).norm() <= reach {
+            if g.cells & bit != 0 && (crate::task::PatrolGrid::centre_of(g.origin, g.cell, ix, iy) - p).norm() <= reach
+            {
                 g.swept |= bit;
             }
         }

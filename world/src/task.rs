@@ -119,7 +119,11 @@ impl Task {
         match &self.patrol {
             Some(g) => g.progress(),
             None => {
-                if self.service_needed <= 0.0 { 1.0 } else { (self.service_done / self.service_needed).min(1.0) }
+                if self.service_needed <= 0.0 {
+                    1.0
+                } else {
+                    (self.service_done / self.service_needed).min(1.0)
+                }
             }
         }
     }

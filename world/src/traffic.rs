@@ -83,8 +83,7 @@ impl TrafficParams {
     /// A copy with every field clamped to a sane range (non-finite values take defaults).
     pub fn sanitized(&self) -> TrafficParams {
         let d = TrafficParams::default();
-        let f =
-            |v: f64, def: f64, lo: f64, hi: f64| if v.is_finite() { v.clamp(lo, hi) } else { def };
+        let f = |v: f64, def: f64, lo: f64, hi: f64| if v.is_finite() { v.clamp(lo, hi) } else { def };
         TrafficParams {
             vehicles: self.vehicles.min(5000),
             pedestrians: self.pedestrians.min(20_000),
@@ -300,18 +299,8 @@ fn other(axis: Axis) -> Axis {
 
 impl Layout {
     fn from_city(city: &City) -> Option<Layout> {
-        let xs: Vec<f64> = city
-            .roads
-            .iter()
-            .filter(|r| r.axis == Axis::NorthSouth)
-            .map(|r| r.coord)
-            .collect();
-        let ys: Vec<f64> = city
-            .roads
-            .iter()
-            .filter(|r| r.axis == Axis::EastWest)
-            .map(|r| r.coord)
-            .collect();
+        let xs: Vec<f64> = city.roads.iter().filter(|r| r.axis == Axis::NorthSouth).map(|r| r.coord).collect();
+        let ys: Vec<f64> = city.roads.iter().filter(|r| r.axis == Axis::EastWest).map(|r| r.coord).collect();
         let n = xs.len();
         if n < 2 || ys.len() != n || city.intersections.len() != n * n {
             return None;
@@ -321,14 +310,7 @@ impl Layout {
             return None;
         }
         let sw = (w / 2.0 - SIDEWALK_INSET.min(0.075 * w)).max(0.0);
-        Some(Layout {
-            n,
-            xs,
-            ys,
-            w,
-            lane: w / 4.0,
-            sw,
-        })
+        Some(Layout { n, xs, ys, w, lane: w / 4.0, sw })
     }
 
     /// Coordinates of the roads crossing a road of `axis`.
@@ -383,14 +365,7 @@ impl Layout {
         }
     }
 
-    fn turn_target(
-        &self,
-        axis: Axis,
-        road: usize,
-        dir: i8,
-        m: usize,
-        turn: Turn,
-    ) -> Option<TurnTarget> {
+    fn turn_target(&self, axis: Axis, road: usize, dir: i8, m: usize, turn: Turn) -> Option<TurnTarget> {
         let new_dir = match (axis, turn) {
             (_, Turn::Straight) => return None,
             (Axis::NorthSouth, Turn::Right) | (Axis::EastWest, Turn::Left) => dir,
@@ -416,11 +391,7 @@ impl Layout {
         let straight = ahead >= 0 && ahead < self.n as i64;
         let right = self.turn_target(axis, road, dir, m, Turn::Right).is_some();
         let left = self.turn_target(axis, road, dir, m, Turn::Left).is_some();
-        let ws = [
-            (Turn::Straight, straight, 0.5),
-            (Turn::Right, right, 0.25),
-            (Turn::Left, left, 0.25),
-        ];
+        let ws = [(Turn::Straight, straight, 0.5), (Turn::Right, right, 0.25), (Turn::Left, left, 0.25)];
         let total: f64 = ws.iter().filter(|w| w.1).map(|w| w.2).sum();
         let mut u = rng.unit() * total;
         for (turn, ok, w) in ws {
@@ -431,10 +402,7 @@ impl Layout {
                 u -= w;
             }
         }
-        ws.iter()
-            .find(|w| w.1)
-            .map(|w| w.0)
-            .unwrap_or(Turn::Straight)
+        ws.iter().find(|w| w.1).map(|w| w.0).unwrap_or(Turn::Straight)
     }
 
     // ---- pedestrian network: corners packed as ((j*n + i) << 2) | (qx << 1) | qy ----
@@ -496,12 +464,7 @@ impl Traffic {
                 fault_until: 0.0,
             })
             .collect();
-        let mut traffic = Traffic {
-            t: 0.0,
-            lights,
-            vehicles: Vec::new(),
-            pedestrians: Vec::new(),
-        };
+        let mut traffic = Traffic { t: 0.0, lights, vehicles: Vec::new(), pedestrians: Vec::new() };
         let Some(lay) = Layout::from_city(city) else {
             return traffic;
         };
@@ -510,11 +473,7 @@ impl Traffic {
         let mut lanes: Vec<Vec<f64>> = vec![Vec::new(); 4 * n];
         'vehicles: for _ in 0..p.vehicles {
             for _try in 0..50 {
-                let axis = if rng.chance(0.5) {
-                    Axis::NorthSouth
-                } else {
-                    Axis::EastWest
-                };
+                let axis = if rng.chance(0.5) { Axis::NorthSouth } else { Axis::EastWest };
                 let road = rng.below(n);
                 let dir: i8 = if rng.chance(0.5) { 1 } else { -1 };
                 let cross = lay.cross(axis);
@@ -526,11 +485,7 @@ impl Traffic {
                 if lanes[key].iter().any(|o| (o - s).abs() < MIN_GAP_M + 1.0) {
                     continue;
                 }
-                let next = if dir > 0 {
-                    cross.iter().position(|&c| c > s)
-                } else {
-                    cross.iter().rposition(|&c| c < s)
-                };
+                let next = if dir > 0 { cross.iter().position(|&c| c > s) } else { cross.iter().rposition(|&c| c < s) };
                 let Some(next) = next else { continue };
                 lanes[key].push(s);
                 let turn = lay.choose_turn(axis, road, dir, next, rng);
@@ -561,11 +516,7 @@ impl Traffic {
             for _try in 0..20 {
                 let c = rng.below(4 * n * n) as u32;
                 let k = lay.ped_edges(c, &mut edges);
-                let walks: Vec<u32> = edges[..k]
-                    .iter()
-                    .filter(|e| e.1.is_none())
-                    .map(|e| e.0)
-                    .collect();
+                let walks: Vec<u32> = edges[..k].iter().filter(|e| e.1.is_none()).map(|e| e.0).collect();
                 if !walks.is_empty() {
                     chosen = Some((c, walks[rng.below(walks.len())]));
                     break;
@@ -616,24 +567,14 @@ impl Traffic {
         }
     }
 
-    fn step_vehicles(
-        &mut self,
-        lay: &Layout,
-        p: &TrafficParams,
-        t_new: f64,
-        h: f64,
-        rng: &mut Rng,
-    ) {
+    fn step_vehicles(&mut self, lay: &Layout, p: &TrafficParams, t_new: f64, h: f64, rng: &mut Rng) {
         let nv = self.vehicles.len();
         let vs = &mut self.vehicles;
         let key = |v: &Vehicle| lay.lane_key(v.axis, v.road, v.dir);
         let mut order: Vec<u32> = (0..nv as u32).collect();
         order.sort_by(|&a, &b| {
             let (va, vb) = (&vs[a as usize], &vs[b as usize]);
-            key(va)
-                .cmp(&key(vb))
-                .then((vb.dir as f64 * vb.s).total_cmp(&(va.dir as f64 * va.s)))
-                .then(a.cmp(&b))
+            key(va).cmp(&key(vb)).then((vb.dir as f64 * vb.s).total_cmp(&(va.dir as f64 * va.s))).then(a.cmp(&b))
         });
         // Phase 1: longitudinal motion, front to back in each lane.
         let mut lane_range = vec![(0u32, 0u32); 4 * lay.n];
@@ -647,16 +588,7 @@ impl Traffic {
                 lane_range[k].0 = pos as u32;
             }
             lane_range[k].1 = pos as u32 + 1;
-            advance_vehicle(
-                &mut vs[i as usize],
-                leader,
-                lay,
-                &self.lights,
-                p,
-                t_new,
-                h,
-                rng,
-            );
+            advance_vehicle(&mut vs[i as usize], leader, lay, &self.lights, p, t_new, h, rng);
             leader = Some(vs[i as usize].s);
         }
         // Phase 2: turns, only into free space in the target lane.
@@ -677,9 +609,7 @@ impl Traffic {
             let blocked = order[a as usize..b as usize].iter().any(|&j| {
                 let o = &vs[j as usize];
                 j as usize != i && key(o) == tk && (o.s - tt.s_new).abs() < MIN_GAP_M
-            }) || merged
-                .iter()
-                .any(|&(mk, s)| mk == tk && (s - tt.s_new).abs() < MIN_GAP_M);
+            }) || merged.iter().any(|&(mk, s)| mk == tk && (s - tt.s_new).abs() < MIN_GAP_M);
             if blocked {
                 vs[i].speed = 0.0;
                 continue;
@@ -703,14 +633,7 @@ impl Traffic {
         }
     }
 
-    fn step_pedestrians(
-        &mut self,
-        lay: &Layout,
-        p: &TrafficParams,
-        t_new: f64,
-        h: f64,
-        rng: &mut Rng,
-    ) {
+    fn step_pedestrians(&mut self, lay: &Layout, p: &TrafficParams, t_new: f64, h: f64, rng: &mut Rng) {
         let mut edges = [(0u32, None); 4];
         for ped in &mut self.pedestrians {
             if t_new < ped.hold_until {
@@ -720,10 +643,8 @@ impl Traffic {
             for _ in 0..8 {
                 if ped.waiting {
                     let axis = ped.cross.unwrap_or(Axis::NorthSouth);
-                    let green = self
-                        .lights
-                        .get(ped.isect as usize)
-                        .is_some_and(|l| l.signal(p, t_new, axis) == Signal::Green);
+                    let green =
+                        self.lights.get(ped.isect as usize).is_some_and(|l| l.signal(p, t_new, axis) == Signal::Green);
                     if !green {
                         break;
                     }
@@ -787,11 +708,7 @@ impl Traffic {
 fn ped_pos(lay: &Layout, ped: &Pedestrian) -> Vec2 {
     let a = lay.corner_pos(ped.from);
     let b = lay.corner_pos(ped.to);
-    let f = if ped.len > 1e-9 {
-        (ped.along / ped.len).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
+    let f = if ped.len > 1e-9 { (ped.along / ped.len).clamp(0.0, 1.0) } else { 0.0 };
     a + (b - a) * f
 }
 
@@ -851,19 +768,11 @@ fn advance_vehicle(
         v_cap = v_cap.min((2.0 * BRAKE * soft.max(0.0)).sqrt());
     }
     let v0 = v.speed;
-    let v1 = if v_cap > v0 {
-        (v0 + ACCEL * h).min(v_cap)
-    } else {
-        (v0 - BRAKE_MAX * h).max(v_cap)
-    };
+    let v1 = if v_cap > v0 { (v0 + ACCEL * h).min(v_cap) } else { (v0 - BRAKE_MAX * h).max(v_cap) };
     let want = 0.5 * (v0 + v1) * h;
     let mv = want.min(hard).max(0.0);
     v.s += d * mv;
-    v.speed = if mv < want - 1e-12 {
-        v1.min(mv / h)
-    } else {
-        v1
-    };
+    v.speed = if mv < want - 1e-12 { v1.min(mv / h) } else { v1 };
     if stopping_for_fault {
         if d * (s_stop - v.s) < 0.5 && v.speed < 0.1 {
             match v.wait_since {
@@ -906,11 +815,7 @@ mod tests {
     /// Stop-line status of a vehicle: (lane key, next intersection, upstream-or-at line).
     fn line_state(lay: &Layout, v: &Vehicle) -> (usize, usize, bool) {
         let s_stop = lay.stop_s(v.axis, v.next, v.dir);
-        (
-            lay.lane_key(v.axis, v.road, v.dir),
-            v.next,
-            v.dir as f64 * (s_stop - v.s) >= -1e-9,
-        )
+        (lay.lane_key(v.axis, v.road, v.dir), v.next, v.dir as f64 * (s_stop - v.s) >= -1e-9)
     }
 
     fn check_lane_gaps(lay: &Layout, sut: &Traffic) {
@@ -921,12 +826,7 @@ mod tests {
         for lane in &mut by_lane {
             lane.sort_by(f64::total_cmp);
             for w in lane.windows(2) {
-                assert!(
-                    w[1] - w[0] >= MIN_GAP_M - 1e-9,
-                    "gap {} at t={}",
-                    w[1] - w[0],
-                    sut.t
-                );
+                assert!(w[1] - w[0] >= MIN_GAP_M - 1e-9, "gap {} at t={}", w[1] - w[0], sut.t);
             }
         }
     }
@@ -934,12 +834,7 @@ mod tests {
     #[test]
     fn signals_cycle_green_yellow_red_and_never_give_both_axes_green() {
         let p = TrafficParams::default();
-        let sut = TrafficLight {
-            intersection: 0,
-            pos: v2(50.0, 50.0),
-            offset_s: 7.0,
-            fault_until: 0.0,
-        };
+        let sut = TrafficLight { intersection: 0, pos: v2(50.0, 50.0), offset_s: 7.0, fault_until: 0.0 };
         let mut seen = [0usize; 3];
         let mut t = 0.0;
         while t < 120.0 {
@@ -956,10 +851,7 @@ mod tests {
         assert_eq!(sut.signal(&p, 22.0, Axis::NorthSouth), Signal::Red);
         assert_eq!(sut.signal(&p, 22.0, Axis::EastWest), Signal::Red);
         assert_eq!(sut.signal(&p, 24.0, Axis::EastWest), Signal::Green);
-        let dark = TrafficLight {
-            fault_until: 100.0,
-            ..sut
-        };
+        let dark = TrafficLight { fault_until: 100.0, ..sut };
         assert!(dark.is_faulted(50.0) && !dark.is_faulted(100.0));
         assert_eq!(dark.signal(&p, 0.0, Axis::NorthSouth), Signal::Red);
         assert_eq!(dark.signal(&p, 0.0, Axis::EastWest), Signal::Red);
@@ -1008,11 +900,7 @@ mod tests {
     #[test]
     fn no_entity_is_ever_inside_a_building_or_off_the_map() {
         let city = City::generate(&CityParams::default(), 5);
-        let p = TrafficParams {
-            vehicles: 300,
-            pedestrians: 600,
-            ..TrafficParams::default()
-        };
+        let p = TrafficParams { vehicles: 300, pedestrians: 600, ..TrafficParams::default() };
         let (mut sut, mut rng) = spawn(&city, &p, 3);
         for step in 0..6000 {
             sut.step(&city, &p, 0.1, &mut rng);
@@ -1031,10 +919,7 @@ mod tests {
     fn vehicles_stop_at_red_lights() {
         let city = city();
         let lay = Layout::from_city(&city).unwrap();
-        let p = TrafficParams {
-            vehicles: 300,
-            ..TrafficParams::default()
-        };
+        let p = TrafficParams { vehicles: 300, ..TrafficParams::default() };
         let (mut sut, mut rng) = spawn(&city, &p, 9);
         let mut crossings = 0;
         let mut waited_at_red = 0;
@@ -1048,22 +933,12 @@ mod tests {
                 }
                 let now = line_state(&lay, v);
                 let crossed = now.0 != lane || now.1 != next || !now.2;
-                let axis = if lane / 2 < lay.n {
-                    Axis::NorthSouth
-                } else {
-                    Axis::EastWest
-                };
+                let axis = if lane / 2 < lay.n { Axis::NorthSouth } else { Axis::EastWest };
                 let road = (lane / 2) % lay.n;
                 let sig = sut.lights[lay.isect(axis, road, next)].signal(&p, sut.t, axis);
                 if crossed {
                     crossings += 1;
-                    assert_ne!(
-                        sig,
-                        Signal::Red,
-                        "vehicle {} ran a red at t={}",
-                        v.id,
-                        sut.t
-                    );
+                    assert_ne!(sig, Signal::Red, "vehicle {} ran a red at t={}", v.id, sut.t);
                 } else if sig == Signal::Red && v.speed == 0.0 {
                     waited_at_red += 1;
                 }
@@ -1093,11 +968,7 @@ mod tests {
     fn in_lane_gaps_never_drop_below_the_minimum() {
         let city = city();
         let lay = Layout::from_city(&city).unwrap();
-        let p = TrafficParams {
-            vehicles: 600,
-            pedestrians: 0,
-            ..TrafficParams::default()
-        };
+        let p = TrafficParams { vehicles: 600, pedestrians: 0, ..TrafficParams::default() };
         let (mut sut, mut rng) = spawn(&city, &p, 12);
         assert_eq!(sut.vehicles.len(), 600);
         for _ in 0..3000 {
@@ -1113,9 +984,7 @@ mod tests {
             .iter_mut()
             .map(|l| {
                 l.sort_by(f64::total_cmp);
-                l.windows(2)
-                    .filter(|w| w[1] - w[0] < QUEUE_GAP + 0.5)
-                    .count()
+                l.windows(2).filter(|w| w[1] - w[0] < QUEUE_GAP + 0.5).count()
             })
             .sum::<usize>();
         assert!(close > 10, "{close}");
@@ -1125,11 +994,7 @@ mod tests {
     fn a_stalled_vehicle_stands_still_and_the_ones_behind_queue() {
         let city = city();
         let lay = Layout::from_city(&city).unwrap();
-        let p = TrafficParams {
-            vehicles: 400,
-            pedestrians: 0,
-            ..TrafficParams::default()
-        };
+        let p = TrafficParams { vehicles: 400, pedestrians: 0, ..TrafficParams::default() };
         let (mut sut, mut rng) = spawn(&city, &p, 21);
         // Stall a vehicle in the middle of a block on its lane.
         let id = sut
@@ -1143,11 +1008,7 @@ mod tests {
             .unwrap();
         sut.vehicles[id].stalled_until = 200.0;
         let pos = sut.vehicles[id].pos;
-        let lane = lay.lane_key(
-            sut.vehicles[id].axis,
-            sut.vehicles[id].road,
-            sut.vehicles[id].dir,
-        );
+        let lane = lay.lane_key(sut.vehicles[id].axis, sut.vehicles[id].road, sut.vehicles[id].dir);
         for _ in 0..1800 {
             sut.step(&city, &p, 0.1, &mut rng);
             assert_eq!(sut.vehicles[id].pos, pos);
@@ -1164,14 +1025,8 @@ mod tests {
         assert!(behind.len() >= 2, "{}", behind.len());
         let gap1 = d * (me.s - behind[0].s);
         let gap2 = d * (behind[0].s - behind[1].s);
-        assert!(
-            (MIN_GAP_M - 1e-9..=QUEUE_GAP + 0.5).contains(&gap1),
-            "{gap1}"
-        );
-        assert!(
-            (MIN_GAP_M - 1e-9..=QUEUE_GAP + 0.5).contains(&gap2),
-            "{gap2}"
-        );
+        assert!((MIN_GAP_M - 1e-9..=QUEUE_GAP + 0.5).contains(&gap1), "{gap1}");
+        assert!((MIN_GAP_M - 1e-9..=QUEUE_GAP + 0.5).contains(&gap2), "{gap2}");
         assert!(behind[0].speed < 0.1 && behind[1].speed < 0.1);
         // Once the stall ends it drives off again.
         for _ in 0..300 {
@@ -1184,10 +1039,7 @@ mod tests {
     fn a_faulted_light_acts_as_an_all_way_stop() {
         let city = city();
         let lay = Layout::from_city(&city).unwrap();
-        let p = TrafficParams {
-            vehicles: 300,
-            ..TrafficParams::default()
-        };
+        let p = TrafficParams { vehicles: 300, ..TrafficParams::default() };
         let (mut sut, mut rng) = spawn(&city, &p, 17);
         for l in &mut sut.lights {
             l.fault_until = 1e9;
@@ -1201,17 +1053,9 @@ mod tests {
                 let (lane, next, upstream) = before[i];
                 let now = line_state(&lay, v);
                 if upstream && (now.0 != lane || now.1 != next || !now.2) {
-                    let axis = if lane / 2 < lay.n {
-                        Axis::NorthSouth
-                    } else {
-                        Axis::EastWest
-                    };
+                    let axis = if lane / 2 < lay.n { Axis::NorthSouth } else { Axis::EastWest };
                     let since = rest_since[i].expect("crossed a dark light without stopping");
-                    assert!(
-                        sut.t - since >= ALL_WAY_STOP_S - 0.05,
-                        "waited only {}",
-                        sut.t - since
-                    );
+                    assert!(sut.t - since >= ALL_WAY_STOP_S - 0.05, "waited only {}", sut.t - since);
                     crossings[(axis == Axis::EastWest) as usize] += 1;
                 }
                 let (_, _, up) = line_state(&lay, v);
@@ -1230,32 +1074,19 @@ mod tests {
     #[test]
     fn pedestrians_never_step_onto_a_crosswalk_against_the_signal() {
         let city = city();
-        let p = TrafficParams {
-            pedestrians: 800,
-            ..TrafficParams::default()
-        };
+        let p = TrafficParams { pedestrians: 800, ..TrafficParams::default() };
         let (mut sut, mut rng) = spawn(&city, &p, 5);
         let mut started = 0;
         let mut waiting_seen = 0;
         for _ in 0..4000 {
-            let before: Vec<_> = sut
-                .pedestrians
-                .iter()
-                .map(|q| (q.crossing(), q.from, q.to))
-                .collect();
+            let before: Vec<_> = sut.pedestrians.iter().map(|q| (q.crossing(), q.from, q.to)).collect();
             sut.step(&city, &p, 0.1, &mut rng);
             for (q, b) in sut.pedestrians.iter().zip(&before) {
                 if let Some((ix, axis)) = q.crossing()
                     && (b.0.is_none() || (b.1, b.2) != (q.from, q.to))
                 {
                     started += 1;
-                    assert_eq!(
-                        sut.lights[ix].signal(&p, sut.t, axis),
-                        Signal::Green,
-                        "ped {} at t={}",
-                        q.id,
-                        sut.t
-                    );
+                    assert_eq!(sut.lights[ix].signal(&p, sut.t, axis), Signal::Green, "ped {} at t={}", q.id, sut.t);
                 }
                 if q.is_waiting() {
                     waiting_seen += 1;
@@ -1285,14 +1116,8 @@ mod tests {
                 assert_eq!(sut.pedestrians[3].pos, held);
             }
             for q in &sut.pedestrians {
-                let on_x = lay
-                    .xs
-                    .iter()
-                    .any(|x| ((q.pos.x - x).abs() - lay.sw).abs() < 1e-6);
-                let on_y = lay
-                    .ys
-                    .iter()
-                    .any(|y| ((q.pos.y - y).abs() - lay.sw).abs() < 1e-6);
+                let on_x = lay.xs.iter().any(|x| ((q.pos.x - x).abs() - lay.sw).abs() < 1e-6);
+                let on_y = lay.ys.iter().any(|y| ((q.pos.y - y).abs() - lay.sw).abs() < 1e-6);
                 assert!(on_x || on_y, "{:?}", q.pos);
             }
         }
@@ -1315,25 +1140,14 @@ mod tests {
                 };
                 assert!(((v.pos - centre).dot(&right) - 5.0).abs() < 1e-9);
                 let c = lay.cross(v.axis);
-                assert!(
-                    v.s >= c[0] - 10.0 && v.s <= c[lay.n - 1] + 10.0,
-                    "{:?}",
-                    v.pos
-                );
+                assert!(v.s >= c[0] - 10.0 && v.s <= c[lay.n - 1] + 10.0, "{:?}", v.pos);
             }
         }
     }
 
     #[test]
     fn silly_inputs_do_not_panic() {
-        let city = City::generate(
-            &CityParams {
-                size_m: 150.0,
-                street_spacing_m: 75.0,
-                ..CityParams::default()
-            },
-            1,
-        );
+        let city = City::generate(&CityParams { size_m: 150.0, street_spacing_m: 75.0, ..CityParams::default() }, 1);
         let p = TrafficParams {
             vehicles: 100_000,
             pedestrians: 50,
@@ -1351,13 +1165,7 @@ mod tests {
             assert!(city.is_free(v.pos));
         }
         // A traffic state stepped with a mismatched city just advances time.
-        let other = City::generate(
-            &CityParams {
-                street_spacing_m: 50.0,
-                ..CityParams::default()
-            },
-            1,
-        );
+        let other = City::generate(&CityParams { street_spacing_m: 50.0, ..CityParams::default() }, 1);
         let t = sut.t;
         sut.step(&other, &p, 1.0, &mut rng);
         assert!((sut.t - t - 1.0).abs() < 1e-9);

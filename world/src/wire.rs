@@ -87,7 +87,11 @@ pub fn msg_to_spec(m: &TaskSpecMsg, map_size: f64) -> Result<Pending, WireError>
         code => return Err(WireError::BadCode { field: "target", code }),
     };
     let in_map = |field, v: f64| {
-        if v.is_finite() && (0.0..=map_size).contains(&v) { Ok(v) } else { Err(WireError::OutOfRange { field, value: v }) }
+        if v.is_finite() && (0.0..=map_size).contains(&v) {
+            Ok(v)
+        } else {
+            Err(WireError::OutOfRange { field, value: v })
+        }
     };
     let positive = |field, v: f64, max: f64| {
         if v.is_finite() && v > 0.0 && v <= max { Ok(v) } else { Err(WireError::OutOfRange { field, value: v }) }
@@ -185,7 +189,8 @@ mod tests {
 
     #[test]
     fn a_command_for_a_uav_that_does_not_exist_is_rejected() {
-        let c = AgentCommand { version: PROTOCOL_VERSION, id: 20, tick: 0, vel: [1.0, 0.0], decision_ns: 0, sent_ns: 0 };
+        let c =
+            AgentCommand { version: PROTOCOL_VERSION, id: 20, tick: 0, vel: [1.0, 0.0], decision_ns: 0, sent_ns: 0 };
         assert!(matches!(command_velocity(&c, 20), Err(WireError::UnknownUav { .. })));
         assert!(command_velocity(&c, 21).is_ok());
     }

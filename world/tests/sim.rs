@@ -27,7 +27,13 @@ fn quiet_scenario(n_uavs: usize) -> Scenario {
     let mut sc = short_scenario(1);
     sc.set_uavs(n_uavs);
     sc.instructions.clear();
-    sc.events = EventRates { crowd_per_min: 0.0, incident_per_min: 0.0, signal_fault_per_min: 0.0, suspect_per_min: 0.0, ..sc.events };
+    sc.events = EventRates {
+        crowd_per_min: 0.0,
+        incident_per_min: 0.0,
+        signal_fault_per_min: 0.0,
+        suspect_per_min: 0.0,
+        ..sc.events
+    };
     sc.tasks.inspection_radius = 30.0;
     sc.tasks.hover_speed = 5.0;
     sc.tasks.patrol_coverage = 0.9;
@@ -75,7 +81,16 @@ fn step_hovering(state: &mut WorldState, env: &Env) {
 }
 
 fn spec(kind: TaskType, target: Target, at: Vec2, radius: f64, deadline_s: f64, service_s: f64) -> TaskSpec {
-    TaskSpec { kind, target, x: at.x, y: at.y, radius, weight: 0.5, deadline_s: Some(deadline_s), service_s: Some(service_s) }
+    TaskSpec {
+        kind,
+        target,
+        x: at.x,
+        y: at.y,
+        radius,
+        weight: 0.5,
+        deadline_s: Some(deadline_s),
+        service_s: Some(service_s),
+    }
 }
 
 /// Release `spec` now; the new task's index.
@@ -195,7 +210,12 @@ fn no_uav_ever_enters_a_building_even_when_commanded_into_walls_at_full_speed() 
         for (u, p0) in sut.uavs.iter().zip(&before) {
             assert!(finite(u.pos), "tick {tick}: UAV {} at {:?}", u.id, u.pos);
             assert!(city.is_free(u.pos), "tick {tick}: UAV {} inside a building at {:?}", u.id, u.pos);
-            assert!(city.segment_free(*p0, u.pos), "tick {tick}: UAV {} cut through a building {p0:?} -> {:?}", u.id, u.pos);
+            assert!(
+                city.segment_free(*p0, u.pos),
+                "tick {tick}: UAV {} cut through a building {p0:?} -> {:?}",
+                u.id,
+                u.pos
+            );
         }
     }
     let summary = sim::summary(&sut, &env);
@@ -286,11 +306,16 @@ fn speed_and_acceleration_limits_hold_every_tick() {
             );
             // A motion stopped at a wall ends in a collision stop (the world's "stops at its
             // edge"); everywhere else the acceleration limit holds.
-            let free_flight = clamp_norm(v0 + clamp_norm(clamp_norm(*want, u.max_speed) - v0, u.max_accel * dt), u.max_speed);
+            let free_flight =
+                clamp_norm(v0 + clamp_norm(clamp_norm(*want, u.max_speed) - v0, u.max_accel * dt), u.max_speed);
             if city.segment_free(*p0, p0 + free_flight * dt) {
                 checked += 1;
                 let dv = (u.vel - v0).norm();
-                assert!(dv <= u.max_accel * dt + 1e-9, "tick {tick}: UAV {} changed speed by {dv} m/s in one tick", u.id);
+                assert!(
+                    dv <= u.max_accel * dt + 1e-9,
+                    "tick {tick}: UAV {} changed speed by {dv} m/s in one tick",
+                    u.id
+                );
             }
         }
     }
@@ -316,7 +341,11 @@ fn an_inspection_task_with_no_uav_nearby_never_completes_and_expires_at_its_dead
     }
     let task = &state.tasks[sut];
     assert_eq!(task.status, Status::Expired);
-    assert!((task.end_t - deadline).abs() <= env.scenario.tick_s + 1e-9, "ended at {} for a deadline at {deadline}", task.end_t);
+    assert!(
+        (task.end_t - deadline).abs() <= env.scenario.tick_s + 1e-9,
+        "ended at {} for a deadline at {deadline}",
+        task.end_t
+    );
     assert_eq!(task.first_service_t, None);
     let summary = sim::summary(&state, &env);
     assert_eq!((summary.tasks_completed, summary.tasks_expired), (0, 1), "{summary:?}");
@@ -328,7 +357,8 @@ fn a_capable_uav_hovering_within_the_service_radius_completes_an_inspection_afte
     let dt = env.scenario.tick_s;
     let dwell_ticks = 30usize;
     let at = loneliest_intersection(&state, &env.city);
-    let sut = release(&mut state, &env, &spec(TaskType::Inspection, Target::Point, at, 20.0, 60.0, dwell_ticks as f64 * dt));
+    let sut =
+        release(&mut state, &env, &spec(TaskType::Inspection, Target::Point, at, 20.0, 60.0, dwell_ticks as f64 * dt));
     // UAV 0 (patrol type, inspection capability > 0) hovers 10 m from the task.
     let p = state.tasks[sut].pos + v2(10.0, 0.0);
     let p = if env.city.is_free(p) { p } else { state.tasks[sut].pos };
@@ -403,7 +433,8 @@ fn a_uav_whose_type_cannot_serve_a_task_does_not_serve_it() {
 #[test]
 fn a_tracking_task_bound_to_a_vehicle_follows_the_vehicle() {
     let (env, mut state) = start(quiet_scenario(2));
-    let sut = release(&mut state, &env, &spec(TaskType::Tracking, Target::Vehicle, v2(500.0, 500.0), 250.0, 120.0, 100.0));
+    let sut =
+        release(&mut state, &env, &spec(TaskType::Tracking, Target::Vehicle, v2(500.0, 500.0), 250.0, 120.0, 100.0));
     let Entity::Vehicle(id) = state.tasks[sut].entity else {
         panic!("bound to {:?}", state.tasks[sut].entity);
     };
@@ -423,7 +454,11 @@ fn a_tracking_task_completes_when_a_tracking_uav_keeps_its_target_in_range_for_t
     let (env, mut state) = start(quiet_scenario(2));
     let dt = env.scenario.tick_s;
     let track_ticks = 40usize;
-    let sut = release(&mut state, &env, &spec(TaskType::Tracking, Target::Vehicle, v2(500.0, 500.0), 250.0, 120.0, track_ticks as f64 * dt));
+    let sut = release(
+        &mut state,
+        &env,
+        &spec(TaskType::Tracking, Target::Vehicle, v2(500.0, 500.0), 250.0, 120.0, track_ticks as f64 * dt),
+    );
     for k in 0..track_ticks + 2 {
         if state.tasks[sut].status != Status::Live {
             assert!(k >= track_ticks, "completed after only {k} ticks");
@@ -454,7 +489,14 @@ fn a_patrol_task_completes_only_after_enough_of_its_cells_have_been_swept() {
     // The tracking UAV (no patrol capability) visiting every cell sweeps nothing.
     let points: Vec<Vec2> = (0..ipc_types::PATROL_CELLS)
         .filter(|c| grid.cells & (1u64 << c) != 0)
-        .map(|c| env.city.nearest_free(PatrolGrid::centre_of(grid.origin, grid.cell, c % ipc_types::PATROL_GRID, c / ipc_types::PATROL_GRID)))
+        .map(|c| {
+            env.city.nearest_free(PatrolGrid::centre_of(
+                grid.origin,
+                grid.cell,
+                c % ipc_types::PATROL_GRID,
+                c / ipc_types::PATROL_GRID,
+            ))
+        })
         .collect();
     let swept_before = state.tasks[sut].patrol.expect("grid").swept;
     for p in &points {

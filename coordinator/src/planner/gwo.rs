@@ -194,7 +194,13 @@ impl Space {
     }
 
     /// `size` uniform positions, the first one the greedy plan if `seed_with_greedy`.
-    pub fn initial_population(&self, problem: &Problem, size: usize, seed_with_greedy: bool, rng: &mut Rng) -> Vec<Vec<f64>> {
+    pub fn initial_population(
+        &self,
+        problem: &Problem,
+        size: usize,
+        seed_with_greedy: bool,
+        rng: &mut Rng,
+    ) -> Vec<Vec<f64>> {
         (0..size)
             .map(|i| {
                 if i == 0 && seed_with_greedy {

@@ -81,18 +81,15 @@ impl Allocator for Hungarian {
 
     fn assign(&mut self, problem: &Problem) -> Vec<Option<usize>> {
         // Columns: one per task slot, then one "idle" column per UAV (cost 0).
-        let slots: Vec<usize> = problem.tasks.iter().enumerate().flat_map(|(t, task)| std::iter::repeat_n(t, task.capacity)).collect();
+        let slots: Vec<usize> =
+            problem.tasks.iter().enumerate().flat_map(|(t, task)| std::iter::repeat_n(t, task.capacity)).collect();
         let n_u = problem.uavs.len();
         let n = n_u.max(slots.len() + n_u);
         let big = INFEASIBLE;
         let mut cost = vec![vec![0.0; n]; n];
         for (r, row) in cost.iter_mut().enumerate() {
             for (c, cell) in row.iter_mut().enumerate() {
-                *cell = if r < n_u && c < slots.len() {
-                    problem.cost(r, slots[c]).min(big)
-                } else {
-                    0.0
-                };
+                *cell = if r < n_u && c < slots.len() { problem.cost(r, slots[c]).min(big) } else { 0.0 };
             }
         }
         let cols = solve_square(&cost);
@@ -154,7 +151,8 @@ mod tests {
             let best = problem.objective(&plan);
             let mut rng = world::rng::Rng::new(seed + 100);
             for _ in 0..200 {
-                let mut other: Vec<Option<usize>> = (0..5).map(|_| if rng.chance(0.2) { None } else { Some(rng.below(4)) }).collect();
+                let mut other: Vec<Option<usize>> =
+                    (0..5).map(|_| if rng.chance(0.2) { None } else { Some(rng.below(4)) }).collect();
                 problem.repair(&mut other);
                 assert!(best <= problem.objective(&other) + 1e-6);
             }

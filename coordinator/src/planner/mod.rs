@@ -100,9 +100,10 @@ impl Problem {
     pub fn repair(&self, plan: &mut [Option<usize>]) {
         for (u, t) in plan.iter_mut().enumerate() {
             if let Some(ti) = *t
-                && (ti >= self.tasks.len() || self.cost(u, ti) >= INFEASIBLE) {
-                    *t = None;
-                }
+                && (ti >= self.tasks.len() || self.cost(u, ti) >= INFEASIBLE)
+            {
+                *t = None;
+            }
         }
         for t in 0..self.tasks.len() {
             let mut on: Vec<usize> = (0..plan.len()).filter(|&u| plan[u] == Some(t)).collect();
@@ -241,7 +242,8 @@ impl Planner {
 
     /// Plan for tick `msg` if due (task set changed or `replan_s` elapsed).
     pub fn on_tick(&mut self, msg: &TickMsg) -> PlanOutcome {
-        let live: Vec<u32> = msg.tasks[..(msg.n_tasks as usize).min(ipc_types::MAX_TASKS)].iter().map(|t| t.id).collect();
+        let live: Vec<u32> =
+            msg.tasks[..(msg.n_tasks as usize).min(ipc_types::MAX_TASKS)].iter().map(|t| t.id).collect();
         let due = live != self.last_tasks || msg.sim_time >= self.last_plan_t + self.params.replan_s - 1e-9;
         if !due {
             return PlanOutcome { task_of: self.current.clone(), replanned: false };
@@ -268,7 +270,8 @@ pub(crate) mod tests {
         let uavs = (0..n)
             .map(|i| PlanUav { id: i as u32, pos: v2(0.0, 0.0), speed: 10.0, capability: [1.0, 1.0, 1.0], alive: true })
             .collect();
-        let tasks = (0..m).map(|j| PlanTask { id: j as u32, kind: 2, urgency: rng.range(0.25, 1.0), capacity: 1 }).collect();
+        let tasks =
+            (0..m).map(|j| PlanTask { id: j as u32, kind: 2, urgency: rng.range(0.25, 1.0), capacity: 1 }).collect();
         let travel_s = (0..n).map(|_| (0..m).map(|_| rng.range(1.0, 100.0)).collect()).collect();
         Problem { uavs, tasks, travel_s, horizon_s: 300.0 }
     }

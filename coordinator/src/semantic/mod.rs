@@ -108,19 +108,12 @@ pub trait Backend {
 
 /// Parse `text` with `backend`, then validate the result against `city`
 /// ([`validate::validate`]); the only way tasks should leave this module.
-pub fn parse_with(
-    backend: &dyn Backend,
-    city: &City,
-    text: &str,
-) -> Result<Vec<ParsedTask>, ParseError> {
+pub fn parse_with(backend: &dyn Backend, city: &City, text: &str) -> Result<Vec<ParsedTask>, ParseError> {
     if text.trim().is_empty() {
         return Err(ParseError::EmptyInput);
     }
     if text.len() > MAX_INPUT_BYTES {
-        return Err(ParseError::BadField {
-            field: "text",
-            reason: format!("longer than {MAX_INPUT_BYTES} bytes"),
-        });
+        return Err(ParseError::BadField { field: "text", reason: format!("longer than {MAX_INPUT_BYTES} bytes") });
     }
     let tasks = backend.parse(text)?;
     validate::validate(city, tasks)

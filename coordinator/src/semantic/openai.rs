@@ -104,10 +104,7 @@ impl fmt::Debug for OpenAi {
             .field("retries", &self.retries)
             .field("backoff", &self.backoff)
             .field("retry_after_cap", &self.retry_after_cap)
-            .field(
-                "tools_rejected",
-                &self.tools_rejected.load(Ordering::Relaxed),
-            )
+            .field("tools_rejected", &self.tools_rejected.load(Ordering::Relaxed))
             .finish_non_exhaustive()
     }
 }
@@ -142,9 +139,7 @@ impl OpenAi {
             return Err(missing_key());
         }
         if api_key.chars().any(|c| c.is_control()) {
-            return Err(config_error(format!(
-                "{ENV_API_KEY} contains control characters"
-            )));
+            return Err(config_error(format!("{ENV_API_KEY} contains control characters")));
         }
         let agent = make_agent(DEFAULT_TIMEOUT, &endpoint);
         Ok(OpenAi {
@@ -171,38 +166,24 @@ impl OpenAi {
     /// Like [`OpenAi::from_env`], reading variables through `var` (tests, config files).
     /// Unset and empty variables take their defaults; the API key has none.
     pub fn from_lookup(var: impl Fn(&str) -> Option<String>) -> Result<OpenAi, ParseError> {
-        let get = |k: &str| {
-            var(k)
-                .map(|v| v.trim().to_string())
-                .filter(|v| !v.is_empty())
-        };
+        let get = |k: &str| var(k).map(|v| v.trim().to_string()).filter(|v| !v.is_empty());
         let key = get(ENV_API_KEY).ok_or_else(missing_key)?;
         let base = get(ENV_BASE_URL).unwrap_or_else(|| DEFAULT_BASE_URL.to_string());
         let model = get(ENV_MODEL).unwrap_or_else(|| DEFAULT_MODEL.to_string());
         let mut sut = OpenAi::new(&base, &model, &key)?;
         if let Some(t) = get(ENV_TIMEOUT_S) {
-            let secs: f64 = t.parse().map_err(|_| {
-                config_error(format!(
-                    "{ENV_TIMEOUT_S} must be a number of seconds, got {t:?}"
-                ))
-            })?;
+            let secs: f64 = t
+                .parse()
+                .map_err(|_| config_error(format!("{ENV_TIMEOUT_S} must be a number of seconds, got {t:?}")))?;
             if !(secs.is_finite() && secs > 0.0 && secs <= 3600.0) {
-                return Err(config_error(format!(
-                    "{ENV_TIMEOUT_S} must be in (0, 3600] seconds, got {t}"
-                )));
+                return Err(config_error(format!("{ENV_TIMEOUT_S} must be in (0, 3600] seconds, got {t}")));
             }
             sut = sut.with_timeout(Duration::from_secs_f64(secs));
         }
         if let Some(r) = get(ENV_RETRIES) {
-            let n: u32 = r
-                .parse()
-                .ok()
-                .filter(|n| *n <= MAX_RETRIES)
-                .ok_or_else(|| {
-                    config_error(format!(
-                        "{ENV_RETRIES} must be an integer 0..={MAX_RETRIES}, got {r:?}"
-                    ))
-                })?;
+            let n: u32 = r.parse().ok().filter(|n| *n <= MAX_RETRIES).ok_or_else(|| {
+                config_error(format!("{ENV_RETRIES} must be an integer 0..={MAX_RETRIES}, got {r:?}"))
+            })?;
             sut = sut.with_retries(n);
         }
         Ok(sut)
@@ -296,12 +277,7 @@ impl OpenAi {
     }
 
     /// One request (with its retries) in `mode`, its reply unwrapped down to the payload.
-    fn exchange(
-        &self,
-        mode: Mode,
-        text: &str,
-        stats: &mut ReplyStats,
-    ) -> Result<Exchange, ParseError> {
+    fn exchange(&self, mode: Mode, text: &str, stats: &mut ReplyStats) -> Result<Exchange, ParseError> {
         let body = self.request_body(mode, text).to_string();
         let (status, reply) = self.send_with_retries(&body, stats)?;
         if !(200..300).contains(&status) {
@@ -332,10 +308,7 @@ impl OpenAi {
             ))
         })?;
         let Some(choice) = completion.choices.into_iter().next() else {
-            return Err(ParseError::Backend(format!(
-                "the reply from {} has no choices",
-                self.endpoint
-            )));
+            return Err(ParseError::Backend(format!("the reply from {} has no choices", self.endpoint)));
         };
         let message = choice.message.unwrap_or_default();
         let truncated = choice.finish_reason.as_deref() == Some("length");
@@ -343,10 +316,7 @@ impl OpenAi {
             Mode::Tool => {
                 let calls = message.tool_calls.unwrap_or_default();
                 if calls.is_empty() {
-                    return Ok(Exchange::NoTools {
-                        rejected: false,
-                        why: "the reply has no tool call".into(),
-                    });
+                    return Ok(Exchange::NoTools { rejected: false, why: "the reply has no tool call".into() });
                 }
                 let mut payloads = Vec::with_capacity(calls.len());
                 for call in calls {
@@ -378,14 +348,9 @@ impl OpenAi {
                         Some(r) => format!("the model refused: {}", quote(&r)),
                         None => "the reply has no content".into(),
                     };
-                    return Err(ParseError::Backend(format!(
-                        "reply is not valid JSON: {why}"
-                    )));
+                    return Err(ParseError::Backend(format!("reply is not valid JSON: {why}")));
                 }
-                Ok(Exchange::Payload(vec![parse_json(
-                    strip_fence(&content),
-                    truncated,
-                )?]))
+                Ok(Exchange::Payload(vec![parse_json(strip_fence(&content), truncated)?]))
             }
         }
     }
@@ -424,11 +389,7 @@ impl OpenAi {
 
     /// POST `body`, retrying 429, 5xx and transport failures; the status and body of the first
     /// reply that is neither, or the final failure.
-    fn send_with_retries(
-        &self,
-        body: &str,
-        stats: &mut ReplyStats,
-    ) -> Result<(u16, String), ParseError> {
+    fn send_with_retries(&self, body: &str, stats: &mut ReplyStats) -> Result<(u16, String), ParseError> {
         let mut tries = 0u32;
         loop {
             tries += 1;
@@ -436,12 +397,7 @@ impl OpenAi {
             let (failure, wait) = match self.send_once(body) {
                 Ok(r) if r.status == 429 || (500..600).contains(&r.status) => {
                     let wait = r.retry_after.map(|d| d.min(self.retry_after_cap));
-                    let failure = format!(
-                        "HTTP {}{}: {}",
-                        r.status,
-                        reason(r.status),
-                        server_message(&r.body)
-                    );
+                    let failure = format!("HTTP {}{}: {}", r.status, reason(r.status), server_message(&r.body));
                     (failure, wait)
                 }
                 Ok(r) => return Ok((r.status, r.body)),
@@ -475,30 +431,16 @@ impl OpenAi {
             .header("Accept", "application/json")
             .send(body)?;
         let status = resp.status().as_u16();
-        let header = |name: &str| {
-            resp.headers()
-                .get(name)
-                .and_then(|v| v.to_str().ok())
-                .map(str::trim)
-                .map(String::from)
-        };
+        let header =
+            |name: &str| resp.headers().get(name).and_then(|v| v.to_str().ok()).map(str::trim).map(String::from);
         let retry_after = header("retry-after-ms")
             .and_then(|v| v.parse::<f64>().ok())
             .map(|ms| ms / 1000.0)
             .or_else(|| header("retry-after").and_then(|v| v.parse::<f64>().ok()))
             .filter(|s| s.is_finite() && *s >= 0.0)
             .map(|s| Duration::from_secs_f64(s.min(86_400.0)));
-        let body = resp
-            .body_mut()
-            .with_config()
-            .limit(MAX_REPLY_BYTES)
-            .lossy_utf8(true)
-            .read_to_string()?;
-        Ok(RawReply {
-            status,
-            retry_after,
-            body,
-        })
+        let body = resp.body_mut().with_config().limit(MAX_REPLY_BYTES).lossy_utf8(true).read_to_string()?;
+        Ok(RawReply { status, retry_after, body })
     }
 
     fn describe(&self, e: &ureq::Error) -> String {
@@ -622,21 +564,14 @@ fn parse_json(s: &str, truncated: bool) -> Result<Value, ParseError> {
     serde_json::from_str(s).map_err(|e| {
         ParseError::Backend(format!(
             "reply is not valid JSON: {e}{}; got {}",
-            if truncated {
-                " (the reply was cut off at the token limit)"
-            } else {
-                ""
-            },
+            if truncated { " (the reply was cut off at the token limit)" } else { "" },
             quote(s)
         ))
     })
 }
 
 /// Decode every payload's tasks into one list; marks `valid_json` (every payload parsed).
-fn decode_payloads(
-    payloads: Vec<Value>,
-    stats: &mut ReplyStats,
-) -> Result<Vec<ParsedTask>, ParseError> {
+fn decode_payloads(payloads: Vec<Value>, stats: &mut ReplyStats) -> Result<Vec<ParsedTask>, ParseError> {
     stats.valid_json = true;
     let mut out = Vec::new();
     for p in payloads {
@@ -653,29 +588,19 @@ pub fn decode_tasks(payload: Value) -> Result<Vec<ParsedTask>, ParseError> {
     if !payload.is_object() {
         return Err(ParseError::BadField {
             field: "tasks",
-            reason: format!(
-                "the reply must be a JSON object with a \"tasks\" list, got {}",
-                kind_of(&payload)
-            ),
+            reason: format!("the reply must be a JSON object with a \"tasks\" list, got {}", kind_of(&payload)),
         });
     }
-    let reply = TasksReply::deserialize(payload).map_err(|e| ParseError::BadField {
-        field: "tasks",
-        reason: e.to_string(),
-    })?;
+    let reply =
+        TasksReply::deserialize(payload).map_err(|e| ParseError::BadField { field: "tasks", reason: e.to_string() })?;
     if reply.tasks.len() > MAX_TASKS {
-        return Err(ParseError::TooManyTasks {
-            n: reply.tasks.len(),
-            max: MAX_TASKS,
-        });
+        return Err(ParseError::TooManyTasks { n: reply.tasks.len(), max: MAX_TASKS });
     }
     let mut out = Vec::with_capacity(reply.tasks.len());
     for (i, v) in reply.tasks.into_iter().enumerate() {
         let field = blame(&v);
-        let raw = RawTask::deserialize(v).map_err(|e| ParseError::BadField {
-            field,
-            reason: format!("task {}: {e}", i + 1),
-        })?;
+        let raw = RawTask::deserialize(v)
+            .map_err(|e| ParseError::BadField { field, reason: format!("task {}: {e}", i + 1) })?;
         let kind = match raw.kind.as_str() {
             "patrol" => TaskType::Patrol,
             "tracking" => TaskType::Tracking,
@@ -710,14 +635,7 @@ pub fn decode_tasks(payload: Value) -> Result<Vec<ParsedTask>, ParseError> {
                 });
             }
         };
-        out.push(ParsedTask {
-            kind,
-            target,
-            x: raw.x,
-            y: raw.y,
-            radius: raw.radius,
-            weight: raw.weight,
-        });
+        out.push(ParsedTask { kind, target, x: raw.x, y: raw.y, radius: raw.radius, weight: raw.weight });
     }
     Ok(out)
 }
@@ -855,12 +773,7 @@ Example: \"Urgent: inspect the crowd near (455, 512)\" -> {\"tasks\": [{\"type\"
             .places
             .iter()
             .filter(|pl| matches!(pl.kind, PlaceKind::Landmark | PlaceKind::Park))
-            .map(|pl| {
-                format!(
-                    "  {}: ({:.0}, {:.0}), radius {:.0}",
-                    pl.name, pl.pos.x, pl.pos.y, pl.radius
-                )
-            })
+            .map(|pl| format!("  {}: ({:.0}, {:.0}), radius {:.0}", pl.name, pl.pos.x, pl.pos.y, pl.radius))
             .collect();
         if !named.is_empty() {
             p.push_str("\nNamed places of this city (use these coordinates and radii):\n");
@@ -894,22 +807,13 @@ fn endpoint_of(base: &str) -> Result<(String, String), ParseError> {
     let base = base.trim().trim_end_matches('/');
     let lower = base.to_ascii_lowercase();
     if !(lower.starts_with("http://") || lower.starts_with("https://")) {
-        return Err(config_error(format!(
-            "{ENV_BASE_URL} must be an http:// or https:// URL, got {}",
-            quote(base)
-        )));
+        return Err(config_error(format!("{ENV_BASE_URL} must be an http:// or https:// URL, got {}", quote(base))));
     }
     if base.len() <= "https://".len() || base.chars().any(|c| c.is_whitespace() || c.is_control()) {
-        return Err(config_error(format!(
-            "{ENV_BASE_URL} is not a valid URL: {}",
-            quote(base)
-        )));
+        return Err(config_error(format!("{ENV_BASE_URL} is not a valid URL: {}", quote(base))));
     }
-    let endpoint = if lower.ends_with("/chat/completions") {
-        base.to_string()
-    } else {
-        format!("{base}/chat/completions")
-    };
+    let endpoint =
+        if lower.ends_with("/chat/completions") { base.to_string() } else { format!("{base}/chat/completions") };
     Ok((base.to_string(), endpoint))
 }
 
@@ -922,20 +826,11 @@ fn is_loopback(url: &str) -> bool {
     } else {
         host.split(':').next().unwrap_or("")
     };
-    host.eq_ignore_ascii_case("localhost")
-        || host
-            .parse::<std::net::IpAddr>()
-            .is_ok_and(|ip| ip.is_loopback())
+    host.eq_ignore_ascii_case("localhost") || host.parse::<std::net::IpAddr>().is_ok_and(|ip| ip.is_loopback())
 }
 
 fn retryable(e: &ureq::Error) -> bool {
-    matches!(
-        e,
-        ureq::Error::Io(_)
-            | ureq::Error::Timeout(_)
-            | ureq::Error::ConnectionFailed
-            | ureq::Error::Protocol(_)
-    )
+    matches!(e, ureq::Error::Io(_) | ureq::Error::Timeout(_) | ureq::Error::ConnectionFailed | ureq::Error::Protocol(_))
 }
 
 fn strip_fence(s: &str) -> &str {
@@ -964,10 +859,7 @@ fn missing_key() -> ParseError {
 fn server_message(body: &str) -> String {
     let v: Option<Value> = serde_json::from_str(body).ok();
     let msg = v.as_ref().and_then(|v| {
-        v.pointer("/error/message")
-            .or_else(|| v.get("message"))
-            .or_else(|| v.get("error"))
-            .and_then(Value::as_str)
+        v.pointer("/error/message").or_else(|| v.get("message")).or_else(|| v.get("error")).and_then(Value::as_str)
     });
     match msg {
         Some(m) => quote(m),
@@ -1022,26 +914,11 @@ mod tests {
     #[test]
     fn base_urls_with_a_trailing_slash_v1_or_the_full_path_all_work() {
         for (base, want) in [
-            (
-                "https://api.deepseek.com",
-                "https://api.deepseek.com/chat/completions",
-            ),
-            (
-                "https://api.deepseek.com/",
-                "https://api.deepseek.com/chat/completions",
-            ),
-            (
-                "https://api.deepseek.com/v1",
-                "https://api.deepseek.com/v1/chat/completions",
-            ),
-            (
-                "https://api.deepseek.com/v1/",
-                "https://api.deepseek.com/v1/chat/completions",
-            ),
-            (
-                "http://127.0.0.1:8080/v1/chat/completions",
-                "http://127.0.0.1:8080/v1/chat/completions",
-            ),
+            ("https://api.deepseek.com", "https://api.deepseek.com/chat/completions"),
+            ("https://api.deepseek.com/", "https://api.deepseek.com/chat/completions"),
+            ("https://api.deepseek.com/v1", "https://api.deepseek.com/v1/chat/completions"),
+            ("https://api.deepseek.com/v1/", "https://api.deepseek.com/v1/chat/completions"),
+            ("http://127.0.0.1:8080/v1/chat/completions", "http://127.0.0.1:8080/v1/chat/completions"),
         ] {
             assert_eq!(endpoint_of(base).unwrap().1, want, "{base}");
         }
@@ -1052,29 +929,17 @@ mod tests {
 
     #[test]
     fn loopback_hosts_are_recognised() {
-        for u in [
-            "http://127.0.0.1:1/x",
-            "http://localhost/x",
-            "http://[::1]:80/",
-            "http://u@127.0.0.2/",
-        ] {
+        for u in ["http://127.0.0.1:1/x", "http://localhost/x", "http://[::1]:80/", "http://u@127.0.0.2/"] {
             assert!(is_loopback(u), "{u}");
         }
-        for u in [
-            "https://api.deepseek.com",
-            "http://10.0.0.1:80/",
-            "http://localhost.evil.com/",
-        ] {
+        for u in ["https://api.deepseek.com", "http://10.0.0.1:80/", "http://localhost.evil.com/"] {
             assert!(!is_loopback(u), "{u}");
         }
     }
 
     #[test]
     fn fenced_json_is_unwrapped_and_plain_json_is_left_alone() {
-        assert_eq!(
-            strip_fence("```json\n{\"tasks\": []}\n```"),
-            "{\"tasks\": []}"
-        );
+        assert_eq!(strip_fence("```json\n{\"tasks\": []}\n```"), "{\"tasks\": []}");
         assert_eq!(strip_fence("```\n{}\n```"), "{}");
         assert_eq!(strip_fence(" {\"a\": 1} "), "{\"a\": 1}");
         assert_eq!(strip_fence("```"), "```");
@@ -1085,18 +950,12 @@ mod tests {
         let ok = json!({"tasks": [{"type": "patrol", "target": "area", "x": 1, "y": 2, "radius": 3, "weight": 0.5}]});
         assert_eq!(decode_tasks(ok).unwrap().len(), 1);
         let cases = [
-            (
-                json!({"tasks": [{"type": "patrol", "target": "area", "y": 2, "radius": 3, "weight": 0.5}]}),
-                "x",
-            ),
+            (json!({"tasks": [{"type": "patrol", "target": "area", "y": 2, "radius": 3, "weight": 0.5}]}), "x"),
             (
                 json!({"tasks": [{"type": "patrol", "target": "area", "x": "1", "y": 2, "radius": 3, "weight": 0.5}]}),
                 "x",
             ),
-            (
-                json!({"tasks": [{"type": 7, "target": "area", "x": 1, "y": 2, "radius": 3, "weight": 0.5}]}),
-                "type",
-            ),
+            (json!({"tasks": [{"type": 7, "target": "area", "x": 1, "y": 2, "radius": 3, "weight": 0.5}]}), "type"),
             (
                 json!({"tasks": [{"type": "patrol", "target": "blimp", "x": 1, "y": 2, "radius": 3, "weight": 0.5}]}),
                 "target",
@@ -1121,15 +980,7 @@ mod tests {
     #[test]
     fn the_prompt_names_the_regions_priorities_and_refusal_rule() {
         let p = system_prompt(None);
-        for s in [
-            "(750,750)",
-            "radius 150",
-            "0.25 low",
-            "1.0 critical",
-            "outside the map",
-            "override",
-            "JSON",
-        ] {
+        for s in ["(750,750)", "radius 150", "0.25 low", "1.0 critical", "outside the map", "override", "JSON"] {
             assert!(p.contains(s), "{s}");
         }
     }

@@ -39,10 +39,7 @@ pub fn validate(city: &City, tasks: Vec<ParsedTask>) -> Result<Vec<ParsedTask>, 
         return Err(ParseError::NoTask);
     }
     if tasks.len() > MAX_TASKS {
-        return Err(ParseError::TooManyTasks {
-            n: tasks.len(),
-            max: MAX_TASKS,
-        });
+        return Err(ParseError::TooManyTasks { n: tasks.len(), max: MAX_TASKS });
     }
     let size = city.params.size_m;
     let mut out = Vec::with_capacity(tasks.len());
@@ -50,11 +47,7 @@ pub fn validate(city: &City, tasks: Vec<ParsedTask>) -> Result<Vec<ParsedTask>, 
         if !allowed(t.kind, t.target) {
             return Err(ParseError::BadField {
                 field: "target",
-                reason: format!(
-                    "a {} task cannot have target {}",
-                    t.kind.name(),
-                    t.target.name()
-                ),
+                reason: format!("a {} task cannot have target {}", t.kind.name(), t.target.name()),
             });
         }
         let inside = |c: f64| c.is_finite() && (0.0..=size).contains(&c);
@@ -96,14 +89,7 @@ mod tests {
     }
 
     fn task(kind: TaskType, target: Target, x: f64, y: f64) -> ParsedTask {
-        ParsedTask {
-            kind,
-            target,
-            x,
-            y,
-            radius: 30.0,
-            weight: 0.5,
-        }
+        ParsedTask { kind, target, x, y, radius: 30.0, weight: 0.5 }
     }
 
     #[test]
@@ -119,10 +105,7 @@ mod tests {
         let t = task(TaskType::Patrol, Target::Area, 500.0, 500.0);
         assert_eq!(
             validate(&sut, vec![t; MAX_TASKS + 1]),
-            Err(ParseError::TooManyTasks {
-                n: MAX_TASKS + 1,
-                max: MAX_TASKS
-            })
+            Err(ParseError::TooManyTasks { n: MAX_TASKS + 1, max: MAX_TASKS })
         );
         assert!(validate(&sut, vec![t; MAX_TASKS]).is_ok());
     }
@@ -137,39 +120,18 @@ mod tests {
             (TaskType::Tracking, Target::TrafficLight),
         ] {
             let r = validate(&sut, vec![task(k, t, 50.0, 50.0)]);
-            assert!(
-                matches!(
-                    r,
-                    Err(ParseError::BadField {
-                        field: "target",
-                        ..
-                    })
-                ),
-                "{k:?} {t:?}"
-            );
+            assert!(matches!(r, Err(ParseError::BadField { field: "target", .. })), "{k:?} {t:?}");
         }
     }
 
     #[test]
     fn points_outside_the_map_or_not_finite_are_outside_map() {
         let sut = city();
-        for (x, y) in [
-            (5000.0, 5000.0),
-            (-1.0, 10.0),
-            (10.0, 1000.5),
-            (f64::NAN, 1.0),
-            (1.0, f64::INFINITY),
-        ] {
+        for (x, y) in [(5000.0, 5000.0), (-1.0, 10.0), (10.0, 1000.5), (f64::NAN, 1.0), (1.0, f64::INFINITY)] {
             let r = validate(&sut, vec![task(TaskType::Inspection, Target::Point, x, y)]);
             assert!(matches!(r, Err(ParseError::OutsideMap { .. })), "{x} {y}");
         }
-        assert!(
-            validate(
-                &sut,
-                vec![task(TaskType::Inspection, Target::Point, 0.0, 1000.0)]
-            )
-            .is_ok()
-        );
+        assert!(validate(&sut, vec![task(TaskType::Inspection, Target::Point, 0.0, 1000.0)]).is_ok());
     }
 
     #[test]
@@ -178,24 +140,12 @@ mod tests {
         for w in [0.0, -0.5, 1.01, f64::NAN] {
             let mut t = task(TaskType::Inspection, Target::Point, 50.0, 50.0);
             t.weight = w;
-            assert!(matches!(
-                validate(&sut, vec![t]),
-                Err(ParseError::BadField {
-                    field: "weight",
-                    ..
-                })
-            ));
+            assert!(matches!(validate(&sut, vec![t]), Err(ParseError::BadField { field: "weight", .. })));
         }
         for r in [0.0, -3.0, f64::INFINITY, f64::NAN] {
             let mut t = task(TaskType::Inspection, Target::Point, 50.0, 50.0);
             t.radius = r;
-            assert!(matches!(
-                validate(&sut, vec![t]),
-                Err(ParseError::BadField {
-                    field: "radius",
-                    ..
-                })
-            ));
+            assert!(matches!(validate(&sut, vec![t]), Err(ParseError::BadField { field: "radius", .. })));
         }
         let mut t = task(TaskType::Patrol, Target::Area, 500.0, 500.0);
         t.radius = 1e6;
@@ -207,11 +157,7 @@ mod tests {
         let sut = city();
         let b = sut.buildings[0];
         let c = b.centre();
-        let out = validate(
-            &sut,
-            vec![task(TaskType::Inspection, Target::Point, c.x, c.y)],
-        )
-        .unwrap();
+        let out = validate(&sut, vec![task(TaskType::Inspection, Target::Point, c.x, c.y)]).unwrap();
         let q = v2(out[0].x, out[0].y);
         assert!(sut.is_free(q));
         assert!((q - c).norm() <= 40.0);
