@@ -704,126 +704,6 @@ fn timestamp() -> String {
     format!("{y:04}{m:02}{d:02}-{:02}{:02}{:02}", rem / 3600, rem % 3600 / 60, rem % 60)
 }
 
-#[cfg(test)]
-#[allow(clippy::unwrap_used)] // tests may panic on purpose
-mod tests {
-    use super::*;
-
-    fn close(a: f64, b: f64, tol: f64) -> bool {
-        (a - b).abs() <= tol
-    }
-
-    #[test]
-    fn t_quantiles_match_the_table_and_the_exact_values_beyond_it() {
-        assert_eq!(t_975(1), 12.706);
-        assert_eq!(t_975(2), 4.303);
-        assert_eq!(t_975(9), 2.262);
-        assert_eq!(t_975(30), 2.042);
-        // Exact values: t(0.975; 40) = 2.0211, 49 = 2.0096, 60 = 2.0003, 120 = 1.9799.
-        assert!(close(t_975(40), 2.0211, 2e-4), "{}", t_975(40));
-        assert!(close(t_975(49), 2.0096, 2e-4), "{}", t_975(49));
-        assert!(close(t_975(60), 2.0003, 2e-4), "{}", t_975(60));
-        assert!(close(t_975(120), 1.9799, 2e-4), "{}", t_975(120));
-        assert!(close(t_975(1_000_000), 1.96, 1e-3));
-        assert!(t_975(31) < t_975(30) && t_975(31) > t_975(32));
-        assert!(t_975(0).is_nan());
-    }
-
-    #[test]
-    fn stats_give_mean_min_max_and_the_t_interval() {
-        let s = stats(&[1.0, 2.0, 3.0, 4.0, 5.0]);
-        assert_eq!(s.mean, 3.0);
-        assert_eq!((s.min, s.max), (1.0, 5.0));
-        // s = sqrt(2.5), n = 5, t(4) = 2.776: 2.776 · 1.5811 / 2.2361 = 1.9629.
-        assert!(close(s.ci95, 2.776 * 2.5f64.sqrt() / 5f64.sqrt(), 1e-12));
-        assert!(close(s.ci95, 1.9629, 1e-4));
-        let two = stats(&[0.4, 0.6]);
-        // s = 0.1414, n = 2, t(1) = 12.706: half-width 12.706 · 0.1 = 1.2706.
-        assert!(close(two.mean, 0.5, 1e-12) && close(two.ci95, 1.2706, 1e-9));
-        let one = stats(&[7.5]);
-        assert_eq!(one, Stats { mean: 7.5, ci95: 0.0, min: 7.5, max: 7.5 });
-        let flat = stats(&[2.0; 50]);
-        assert_eq!((flat.mean, flat.ci95), (2.0, 0.0));
-        assert!(stats(&[]).mean.is_nan());
-    }
-
-    #[test]
-    fn variants_are_selected_in_order_without_repeats_and_bad_names_are_bad_input() {
-        let avail = [Algorithm::Coordfield, Algorithm::Astar, Algorithm::Hungarian];
-        let names = |v: Vec<Variant>| v.into_iter().map(|v| v.name).collect::<Vec<_>>();
-        assert_eq!(names(select_variants(None, false, &avail).unwrap()), ["coordfield", "astar", "hungarian"]);
-        assert_eq!(
-            names(select_variants(Some("hungarian, coordfield,hungarian"), false, &avail).unwrap()),
-            ["hungarian", "coordfield"]
-        );
-        let abl = names(select_variants(None, true, &avail).unwrap());
-        assert_eq!(abl.len(), 6);
-        assert_eq!(abl[0], "coordfield");
-        assert!(abl.contains(&"coordfield-no-type-matching".to_owned()));
-        let both = names(select_variants(Some("hungarian,coordfield"), true, &avail).unwrap());
-        assert_eq!(both.len(), 7);
-        assert_eq!(&both[..2], ["hungarian", "coordfield"]);
-        assert_eq!(
-            names(select_variants(Some("coordfield-no-vortex"), false, &avail).unwrap()),
-            ["coordfield-no-vortex"]
-        );
-        for wrong in ["nope", "cbba", ""] {
-            let e = select_variants(Some(wrong), false, &avail).unwrap_err();
-            assert!(e.downcast_ref::<BadInput>().is_some(), "{wrong}: {e}");
-            if !wrong.is_empty() {
-                assert!(e.to_string().contains(wrong), "{e}");
-            }
-        }
-    }
-
-    #[test]
-    fn ablation_variants_switch_exactly_their_term_off() {
-        let base = Scenario::builtin();
-        for v in ablation_variants() {
-            let mut sc = base.clone();
-            v.apply(&mut sc);
-            assert_eq!(sc.algorithm, Algorithm::Coordfield);
-            let f = sc.field;
-            let off = [!f.vortex, !f.pressure, !f.viscosity, !f.type_matching, !f.workload];
-            let expected = Ablation::ALL.map(|a| v.ablation == Some(a));
-            assert_eq!(off, expected, "{}", v.name);
-        }
-    }
-
-    #[test]
-    fn the_json_document_starts_with_rounds_then_algorithms_in_run_order() {
-        let doc = BenchDoc {
-            rounds: 2,
-            algorithms: Ordered(vec![
-                ("zeta".to_owned(), Ordered(vec![("b".to_owned(), stats(&[1.0]))])),
-                ("alpha".to_owned(), Ordered(vec![("a".to_owned(), stats(&[1.0, 3.0]))])),
-            ]),
-            seed_base: 1,
-            uavs: 6,
-            mode: "inproc",
-            jobs: 2,
-            scenario: "default",
-            duration_s: 40.0,
-            timing_metrics: TIMING_METRICS,
-            wall_time_s: 0.0,
-        };
-        let text = serde_json::to_string(&doc).unwrap();
-        assert!(
-            text.starts_with(
-                r#"{"rounds":2,"algorithms":{"zeta":{"b":{"mean":1.0,"ci95":0.0,"min":1.0,"max":1.0}},"alpha":"#
-            ),
-            "{text}"
-        );
-    }
-
-    #[test]
-    fn timing_metrics_are_metrics() {
-        for t in TIMING_METRICS {
-            assert!(METRICS.contains(&t));
-        }
-    }
-}
-
 /// Metrics shown on the results page: (key, label, higher is better).
 const PAGE_METRICS: [(&str, &str, bool); 12] = [
     ("completion_rate", "completion rate (CR)", true),
@@ -946,4 +826,124 @@ pub fn write_markdown(path: &std::path::Path, doc: &serde_json::Value, out: &std
         Err(_) => md.push_str("(No commentary: write it in results-commentary.md beside this page.)\n"),
     }
     std::fs::write(path, md).with_context(|| format!("cannot write {}", path.display()))
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)] // tests may panic on purpose
+mod tests {
+    use super::*;
+
+    fn close(a: f64, b: f64, tol: f64) -> bool {
+        (a - b).abs() <= tol
+    }
+
+    #[test]
+    fn t_quantiles_match_the_table_and_the_exact_values_beyond_it() {
+        assert_eq!(t_975(1), 12.706);
+        assert_eq!(t_975(2), 4.303);
+        assert_eq!(t_975(9), 2.262);
+        assert_eq!(t_975(30), 2.042);
+        // Exact values: t(0.975; 40) = 2.0211, 49 = 2.0096, 60 = 2.0003, 120 = 1.9799.
+        assert!(close(t_975(40), 2.0211, 2e-4), "{}", t_975(40));
+        assert!(close(t_975(49), 2.0096, 2e-4), "{}", t_975(49));
+        assert!(close(t_975(60), 2.0003, 2e-4), "{}", t_975(60));
+        assert!(close(t_975(120), 1.9799, 2e-4), "{}", t_975(120));
+        assert!(close(t_975(1_000_000), 1.96, 1e-3));
+        assert!(t_975(31) < t_975(30) && t_975(31) > t_975(32));
+        assert!(t_975(0).is_nan());
+    }
+
+    #[test]
+    fn stats_give_mean_min_max_and_the_t_interval() {
+        let s = stats(&[1.0, 2.0, 3.0, 4.0, 5.0]);
+        assert_eq!(s.mean, 3.0);
+        assert_eq!((s.min, s.max), (1.0, 5.0));
+        // s = sqrt(2.5), n = 5, t(4) = 2.776: 2.776 · 1.5811 / 2.2361 = 1.9629.
+        assert!(close(s.ci95, 2.776 * 2.5f64.sqrt() / 5f64.sqrt(), 1e-12));
+        assert!(close(s.ci95, 1.9629, 1e-4));
+        let two = stats(&[0.4, 0.6]);
+        // s = 0.1414, n = 2, t(1) = 12.706: half-width 12.706 · 0.1 = 1.2706.
+        assert!(close(two.mean, 0.5, 1e-12) && close(two.ci95, 1.2706, 1e-9));
+        let one = stats(&[7.5]);
+        assert_eq!(one, Stats { mean: 7.5, ci95: 0.0, min: 7.5, max: 7.5 });
+        let flat = stats(&[2.0; 50]);
+        assert_eq!((flat.mean, flat.ci95), (2.0, 0.0));
+        assert!(stats(&[]).mean.is_nan());
+    }
+
+    #[test]
+    fn variants_are_selected_in_order_without_repeats_and_bad_names_are_bad_input() {
+        let avail = [Algorithm::Coordfield, Algorithm::Astar, Algorithm::Hungarian];
+        let names = |v: Vec<Variant>| v.into_iter().map(|v| v.name).collect::<Vec<_>>();
+        assert_eq!(names(select_variants(None, false, &avail).unwrap()), ["coordfield", "astar", "hungarian"]);
+        assert_eq!(
+            names(select_variants(Some("hungarian, coordfield,hungarian"), false, &avail).unwrap()),
+            ["hungarian", "coordfield"]
+        );
+        let abl = names(select_variants(None, true, &avail).unwrap());
+        assert_eq!(abl.len(), 6);
+        assert_eq!(abl[0], "coordfield");
+        assert!(abl.contains(&"coordfield-no-type-matching".to_owned()));
+        let both = names(select_variants(Some("hungarian,coordfield"), true, &avail).unwrap());
+        assert_eq!(both.len(), 7);
+        assert_eq!(&both[..2], ["hungarian", "coordfield"]);
+        assert_eq!(
+            names(select_variants(Some("coordfield-no-vortex"), false, &avail).unwrap()),
+            ["coordfield-no-vortex"]
+        );
+        for wrong in ["nope", "cbba", ""] {
+            let e = select_variants(Some(wrong), false, &avail).unwrap_err();
+            assert!(e.downcast_ref::<BadInput>().is_some(), "{wrong}: {e}");
+            if !wrong.is_empty() {
+                assert!(e.to_string().contains(wrong), "{e}");
+            }
+        }
+    }
+
+    #[test]
+    fn ablation_variants_switch_exactly_their_term_off() {
+        let base = Scenario::builtin();
+        for v in ablation_variants() {
+            let mut sc = base.clone();
+            v.apply(&mut sc);
+            assert_eq!(sc.algorithm, Algorithm::Coordfield);
+            let f = sc.field;
+            let off = [!f.vortex, !f.pressure, !f.viscosity, !f.type_matching, !f.workload];
+            let expected = Ablation::ALL.map(|a| v.ablation == Some(a));
+            assert_eq!(off, expected, "{}", v.name);
+        }
+    }
+
+    #[test]
+    fn the_json_document_starts_with_rounds_then_algorithms_in_run_order() {
+        let doc = BenchDoc {
+            rounds: 2,
+            algorithms: Ordered(vec![
+                ("zeta".to_owned(), Ordered(vec![("b".to_owned(), stats(&[1.0]))])),
+                ("alpha".to_owned(), Ordered(vec![("a".to_owned(), stats(&[1.0, 3.0]))])),
+            ]),
+            seed_base: 1,
+            uavs: 6,
+            mode: "inproc",
+            jobs: 2,
+            scenario: "default",
+            duration_s: 40.0,
+            timing_metrics: TIMING_METRICS,
+            wall_time_s: 0.0,
+        };
+        let text = serde_json::to_string(&doc).unwrap();
+        assert!(
+            text.starts_with(
+                r#"{"rounds":2,"algorithms":{"zeta":{"b":{"mean":1.0,"ci95":0.0,"min":1.0,"max":1.0}},"alpha":"#
+            ),
+            "{text}"
+        );
+    }
+
+    #[test]
+    fn timing_metrics_are_metrics() {
+        for t in TIMING_METRICS {
+            assert!(METRICS.contains(&t));
+        }
+    }
 }
