@@ -20,7 +20,7 @@ use serde::ser::SerializeMap;
 use world::scenario::{Algorithm, Scenario};
 
 use crate::charts::{self, Bar, GroupedBars};
-use crate::cli::{BadInput, Mode, available_algorithms, load_scenario, resolve_instructions};
+use crate::cli::{BadInput, Mode, available_algorithms, load_scenario, resolve_instructions, timestamp};
 use crate::episode::{self, Outcome, ProcessOptions};
 use crate::parse_cmd::BackendName;
 
@@ -330,13 +330,6 @@ struct Job {
     seed: u64,
 }
 
-fn mode_name(m: Mode) -> &'static str {
-    match m {
-        Mode::Inproc => "inproc",
-        Mode::Process => "process",
-    }
-}
-
 /// Run the bench command.
 pub fn cmd_bench(args: BenchArgs) -> Result<()> {
     if args.report_only {
@@ -390,7 +383,7 @@ pub fn cmd_bench(args: BenchArgs) -> Result<()> {
         args.seed_base + args.rounds as u64 - 1,
         base.n_uavs(),
         base.duration_s,
-        mode_name(args.mode),
+        args.mode.name(),
         jobs,
         out.display()
     );
@@ -443,7 +436,7 @@ pub fn cmd_bench(args: BenchArgs) -> Result<()> {
         ),
         seed_base: args.seed_base,
         uavs: base.n_uavs(),
-        mode: mode_name(args.mode),
+        mode: args.mode.name(),
         jobs,
         scenario: &base.name,
         duration_s: base.duration_s,
@@ -465,7 +458,7 @@ pub fn cmd_bench(args: BenchArgs) -> Result<()> {
         args.seed_base,
         base.n_uavs(),
         base.duration_s,
-        mode_name(args.mode)
+        args.mode.name()
     );
     chart(&out.join("bench.png"), &title, &variants, &table)?;
     if let Some(md) = &args.markdown {
@@ -686,22 +679,6 @@ fn print_table(doc: &BenchDoc<'_>, variants: &[Variant], table: &[Vec<Stats>], o
     }
     outln!();
     outln!("results in {} (bench.json, rounds.csv, summary.csv, bench.png)", out.display());
-}
-
-fn timestamp() -> String {
-    let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
-    let (days, rem) = ((secs / 86_400) as i64, secs % 86_400);
-    // Days since 1970-01-01 to the civil date (Howard Hinnant's algorithm).
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z.rem_euclid(146_097);
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 };
-    let y = yoe + era * 400 + i64::from(m <= 2);
-    format!("{y:04}{m:02}{d:02}-{:02}{:02}{:02}", rem / 3600, rem % 3600 / 60, rem % 60)
 }
 
 /// Metrics shown on the results page: (key, label, higher is better).

@@ -77,7 +77,8 @@ pub enum Mode {
 }
 
 impl Mode {
-    fn name(self) -> &'static str {
+    /// The name on the command line and in reports.
+    pub fn name(self) -> &'static str {
         match self {
             Mode::Process => "process",
             Mode::Inproc => "inproc",
@@ -217,7 +218,8 @@ pub fn load_scenario(
     Ok(sc)
 }
 
-fn timestamp() -> String {
+/// `YYYYMMDD-HHMMSS` (UTC) for default output folder names.
+pub fn timestamp() -> String {
     let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
     let (days, rem) = (secs / 86_400, secs % 86_400);
     let (y, m, d) = civil_from_days(days as i64);
