@@ -248,22 +248,8 @@ pub fn run_rng(seed: u64, stream: u64, problem: &Problem) -> Rng {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::planner::INFEASIBLE;
+    use crate::planner::tests::assert_feasible;
     use crate::planner::tests::random_problem;
-
-    fn assert_feasible(problem: &Problem, plan: &[Option<usize>]) {
-        assert_eq!(plan.len(), problem.uavs.len());
-        let mut load = vec![0usize; problem.tasks.len()];
-        for (u, t) in plan.iter().enumerate() {
-            if let Some(t) = *t {
-                assert!(problem.cost(u, t) < INFEASIBLE, "infeasible pair {u} → {t}");
-                load[t] += 1;
-            }
-        }
-        for (t, l) in load.iter().enumerate() {
-            assert!(*l <= problem.tasks[t].capacity, "task {t} over capacity");
-        }
-    }
 
     #[test]
     fn the_best_fitness_never_gets_worse_than_the_initial_pack_and_improves_somewhere() {

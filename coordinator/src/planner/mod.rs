@@ -276,6 +276,21 @@ pub(crate) mod tests {
         Problem { uavs, tasks, travel_s, horizon_s: 300.0 }
     }
 
+    /// Every pair feasible, no task over its capacity, one entry per UAV.
+    pub fn assert_feasible(problem: &Problem, plan: &[Option<usize>]) {
+        assert_eq!(plan.len(), problem.uavs.len());
+        let mut load = vec![0usize; problem.tasks.len()];
+        for (u, t) in plan.iter().enumerate() {
+            if let Some(t) = *t {
+                assert!(problem.cost(u, t) < INFEASIBLE, "infeasible pair {u} → {t}");
+                load[t] += 1;
+            }
+        }
+        for (t, l) in load.iter().enumerate() {
+            assert!(*l <= problem.tasks[t].capacity, "task {t} over capacity");
+        }
+    }
+
     #[test]
     fn an_incapable_uav_cannot_take_a_task() {
         let mut sut = random_problem(1, 2, 2);
