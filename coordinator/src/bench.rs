@@ -82,6 +82,17 @@ pub struct BenchArgs {
     /// Run nothing: rebuild the `--markdown` page from the `bench.json` already in `--out`.
     #[arg(long, requires_all = ["markdown", "out"])]
     pub report_only: bool,
+    /// Scaling sweep: every algorithm at each fleet size of `--sweep-uavs` and each arrival
+    /// scale of `--sweep-arrivals` (`--rounds` rounds per cell); writes `sweep.json`,
+    /// `sweep.csv` and, with `--markdown`, a scaling page.
+    #[arg(long, conflicts_with_all = ["report_only", "uavs"])]
+    pub sweep: bool,
+    /// Fleet sizes of the sweep.
+    #[arg(long, value_delimiter = ',', default_value = "10,20,50,100")]
+    pub sweep_uavs: Vec<usize>,
+    /// Arrival scales of the sweep: factors on the scenario's emergent-event rates.
+    #[arg(long, value_delimiter = ',', default_value = "1,3")]
+    pub sweep_arrivals: Vec<f64>,
 }
 
 /// A term of the coordination field that the ablation switches off.
@@ -332,6 +343,9 @@ struct Job {
 
 /// Run the bench command.
 pub fn cmd_bench(args: BenchArgs) -> Result<()> {
+    if args.sweep {
+        return cmd_sweep(&args);
+    }
     if args.report_only {
         let (Some(out), Some(md)) = (&args.out, &args.markdown) else {
             return Err(bad("--report-only needs --out DIR and --markdown FILE"));
@@ -697,6 +711,219 @@ const PAGE_METRICS: [(&str, &str, bool); 12] = [
     ("plan_ms_mean", "re-plan compute (ms, centralized)", false),
 ];
 
+/// The metrics of the scaling page, with their labels.
+const SWEEP_METRICS: [(&str, &str); 8] = [
+    ("completion_rate", "CR"),
+    ("coverage_efficiency", "CE"),
+    ("utilization", "UUR"),
+    ("jain_index", "Jain"),
+    ("response_time_mean_s", "response (s)"),
+    ("decision_us_mean", "decision (µs/agent/tick)"),
+    ("plan_ms_mean", "re-plan (ms)"),
+    ("wall_time_s", "episode wall (s)"),
+];
+
+/// One cell of the sweep: a fleet size and an arrival scale, with each variant's stats.
+#[derive(Debug, Serialize)]
+struct SweepCell {
+    uavs: usize,
+    arrival_scale: f64,
+    tasks_released_mean: f64,
+    algorithms: Ordered<Ordered<Stats>>,
+}
+
+/// `bench --sweep`: the bench at every (fleet size, arrival scale).
+fn cmd_sweep(args: &BenchArgs) -> Result<()> {
+    let started = Instant::now();
+    if args.rounds == 0 {
+        return Err(bad("--rounds must be at least 1"));
+    }
+    if args.mode != Mode::Inproc {
+        return Err(bad("--sweep runs in --mode inproc only"));
+    }
+    if args.sweep_uavs.is_empty() || args.sweep_uavs.contains(&0) {
+        return Err(bad("--sweep-uavs needs fleet sizes of at least 1"));
+    }
+    if args.sweep_arrivals.is_empty() || args.sweep_arrivals.iter().any(|f| !(f.is_finite() && *f >= 0.0)) {
+        return Err(bad("--sweep-arrivals needs finite, non-negative factors"));
+    }
+    if args.seed_base.checked_add(args.rounds as u64 - 1).is_none() {
+        return Err(bad(format!("--seed-base {} + {} rounds overflows the seed range", args.seed_base, args.rounds)));
+    }
+    let variants = select_variants(args.algorithms.as_deref(), args.ablation, &available_algorithms())?;
+    let jobs = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)).max(1);
+    let out = args.out.clone().unwrap_or_else(|| PathBuf::from("out").join(format!("sweep-{}", timestamp())));
+    std::fs::create_dir_all(&out).with_context(|| format!("cannot create output folder {}", out.display()))?;
+    let mut cells = Vec::new();
+    let mut csv = String::from("uavs,arrival_scale,algorithm,metric,rounds,mean,ci95,min,max\n");
+    let mut scenario_name = String::new();
+    let mut duration = 0.0;
+    for &n in &args.sweep_uavs {
+        for &scale in &args.sweep_arrivals {
+            let mut base = load_scenario(args.scenario.as_ref(), Some(n), None, args.duration)?;
+            let ev = &mut base.events;
+            ev.crowd_per_min *= scale;
+            ev.incident_per_min *= scale;
+            ev.signal_fault_per_min *= scale;
+            ev.suspect_per_min *= scale;
+            scenario_name.clone_from(&base.name);
+            duration = base.duration_s;
+            let queue: Vec<Job> = (0..args.rounds)
+                .flat_map(|round| (0..variants.len()).map(move |variant| (round, variant)))
+                .map(|(round, variant)| Job { variant, round, seed: args.seed_base + round as u64 })
+                .collect();
+            eprintln!("coordfield: sweep cell {n} UAVs, arrivals ×{scale}: {} episodes", queue.len());
+            let outcomes = run_queue(&base, &variants, &queue, jobs.min(queue.len()), Mode::Inproc, &out)?;
+            let mut values: Vec<Vec<Vec<f64>>> = vec![vec![Vec::new(); METRICS.len()]; variants.len()];
+            let mut released = Vec::new();
+            for (job, o) in queue.iter().zip(&outcomes) {
+                for (m, v) in metric_values(o).iter().enumerate() {
+                    values[job.variant][m].push(*v);
+                }
+                released.push(o.summary.tasks_released as f64);
+            }
+            let algorithms = Ordered(
+                variants
+                    .iter()
+                    .zip(&values)
+                    .map(|(v, per_metric)| {
+                        let row: Vec<(String, Stats)> = SWEEP_METRICS
+                            .iter()
+                            .filter_map(|(key, _)| {
+                                let m = METRICS.iter().position(|k| k == key)?;
+                                Some(((*key).to_owned(), stats(&per_metric[m])))
+                            })
+                            .collect();
+                        for (key, st) in &row {
+                            csv.push_str(&format!(
+                                "{n},{scale},{},{key},{},{},{},{},{}\n",
+                                v.name, args.rounds, st.mean, st.ci95, st.min, st.max
+                            ));
+                        }
+                        (v.name.clone(), Ordered(row))
+                    })
+                    .collect(),
+            );
+            cells.push(SweepCell {
+                uavs: n,
+                arrival_scale: scale,
+                tasks_released_mean: stats(&released).mean,
+                algorithms,
+            });
+        }
+    }
+    let doc = serde_json::json!({
+        "rounds": args.rounds,
+        "seed_base": args.seed_base,
+        "scenario": scenario_name,
+        "duration_s": duration,
+        "jobs": jobs,
+        "wall_time_s": started.elapsed().as_secs_f64(),
+        "cells": cells,
+    });
+    let write = |name: &str, text: &str| -> Result<()> {
+        let p = out.join(name);
+        std::fs::write(&p, text).with_context(|| format!("cannot write {}", p.display()))
+    };
+    write("sweep.json", &(serde_json::to_string_pretty(&doc)? + "\n"))?;
+    write("sweep.csv", &csv)?;
+    if let Some(md) = &args.markdown {
+        write_sweep_markdown(md, &doc, args, &out)?;
+    }
+    if args.json {
+        outln!("{}", serde_json::to_string(&doc)?);
+    } else {
+        outln!("sweep written to {} ({:.0} s wall)", out.display(), started.elapsed().as_secs_f64());
+    }
+    Ok(())
+}
+
+/// The scaling page: one table per metric, rows = (fleet size, arrival scale), columns = variants.
+fn write_sweep_markdown(path: &Path, doc: &serde_json::Value, args: &BenchArgs, out: &Path) -> Result<()> {
+    let cells = doc["cells"].as_array().context("sweep document without cells")?;
+    let names: Vec<String> = cells
+        .first()
+        .and_then(|c| c["algorithms"].as_object())
+        .map(|m| m.keys().cloned().collect())
+        .unwrap_or_default();
+    let mut md = String::from("# Scaling: fleet size and task arrival rate\n\n");
+    md.push_str(&format!(
+        "Generated by `coordfield bench --sweep --sweep-uavs {} --sweep-arrivals {} --rounds {} --algorithms {}{} --seed-base {} --out {} --markdown {}`.\n\n",
+        args.sweep_uavs.iter().map(|n| n.to_string()).collect::<Vec<_>>().join(","),
+        args.sweep_arrivals.iter().map(|n| n.to_string()).collect::<Vec<_>>().join(","),
+        args.rounds,
+        names.join(","),
+        args.duration.map(|d| format!(" --duration {d}")).unwrap_or_default(),
+        args.seed_base,
+        out.display(),
+        path.display()
+    ));
+    md.push_str(&format!(
+        "Machine: {}. Scenario `{}`, {} s per episode, {} rounds per cell (mean ± 95% CI), {} parallel jobs; {:.0} s wall in all. \
+         The fleet keeps the scenario's type shares; the arrival scale multiplies the rates of the emergent events \
+         (crowds, incidents, signal faults, suspects); the timed instructions stay as they are.\n\n",
+        machine_line(),
+        doc["scenario"].as_str().unwrap_or("?"),
+        doc["duration_s"],
+        doc["rounds"],
+        doc["jobs"],
+        doc["wall_time_s"].as_f64().unwrap_or(0.0)
+    ));
+    for (key, label) in SWEEP_METRICS {
+        md.push_str(&format!("## {label}\n\n| UAVs | arrivals | tasks |"));
+        for n in &names {
+            md.push_str(&format!(" {n} |"));
+        }
+        md.push_str("\n|---|---|---|");
+        for _ in &names {
+            md.push_str("---|");
+        }
+        md.push('\n');
+        for c in cells {
+            md.push_str(&format!(
+                "| {} | ×{} | {:.0} |",
+                c["uavs"],
+                c["arrival_scale"].as_f64().unwrap_or(f64::NAN),
+                c["tasks_released_mean"].as_f64().unwrap_or(f64::NAN)
+            ));
+            for n in &names {
+                let st = &c["algorithms"][n.as_str()][key];
+                let (m, ci) = (st["mean"].as_f64().unwrap_or(f64::NAN), st["ci95"].as_f64().unwrap_or(0.0));
+                match mean_ci_cell(key, m, ci) {
+                    Some(cell) => md.push_str(&format!(" {cell} |")),
+                    None => md.push_str(" — |"),
+                }
+            }
+            md.push('\n');
+        }
+        md.push('\n');
+    }
+    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let stem = path.file_stem().map(|s| s.to_string_lossy().to_lowercase()).unwrap_or_else(|| "scaling".into());
+    let commentary_name = format!("{stem}-commentary.md");
+    match std::fs::read_to_string(dir.join(&commentary_name)) {
+        Ok(text) => md.push_str(&text),
+        Err(_) => md.push_str(&format!("(No commentary: write it in {commentary_name} beside this page.)\n")),
+    }
+    std::fs::write(path, md).with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// `mean ± ci` with digits by magnitude; `None` for a re-plan time of 0 (no planner).
+fn mean_ci_cell(key: &str, m: f64, ci: f64) -> Option<String> {
+    if key == "plan_ms_mean" && m == 0.0 {
+        return None;
+    }
+    let digits = if m.abs() >= 100.0 {
+        0
+    } else if m.abs() >= 10.0 {
+        1
+    } else {
+        3
+    };
+    Some(format!("{m:.digits$} ± {ci:.digits$}"))
+}
+
 fn machine_line() -> String {
     let cpu = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
@@ -721,8 +948,14 @@ pub fn write_markdown(path: &std::path::Path, doc: &serde_json::Value, out: &std
     let names: Vec<&String> = algos.keys().collect();
     let rounds = doc["rounds"].as_u64().unwrap_or(0);
     let seed_base = doc["seed_base"].as_u64().unwrap_or(1);
+    let stem = path.file_stem().map(|s| s.to_string_lossy().to_lowercase()).unwrap_or_else(|| "results".into());
+    let ablation = names.iter().all(|n| n.starts_with("coordfield"));
     let mut md = String::new();
-    md.push_str("# Results: CoordField against the baselines\n\n");
+    if ablation {
+        md.push_str("# Ablation: CoordField with one term of the field switched off\n\n");
+    } else {
+        md.push_str("# Results: CoordField against the baselines\n\n");
+    }
     md.push_str(&format!(
         "Generated by `coordfield bench --rounds {rounds} --algorithms {} --seed-base {seed_base} --out {} --markdown {}` \
          (this page only: the same command with `--report-only`).\n\n",
@@ -769,18 +1002,10 @@ pub fn write_markdown(path: &std::path::Path, doc: &serde_json::Value, out: &std
             .fold(None, |b: Option<f64>, v| Some(b.map_or(v, |b| if higher { b.max(v) } else { b.min(v) })));
         md.push_str(&format!("| {label} |"));
         for (m, ci) in cells {
-            if key == "plan_ms_mean" && m == 0.0 {
+            let Some(cell) = mean_ci_cell(key, m, ci) else {
                 md.push_str(" — |");
                 continue;
-            }
-            let digits = if m.abs() >= 100.0 {
-                0
-            } else if m.abs() >= 10.0 {
-                1
-            } else {
-                3
             };
-            let cell = format!("{m:.digits$} ± {ci:.digits$}");
             if key != "plan_ms_mean" && best.is_some_and(|b| (b - m).abs() < 1e-12) && names.len() > 1 {
                 md.push_str(&format!(" **{cell}** |"));
             } else {
@@ -794,13 +1019,14 @@ pub fn write_markdown(path: &std::path::Path, doc: &serde_json::Value, out: &std
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let png = out.join("bench.png");
     if png.is_file() {
-        std::fs::copy(&png, dir.join("bench.png")).with_context(|| format!("cannot copy {}", png.display()))?;
-        md.push_str("![CR, CE, UUR and Jain per algorithm with 95% CIs](bench.png)\n\n");
+        let name = format!("{stem}.png");
+        std::fs::copy(&png, dir.join(&name)).with_context(|| format!("cannot copy {}", png.display()))?;
+        md.push_str(&format!("![CR, CE, UUR and Jain per algorithm with 95% CIs]({name})\n\n"));
     }
-    let commentary = dir.join("results-commentary.md");
-    match std::fs::read_to_string(&commentary) {
+    let commentary_name = format!("{stem}-commentary.md");
+    match std::fs::read_to_string(dir.join(&commentary_name)) {
         Ok(text) => md.push_str(&text),
-        Err(_) => md.push_str("(No commentary: write it in results-commentary.md beside this page.)\n"),
+        Err(_) => md.push_str(&format!("(No commentary: write it in {commentary_name} beside this page.)\n")),
     }
     std::fs::write(path, md).with_context(|| format!("cannot write {}", path.display()))
 }

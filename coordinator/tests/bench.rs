@@ -184,3 +184,48 @@ fn zero_rounds_are_bad_input() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--rounds"));
 }
+
+#[test]
+fn a_sweep_runs_every_fleet_size_and_arrival_scale_and_more_arrivals_release_more_tasks() {
+    let out = tmp("sweep");
+    let page = out.join("docs").join("SCALING.md");
+    let run = Command::new(env!("CARGO_BIN_EXE_coordfield"))
+        .args([
+            "bench",
+            "--sweep",
+            "--sweep-uavs",
+            "4,6",
+            "--sweep-arrivals",
+            "0,4",
+            "--rounds",
+            "2",
+            "--algorithms",
+            "coordfield,hungarian",
+            "--duration",
+            "120",
+            "--json",
+            "--out",
+        ])
+        .arg(&out)
+        .arg("--markdown")
+        .arg(&page)
+        .output()
+        .expect("spawn coordfield");
+    let doc = json_of(&run);
+    let cells = doc["cells"].as_array().unwrap();
+    let grid: Vec<(u64, f64)> =
+        cells.iter().map(|c| (c["uavs"].as_u64().unwrap(), c["arrival_scale"].as_f64().unwrap())).collect();
+    assert_eq!(grid, [(4, 0.0), (4, 4.0), (6, 0.0), (6, 4.0)]);
+    for c in cells {
+        for a in ALGORITHMS {
+            let cr = c["algorithms"][a]["completion_rate"]["mean"].as_f64().unwrap();
+            assert!((0.0..=1.0).contains(&cr), "{a}: CR {cr}");
+        }
+    }
+    let released = |i: usize| cells[i]["tasks_released_mean"].as_f64().unwrap();
+    assert!(released(1) > released(0), "arrivals ×4 released {} tasks, ×0 {}", released(1), released(0));
+    assert!(out.join("sweep.csv").is_file());
+    let md = std::fs::read_to_string(&page).unwrap();
+    assert!(md.contains("coordfield bench --sweep"), "the page names its command");
+    assert!(md.contains("| 6 | ×4 |"), "a row per cell:\n{md}");
+}

@@ -117,8 +117,13 @@ pub struct Agent {
     city: Arc<City>,
     /// Geodesic distance from (near) this UAV to everywhere, and when it was computed.
     from_me: Option<(u64, Vec2, DistanceField)>,
-    /// Free points of patrol cells, by (task, cell).
-    cell_points: HashMap<(u32, u8), Vec2>,
+    /// Free points of patrol cells and their distances, by task.
+    cell_points: HashMap<u32, Box<PatrolCells>>,
+    /// Scratch buffers reused from tick to tick.
+    scratch: Scratch,
+    /// The last [`PATH_TAIL`] waypoints of the path from a point back to this UAV's field
+    /// goal, by the point's bits, for the field computed at tick `path_tails.0`.
+    path_tails: (u64, HashMap<[u64; 2], PathTail>),
     last: Option<AgentState>,
     /// Claims heard (directly or relayed), by task.
     claims: BTreeMap<u32, Claim>,
@@ -131,6 +136,66 @@ pub struct Agent {
     lloyd: Option<(u64, Vec2)>,
     comm_radius: f64,
 }
+
+/// The sweep cells of one patrol task: their free points (found once) and their geodesic
+/// distances, valid for the distance field computed at tick `stamp[c]`.
+#[derive(Debug)]
+struct PatrolCells {
+    point: [Option<Vec2>; ipc_types::PATROL_CELLS],
+    dist: [f64; ipc_types::PATROL_CELLS],
+    stamp: [u64; ipc_types::PATROL_CELLS],
+}
+
+impl Default for PatrolCells {
+    fn default() -> Self {
+        Self {
+            point: [None; ipc_types::PATROL_CELLS],
+            dist: [f64::INFINITY; ipc_types::PATROL_CELLS],
+            stamp: [u64::MAX; ipc_types::PATROL_CELLS],
+        }
+    }
+}
+
+/// Buffers of one decision, kept between ticks so that a tick allocates nothing new.
+#[derive(Debug, Default)]
+struct Scratch {
+    attractors: Vec<Attractor>,
+    logs: Vec<f64>,
+}
+
+/// The four indices with the largest `logs` (finite ones only), largest first, ties by
+/// lower index: the first four of a full sort, without sorting everything.
+fn top_four(logs: &[f64]) -> ([usize; 4], usize) {
+    let mut best = [usize::MAX; 4];
+    let mut n = 0;
+    let better = |i: usize, j: usize| logs[i].total_cmp(&logs[j]).then(j.cmp(&i)).is_gt();
+    for (i, l) in logs.iter().enumerate() {
+        if !l.is_finite() {
+            continue;
+        }
+        if n < 4 {
+            best[n] = i;
+            n += 1;
+        } else if better(i, best[3]) {
+            best[3] = i;
+        } else {
+            continue;
+        }
+        // Insertion step: move the new entry up to its place.
+        let mut k = n - 1;
+        while k > 0 && better(best[k], best[k - 1]) {
+            best.swap(k, k - 1);
+            k -= 1;
+        }
+    }
+    (best, n)
+}
+
+/// The UAV end of a path, and whether it is the whole path.
+type PathTail = (Vec<Vec2>, bool);
+
+/// Waypoints kept of each path's UAV end (the direction looks at the last 12).
+const PATH_TAIL: usize = 24;
 
 /// Relayed claims older than this many ticks are forgotten.
 const CLAIM_MAX_AGE: u64 = 10;
@@ -161,6 +226,8 @@ impl Agent {
             city,
             from_me: None,
             cell_points: HashMap::new(),
+            scratch: Scratch::default(),
+            path_tails: (u64::MAX, HashMap::new()),
             last: None,
             claims: BTreeMap::new(),
             target_is_point: false,
@@ -197,7 +264,7 @@ impl Agent {
     }
 
     /// Direction of shortest free travel from `p` to `q`.
-    fn direction(&self, p: Vec2, q: Vec2) -> Option<Vec2> {
+    fn direction(&mut self, p: Vec2, q: Vec2) -> Option<Vec2> {
         let straight = q - p;
         if straight.norm() < 0.5 {
             return None;
@@ -213,21 +280,36 @@ impl Agent {
         {
             return Some((out - p).normalize());
         }
-        let (_, _, f) = self.from_me.as_ref()?;
-        // The field's goal is (near) this UAV: the path from q leads back here.
-        let path = f.path(&self.city.grid, q);
-        if path.is_empty() {
+        let (stamp, _, f) = self.from_me.as_ref()?;
+        // The field's goal is (near) this UAV: the path from q leads back here. Its UAV end
+        // is cached until the field is renewed (the path depends on q and the field only).
+        if self.path_tails.0 != *stamp {
+            self.path_tails = (*stamp, HashMap::new());
+        }
+        if self.path_tails.1.len() > 512 {
+            self.path_tails.1.clear();
+        }
+        let key = [q.x.to_bits(), q.y.to_bits()];
+        let grid = &self.city.grid;
+        let (tail, whole) = self.path_tails.1.entry(key).or_insert_with(|| {
+            let path = f.path(grid, q);
+            let whole = path.len() <= PATH_TAIL;
+            (path[path.len().saturating_sub(PATH_TAIL)..].to_vec(), whole)
+        });
+        if tail.is_empty() {
             return Some(straight.normalize());
         }
         // From our end of the path, aim at the farthest waypoint we can see.
         let mut aim = None;
-        for w in path.iter().rev().take(12) {
-            if (w - p).norm() > 0.5 && self.city.grid.line_of_sight(p, *w) {
+        for w in tail.iter().rev().take(12) {
+            if (w - p).norm() > 0.5 && grid.line_of_sight(p, *w) {
                 aim = Some(*w);
             }
         }
-        aim.map(|w| (w - p).normalize())
-            .or_else(|| path.iter().rev().find(|w| (*w - p).norm() > 0.5).map(|w| (w - p).normalize()))
+        let away = |w: &&Vec2| (*w - p).norm() > 0.5;
+        aim.or_else(|| tail.iter().rev().find(away).copied())
+            .or_else(|| if *whole { None } else { f.path(grid, q).iter().rev().find(away).copied() })
+            .map(|w| (w - p).normalize())
     }
 
     fn refresh_distances(&mut self, tick: u64, p: Vec2) {
@@ -242,8 +324,9 @@ impl Agent {
                 // A UAV that has not left its spot keeps its distances: they are still exact.
                 let moved = (at - p).norm();
                 let due = tick >= t + every && (tick + u64::from(self.id)).is_multiple_of(every);
+                // Forced after flying 0.2 cells per re-plan tick (4 cells at the default 20).
                 (moved > 0.25 * self.city.grid.cell && (due || tick >= t + 2 * every))
-                    || moved > 2.0 * self.city.grid.cell
+                    || moved > 0.2 * every as f64 * self.city.grid.cell
             }
         };
         if stale {
@@ -251,18 +334,37 @@ impl Agent {
         }
     }
 
-    fn cell_point(&mut self, task: &TaskWire, cell: usize) -> Vec2 {
-        let key = (task.id, cell as u8);
-        if let Some(p) = self.cell_points.get(&key) {
-            return *p;
-        }
-        let (ix, iy) = (cell % PATROL_GRID, cell / PATROL_GRID);
-        let c = v2(task.grid_origin[0], task.grid_origin[1])
-            + v2((ix as f64 + 0.5) * task.cell_size, (iy as f64 + 0.5) * task.cell_size);
-        // A free cell centre, not the 1 m strip along a wall.
-        let p = self.city.grid.nearest_free(c).unwrap_or_else(|| self.city.nearest_free(c));
-        self.cell_points.insert(key, p);
-        p
+    /// The free point of sweep cell `cell` of `task` and its distance from this UAV (`p`).
+    /// Both are cached: the point for good, the distance until the distance field is renewed.
+    fn cell_point(&self, cells: &mut PatrolCells, task: &TaskWire, cell: usize, p: Vec2) -> (Vec2, f64) {
+        let stamp = match (&self.from_me, self.params.geodesic) {
+            (Some((t, _, _)), true) => Some(*t),
+            _ => None,
+        };
+        let q = match cells.point[cell] {
+            Some(q) => q,
+            None => {
+                let (ix, iy) = (cell % PATROL_GRID, cell / PATROL_GRID);
+                let c = v2(task.grid_origin[0], task.grid_origin[1])
+                    + v2((ix as f64 + 0.5) * task.cell_size, (iy as f64 + 0.5) * task.cell_size);
+                // A free cell centre, not the 1 m strip along a wall.
+                let q = self.city.grid.nearest_free(c).unwrap_or_else(|| self.city.nearest_free(c));
+                cells.point[cell] = Some(q);
+                q
+            }
+        };
+        let d = match stamp {
+            Some(t) if cells.stamp[cell] == t => cells.dist[cell],
+            _ => {
+                let d = self.distance(p, q);
+                if let Some(t) = stamp {
+                    cells.stamp[cell] = t;
+                    cells.dist[cell] = d;
+                }
+                d
+            }
+        };
+        (q, d)
     }
 
     /// Decide tick `obs.tick`.
@@ -306,7 +408,7 @@ impl Agent {
             return Decision { state, command };
         }
         self.refresh_distances(obs.tick, p);
-        if self.cell_points.len() > 4096 {
+        if self.cell_points.len() > 256 {
             self.cell_points.clear();
         }
         self.merge_claims(obs.tick, obs.neighbours);
@@ -350,7 +452,8 @@ impl Agent {
         };
 
         // 1. Perception mapping: attractors of the tasks this type can serve.
-        let mut attractors: Vec<Attractor> = Vec::new();
+        let mut attractors = std::mem::take(&mut self.scratch.attractors);
+        attractors.clear();
         for task in tasks_view {
             let cap = self.can_serve(task.kind);
             if cap <= 0.0 || !(task.urgency.is_finite() && task.urgency > 0.0) {
@@ -363,11 +466,12 @@ impl Agent {
             }
             if task.kind == task_kind::PATROL {
                 let open = task.cells & !task.swept;
+                let mut cells = self.cell_points.remove(&task.id).unwrap_or_default();
                 for cell in 0..ipc_types::PATROL_CELLS {
                     if open & (1u64 << cell) == 0 {
                         continue;
                     }
-                    let q = self.cell_point(task, cell);
+                    let (q, dist) = self.cell_point(&mut cells, task, cell, p);
                     attractors.push(Attractor {
                         task_id: task.id,
                         kind: task.kind,
@@ -376,11 +480,12 @@ impl Agent {
                         vel: Vec2::zeros(),
                         weight: task.urgency * cap * fp.patrol_cell_weight,
                         sigma,
-                        dist: 0.0,
+                        dist,
                         serve_radius: task.radius,
                         serve_centre: centre,
                     });
                 }
+                self.cell_points.insert(task.id, cells);
             } else {
                 let serve_radius =
                     if task.kind == task_kind::TRACKING { self.sensing.min(task.radius.max(1.0)) } else { task.radius };
@@ -392,14 +497,16 @@ impl Agent {
                     vel: v2(task.vel[0], task.vel[1]),
                     weight: task.urgency * cap,
                     sigma,
-                    dist: 0.0,
+                    dist: f64::NAN,
                     serve_radius,
                     serve_centre: centre,
                 });
             }
         }
         for a in attractors.iter_mut() {
-            a.dist = self.distance(p, a.pos);
+            if a.dist.is_nan() {
+                a.dist = self.distance(p, a.pos);
+            }
             // A moving target is led: aim where it will be when we could get there (a few
             // seconds ahead at most), if that point is free.
             let speed = a.vel.norm();
@@ -434,8 +541,9 @@ impl Agent {
                 self.lloyd =
                     crate::lloyd::weighted_centroid(&self.city, p, &others, &sources, reach).map(|c| (obs.tick, c));
             }
-            attractors = match self.lloyd {
-                Some((_, c)) => vec![Attractor {
+            attractors.clear();
+            if let Some((_, c)) = self.lloyd {
+                attractors.push(Attractor {
                     task_id: NONE_ID,
                     kind: task_kind::INSPECTION,
                     pos: c,
@@ -446,9 +554,8 @@ impl Agent {
                     dist: self.distance(p, c),
                     serve_radius: 0.0,
                     serve_centre: c,
-                }],
-                None => Vec::new(),
-            };
+                });
+            }
         }
 
         // 2. Workload: held attractors lose their pull; patrol cells near other patrol UAVs fade.
@@ -498,25 +605,31 @@ impl Agent {
                     if a.kind == task_kind::PATROL && k.capability[task_kind::PATROL as usize] > 0.0 {
                         let d2 = (v2(k.pos[0], k.pos[1]) - a.pos).norm_squared();
                         let s = self.sensing.max(1.0);
-                        a.weight *= 1.0 - (-d2 / (2.0 * s * s)).exp();
+                        let x = d2 / (2.0 * s * s);
+                        // Beyond x = 38, exp(−x) < 2⁻⁵⁴ and the factor is exactly 1.
+                        if x <= 38.0 {
+                            a.weight *= 1.0 - (-x).exp();
+                        }
                     }
                 }
             }
         }
 
         // 3. Potential: log-space φ, its dominant attractor and the direction of ∇ log φ.
-        let logs: Vec<f64> = attractors.iter().map(|a| field::log_term(a.weight, a.dist, a.sigma)).collect();
+        let mut logs = std::mem::take(&mut self.scratch.logs);
+        logs.clear();
+        logs.extend(attractors.iter().map(|a| field::log_term(a.weight, a.dist, a.sigma)));
         let log_phi = field::log_sum_exp(&logs);
         let phi = if log_phi.is_finite() { log_phi.exp() } else { 0.0 };
-        let mut order: Vec<usize> = (0..attractors.len()).filter(|&i| logs[i].is_finite()).collect();
-        order.sort_by(|&a, &b| logs[b].total_cmp(&logs[a]).then(a.cmp(&b)));
+        let (top, n_top) = top_four(&logs);
+        let order = &top[..n_top];
         let dominant = order.first().map(|&i| attractors[i]);
 
         let v_max = self.limits.max_speed;
         let mut v_pref = Vec2::zeros();
         if let Some(star) = dominant {
             let mut grad = Vec2::zeros();
-            for &i in order.iter().take(4) {
+            for &i in order {
                 let a = &attractors[i];
                 let pi = (logs[i] - log_phi).exp();
                 if pi < 0.01 {
@@ -651,6 +764,7 @@ impl Agent {
             None if self.algorithm == Algorithm::Coordfield => self.publish_claims(&mut state, obs.tick),
             None => {}
         }
+        self.scratch = Scratch { attractors, logs };
         self.last = Some(state);
         Decision { state, command }
     }
@@ -703,5 +817,34 @@ impl Agent {
             n += 1;
         }
         state.n_claims = n as u32;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::top_four;
+
+    #[test]
+    fn top_four_is_the_head_of_a_full_sort() {
+        let mut state = 0x2545_f491_4f6c_dd1d_u64;
+        for len in 0..40 {
+            let logs: Vec<f64> = (0..len)
+                .map(|_| {
+                    state ^= state << 13;
+                    state ^= state >> 7;
+                    state ^= state << 17;
+                    match state % 7 {
+                        0 => f64::NEG_INFINITY,
+                        1 => -3.0, // ties
+                        _ => -((state % 1000) as f64) / 100.0,
+                    }
+                })
+                .collect();
+            let mut order: Vec<usize> = (0..logs.len()).filter(|&i| logs[i].is_finite()).collect();
+            order.sort_by(|&a, &b| logs[b].total_cmp(&logs[a]).then(a.cmp(&b)));
+            order.truncate(4);
+            let (sut, n) = top_four(&logs);
+            assert_eq!(&sut[..n], &order[..], "logs {logs:?}");
+        }
     }
 }

@@ -6,8 +6,6 @@
 //! (non-finite points are simply "outside the map").
 
 use crate::geom::{Vec2, finite, v2};
-use std::cmp::Reverse;
-use std::collections::BinaryHeap;
 
 /// Upper bound on the number of cells along one axis; larger requests get coarser cells.
 const MAX_CELLS_PER_AXIS: usize = 4096;
@@ -222,10 +220,11 @@ impl Grid {
     }
 }
 
-/// `d` as an `f32` no smaller than `d` (for heap keys; `d` is finite and non-negative).
-fn round_up_f32(d: f64) -> f32 {
-    let f = d as f32;
-    if (f as f64) < d { f32::from_bits(f.to_bits() + 1) } else { f }
+/// The bucket (of width `width`) of distance `d` reached from bucket `from`: always one or
+/// two buckets later, whatever the rounding of `d / width`.
+fn bucket_after(d: f64, width: f64, from: usize) -> usize {
+    let b = (d / width) as usize;
+    b.clamp(from + 1, from + 2)
 }
 
 /// Amanatides–Woo set-up for one axis: (step, t per cell, t of the first boundary).
@@ -281,49 +280,71 @@ impl DistanceField {
         let orth = grid.cell;
         let diag = grid.cell * std::f64::consts::SQRT_2;
         // Work on a copy padded with a blocked border so neighbours need no bounds checks.
+        // Blocked cells hold −1, so that `nd < pd[j]` alone rejects them, and "free" is
+        // `pd ≥ 0` (free cells hold a distance or +∞).
+        const BLOCKED: f64 = -1.0;
         let pw = grid.nx + 2;
-        let mut free = vec![false; pw * (grid.ny + 2)];
+        let mut pd = vec![BLOCKED; pw * (grid.ny + 2)];
         for iy in 0..grid.ny {
-            for ix in 0..grid.nx {
-                free[(iy + 1) * pw + ix + 1] = !grid.blocked[iy * grid.nx + ix];
+            let row = &mut pd[(iy + 1) * pw + 1..(iy + 1) * pw + 1 + grid.nx];
+            for (ix, c) in row.iter_mut().enumerate() {
+                if !grid.blocked[iy * grid.nx + ix] {
+                    *c = f64::INFINITY;
+                }
             }
         }
-        let mut pd = vec![f64::INFINITY; free.len()];
         let pw_i = pw as isize;
         let orth_moves = [1isize, -1, pw_i, -pw_i];
         // (diagonal offset, its two orthogonal components)
         let diag_moves =
             [(pw_i + 1, 1isize, pw_i), (pw_i - 1, -1, pw_i), (-pw_i + 1, 1, -pw_i), (-pw_i - 1, -1, -pw_i)];
-        // Heap keys pack the distance rounded up to f32 (order-preserving bits for
-        // non-negative floats) above the cell index. Ties in the rounded key may pop a
-        // hair out of order; improved cells are simply pushed again (label-correcting),
-        // so the final distances are exact.
-        let key = |d: f64, i: usize| -> u64 { ((round_up_f32(d).to_bits() as u64) << 32) | i as u64 };
+        // Dial's bucket queue: buckets `orth` metres wide. Every edge is at least `orth` long,
+        // so relaxing a cell of bucket b only reaches buckets b+1 and b+2 (diagonal); by the
+        // time bucket b is processed, all of its cells hold their final distance (and a
+        // processed cell can never be improved again). Exact, and O(1) per push and pop; four
+        // ring slots suffice. A cell pushed twice is skipped the second time by `done`.
         let ps = (sy + 1) * pw + sx + 1;
         pd[ps] = field.dist[s];
-        let mut heap: BinaryHeap<Reverse<u64>> = BinaryHeap::with_capacity(n.min(1 << 16));
-        heap.push(Reverse(key(pd[ps], ps)));
-        while let Some(Reverse(k)) = heap.pop() {
-            let idx = (k & 0xFFFF_FFFF) as usize;
-            let d = pd[idx];
-            if (k >> 32) as u32 != round_up_f32(d).to_bits() {
-                continue; // stale entry
-            }
-            let nd = d + orth;
-            for o in orth_moves {
-                let j = idx.wrapping_add_signed(o);
-                if free[j] && nd < pd[j] {
-                    pd[j] = nd;
-                    heap.push(Reverse(key(nd, j)));
+        let mut done = vec![false; pd.len()];
+        let mut ring: [Vec<u32>; 4] = std::array::from_fn(|_| Vec::with_capacity(256));
+        ring[0].push(ps as u32);
+        let mut pending = 1usize;
+        let mut b = 0usize;
+        let mut current: Vec<u32> = Vec::with_capacity(256);
+        while pending > 0 {
+            std::mem::swap(&mut current, &mut ring[b % 4]);
+            pending -= current.len();
+            for &c in &current {
+                let idx = c as usize;
+                if std::mem::replace(&mut done[idx], true) {
+                    continue;
+                }
+                let d = pd[idx];
+                let nd = d + orth;
+                for o in orth_moves {
+                    let j = idx.wrapping_add_signed(o);
+                    if nd < pd[j] {
+                        pd[j] = nd;
+                        ring[bucket_after(nd, orth, b) % 4].push(j as u32);
+                        pending += 1;
+                    }
+                }
+                let nd = d + diag;
+                for (o, a, bb) in diag_moves {
+                    let j = idx.wrapping_add_signed(o);
+                    if nd < pd[j] && pd[idx.wrapping_add_signed(a)] >= 0.0 && pd[idx.wrapping_add_signed(bb)] >= 0.0 {
+                        pd[j] = nd;
+                        ring[bucket_after(nd, orth, b) % 4].push(j as u32);
+                        pending += 1;
+                    }
                 }
             }
-            let nd = d + diag;
-            for (o, a, b) in diag_moves {
-                let j = idx.wrapping_add_signed(o);
-                if free[j] && nd < pd[j] && free[idx.wrapping_add_signed(a)] && free[idx.wrapping_add_signed(b)] {
-                    pd[j] = nd;
-                    heap.push(Reverse(key(nd, j)));
-                }
+            current.clear();
+            b += 1;
+        }
+        for c in pd.iter_mut() {
+            if *c < 0.0 {
+                *c = f64::INFINITY;
             }
         }
         for iy in 0..grid.ny {
@@ -667,6 +688,49 @@ mod tests {
             let e = (p - goal).norm();
             let d = sut.distance(&g, p);
             assert!(d >= e - 1e-9 && d <= e * 1.083 + 1e-9, "{p:?}: {d} vs {e}");
+        }
+    }
+
+    #[test]
+    fn bucket_queue_distances_equal_a_plain_heap_dijkstra_on_random_grids() {
+        use std::cmp::Reverse;
+        use std::collections::BinaryHeap;
+        let mut rng = crate::rng::Rng::new(17);
+        for round in 0..6 {
+            let mut g = Grid::new(400.0, 300.0, 10.0);
+            for _ in 0..(300 + 150 * round) {
+                g.set_blocked(rng.below(g.nx), rng.below(g.ny), true);
+            }
+            let goal = v2(rng.range(0.0, 400.0), rng.range(0.0, 300.0));
+            let sut = DistanceField::compute(&g, goal);
+            // The reference: textbook Dijkstra from the same seed cell and seed distance.
+            let mut want = vec![f64::INFINITY; g.nx * g.ny];
+            let mut heap = BinaryHeap::new();
+            if let Some(s) = sut.seed {
+                want[s] = sut.dist[s];
+                heap.push(Reverse((want[s].to_bits(), s)));
+            }
+            while let Some(Reverse((bits, i))) = heap.pop() {
+                let d = f64::from_bits(bits);
+                if d > want[i] {
+                    continue;
+                }
+                for &(dx, dy, diagonal) in &NEIGHBOURS {
+                    if let Some(j) = g.move_ok(i % g.nx, i / g.nx, dx, dy, diagonal) {
+                        let nd = d + if diagonal { 10.0 * std::f64::consts::SQRT_2 } else { 10.0 };
+                        if nd < want[j] {
+                            want[j] = nd;
+                            heap.push(Reverse((nd.to_bits(), j)));
+                        }
+                    }
+                }
+            }
+            for (i, (got, want)) in sut.dist.iter().zip(&want).enumerate() {
+                assert!(
+                    got == want || (got - want).abs() < 1e-9,
+                    "round {round}, cell {i}: bucket queue {got}, heap {want}"
+                );
+            }
         }
     }
 

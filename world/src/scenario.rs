@@ -238,7 +238,7 @@ impl Default for FieldParams {
             patrol_cell_weight: 0.15,
             separation_m: 8.0,
             slow_radius: 30.0,
-            replan_ticks: 10,
+            replan_ticks: 20,
             vortex: true,
             pressure: true,
             viscosity: true,
