@@ -560,7 +560,7 @@ fn run_one(base: &Scenario, variant: &Variant, job: Job, mode: Mode, out: &Path)
         Mode::Process => {
             let dir = out.join("runs").join(format!("{}-r{:03}", variant.name, job.round));
             std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
-            episode::run_process(&sc, specs, &dir, &ProcessOptions { realtime: false })
+            episode::run_process(&sc, specs, &dir, &ProcessOptions::default())
         }
     }
 }

@@ -121,6 +121,8 @@ pub struct RunArgs {
     /// Print exactly one JSON document on stdout.
     #[arg(long)]
     pub json: bool,
+    #[command(flatten)]
+    pub mavlink: uav_agent::mavlink_link::MavlinkArgs,
 }
 
 #[derive(Debug, clap::Args)]
@@ -321,7 +323,7 @@ pub fn run(cli: Cli) -> Result<()> {
     }
 }
 
-fn cmd_run(args: RunArgs) -> Result<()> {
+fn cmd_run(mut args: RunArgs) -> Result<()> {
     let available = available_algorithms();
     let algorithm = match world::scenario::Algorithm::from_name(&args.algorithm) {
         Some(a) if available.contains(&a) => a,
@@ -339,6 +341,14 @@ fn cmd_run(args: RunArgs) -> Result<()> {
     }
     let mut sc = load_scenario(args.scenario.as_ref(), args.uavs, args.seed, args.duration)?;
     sc.algorithm = algorithm;
+    let mavlink = args.mavlink.mavlink.is_some();
+    if mavlink || args.mavlink.pose_source == uav_agent::mavlink::PoseSource::Mavlink {
+        if args.mode == Mode::Inproc {
+            return Err(bad("--mavlink needs --mode process (each agent process owns its link)"));
+        }
+        args.mavlink.validate(sc.n_uavs()).map_err(bad)?;
+        args.realtime = true; // vehicles live in wall-clock time
+    }
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("out").join(format!("run-{}", timestamp())));
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create output folder {}", out.display()))?;
     let specs = resolve_instructions(&mut sc, &args.instructions, args.backend)?;
@@ -359,9 +369,19 @@ fn cmd_run(args: RunArgs) -> Result<()> {
                 .with_context(|| format!("cannot write {}", out.join("scenario.toml").display()))?;
             episode::run_inproc(&sc, specs, Some(&out))?
         }
-        Mode::Process => episode::run_process(&sc, specs, &out, &ProcessOptions { realtime: args.realtime })?,
+        Mode::Process => {
+            let mut agent_args = args.mavlink.to_args();
+            if mavlink {
+                agent_args.extend(["--mavlink-out".to_owned(), out.display().to_string()]);
+            }
+            let opts = ProcessOptions { realtime: args.realtime, agent_args };
+            episode::run_process(&sc, specs, &out, &opts)?
+        }
     };
-    let doc = run_json(&args, &sc, &outcome, &out);
+    let mut doc = run_json(&args, &sc, &outcome, &out);
+    if mavlink {
+        doc["mavlink"] = mavlink_summary(&out);
+    }
     let path = out.join("summary.json");
     std::fs::write(&path, serde_json::to_string_pretty(&doc)?)
         .with_context(|| format!("cannot write {}", path.display()))?;
@@ -371,6 +391,20 @@ fn cmd_run(args: RunArgs) -> Result<()> {
         print_human(&doc);
     }
     Ok(())
+}
+
+/// The `mavlink` object of a `--mavlink` run: every link's counters summed
+/// (`mavlink-<i>.json`), plus what the world did with the vehicles' poses.
+fn mavlink_summary(out: &std::path::Path) -> serde_json::Value {
+    let mut doc = uav_agent::mavlink_link::collect_stats(out);
+    let world: serde_json::Value = std::fs::read_to_string(out.join("world-result.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .unwrap_or_default();
+    for key in ["external_poses_applied", "external_poses_rejected", "vehicles_lost"] {
+        doc[key] = world.get(key).cloned().unwrap_or(serde_json::Value::Null);
+    }
+    doc
 }
 
 /// The `run --json` document (CONTRACT.md keys first, extras after).

@@ -147,9 +147,11 @@ pub fn new_run_id() -> String {
 }
 
 /// Options of a process-mode episode.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct ProcessOptions {
     pub realtime: bool,
+    /// Extra arguments for every agent process (the `--mavlink*` options).
+    pub agent_args: Vec<String>,
 }
 
 /// Run an episode as a world process plus one agent process per UAV, supervised. The
@@ -214,6 +216,7 @@ pub fn run_process(scenario: &Scenario, specs: Vec<Pending>, out: &Path, opts: &
         for i in 0..n as u32 {
             let mut agent_args = vec!["agent".to_owned()];
             agent_args.extend(common(&["--id".to_owned(), i.to_string()]));
+            agent_args.extend_from_slice(&opts.agent_args);
             sup.spawn(Role::Agent(i), &me, &agent_args, &logs.join(format!("agent-{i}.log")))?;
         }
         let outcome = loop {

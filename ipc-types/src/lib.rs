@@ -12,8 +12,9 @@ use iceoryx2::prelude::ZeroCopySend;
 
 pub mod channels;
 
-/// Bumped whenever any payload below changes its layout or meaning.
-pub const PROTOCOL_VERSION: u32 = 1;
+/// Bumped whenever any payload below changes its layout or meaning (2: [`AgentCommand`]
+/// carries an external pose and [`command_flags`]).
+pub const PROTOCOL_VERSION: u32 = 2;
 /// Most UAVs (and so agent processes) one run can have.
 pub const MAX_UAVS: usize = 256;
 /// Most live tasks the world publishes in one tick.
@@ -250,6 +251,16 @@ pub struct AgentState {
     pub claims: [Claim; MAX_CLAIMS],
 }
 
+/// Bits of [`AgentCommand::flags`].
+pub mod command_flags {
+    /// `ext_pos` / `ext_vel` hold the UAV's pose as an external vehicle reported it (MAVLink
+    /// vehicle mode): the world uses it instead of its own kinematics for this UAV.
+    pub const EXTERNAL_POSE: u32 = 1;
+    /// The external vehicle's telemetry stopped for longer than the agent's timeout: the world
+    /// marks this UAV lost.
+    pub const VEHICLE_LOST: u32 = 2;
+}
+
 /// The velocity an agent wants its UAV to fly during tick `tick`. Agent → world.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
@@ -264,6 +275,30 @@ pub struct AgentCommand {
     pub decision_ns: u64,
     /// Wall-clock nanoseconds when published.
     pub sent_ns: u64,
+    /// [`command_flags`].
+    pub flags: u32,
+    pub _pad: u32,
+    /// External pose (map frame, m and m/s), valid with [`command_flags::EXTERNAL_POSE`].
+    pub ext_pos: [f64; 2],
+    pub ext_vel: [f64; 2],
+}
+
+impl AgentCommand {
+    /// A plain command (no external pose, no flags) from agent `id` for `tick`.
+    pub const fn new(id: u32, tick: u64, vel: [f64; 2]) -> Self {
+        Self {
+            version: PROTOCOL_VERSION,
+            id,
+            tick,
+            vel,
+            decision_ns: 0,
+            sent_ns: 0,
+            flags: 0,
+            _pad: 0,
+            ext_pos: [0.0; 2],
+            ext_vel: [0.0; 2],
+        }
+    }
 }
 
 /// A centralized baseline's plan: the task each UAV is to serve. Coordinator → agents and

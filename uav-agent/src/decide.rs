@@ -292,14 +292,7 @@ impl Agent {
             _pad2: 0,
             claims: [Claim::EMPTY; MAX_CLAIMS],
         };
-        let mut command = AgentCommand {
-            version: PROTOCOL_VERSION,
-            id: self.id,
-            tick: obs.tick,
-            vel: [0.0; 2],
-            decision_ns: 0,
-            sent_ns: 0,
-        };
+        let mut command = AgentCommand::new(self.id, obs.tick, [0.0; 2]);
         if me.status == uav_status::LOST || !finite(p) || !finite(v) {
             state.flags = 0;
             self.last = Some(state);

@@ -10,4 +10,6 @@ pub mod decide;
 pub mod execute;
 pub mod field;
 pub mod lloyd;
+pub mod mavlink;
+pub mod mavlink_link;
 pub mod shell;

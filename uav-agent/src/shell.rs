@@ -32,6 +32,11 @@ pub struct AgentArgs {
     /// Exit when no tick arrives for this long (the world is gone).
     #[arg(long, default_value_t = 30.0)]
     pub idle_timeout_s: f64,
+    #[command(flatten)]
+    pub mavlink: crate::mavlink_link::MavlinkArgs,
+    /// Folder for the MAVLink setpoint log and counters (`mavlink-<id>.csv`, `.json`).
+    #[arg(long)]
+    pub mavlink_out: Option<PathBuf>,
 }
 
 /// Per-neighbour memory of the last two states heard (a fast neighbour may already have
@@ -103,14 +108,13 @@ pub fn run(args: &AgentArgs) -> Result<()> {
     };
     let mut plans: Vec<ipc_types::AssignmentMsg> = Vec::new();
 
-    let hello = AgentCommand {
-        version: PROTOCOL_VERSION,
-        id: args.id,
-        tick: u64::MAX,
-        vel: [0.0; 2],
-        decision_ns: 0,
-        sent_ns: 0,
+    let hello = AgentCommand::new(args.id, u64::MAX, [0.0; 2]);
+    // MAVLink execution (`--mavlink`): setpoints out, the vehicle's telemetry in.
+    let mut link = match args.mavlink.mavlink {
+        Some(_) => Some(crate::mavlink_link::Link::open(&args.mavlink, args.id, args.mavlink_out.as_deref())?),
+        None => None,
     };
+    let mut last_cmd: Option<(u64, [f64; 2])> = None;
     let mut table = NeighbourTable::new(n);
     let mut tasks: Vec<TaskWire> = Vec::with_capacity(MAX_TASKS);
     let mut last_tick: Option<u64> = None;
@@ -118,6 +122,9 @@ pub fn run(args: &AgentArgs) -> Result<()> {
     let mut last_hello = Instant::now() - Duration::from_secs(1);
     let idle = Duration::from_secs_f64(args.idle_timeout_s);
     loop {
+        if let Some(l) = link.as_mut() {
+            l.service(Instant::now(), last_cmd);
+        }
         if last_tick.is_none() && last_hello.elapsed() > Duration::from_millis(100) {
             channels::send_copy(&cmd_pub, hello).map_err(|e| anyhow::anyhow!("hello: {e}"))?;
             let _ = cmd_notifier.notify();
@@ -147,13 +154,17 @@ pub fn run(args: &AgentArgs) -> Result<()> {
             tasks.extend_from_slice(&msg.tasks[..(msg.n_tasks as usize).min(MAX_TASKS)]);
             fresh = Some((msg.tick, msg.sim_time, msg.dt, msg.n_uavs, me));
         }
-        let Some((tick, sim_time, dt, _n_uavs, me)) = fresh else {
+        let Some((tick, sim_time, dt, _n_uavs, mut me)) = fresh else {
             if last_heard.elapsed() > idle {
                 bail!("no tick from the world for {:.0} s", idle.as_secs_f64());
             }
-            let _ = tick_listener.timed_wait(|_| {}, Duration::from_millis(50));
+            let wait = link.as_ref().map_or(Duration::from_millis(50), |l| l.wait_bound(Instant::now()));
+            let _ = tick_listener.timed_wait(|_| {}, wait);
             continue;
         };
+        if let Some(l) = link.as_mut() {
+            l.observe(&mut me, Instant::now());
+        }
         last_heard = Instant::now();
         last_tick = Some(tick);
         loop {
@@ -188,6 +199,10 @@ pub fn run(args: &AgentArgs) -> Result<()> {
         let took = t0.elapsed().as_nanos() as u64;
         decision.state.sent_ns = channels::wall_ns();
         channels::send_copy(&state_pub, decision.state).map_err(|e| anyhow::anyhow!("state: {e}"))?;
+        if let Some(l) = link.as_mut() {
+            l.annotate(&mut decision.command, Instant::now());
+        }
+        last_cmd = Some((tick, decision.command.vel));
         decision.command.decision_ns = took;
         decision.command.sent_ns = channels::wall_ns();
         channels::send_copy(&cmd_pub, decision.command).map_err(|e| anyhow::anyhow!("command: {e}"))?;

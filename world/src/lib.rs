@@ -6,6 +6,7 @@
 //! in this crate that talks to iceoryx2 or the file system.
 
 pub mod city;
+pub mod external;
 pub mod geom;
 pub mod grid;
 pub mod metrics;

@@ -59,6 +59,13 @@ pub struct WorldResult {
     pub missed_deadlines: u64,
     pub agents_detected_dead: u64,
     pub wall_time_s: f64,
+    /// MAVLink vehicle mode: external poses used, rejected (implausible), vehicles lost.
+    #[serde(default)]
+    pub external_poses_applied: u64,
+    #[serde(default)]
+    pub external_poses_rejected: u64,
+    #[serde(default)]
+    pub vehicles_lost: u64,
 }
 
 /// Run the world process to the end of its episode.
@@ -108,6 +115,9 @@ pub fn run(args: &WorldArgs) -> Result<()> {
     let mut log = TrajectoryLog::new(&args.out)?;
     let mut cmds: Vec<Option<Vec2>> = vec![None; n];
     let mut newest: Vec<Option<(u64, Vec2)>> = vec![None; n];
+    // MAVLink vehicle mode: the newest pose each agent forwarded from its vehicle.
+    let mut reports: Vec<Option<crate::external::Report>> = vec![None; n];
+    let mut external = crate::external::ExternalPoses::default();
     let mut tick_us = Vec::with_capacity(env.scenario.n_ticks() as usize);
     let mut decision_us: Vec<f64> = Vec::new();
     let mut rejected = 0u64;
@@ -126,7 +136,7 @@ pub fn run(args: &WorldArgs) -> Result<()> {
         if args.realtime {
             next_tick_at += period;
             loop {
-                drain_commands(&cmd_sub, n, &mut newest, &mut decision_us, &mut rejected, |_| true);
+                drain_commands(&cmd_sub, n, &mut newest, &mut reports, &mut decision_us, &mut rejected, |_| true);
                 let now = Instant::now();
                 if now >= next_tick_at {
                     break;
@@ -144,7 +154,7 @@ pub fn run(args: &WorldArgs) -> Result<()> {
             let until = t0 + lockstep_deadline;
             let mut checked_liveness = false;
             loop {
-                drain_commands(&cmd_sub, n, &mut newest, &mut decision_us, &mut rejected, |t| t == k);
+                drain_commands(&cmd_sub, n, &mut newest, &mut reports, &mut decision_us, &mut rejected, |t| t == k);
                 for (c, latest) in cmds.iter_mut().zip(&newest) {
                     if let Some((t, v)) = latest
                         && *t == k
@@ -184,6 +194,7 @@ pub fn run(args: &WorldArgs) -> Result<()> {
                 let _ = cmd_listener.timed_wait(|_| {}, (until - now).min(Duration::from_millis(5)));
             }
         }
+        external.apply(&mut state, env.city.params.size_m, &mut reports);
         sim::step(&mut state, &env, &cmds);
         tick_us.push(t0.elapsed().as_secs_f64() * 1e6);
     }
@@ -209,6 +220,9 @@ pub fn run(args: &WorldArgs) -> Result<()> {
         missed_deadlines: missed,
         agents_detected_dead: detected_dead,
         wall_time_s: started.elapsed().as_secs_f64(),
+        external_poses_applied: external.applied,
+        external_poses_rejected: external.rejected,
+        vehicles_lost: external.vehicles_lost,
     };
     let path = args.out.join("world-result.json");
     std::fs::write(&path, serde_json::to_string_pretty(&result)?)
@@ -290,6 +304,7 @@ fn drain_commands(
     sub: &channels::Sub<AgentCommand>,
     n: usize,
     newest: &mut [Option<(u64, Vec2)>],
+    reports: &mut [Option<crate::external::Report>],
     decision_us: &mut Vec<f64>,
     rejected: &mut u64,
     keep: impl Fn(u64) -> bool,
@@ -311,6 +326,10 @@ fn drain_commands(
             Ok(v) => {
                 if keep(c.tick) || newest[c.id as usize].is_none_or(|(t, _)| c.tick > t) {
                     newest[c.id as usize] = Some((c.tick, v));
+                    if c.flags != 0 {
+                        let (pos, vel) = (Vec2::new(c.ext_pos[0], c.ext_pos[1]), Vec2::new(c.ext_vel[0], c.ext_vel[1]));
+                        reports[c.id as usize] = Some(crate::external::Report { flags: c.flags, pos, vel });
+                    }
                 }
                 if decision_us.len() < 2_000_000 {
                     decision_us.push(c.decision_ns as f64 / 1000.0);

@@ -189,8 +189,7 @@ mod tests {
 
     #[test]
     fn a_command_for_a_uav_that_does_not_exist_is_rejected() {
-        let c =
-            AgentCommand { version: PROTOCOL_VERSION, id: 20, tick: 0, vel: [1.0, 0.0], decision_ns: 0, sent_ns: 0 };
+        let c = AgentCommand::new(20, 0, [1.0, 0.0]);
         assert!(matches!(command_velocity(&c, 20), Err(WireError::UnknownUav { .. })));
         assert!(command_velocity(&c, 21).is_ok());
     }
