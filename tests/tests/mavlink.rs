@@ -264,3 +264,34 @@ fn a_fake_vehicle_closes_the_loop_and_serves_a_task_and_a_silent_vehicle_is_lost
     assert!(gap < 5.0, "world ({:.1}, {:.1}) vs vehicle ({vx:.1}, {vy:.1})", f[4], f[5]);
     assert!((f[4] - tx).hypot(f[5] - y0) < 35.0, "UAV 0 ended near the task: {last}");
 }
+
+#[test]
+fn bad_mavlink_flags_are_bad_input_that_names_the_flag() {
+    let scenario = workspace().join("tests/scenarios/short.toml");
+    let cases: &[(&[&str], &str)] = &[
+        (&["--mavlink", "tcp:127.0.0.1:5760"], "--mavlink"),
+        (&["--mavlink", "udpout:127.0.0.1:65535", "--uavs", "2"], "--mavlink"),
+        (
+            &["--mavlink", "udpout:127.0.0.1:14550", "--mavlink-sysid-base", "255", "--uavs", "2"],
+            "--mavlink-sysid-base",
+        ),
+        (&["--mavlink", "udpout:127.0.0.1:14550", "--mode", "inproc"], "--mavlink"),
+        (&["--mavlink", "udpout:127.0.0.1:14550", "--mavlink-timeout-s", "0"], "--mavlink-timeout-s"),
+        (&["--pose-source", "mavlink"], "--pose-source"),
+    ];
+    let out = fresh_dir("bad-flags");
+    for (args, flag) in cases {
+        let output = coordfield()
+            .arg("run")
+            .arg("--scenario")
+            .arg(&scenario)
+            .args(*args)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .expect("spawn coordfield");
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert_eq!(output.status.code(), Some(2), "{args:?}: {stderr}");
+        assert!(stderr.contains(flag) && stderr.lines().count() == 1, "{args:?}: {stderr}");
+    }
+}
