@@ -483,6 +483,34 @@ mod tests {
     }
 
     #[test]
+    fn a_listening_link_answers_its_vehicle_and_ignores_other_senders() {
+        let port = UdpSocket::bind("127.0.0.1:0").and_then(|s| s.local_addr()).expect("free port").port();
+        let args = MavlinkArgs {
+            mavlink: Some(format!("udpin:127.0.0.1:{port}")),
+            mavlink_sysid_base: 5,
+            mavlink_altitude: 20.0,
+            pose_source: PoseSource::World,
+            mavlink_timeout_s: 3.0,
+        };
+        let mut sut = Link::open(&args, 0, None).expect("bind");
+        let stranger = UdpSocket::bind("127.0.0.1:0").expect("bind");
+        let vehicle = UdpSocket::bind("127.0.0.1:0").expect("bind");
+        stranger.send_to(&position(9, 0.0, 0.0), ("127.0.0.1", port)).expect("send");
+        stranger.send_to(b"junk", ("127.0.0.1", port)).expect("send");
+        service_until(&mut sut, |s| s.rx.datagrams >= 2);
+        assert_eq!(sut.stats().setpoints_sent, 0, "nobody to talk to yet");
+        vehicle.send_to(&position(5, 0.0, 0.0), ("127.0.0.1", port)).expect("send");
+        service_until(&mut sut, |s| s.setpoints_sent >= 2);
+        vehicle.set_read_timeout(Some(Duration::from_secs(5))).expect("timeout");
+        let mut buf = [0u8; 512];
+        let (len, _) = vehicle.recv_from(&mut buf).expect("the link answers the vehicle");
+        assert_eq!((buf[0], buf[5], buf[6]), (0xFD, 5, mavlink::COMPONENT_ID), "MAVLink 2 from sysid 5, comp 191");
+        assert!(len > 10);
+        stranger.set_nonblocking(true).expect("nonblocking");
+        assert!(stranger.recv_from(&mut buf).is_err(), "nothing goes to a sender of foreign or bad frames");
+    }
+
+    #[test]
     fn a_flood_is_dropped_and_counted_and_the_link_recovers() {
         let (peer, mut sut, link_addr) = pair(0, PoseSource::Mavlink);
         let frame = position(1, 1.0, 1.0);
