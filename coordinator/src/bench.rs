@@ -460,7 +460,7 @@ pub fn cmd_bench(args: BenchArgs) -> Result<()> {
         base.duration_s,
         args.mode.name()
     );
-    chart(&out.join("bench.png"), &title, &variants, &table)?;
+    chart(&out.join("bench"), &title, &variants, &table)?;
     if let Some(md) = &args.markdown {
         write_markdown(md, &serde_json::to_value(&doc)?, &out)?;
     }
@@ -604,8 +604,9 @@ impl Progress {
     }
 }
 
-/// The grouped bar chart: CR, CE, UUR and Jain (all in [0, 1]) per algorithm, with CIs.
-fn chart(path: &Path, title: &str, variants: &[Variant], table: &[Vec<Stats>]) -> Result<()> {
+/// The grouped bar chart: CR, CE, UUR and Jain (all in [0, 1]) per algorithm, with CIs, as
+/// `<stem>.png` and `<stem>.svg`.
+fn chart(stem: &Path, title: &str, variants: &[Variant], table: &[Vec<Stats>]) -> Result<()> {
     const SHOWN: [(&str, &str); 4] = [
         ("completion_rate", "CR (completion)"),
         ("coverage_efficiency", "CE (coverage)"),
@@ -619,8 +620,8 @@ fn chart(path: &Path, title: &str, variants: &[Variant], table: &[Vec<Stats>]) -
         .iter()
         .map(|row| SHOWN.iter().map(|(key, _)| row[idx(key)]).map(|s| Bar { value: s.mean, err: s.ci95 }).collect())
         .collect();
-    charts::grouped_bars_png(
-        path,
+    charts::grouped_bars(
+        stem,
         charts::BENCH_CHART_SIZE,
         &GroupedBars {
             title,
@@ -632,6 +633,7 @@ fn chart(path: &Path, title: &str, variants: &[Variant], table: &[Vec<Stats>]) -
             bound: Some(1.0),
         },
     )
+    .map(|_| ())
 }
 
 /// Decimals shown for a metric in the human table.
@@ -678,7 +680,7 @@ fn print_table(doc: &BenchDoc<'_>, variants: &[Variant], table: &[Vec<Stats>], o
         }
     }
     outln!();
-    outln!("results in {} (bench.json, rounds.csv, summary.csv, bench.png)", out.display());
+    outln!("results in {} (bench.json, rounds.csv, summary.csv, bench.png, bench.svg)", out.display());
 }
 
 /// Metrics shown on the results page: (key, label, higher is better).

@@ -1,11 +1,13 @@
-//! Figures as PNG files (plotters on its bitmap backend). The text uses DejaVu Sans, embedded
-//! in the binary (`assets/DejaVuSans.ttf`, licence in `assets/README.md`), so a chart looks the
-//! same on every machine and needs no system font.
+//! Figures as PNG and SVG files (plotters on its bitmap and SVG backends). The text uses
+//! DejaVu Sans, embedded in the binary (`assets/DejaVuSans.ttf`, licence in
+//! `assets/README.md`), so a PNG looks the same on every machine and needs no system font
+//! (the SVG names the family `sans-serif` and lets the viewer pick its own).
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use anyhow::{Result, anyhow};
+use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 use plotters::style::{FontStyle, register_font};
@@ -26,6 +28,35 @@ pub fn ensure_font() -> Result<()> {
             && register_font("DejaVu Sans", FontStyle::Normal, FONT).is_ok()
     });
     if ok { Ok(()) } else { Err(anyhow!("the embedded chart font does not parse")) }
+}
+
+/// A drawing error of any backend as an error naming what failed.
+pub fn draw_err(e: impl std::fmt::Display) -> anyhow::Error {
+    anyhow!("drawing failed: {e}")
+}
+
+/// A figure that draws itself on any plotters backend.
+pub trait Figure {
+    /// Draw the whole figure onto `root` (already sized; the caller presents it).
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()>;
+}
+
+/// Draw `fig` into `<stem>.png` and `<stem>.svg`, `size` pixels; returns both paths.
+pub fn save_png_svg(fig: &impl Figure, stem: &Path, size: (u32, u32)) -> Result<[PathBuf; 2]> {
+    ensure_font()?;
+    let png = stem.with_extension("png");
+    let svg = stem.with_extension("svg");
+    {
+        let root = BitMapBackend::new(&png, size).into_drawing_area();
+        fig.draw(&root).map_err(|e| e.context(format!("cannot draw {}", png.display())))?;
+        root.present().map_err(|e| anyhow!("cannot write {}: {e}", png.display()))?;
+    }
+    {
+        let root = SVGBackend::new(&svg, size).into_drawing_area();
+        fig.draw(&root).map_err(|e| e.context(format!("cannot draw {}", svg.display())))?;
+        root.present().map_err(|e| anyhow!("cannot write {}: {e}", svg.display()))?;
+    }
+    Ok([png, svg])
 }
 
 /// Width and height (pixels) of the bench chart.
@@ -73,13 +104,23 @@ pub struct GroupedBars<'a> {
     pub bound: Option<f64>,
 }
 
-/// Draw `chart` into the PNG `path`, `size` pixels.
-pub fn grouped_bars_png(path: &Path, size: (u32, u32), chart: &GroupedBars<'_>) -> Result<()> {
-    ensure_font()?;
-    let err = |e: &dyn std::fmt::Display| anyhow!("cannot draw {}: {e}", path.display());
+/// Draw `chart` into `<stem>.png` and `<stem>.svg`, `size` pixels.
+pub fn grouped_bars(stem: &Path, size: (u32, u32), chart: &GroupedBars<'_>) -> Result<[PathBuf; 2]> {
+    save_png_svg(chart, stem, size)
+}
+
+impl Figure for GroupedBars<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()> {
+        draw_grouped_bars(root, self)
+    }
+}
+
+fn draw_grouped_bars<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, chart: &GroupedBars<'_>) -> Result<()> {
+    let err = |e: &dyn std::fmt::Display| draw_err(e);
+    let (w, h) = root.dim_in_pixel();
+    let size = (w, h);
     let n_groups = chart.groups.len().max(1);
     let n_series = chart.series.len().max(1);
-    let root = BitMapBackend::new(path, size).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(&e))?;
     let (title_area, body) = root.split_vertically(56);
     title_area
@@ -185,7 +226,6 @@ pub fn grouped_bars_png(path: &Path, size: (u32, u32), chart: &GroupedBars<'_>) 
             .draw(&Text::new((*note).to_owned(), (12, note_y + 18 * k as i32), (FAMILY, 13).into_font().color(&BLACK)))
             .map_err(|e| err(&e))?;
     }
-    root.present().map_err(|e| err(&e))?;
     Ok(())
 }
 

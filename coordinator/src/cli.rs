@@ -33,7 +33,7 @@ pub fn print_line(text: &str) {
 #[error("{0}")]
 pub struct BadInput(pub String);
 
-fn bad(msg: impl Into<String>) -> anyhow::Error {
+pub(crate) fn bad(msg: impl Into<String>) -> anyhow::Error {
     anyhow::Error::new(BadInput(msg.into()))
 }
 
@@ -60,6 +60,8 @@ pub enum Command {
     Map(MapArgs),
     /// Many rounds of many algorithms, with confidence intervals.
     Bench(crate::bench::BenchArgs),
+    /// A recorded run (its trace) as one self-contained HTML page that animates it.
+    Replay(crate::replay::ReplayArgs),
     /// The world process of a run (started by `run`; also the `world` binary).
     #[command(hide = true)]
     World(world::shell::WorldArgs),
@@ -121,6 +123,12 @@ pub struct RunArgs {
     /// Print exactly one JSON document on stdout.
     #[arg(long)]
     pub json: bool,
+    /// Write the replay page `replay.html` (on by default; see `--no-figures`).
+    #[arg(long, conflicts_with = "no_figures")]
+    pub replay: bool,
+    /// Skip the figures and the replay page (the trace is still written).
+    #[arg(long)]
+    pub no_figures: bool,
 }
 
 #[derive(Debug, clap::Args)]
@@ -313,6 +321,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Parse(args) => crate::parse_cmd::cmd_parse(args),
         Command::ParseBench(args) => crate::parse_cmd::cmd_parse_bench(args),
         Command::Bench(args) => crate::bench::cmd_bench(args),
+        Command::Replay(args) => crate::replay::cmd_replay(args),
         Command::World(args) => world::shell::run(&args),
         Command::Agent(args) => {
             let id = args.id;
@@ -353,7 +362,7 @@ fn cmd_run(args: RunArgs) -> Result<()> {
             out.display()
         );
     }
-    let outcome = match args.mode {
+    let mut outcome = match args.mode {
         Mode::Inproc => {
             std::fs::write(out.join("scenario.toml"), sc.to_toml())
                 .with_context(|| format!("cannot write {}", out.join("scenario.toml").display()))?;
@@ -365,6 +374,15 @@ fn cmd_run(args: RunArgs) -> Result<()> {
     let path = out.join("summary.json");
     std::fs::write(&path, serde_json::to_string_pretty(&doc)?)
         .with_context(|| format!("cannot write {}", path.display()))?;
+    if !args.no_figures {
+        // The same record in both modes: inproc hands it over, the world process wrote it.
+        let trace = match outcome.trace.take() {
+            Some(t) => *t,
+            None => world::shell::read_trace(&out.join(world::shell::TRACE_FILE))?,
+        };
+        crate::figures::write_run_figures(&out, &trace)?;
+        crate::replay::write_replay(&trace, &out.join("replay.html"))?;
+    }
     if args.json {
         outln!("{}", serde_json::to_string(&doc)?);
     } else {

@@ -36,10 +36,13 @@ pub struct Outcome {
     pub run_id: Option<String>,
     /// Centralized baselines: compute time of each re-plan (ms).
     pub plan_ms: Vec<f64>,
+    /// Inproc runs with an output folder: the recorded trace (process mode: the world wrote it
+    /// to `out/trace.cftrace`).
+    pub trace: Option<Box<world::trace::Trace>>,
 }
 
-/// Run an episode with every agent in this process (no IPC). Writes `trajectories.csv` to
-/// `out` when given.
+/// Run an episode with every agent in this process (no IPC). Writes `trajectories.csv` and the
+/// trace to `out` when given (and returns the trace in the outcome).
 pub fn run_inproc(scenario: &Scenario, specs: Vec<Pending>, out: Option<&Path>) -> Result<Outcome> {
     let started = Instant::now();
     let env = Env::new(scenario.clone());
@@ -50,7 +53,7 @@ pub fn run_inproc(scenario: &Scenario, specs: Vec<Pending>, out: Option<&Path>) 
         .map(|i| Agent::new(i, scenario, Arc::clone(&env.city)).context("fleet entry"))
         .collect::<Result<_>>()?;
     let mut log = match out {
-        Some(dir) => Some(world::shell::TrajectoryLog::new(dir)?),
+        Some(dir) => Some(world::shell::TrajectoryLog::new(dir, &env)?),
         None => None,
     };
     let mut msg = Box::new(TickMsg::EMPTY);
@@ -115,10 +118,13 @@ pub fn run_inproc(scenario: &Scenario, specs: Vec<Pending>, out: Option<&Path>) 
         sim::step(&mut state, &env, &cmds);
         tick_us.push(t0.elapsed().as_secs_f64() * 1e6);
     }
-    if let Some(mut l) = log {
-        l.record(&state);
-        l.finish()?;
-    }
+    let trace = match log {
+        Some(mut l) => {
+            l.record(&state);
+            Some(Box::new(l.finish()?))
+        }
+        None => None,
+    };
     if let Some(dir) = out {
         let path = dir.join("tasks.csv");
         std::fs::write(&path, sim::task_csv(&sim::task_table(&state)))
@@ -136,6 +142,7 @@ pub fn run_inproc(scenario: &Scenario, specs: Vec<Pending>, out: Option<&Path>) 
         orphan_processes: 0,
         run_id: None,
         plan_ms,
+        trace,
     })
 }
 
@@ -264,6 +271,7 @@ pub fn run_process(scenario: &Scenario, specs: Vec<Pending>, out: &Path, opts: &
         orphan_processes: 0,
         run_id: Some(run_id),
         plan_ms: plan_ms_out.into_inner().unwrap_or_else(|e| e.into_inner()),
+        trace: None,
     })
 }
 

@@ -14,5 +14,6 @@ pub mod scenario;
 pub mod shell;
 pub mod sim;
 pub mod task;
+pub mod trace;
 pub mod traffic;
 pub mod wire;

@@ -19,6 +19,7 @@ use crate::geom::Vec2;
 use crate::metrics::{Summary, quantile};
 use crate::scenario::Scenario;
 use crate::sim::{self, Env, Pending, WorldState};
+use crate::trace::{Recorder, Trace};
 use crate::wire::{self, SPEC_END};
 
 /// Command-line options of the `world` process.
@@ -105,7 +106,7 @@ pub fn run(args: &WorldArgs) -> Result<()> {
         }
     }
 
-    let mut log = TrajectoryLog::new(&args.out)?;
+    let mut log = TrajectoryLog::new(&args.out, &env)?;
     let mut cmds: Vec<Option<Vec2>> = vec![None; n];
     let mut newest: Vec<Option<(u64, Vec2)>> = vec![None; n];
     let mut tick_us = Vec::with_capacity(env.scenario.n_ticks() as usize);
@@ -342,26 +343,45 @@ fn dead_agents(rc: &RunConfig, waiting: &[u32]) -> Vec<u32> {
     dead
 }
 
-/// Trajectory log `trajectories.csv` (one row per UAV per second of sim time).
+/// The file name of a run's trace in its output folder.
+pub const TRACE_FILE: &str = "trace.cftrace";
+
+/// Write `trace` to `path` (the format of [`crate::trace`]).
+pub fn write_trace(path: &Path, trace: &Trace) -> Result<()> {
+    let bytes = trace.encode().with_context(|| format!("cannot encode {}", path.display()))?;
+    std::fs::write(path, bytes).with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// Read the trace at `path`; a defect is an error naming the file and what is wrong.
+pub fn read_trace(path: &Path) -> Result<Trace> {
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    Trace::decode(&bytes).with_context(|| format!("trace {}", path.display()))
+}
+
+/// What a run records as it goes: `trajectories.csv` (every UAV, every tenth tick) and the
+/// trace ([`Recorder`], every tick; written as [`TRACE_FILE`] by [`TrajectoryLog::finish`]).
 #[derive(Debug)]
 pub struct TrajectoryLog {
     traj: std::io::BufWriter<std::fs::File>,
     every: u64,
+    out: PathBuf,
+    recorder: Recorder,
 }
 
 impl TrajectoryLog {
-    /// Create `out/trajectories.csv`.
-    pub fn new(out: &Path) -> Result<Self> {
+    /// Create `out/trajectories.csv` and a recorder for an episode of `env`.
+    pub fn new(out: &Path, env: &Env) -> Result<Self> {
         std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
         let path = out.join("trajectories.csv");
         let f = std::fs::File::create(&path).with_context(|| format!("cannot create {}", path.display()))?;
         let mut traj = std::io::BufWriter::new(f);
         writeln!(traj, "t,uav,kind,status,x,y,vx,vy")?;
-        Ok(Self { traj, every: 10 })
+        Ok(Self { traj, every: 10, out: out.to_path_buf(), recorder: Recorder::new(env) })
     }
 
-    /// Append the UAVs of `state` (every tenth tick).
+    /// Record `state`: into the trace always, into the CSV every tenth tick.
     pub fn record(&mut self, state: &WorldState) {
+        self.recorder.record(state);
         if !state.tick.is_multiple_of(self.every) {
             return;
         }
@@ -381,9 +401,11 @@ impl TrajectoryLog {
         }
     }
 
-    /// Flush the file.
-    pub fn finish(mut self) -> Result<()> {
+    /// Flush the CSV, write the trace file and hand the trace back.
+    pub fn finish(mut self) -> Result<Trace> {
         self.traj.flush()?;
-        Ok(())
+        let trace = self.recorder.finish();
+        write_trace(&self.out.join(TRACE_FILE), &trace)?;
+        Ok(trace)
     }
 }

@@ -697,6 +697,12 @@ pub fn finished(state: &WorldState, env: &Env) -> bool {
 
 /// The episode's summary so far.
 pub fn summary(state: &WorldState, env: &Env) -> Summary {
+    let _ = env;
+    summary_of(state)
+}
+
+/// The summary of `state` so far (what [`summary`] reports; needs no environment).
+pub fn summary_of(state: &WorldState) -> Summary {
     let never: Vec<f64> = state
         .tasks
         .iter()
@@ -704,7 +710,6 @@ pub fn summary(state: &WorldState, env: &Env) -> Summary {
         .map(|t| (if t.status == Status::Live { state.t } else { t.end_t }) - t.release_t)
         .collect();
     let live = state.tasks.iter().filter(|t| t.status == Status::Live).count() as u64;
-    let _ = env;
     state.metrics.summary(state.t, &never, live)
 }
 
