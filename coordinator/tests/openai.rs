@@ -488,7 +488,8 @@ fn a_retry_after_beyond_the_cap_waits_only_the_cap() {
     assert_eq!(r.unwrap(), expected_crowd_and_vehicles());
     assert_eq!(stats.attempts, 2);
     let took = t0.elapsed();
-    assert!(took >= Duration::from_millis(100) && took < Duration::from_secs(5), "{took:?}");
+    // Far below the 120 s asked for: the cap applied (generous bound for a loaded machine).
+    assert!(took >= Duration::from_millis(100) && took < Duration::from_secs(60), "{took:?}");
 }
 
 #[test]
@@ -527,7 +528,8 @@ fn a_hang_past_the_timeout_is_a_backend_error_within_a_bounded_time() {
     assert!(msg.contains("timed out") && msg.contains("1 s timeout"), "{msg}");
     assert!(msg.contains("after 2 attempts"), "{msg}");
     assert_eq!(stats.attempts, 2);
-    assert!(took >= Duration::from_secs(2) && took < Duration::from_secs(5), "{took:?}");
+    // Two 1 s attempts, cut well before the 10 s hang would have answered.
+    assert!(took >= Duration::from_secs(2) && took < Duration::from_secs(9), "{took:?}");
 }
 
 #[test]

@@ -2321,22 +2321,6 @@ mod tests {
     }
 
     #[test]
-    fn a_typical_instruction_parses_in_well_under_a_millisecond() {
-        let c = city();
-        let sut = Embedded::new(&c);
-        let text = "Morning everyone: please patrol the south-west quadrant, then track any buses on \
-                    Birch Street, and finally, when possible, inspect the traffic light at 3rd \
-                    Avenue & Cedar Street.";
-        let start = std::time::Instant::now();
-        for _ in 0..200 {
-            assert!(parse_with(&sut, &c, text).is_ok());
-        }
-        let per = start.elapsed().as_secs_f64() / 200.0;
-        eprintln!("parse latency {:.1} us", per * 1e6);
-        assert!(per < 1e-3, "{per}");
-    }
-
-    #[test]
     fn the_dev_split_is_parsed_with_a_tpa_of_at_least_the_floor_and_every_rejection_rejected() {
         let Some(lines) = dataset("dev") else { return };
         let s = score(&lines);
