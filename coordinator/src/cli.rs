@@ -60,6 +60,13 @@ pub enum Command {
     Map(MapArgs),
     /// Many rounds of many algorithms, with confidence intervals.
     Bench(crate::bench::BenchArgs),
+    /// Fault injection: kill or hang agents mid-run, compare with the no-fault baseline.
+    Chaos(crate::chaos::ChaosArgs),
+    /// The IPC and control loop, measured against raw iceoryx2 on this machine.
+    Latency(crate::latency::LatencyArgs),
+    /// The peer process of `latency`'s raw ping-pong.
+    #[command(hide = true)]
+    LatencyPeer(crate::latency::PeerArgs),
     /// The world process of a run (started by `run`; also the `world` binary).
     #[command(hide = true)]
     World(world::shell::WorldArgs),
@@ -121,6 +128,8 @@ pub struct RunArgs {
     /// Print exactly one JSON document on stdout.
     #[arg(long)]
     pub json: bool,
+    #[command(flatten)]
+    pub supervision: crate::supervisor::SupervisionArgs,
 }
 
 #[derive(Debug, clap::Args)]
@@ -313,6 +322,9 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Parse(args) => crate::parse_cmd::cmd_parse(args),
         Command::ParseBench(args) => crate::parse_cmd::cmd_parse_bench(args),
         Command::Bench(args) => crate::bench::cmd_bench(args),
+        Command::Chaos(args) => crate::chaos::cmd_chaos(args),
+        Command::Latency(args) => crate::latency::cmd_latency(args),
+        Command::LatencyPeer(args) => crate::latency::cmd_peer(args),
         Command::World(args) => world::shell::run(&args),
         Command::Agent(args) => {
             let id = args.id;
@@ -359,7 +371,17 @@ fn cmd_run(args: RunArgs) -> Result<()> {
                 .with_context(|| format!("cannot write {}", out.join("scenario.toml").display()))?;
             episode::run_inproc(&sc, specs, Some(&out))?
         }
-        Mode::Process => episode::run_process(&sc, specs, &out, &ProcessOptions { realtime: args.realtime })?,
+        Mode::Process => {
+            let plan = episode::SupervisionPlan {
+                policy: args.supervision.policy(),
+                faults: args.supervision.agent_faults.clone(),
+                ..Default::default()
+            };
+            if let Some((id, _)) = plan.faults.iter().find(|(id, _)| *id as usize >= sc.n_uavs()) {
+                return Err(bad(format!("--agent-fault names agent {id}, but the run has {}", sc.n_uavs())));
+            }
+            episode::run_supervised(&sc, specs, &out, &ProcessOptions { realtime: args.realtime }, &plan)?
+        }
     };
     let doc = run_json(&args, &sc, &outcome, &out);
     let path = out.join("summary.json");
@@ -376,7 +398,7 @@ fn cmd_run(args: RunArgs) -> Result<()> {
 /// The `run --json` document (CONTRACT.md keys first, extras after).
 pub fn run_json(args: &RunArgs, sc: &Scenario, o: &Outcome, out: &std::path::Path) -> serde_json::Value {
     let s = &o.summary;
-    json!({
+    let mut doc = json!({
         "algorithm": args.algorithm,
         "mode": args.mode.name(),
         "uavs": sc.n_uavs(),
@@ -416,7 +438,14 @@ pub fn run_json(args: &RunArgs, sc: &Scenario, o: &Outcome, out: &std::path::Pat
         "plan_ms_p50": world::metrics::quantile(&o.plan_ms, 0.5),
         "plan_ms_p99": world::metrics::quantile(&o.plan_ms, 0.99),
         "plan_ms_mean": world::metrics::mean(&o.plan_ms),
-    })
+    });
+    // Supervision and IPC health (process mode).
+    doc["supervision"] = json!(o.supervision);
+    doc["ipc"] = json!(o.world.as_ref().map(|w| w.ipc));
+    doc["agents_detected_dead"] = json!(o.world.as_ref().map(|w| w.agents_detected_dead));
+    doc["agents_rejoined"] = json!(o.world.as_ref().map(|w| w.agents_rejoined));
+    doc["orphan_processes"] = json!(o.orphan_processes);
+    doc
 }
 
 fn print_human(doc: &serde_json::Value) {

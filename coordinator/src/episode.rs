@@ -16,7 +16,7 @@ use world::scenario::Scenario;
 use world::shell::WorldResult;
 use world::sim::{self, Env, Pending};
 
-use crate::supervisor::{self, Role, Supervisor};
+use crate::supervisor::{self, RestartPolicy, Role, SupervisionReport, Supervisor};
 
 /// What one episode produced.
 #[derive(Debug, Clone)]
@@ -36,6 +36,12 @@ pub struct Outcome {
     pub run_id: Option<String>,
     /// Centralized baselines: compute time of each re-plan (ms).
     pub plan_ms: Vec<f64>,
+    /// Process mode: the supervisor's health counters.
+    pub supervision: SupervisionReport,
+    /// Process mode: the world's own result (IPC counters, UAV events, latency).
+    pub world: Option<Box<WorldResult>>,
+    /// Process mode: the faults the chaos plan injected, as they fired.
+    pub chaos_fired: Vec<ChaosFired>,
 }
 
 /// Run an episode with every agent in this process (no IPC). Writes `trajectories.csv` to
@@ -136,6 +142,9 @@ pub fn run_inproc(scenario: &Scenario, specs: Vec<Pending>, out: Option<&Path>) 
         orphan_processes: 0,
         run_id: None,
         plan_ms,
+        supervision: SupervisionReport::default(),
+        world: None,
+        chaos_fired: Vec::new(),
     })
 }
 
@@ -152,14 +161,74 @@ pub struct ProcessOptions {
     pub realtime: bool,
 }
 
+/// What the supervisor does to an agent in a chaos plan.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ChaosKind {
+    /// SIGKILL: the process dies at once, its iceoryx2 node is left dead.
+    Kill,
+    /// SIGSTOP: the process hangs, its node stays alive.
+    Stop,
+}
+
+/// One fault of a chaos plan: do `kind` to agent `id` once the world's sim time reaches `at_s`.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct ChaosAction {
+    pub at_s: f64,
+    pub id: u32,
+    pub kind: ChaosKind,
+}
+
+/// A chaos action as it fired: the newest tick the supervisor had seen at that moment.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct ChaosFired {
+    pub id: u32,
+    pub kind: ChaosKind,
+    pub tick: u64,
+    pub t: f64,
+}
+
+/// How the supervisor looks after a process-mode episode.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SupervisionPlan {
+    pub policy: RestartPolicy,
+    /// `(agent id, fault)` passed as `--fault` to that agent's first start.
+    pub faults: Vec<(u32, String)>,
+    pub chaos: Vec<ChaosAction>,
+    /// Agents write latency histograms to `out/logs/agent-<id>.stats.json`.
+    pub agent_stats: bool,
+}
+
+impl Default for SupervisionPlan {
+    fn default() -> Self {
+        Self { policy: RestartPolicy::Never, faults: Vec::new(), chaos: Vec::new(), agent_stats: false }
+    }
+}
+
+/// An agent is judged hung only once its current process has run this long (a restarted
+/// agent needs a moment before its first command).
+const HANG_GRACE: Duration = Duration::from_secs(2);
+
 /// Run an episode as a world process plus one agent process per UAV, supervised. The
 /// resolved scenario is written to `out/scenario.toml` and every child logs to `out/logs/`.
 pub fn run_process(scenario: &Scenario, specs: Vec<Pending>, out: &Path, opts: &ProcessOptions) -> Result<Outcome> {
+    run_supervised(scenario, specs, out, opts, &SupervisionPlan::default())
+}
+
+/// [`run_process`] with a supervision plan: restart policy, injected faults, chaos actions.
+pub fn run_supervised(
+    scenario: &Scenario,
+    specs: Vec<Pending>,
+    out: &Path,
+    opts: &ProcessOptions,
+    plan: &SupervisionPlan,
+) -> Result<Outcome> {
     let started = Instant::now();
     // The world and the agents are this same executable run with the hidden `world` and
     // `agent` subcommands: one binary to build and ship, always of one version.
     let me = std::env::current_exe().context("cannot locate the coordfield executable")?;
     let n = scenario.n_uavs();
+    raise_fd_limit(n);
     let run_id = new_run_id();
     let prefix = RunConfig::file_prefix(&run_id);
     let logs = out.join("logs");
@@ -171,6 +240,8 @@ pub fn run_process(scenario: &Scenario, specs: Vec<Pending>, out: &Path, opts: &
         .with_context(|| format!("cannot write {}", out.display()))?;
     let interrupted = supervisor::interrupt_flag();
     let plan_ms_out: std::sync::Mutex<Vec<f64>> = std::sync::Mutex::new(Vec::new());
+    let mut report = SupervisionReport::default();
+    let mut fired_out: Vec<ChaosFired> = Vec::new();
 
     let result = (|| -> Result<WorldResult> {
         let rc = RunConfig::new(&run_id, n)?;
@@ -194,6 +265,8 @@ pub fn run_process(scenario: &Scenario, specs: Vec<Pending>, out: &Path, opts: &
         } else {
             None
         };
+        let tick_sub = channels::subscriber(&rc.tick(&node)?, &rc.names.tick)?;
+        let tick_listener = channels::listener(&rc.tick_event(&node)?, &rc.names.tick_event)?;
         let mut sup = Supervisor::default();
         let common = |extra: &[String]| {
             let mut a = vec![
@@ -214,24 +287,122 @@ pub fn run_process(scenario: &Scenario, specs: Vec<Pending>, out: &Path, opts: &
         for i in 0..n as u32 {
             let mut agent_args = vec!["agent".to_owned()];
             agent_args.extend(common(&["--id".to_owned(), i.to_string()]));
-            sup.spawn(Role::Agent(i), &me, &agent_args, &logs.join(format!("agent-{i}.log")))?;
+            if plan.agent_stats {
+                agent_args.push("--stats".to_owned());
+                agent_args.push(logs.join(format!("agent-{i}.stats.json")).display().to_string());
+            }
+            let fault: Vec<String> = plan
+                .faults
+                .iter()
+                .filter(|(id, _)| *id == i)
+                .flat_map(|(_, f)| ["--fault".to_owned(), f.clone()])
+                .collect();
+            sup.spawn_with(Role::Agent(i), &me, &agent_args, &fault, &logs.join(format!("agent-{i}.log")))?;
         }
+        let mut started_at: Vec<Instant> = vec![Instant::now(); sup.children.len()];
+        let mut seen_alive: Vec<bool> = vec![false; sup.children.len()];
+        let mut pending: Vec<(usize, Instant)> = Vec::new();
+        let mut statuses: Vec<u8> = vec![ipc_types::uav_status::ALIVE; n];
+        let mut seen: Option<(u64, f64)> = None;
+        let mut chaos: Vec<(ChaosAction, bool)> = plan.chaos.iter().map(|a| (*a, false)).collect();
         let outcome = loop {
             if interrupted.load(std::sync::atomic::Ordering::SeqCst) {
                 sup.shutdown(Duration::from_millis(200));
                 bail!("interrupted");
             }
             let _ = spec_pub.update_connections();
+            while let Ok(Some(sample)) = tick_sub.receive() {
+                let m: &TickMsg = &sample;
+                if m.version == ipc_types::PROTOCOL_VERSION && m.flags & ipc_types::tick_flags::STOP == 0 {
+                    seen = Some((m.tick, m.sim_time));
+                    for (s, u) in statuses.iter_mut().zip(&m.uavs) {
+                        *s = u.status;
+                    }
+                }
+            }
             let ended = sup.reap();
             if let Some((_, status)) = ended.iter().find(|(r, _)| *r == Role::World) {
                 if status.success() {
                     break Ok(());
                 }
+                report.world_died = true;
                 let tail = sup.log_tail(Role::World, 5);
-                break Err(anyhow::anyhow!("the world process failed ({status}):\n{tail}"));
+                break Err(anyhow::anyhow!("the world process died ({status}); every agent was stopped:\n{tail}"));
             }
-            std::thread::sleep(Duration::from_millis(20));
+            let now = Instant::now();
+            for (role, status) in &ended {
+                let Some(idx) = sup.index_of(*role) else { continue };
+                let c = &sup.children[idx];
+                if status.success() {
+                    continue; // it saw the world's stop tick
+                }
+                if !c.killed_by_us {
+                    report.crashes += 1;
+                    eprintln!("coordfield: {role} ended ({status})");
+                }
+                report.cleanups += supervisor::sweep_dead_nodes(&rc.config);
+                if plan.policy.allows(c.restarts) {
+                    pending.push((idx, now + plan.policy.delay()));
+                }
+            }
+            if let Some((tick, t)) = seen {
+                for (a, fired) in chaos.iter_mut().filter(|(a, f)| !*f && t >= a.at_s) {
+                    let sig = match a.kind {
+                        ChaosKind::Kill => libc::SIGKILL,
+                        ChaosKind::Stop => libc::SIGSTOP,
+                    };
+                    sup.signal(Role::Agent(a.id), sig);
+                    *fired = true;
+                    fired_out.push(ChaosFired { id: a.id, kind: a.kind, tick, t });
+                }
+                // Health from the world's per-tick deadline: an agent whose process is alive
+                // but whose UAV the world put on hold (or gave up) is hung.
+                for (i, &st) in statuses.iter().enumerate() {
+                    let Some(idx) = sup.index_of(Role::Agent(i as u32)) else { continue };
+                    let c = &mut sup.children[idx];
+                    if st == ipc_types::uav_status::ALIVE && c.exit.is_none() {
+                        seen_alive[idx] = true;
+                    }
+                    let unhealthy = st == ipc_types::uav_status::HOLDING || st == ipc_types::uav_status::LOST;
+                    // Judged only once this incarnation flew its UAV (a restarted agent starts
+                    // on a lost UAV) and had time to start.
+                    if unhealthy
+                        && c.exit.is_none()
+                        && !c.hung
+                        && seen_alive[idx]
+                        && started_at[idx].elapsed() > HANG_GRACE
+                    {
+                        c.hung = true;
+                        report.hangs += 1;
+                        eprintln!("coordfield: agent {i} is hung (its UAV is on hold)");
+                        if plan.policy.allows(c.restarts) {
+                            c.killed_by_us = true;
+                            // SAFETY: kill(2) on our own unreaped child.
+                            unsafe {
+                                libc::kill(c.child.id() as libc::pid_t, libc::SIGKILL);
+                            }
+                        }
+                    }
+                }
+            }
+            // A replacement starts once the delay has passed *and* the world has given the UAV
+            // up: it then rejoins a lost UAV, never races its dead predecessor for a live one.
+            let lost = |idx: usize| match sup.children[idx].role {
+                Role::Agent(i) => statuses.get(i as usize) == Some(&ipc_types::uav_status::LOST),
+                Role::World => false,
+            };
+            let due: Vec<usize> = pending.iter().filter(|(i, at)| *at <= now && lost(*i)).map(|(i, _)| *i).collect();
+            pending.retain(|(i, _)| !due.contains(i));
+            for idx in due {
+                sup.restart(idx)?;
+                started_at[idx] = Instant::now();
+                seen_alive[idx] = false;
+                report.restarts += 1;
+                eprintln!("coordfield: {} restarted", sup.children[idx].role);
+            }
+            let _ = tick_listener.timed_wait(|_| {}, Duration::from_millis(5));
         };
+        sup.kill_hung();
         sup.shutdown(Duration::from_secs(3));
         planner_stop.store(true, std::sync::atomic::Ordering::SeqCst);
         if let Some(h) = planner_thread {
@@ -242,7 +413,15 @@ pub fn run_process(scenario: &Scenario, specs: Vec<Pending>, out: &Path, opts: &
             }
         }
         drop(spec_pub);
+        drop(tick_sub);
+        drop(tick_listener);
         drop(node);
+        let t_wait = Instant::now();
+        while !supervisor::processes_of_run(&run_id).is_empty() && t_wait.elapsed() < Duration::from_secs(2) {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        report.orphan_processes = supervisor::processes_of_run(&run_id).len() as u64;
+        report.cleanups += supervisor::sweep_dead_nodes(&rc.config);
         outcome?;
         let path = out.join("world-result.json");
         let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
@@ -251,9 +430,12 @@ pub fn run_process(scenario: &Scenario, specs: Vec<Pending>, out: &Path, opts: &
     // Whatever happened, the run's shared memory goes.
     supervisor::wipe_prefix(&prefix);
     let left = supervisor::leftovers(&prefix);
+    if report.world_died {
+        eprintln!("coordfield: supervision: {report:?}");
+    }
     let r = result?;
     Ok(Outcome {
-        summary: r.summary,
+        summary: r.summary.clone(),
         wall_time_s: started.elapsed().as_secs_f64(),
         tick_wall_us_p50: r.tick_wall_us_p50,
         tick_wall_us_p99: r.tick_wall_us_p99,
@@ -261,9 +443,12 @@ pub fn run_process(scenario: &Scenario, specs: Vec<Pending>, out: &Path, opts: &
         decision_us_p99: r.decision_us_p99,
         decision_us_mean: r.decision_us_mean,
         shm_leftovers: left,
-        orphan_processes: 0,
+        orphan_processes: report.orphan_processes as usize,
         run_id: Some(run_id),
         plan_ms: plan_ms_out.into_inner().unwrap_or_else(|e| e.into_inner()),
+        supervision: report,
+        world: Some(Box::new(r)),
+        chaos_fired: fired_out,
     })
 }
 
@@ -333,4 +518,19 @@ fn planner_loop(
         }
     }
     Ok(plan_ms)
+}
+
+/// Raise this process's soft limit of open files to its hard limit when a big swarm needs it
+/// (each agent process inherits it; agent-state is N × N connections, ~2 fds per publisher
+/// for every subscriber).
+pub fn raise_fd_limit(n_uavs: usize) {
+    let want = (8 * n_uavs as u64 + 1024).max(4096);
+    let mut lim = libc::rlimit { rlim_cur: 0, rlim_max: 0 };
+    // SAFETY: getrlimit/setrlimit on our own process with a valid pointer.
+    unsafe {
+        if libc::getrlimit(libc::RLIMIT_NOFILE, &mut lim) == 0 && lim.rlim_cur < want {
+            lim.rlim_cur = want.min(lim.rlim_max);
+            libc::setrlimit(libc::RLIMIT_NOFILE, &lim);
+        }
+    }
 }

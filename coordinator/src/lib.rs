@@ -2,9 +2,11 @@
 //! the supervisor. `main.rs` only calls [`cli::main_exit`].
 
 pub mod bench;
+pub mod chaos;
 pub mod charts;
 pub mod cli;
 pub mod episode;
+pub mod latency;
 pub mod parse_cmd;
 pub mod planner;
 pub mod semantic;

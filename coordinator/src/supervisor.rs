@@ -38,6 +38,106 @@ pub struct Supervised {
     pub child: Child,
     pub log: PathBuf,
     pub exit: Option<ExitStatus>,
+    /// How to start it again (program and arguments, without any injected fault).
+    pub program: PathBuf,
+    pub restart_args: Vec<String>,
+    /// Restarts so far (of this role).
+    pub restarts: u32,
+    /// Judged hung (its UAV went on hold while the process was alive), or stopped on purpose.
+    pub hung: bool,
+    /// Killed by the supervisor itself (a hung agent being replaced): not a crash.
+    pub killed_by_us: bool,
+}
+
+/// What a restarted child is allowed: `never`, or `on-failure` up to `max_restarts` times per
+/// agent, each after `delay`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RestartPolicy {
+    Never,
+    OnFailure { max_restarts: u32, delay: Duration },
+}
+
+impl RestartPolicy {
+    /// May a child restarted `restarts` times so far be restarted again?
+    pub fn allows(&self, restarts: u32) -> bool {
+        match self {
+            RestartPolicy::Never => false,
+            RestartPolicy::OnFailure { max_restarts, .. } => restarts < *max_restarts,
+        }
+    }
+
+    /// Wait before a restart.
+    pub fn delay(&self) -> Duration {
+        match self {
+            RestartPolicy::Never => Duration::ZERO,
+            RestartPolicy::OnFailure { delay, .. } => *delay,
+        }
+    }
+}
+
+/// Policy names on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PolicyName {
+    /// A failed agent stays dead; its UAV is marked lost.
+    Never,
+    /// A crashed or hung agent is started again, up to --max-restarts times.
+    OnFailure,
+}
+
+/// Supervision options shared by `run` and `chaos`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct SupervisionArgs {
+    /// Per-agent restart policy.
+    #[arg(long, value_enum, default_value_t = PolicyName::Never)]
+    pub restart_policy: PolicyName,
+    /// Most restarts per agent under `on-failure`.
+    #[arg(long, default_value_t = 3)]
+    pub max_restarts: u32,
+    /// Wait before restarting a failed agent (ms).
+    #[arg(long, default_value_t = 500)]
+    pub restart_delay_ms: u64,
+    /// Purpose-built misbehaving agent for fault tests, `ID=FAULT` (e.g. `3=crash-after:50`;
+    /// faults: crash-after, hang-after, nan-after, garbage-after). Repeatable.
+    #[arg(long = "agent-fault", hide = true, value_name = "ID=FAULT", value_parser = parse_agent_fault)]
+    pub agent_faults: Vec<(u32, String)>,
+}
+
+impl SupervisionArgs {
+    /// The policy these options declare.
+    pub fn policy(&self) -> RestartPolicy {
+        match self.restart_policy {
+            PolicyName::Never => RestartPolicy::Never,
+            PolicyName::OnFailure => RestartPolicy::OnFailure {
+                max_restarts: self.max_restarts,
+                delay: Duration::from_millis(self.restart_delay_ms),
+            },
+        }
+    }
+}
+
+/// `3=crash-after:50` → (3, "crash-after:50"), the fault checked here already.
+pub fn parse_agent_fault(text: &str) -> Result<(u32, String), String> {
+    let (id, fault) = text.split_once('=').ok_or_else(|| format!("{text:?} must look like ID=FAULT"))?;
+    let id = id.parse::<u32>().map_err(|_| format!("{text:?}: {id:?} is not an agent id"))?;
+    uav_agent::shell::Fault::parse(fault)?;
+    Ok((id, fault.to_owned()))
+}
+
+/// The health counters of one run (the `supervision` object of the run's summary).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct SupervisionReport {
+    /// Agent processes that ended before the world said stop (any cause, SIGKILL included).
+    pub crashes: u64,
+    /// Agents judged hung: alive, but their UAV went on hold for want of commands.
+    pub hangs: u64,
+    /// Agent processes started again under the restart policy.
+    pub restarts: u64,
+    /// Dead iceoryx2 nodes of the run whose stale resources the supervisor removed.
+    pub cleanups: u64,
+    /// The world process died before the end of the episode.
+    pub world_died: bool,
+    /// Processes of the run still alive after shutdown.
+    pub orphan_processes: u64,
 }
 
 /// The children of one run.
@@ -47,9 +147,52 @@ pub struct Supervisor {
 }
 
 impl Supervisor {
-    /// Spawn `program args...` as `role`, its stdout and stderr to `log`.
+    /// Spawn `program args...` as `role`, its stdout and stderr to `log`. `extra` (an injected
+    /// fault) is passed to this first start only.
     pub fn spawn(&mut self, role: Role, program: &Path, args: &[String], log: &Path) -> Result<()> {
-        let out = File::create(log).with_context(|| format!("cannot create log {}", log.display()))?;
+        self.spawn_with(role, program, args, &[], log)
+    }
+
+    /// As [`Self::spawn`], with `extra` arguments for this start only.
+    pub fn spawn_with(
+        &mut self,
+        role: Role,
+        program: &Path,
+        args: &[String],
+        extra: &[String],
+        log: &Path,
+    ) -> Result<()> {
+        let child = Self::start(role, program, &[args, extra].concat(), log, false)?;
+        self.children.push(Supervised {
+            role,
+            child,
+            log: log.to_path_buf(),
+            exit: None,
+            program: program.to_path_buf(),
+            restart_args: args.to_vec(),
+            restarts: 0,
+            hung: false,
+            killed_by_us: false,
+        });
+        Ok(())
+    }
+
+    /// Start child `index` again (it has ended), appending to its log.
+    pub fn restart(&mut self, index: usize) -> Result<()> {
+        let c = &mut self.children[index];
+        let child = Self::start(c.role, &c.program, &c.restart_args, &c.log, true)?;
+        c.child = child;
+        c.exit = None;
+        c.restarts += 1;
+        c.hung = false;
+        c.killed_by_us = false;
+        Ok(())
+    }
+
+    fn start(role: Role, program: &Path, args: &[String], log: &Path, append: bool) -> Result<Child> {
+        let out =
+            if append { std::fs::OpenOptions::new().append(true).create(true).open(log) } else { File::create(log) }
+                .with_context(|| format!("cannot create log {}", log.display()))?;
         let err = out.try_clone()?;
         let mut cmd = Command::new(program);
         cmd.args(args).stdin(Stdio::null()).stdout(out).stderr(err).process_group(0);
@@ -60,9 +203,23 @@ impl Supervisor {
                 Ok(())
             });
         }
-        let child = cmd.spawn().with_context(|| format!("cannot start {role} ({})", program.display()))?;
-        self.children.push(Supervised { role, child, log: log.to_path_buf(), exit: None });
-        Ok(())
+        cmd.spawn().with_context(|| format!("cannot start {role} ({})", program.display()))
+    }
+
+    /// Index of the child of `role`.
+    pub fn index_of(&self, role: Role) -> Option<usize> {
+        self.children.iter().position(|c| c.role == role)
+    }
+
+    /// SIGKILL every child judged hung (they would only sit out the shutdown grace).
+    pub fn kill_hung(&mut self) {
+        for c in self.children.iter_mut().filter(|c| c.exit.is_none() && c.hung) {
+            c.killed_by_us = true;
+            // SAFETY: kill(2) on our own unreaped child.
+            unsafe {
+                libc::kill(c.child.id() as libc::pid_t, libc::SIGKILL);
+            }
+        }
     }
 
     /// Collect exit statuses of children that have ended; returns the roles that ended now.
@@ -147,6 +304,42 @@ pub fn interrupt_flag() -> Arc<AtomicBool> {
         flag
     })
     .clone()
+}
+
+/// Remove the stale resources of every dead iceoryx2 node of the run (`config` carries its
+/// file prefix). Returns how many dead nodes were cleaned up.
+pub fn sweep_dead_nodes(config: &iceoryx2::prelude::Config) -> u64 {
+    use iceoryx2::prelude::*;
+    let mut cleaned = 0;
+    let _ = Node::<ipc_types::channels::Svc>::list(config, |state| {
+        if let NodeState::Dead(dead) = state
+            && dead.try_remove_stale_resources().is_ok()
+        {
+            cleaned += 1;
+        }
+        CallbackProgression::Continue
+    });
+    cleaned
+}
+
+/// Processes (other than this one) whose command line names run `run_id`.
+pub fn processes_of_run(run_id: &str) -> Vec<u32> {
+    let me = std::process::id();
+    let needle = format!("\0{run_id}\0");
+    let mut found = Vec::new();
+    let Ok(rd) = std::fs::read_dir("/proc") else { return found };
+    for e in rd.flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else { continue };
+        if pid == me {
+            continue;
+        }
+        if let Ok(cmd) = std::fs::read(e.path().join("cmdline"))
+            && format!("\0{}", String::from_utf8_lossy(&cmd)).contains(&needle)
+        {
+            found.push(pid);
+        }
+    }
+    found
 }
 
 /// The folders where iceoryx2 keeps a run's files.

@@ -12,7 +12,10 @@ use anyhow::{Context, Result, bail};
 use ipc_types::channels::{self, RunConfig};
 use ipc_types::{AgentCommand, AgentState, MAX_TASKS, PROTOCOL_VERSION, ServiceNames, TaskWire, TickMsg, tick_flags};
 use world::city::City;
+use world::hist::Histogram;
 use world::scenario::Scenario;
+use world::shell::STATE_SILENCE_TICKS;
+use world::wire::{SenderBinding, check_state};
 
 use crate::decide::{Agent, Observation, select_neighbours};
 
@@ -32,6 +35,62 @@ pub struct AgentArgs {
     /// Exit when no tick arrives for this long (the world is gone).
     #[arg(long, default_value_t = 30.0)]
     pub idle_timeout_s: f64,
+    /// Purpose-built misbehaviour for fault tests: `crash-after:N`, `hang-after:N`,
+    /// `nan-after:N` or `garbage-after:N` (N = ticks decided normally first).
+    #[arg(long, hide = true, value_parser = Fault::parse)]
+    pub fault: Option<Fault>,
+    /// Write this agent's latency histograms (JSON) to this file when the world says stop.
+    #[arg(long, hide = true)]
+    pub stats: Option<PathBuf>,
+}
+
+/// How a purpose-built misbehaving agent misbehaves, after `after` normal ticks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Fault {
+    pub kind: FaultKind,
+    pub after: u64,
+}
+
+/// The misbehaviours of [`Fault`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FaultKind {
+    /// Abort the process (no clean-up: its iceoryx2 node is left dead).
+    Crash,
+    /// Stop answering but stay alive (the process sleeps forever).
+    Hang,
+    /// Keep answering with NaN velocities and a NaN position.
+    Nan,
+    /// Keep sending malformed messages: wrong version, unknown id, another UAV's id, huge
+    /// speeds, duplicates, states that claim another UAV's id.
+    Garbage,
+}
+
+impl Fault {
+    /// Parse `crash-after:N` and the like.
+    pub fn parse(text: &str) -> Result<Self, String> {
+        let (name, n) = text.split_once(':').ok_or_else(|| format!("fault {text:?} must look like crash-after:N"))?;
+        let kind = match name {
+            "crash-after" => FaultKind::Crash,
+            "hang-after" => FaultKind::Hang,
+            "nan-after" => FaultKind::Nan,
+            "garbage-after" => FaultKind::Garbage,
+            _ => return Err(format!("unknown fault {name:?} (crash-after, hang-after, nan-after, garbage-after)")),
+        };
+        let after = n.parse::<u64>().map_err(|_| format!("fault {text:?}: {n:?} is not a tick count"))?;
+        Ok(Self { kind, after })
+    }
+}
+
+/// Latency histograms an agent keeps (`--stats`).
+#[derive(Debug, Default, serde::Serialize, serde::Deserialize)]
+pub struct AgentStats {
+    pub id: u32,
+    /// Tick `sent_ns` → this agent took it (ns).
+    pub world_to_agent: Histogram,
+    /// Neighbour state `sent_ns` → this agent read it (ns).
+    pub agent_to_agent: Histogram,
+    /// Neighbour states dropped as malformed or from a sender not owning the id.
+    pub rejected_states: u64,
 }
 
 /// Per-neighbour memory of the last two states heard (a fast neighbour may already have
@@ -39,12 +98,26 @@ pub struct AgentArgs {
 #[derive(Debug, Default, Clone)]
 pub struct NeighbourTable {
     slots: Vec<[Option<AgentState>; 2]>,
+    senders: SenderBinding,
 }
 
 impl NeighbourTable {
     /// A table for `n` UAVs.
     pub fn new(n: usize) -> Self {
-        Self { slots: vec![[None, None]; n] }
+        Self { slots: vec![[None, None]; n], senders: SenderBinding::new(n) }
+    }
+
+    /// Remember a state from publisher `sender` if it is well-formed and `sender` speaks for
+    /// its id (the first sender heard for an id owns it until silent for
+    /// [`STATE_SILENCE_TICKS`]). Returns false when it was rejected.
+    pub fn insert_from(&mut self, s: AgentState, sender: u128) -> bool {
+        if check_state(&s, self.slots.len()).is_err()
+            || self.senders.takeover(s.id, sender, s.tick, STATE_SILENCE_TICKS).is_err()
+        {
+            return false;
+        }
+        self.insert(s);
+        true
     }
 
     /// Remember a state (ignoring ids outside the run and older duplicates).
@@ -111,6 +184,8 @@ pub fn run(args: &AgentArgs) -> Result<()> {
         decision_ns: 0,
         sent_ns: 0,
     };
+    let mut stats = AgentStats { id: args.id, ..Default::default() };
+    let mut decided = 0u64;
     let mut table = NeighbourTable::new(n);
     let mut tasks: Vec<TaskWire> = Vec::with_capacity(MAX_TASKS);
     let mut last_tick: Option<u64> = None;
@@ -136,7 +211,7 @@ pub fn run(args: &AgentArgs) -> Result<()> {
                 continue;
             }
             if msg.flags & tick_flags::STOP != 0 {
-                return Ok(());
+                return write_stats(args, &stats);
             }
             if last_tick.is_some_and(|t| msg.tick <= t) {
                 continue;
@@ -145,6 +220,7 @@ pub fn run(args: &AgentArgs) -> Result<()> {
             let Some(me) = me.filter(|m| m.id == args.id) else { continue };
             tasks.clear();
             tasks.extend_from_slice(&msg.tasks[..(msg.n_tasks as usize).min(MAX_TASKS)]);
+            stats.world_to_agent.record(channels::wall_ns().saturating_sub(msg.sent_ns));
             fresh = Some((msg.tick, msg.sim_time, msg.dt, msg.n_uavs, me));
         }
         let Some((tick, sim_time, dt, _n_uavs, me)) = fresh else {
@@ -158,11 +234,39 @@ pub fn run(args: &AgentArgs) -> Result<()> {
         last_tick = Some(tick);
         loop {
             match state_sub.receive() {
-                Ok(Some(s)) => table.insert(*s),
+                Ok(Some(s)) => {
+                    let now = channels::wall_ns();
+                    let sender = s.header().publisher_id().value();
+                    let st: AgentState = *s;
+                    if !table.insert_from(st, sender) {
+                        stats.rejected_states += 1;
+                    } else if st.id != args.id {
+                        stats.agent_to_agent.record(now.saturating_sub(st.sent_ns));
+                    }
+                }
                 Ok(None) => break,
                 Err(_) => break,
             }
         }
+        if me.status == ipc_types::uav_status::LOST {
+            // The world gave this UAV up (this process is a restart, or was stalled): ask to
+            // take it over again, and decide nothing until the world agrees.
+            channels::send_copy(&cmd_pub, hello).map_err(|e| anyhow::anyhow!("hello: {e}"))?;
+            let _ = cmd_notifier.notify();
+            continue;
+        }
+        if let Some(f) = args.fault
+            && decided >= f.after
+        {
+            match f.kind {
+                FaultKind::Crash => std::process::abort(),
+                FaultKind::Hang => loop {
+                    std::thread::sleep(Duration::from_secs(1));
+                },
+                FaultKind::Nan | FaultKind::Garbage => {}
+            }
+        }
+        decided += 1;
         let t0 = Instant::now();
         let neighbours =
             select_neighbours(table.iter(), &me, tick, scenario.comm_radius_m, scenario.packet_loss, scenario.seed);
@@ -186,11 +290,119 @@ pub fn run(args: &AgentArgs) -> Result<()> {
         let obs = Observation { tick, sim_time, dt, me, tasks: &tasks, neighbours: &neighbours, assignment };
         let mut decision = agent.decide(&obs);
         let took = t0.elapsed().as_nanos() as u64;
-        decision.state.sent_ns = channels::wall_ns();
-        channels::send_copy(&state_pub, decision.state).map_err(|e| anyhow::anyhow!("state: {e}"))?;
         decision.command.decision_ns = took;
-        decision.command.sent_ns = channels::wall_ns();
-        channels::send_copy(&cmd_pub, decision.command).map_err(|e| anyhow::anyhow!("command: {e}"))?;
+        let send_state = |mut st: AgentState| {
+            st.sent_ns = channels::wall_ns();
+            channels::send_copy(&state_pub, st).map_err(|e| anyhow::anyhow!("state: {e}"))
+        };
+        let send_command = |mut c: AgentCommand| {
+            c.sent_ns = channels::wall_ns();
+            channels::send_copy(&cmd_pub, c).map_err(|e| anyhow::anyhow!("command: {e}"))
+        };
+        match args.fault {
+            Some(f) if decided > f.after => {
+                for m in misbehave(f.kind, &decision, n, tick) {
+                    match m {
+                        Outgoing::State(st) => send_state(*st)?,
+                        Outgoing::Command(c) => send_command(c)?,
+                    };
+                }
+            }
+            _ => {
+                // State first, then command: once the world holds every command of tick k,
+                // every state of tick k is published.
+                send_state(decision.state)?;
+                send_command(decision.command)?;
+            }
+        }
         let _ = cmd_notifier.notify();
+    }
+}
+
+/// One message an agent sends after deciding.
+#[derive(Debug, Clone)]
+enum Outgoing {
+    State(Box<AgentState>),
+    Command(AgentCommand),
+}
+
+/// What a misbehaving agent sends instead of its honest `decision` at `tick`.
+fn misbehave(kind: FaultKind, decision: &crate::decide::Decision, n: usize, tick: u64) -> Vec<Outgoing> {
+    let (mut st, mut c) = (decision.state, decision.command);
+    match kind {
+        FaultKind::Crash | FaultKind::Hang => Vec::new(),
+        FaultKind::Nan => {
+            st.pos = [f64::NAN; 2];
+            c.vel = [f64::NAN, f64::INFINITY];
+            vec![Outgoing::State(Box::new(st)), Outgoing::Command(c)]
+        }
+        FaultKind::Garbage => {
+            let other = (st.id + 1) % n as u32;
+            let mut impostor = st;
+            impostor.id = other;
+            match tick % 5 {
+                0 => c.version = PROTOCOL_VERSION.wrapping_sub(1),
+                1 => c.id = n as u32 + 3,
+                2 => c.id = other,
+                3 => c.vel = [1e300, -1e300],
+                _ => return vec![Outgoing::State(Box::new(impostor)), Outgoing::Command(c), Outgoing::Command(c)],
+            }
+            vec![Outgoing::State(Box::new(impostor)), Outgoing::Command(c)]
+        }
+    }
+}
+
+/// Write `stats` to `--stats` (when given).
+fn write_stats(args: &AgentArgs, stats: &AgentStats) -> Result<()> {
+    if let Some(path) = &args.stats {
+        let text = serde_json::to_string(stats)?;
+        std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fault_flags_parse_and_bad_ones_name_the_problem() {
+        assert_eq!(Fault::parse("crash-after:50"), Ok(Fault { kind: FaultKind::Crash, after: 50 }));
+        assert_eq!(Fault::parse("garbage-after:0").map(|f| f.kind), Ok(FaultKind::Garbage));
+        assert!(Fault::parse("melt-after:3").expect_err("unknown").contains("melt-after"));
+        assert!(Fault::parse("hang-after:x").expect_err("bad count").contains("\"x\""));
+        assert!(Fault::parse("nan").is_err());
+    }
+
+    #[test]
+    fn a_state_from_a_second_sender_for_a_live_id_is_rejected() {
+        let mut sut = NeighbourTable::new(4);
+        let mut s = AgentState {
+            version: PROTOCOL_VERSION,
+            id: 2,
+            tick: 5,
+            kind: 0,
+            flags: ipc_types::state_flags::ACTIVE,
+            _pad: [0; 2],
+            target_task: ipc_types::NONE_ID,
+            pos: [10.0, 10.0],
+            vel: [0.0; 2],
+            target_pos: [0.0; 2],
+            target_dist: 0.0,
+            capability: [1.0; 3],
+            capability_score: 1.0,
+            gamma: 0.0,
+            phi: 0.0,
+            sent_ns: 0,
+            n_claims: 0,
+            _pad2: 0,
+            claims: [ipc_types::Claim::EMPTY; ipc_types::MAX_CLAIMS],
+        };
+        assert!(sut.insert_from(s, 1));
+        s.tick = 6;
+        assert!(!sut.insert_from(s, 2), "an impostor");
+        s.pos = [f64::NAN, 0.0];
+        assert!(!sut.insert_from(s, 1), "NaN position");
+        assert_eq!(sut.iter().count(), 1);
     }
 }

@@ -8,6 +8,7 @@
 pub mod city;
 pub mod geom;
 pub mod grid;
+pub mod hist;
 pub mod metrics;
 pub mod rng;
 pub mod scenario;

@@ -12,14 +12,15 @@ use anyhow::{Context, Result, bail};
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 use ipc_types::channels::{self, RunConfig};
-use ipc_types::{AgentCommand, ServiceNames, TaskSpecMsg, TickMsg, uav_status};
+use ipc_types::{AgentCommand, AgentState, ServiceNames, TaskSpecMsg, TickMsg, uav_status};
 use serde::Serialize;
 
 use crate::geom::Vec2;
+use crate::hist::Histogram;
 use crate::metrics::{Summary, quantile};
 use crate::scenario::Scenario;
 use crate::sim::{self, Env, Pending, WorldState};
-use crate::wire::{self, SPEC_END};
+use crate::wire::{self, IpcCounters, SPEC_END, SenderBinding};
 
 /// Command-line options of the `world` process.
 #[derive(Debug, Clone, clap::Parser)]
@@ -53,13 +54,270 @@ pub struct WorldResult {
     pub decision_us_p50: f64,
     pub decision_us_p99: f64,
     pub decision_us_mean: f64,
-    /// Messages rejected at the wire (version, id, tick).
+    /// Messages rejected at the wire (all reasons; `ipc` has them one by one).
     pub rejected_messages: u64,
     /// Ticks at which the real-time loop overran its period.
     pub missed_deadlines: u64,
+    /// UAVs marked lost because iceoryx2 no longer lists their agent's node as alive.
     pub agents_detected_dead: u64,
     pub wall_time_s: f64,
+    /// Rejected messages by reason.
+    #[serde(default)]
+    pub ipc: IpcCounters,
+    /// What happened to UAVs during the episode (lost, holding, rejoined), in order.
+    #[serde(default)]
+    pub uav_events: Vec<UavEvent>,
+    /// Tasks a lost UAV was going for when it was given up.
+    #[serde(default)]
+    pub abandoned: Vec<AbandonedTask>,
+    /// Sim time of every task completion.
+    #[serde(default)]
+    pub completed_at_s: Vec<f64>,
+    /// Lost UAVs brought back by a new agent process.
+    #[serde(default)]
+    pub agents_rejoined: u64,
+    /// Lockstep: publish of tick k → every live agent's command for k received (ns).
+    /// Real-time: the same, for ticks at which every command arrived within the period.
+    #[serde(default)]
+    pub round_trip: Histogram,
+    /// Command `sent_ns` → received by the world (ns).
+    #[serde(default)]
+    pub agent_to_world: Histogram,
+    /// Real-time: ticks at whose end some live agent had not sent its command for the tick.
+    #[serde(default)]
+    pub incomplete_ticks: u64,
+    #[serde(default)]
+    pub tick_s: f64,
 }
+
+/// One change of a UAV's standing, as the world saw it.
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
+pub struct UavEvent {
+    pub id: u32,
+    /// `dead` (its agent's node is gone: marked lost at once), `stale` (lost by the
+    /// hold → hover → lost rule), `holding` (hovering for want of commands), `rejoined`.
+    pub kind: String,
+    pub tick: u64,
+    pub t: f64,
+    /// The last tick for which its agent's command was used.
+    pub last_answer_tick: Option<u64>,
+    /// `rejoined` only: service time (s) the UAV delivered from then to the end.
+    #[serde(default)]
+    pub service_s_after: f64,
+}
+
+/// A task whose UAV was lost while going for it.
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
+pub struct AbandonedTask {
+    pub task: u32,
+    pub uav: u32,
+    pub lost_t: f64,
+    /// First time after the loss that a live UAV covered it (or it completed).
+    pub recovered_t: Option<f64>,
+    /// Completed before the end of the episode.
+    pub completed: bool,
+}
+
+/// The world's bookkeeping of who speaks for which UAV and what happened to them.
+struct Watch {
+    n: usize,
+    ipc: IpcCounters,
+    commands: SenderBinding,
+    states: SenderBinding,
+    last_cmd_tick: Vec<Option<u64>>,
+    last_answer: Vec<Option<u64>>,
+    last_target: Vec<Option<u32>>,
+    /// Revived this tick or since: do not wait the full deadline for it.
+    fresh: Vec<bool>,
+    events: Vec<UavEvent>,
+    abandoned: Vec<AbandonedTask>,
+    rejoined_at_service: Vec<(usize, f64)>,
+    agent_to_world: Histogram,
+    decision_us: Vec<f64>,
+    detected_dead: u64,
+    rejoined: u64,
+}
+
+impl Watch {
+    fn new(n: usize) -> Self {
+        Self {
+            n,
+            ipc: IpcCounters::default(),
+            commands: SenderBinding::new(n),
+            states: SenderBinding::new(n),
+            last_cmd_tick: vec![None; n],
+            last_answer: vec![None; n],
+            last_target: vec![None; n],
+            fresh: vec![false; n],
+            events: Vec::new(),
+            abandoned: Vec::new(),
+            rejoined_at_service: Vec::new(),
+            agent_to_world: Histogram::new(),
+            decision_us: Vec::new(),
+            detected_dead: 0,
+            rejoined: 0,
+        }
+    }
+
+    fn event(&mut self, state: &WorldState, id: u32, kind: &str) {
+        self.events.push(UavEvent {
+            id,
+            kind: kind.to_owned(),
+            tick: state.tick,
+            t: state.t,
+            last_answer_tick: self.last_answer[id as usize],
+            service_s_after: 0.0,
+        });
+    }
+
+    /// UAV `id` was given up: free its id for a successor and note its abandoned task.
+    fn on_lost(&mut self, state: &WorldState, id: u32, kind: &str) {
+        self.event(state, id, kind);
+        self.commands.release(id);
+        if let Some(task) = self.last_target[id as usize]
+            && state.tasks.get(task as usize).is_some_and(|t| t.status == crate::task::Status::Live)
+            && !self.abandoned.iter().any(|a| a.task == task && a.recovered_t.is_none())
+        {
+            self.abandoned.push(AbandonedTask { task, uav: id, lost_t: state.t, recovered_t: None, completed: false });
+        }
+    }
+
+    /// Drain the command channel: keep the newest valid command per UAV, count the rest,
+    /// and act on hellos (a lost UAV's new agent takes it over).
+    fn drain_commands(
+        &mut self,
+        sub: &channels::Sub<AgentCommand>,
+        state: &mut WorldState,
+        newest: &mut [Option<(u64, Vec2)>],
+        keep: impl Fn(u64) -> bool,
+    ) {
+        loop {
+            let sample = match sub.receive() {
+                Ok(Some(s)) => s,
+                Ok(None) => break,
+                Err(_) => {
+                    self.ipc.receive_errors += 1;
+                    break;
+                }
+            };
+            let recv_ns = channels::wall_ns();
+            let sender = sample.header().publisher_id().value();
+            let c: AgentCommand = *sample;
+            drop(sample);
+            if c.tick == u64::MAX {
+                self.hello(state, &c, sender);
+                continue;
+            }
+            let v = match wire::command_velocity(&c, self.n) {
+                Ok(v) => v,
+                Err(e) => {
+                    self.ipc.count_command(&e);
+                    continue;
+                }
+            };
+            if let Err(e) = self.commands.check(c.id, sender, c.tick) {
+                self.ipc.count_command(&e);
+                continue;
+            }
+            let id = c.id as usize;
+            if self.last_cmd_tick[id].is_some_and(|t| t >= c.tick) {
+                self.ipc.duplicate_commands += 1;
+                continue;
+            }
+            self.last_cmd_tick[id] = Some(c.tick);
+            if keep(c.tick) || newest[id].is_none_or(|(t, _)| c.tick > t) {
+                newest[id] = Some((c.tick, v));
+            }
+            self.agent_to_world.record(recv_ns.saturating_sub(c.sent_ns));
+            if self.decision_us.len() < 2_000_000 {
+                self.decision_us.push(c.decision_ns as f64 / 1000.0);
+            }
+        }
+    }
+
+    fn hello(&mut self, state: &mut WorldState, c: &AgentCommand, sender: u128) {
+        if c.version != ipc_types::PROTOCOL_VERSION {
+            self.ipc.bad_version += 1;
+            return;
+        }
+        let id = c.id;
+        let Some(u) = state.uavs.get(id as usize) else {
+            self.ipc.unknown_id += 1;
+            return;
+        };
+        let lost = u.status == uav_status::LOST;
+        let accepted = if lost {
+            self.commands.check(id, sender, state.tick)
+        } else {
+            // A restarted agent whose predecessor died before the world noticed.
+            self.commands.takeover(id, sender, state.tick, 2)
+        };
+        match accepted {
+            Err(e) => self.ipc.count_command(&e),
+            Ok(()) if lost => {
+                sim::revive(state, id);
+                self.last_cmd_tick[id as usize] = None;
+                self.fresh[id as usize] = true;
+                self.rejoined += 1;
+                self.rejoined_at_service.push((self.events.len(), state.metrics.service_s[id as usize]));
+                self.event(state, id, "rejoined");
+            }
+            Ok(()) => {
+                if self.last_cmd_tick[id as usize].is_some_and(|t| t + 2 < state.tick) {
+                    self.last_cmd_tick[id as usize] = None;
+                    self.fresh[id as usize] = true;
+                }
+            }
+        }
+    }
+
+    /// Drain the agent-state channel: check each state, remember each UAV's target task.
+    fn drain_states(&mut self, sub: &channels::Sub<AgentState>) {
+        loop {
+            let sample = match sub.receive() {
+                Ok(Some(s)) => s,
+                Ok(None) => break,
+                Err(_) => {
+                    self.ipc.receive_errors += 1;
+                    break;
+                }
+            };
+            let sender = sample.header().publisher_id().value();
+            let s: &AgentState = &sample;
+            if wire::check_state(s, self.n).is_err() {
+                self.ipc.bad_states += 1;
+                continue;
+            }
+            if self.states.takeover(s.id, sender, s.tick, STATE_SILENCE_TICKS).is_err() {
+                self.ipc.impostor_states += 1;
+                continue;
+            }
+            self.last_target[s.id as usize] = (s.target_task != ipc_types::NONE_ID).then_some(s.target_task);
+        }
+    }
+
+    /// After a step: note the UAVs the staleness rule put on hold or gave up, and the
+    /// abandoned tasks that are covered again.
+    fn after_step(&mut self, before: &[u8], state: &WorldState) {
+        for (u, &was) in state.uavs.iter().zip(before) {
+            if was != uav_status::LOST && u.status == uav_status::LOST {
+                self.on_lost(state, u.id, "stale");
+            } else if was == uav_status::ALIVE && u.status == uav_status::HOLDING {
+                self.event(state, u.id, "holding");
+            }
+        }
+        for a in self.abandoned.iter_mut().filter(|a| a.recovered_t.is_none()) {
+            if let Some(t) = state.tasks.get(a.task as usize)
+                && (t.covered || t.status == crate::task::Status::Completed)
+            {
+                a.recovered_t = Some(state.t);
+            }
+        }
+    }
+}
+
+/// A neighbour state may come from a new sender once the old one was silent this long.
+pub const STATE_SILENCE_TICKS: u64 = 10;
 
 /// Run the world process to the end of its episode.
 pub fn run(args: &WorldArgs) -> Result<()> {
@@ -77,6 +335,7 @@ pub fn run(args: &WorldArgs) -> Result<()> {
     let tick_notifier = channels::notifier(&rc.tick_event(&node)?, &names.tick_event)?;
     let cmd_sub = channels::subscriber(&rc.agent_command(&node)?, &names.agent_command)?;
     let cmd_listener = channels::listener(&rc.command_event(&node)?, &names.command_event)?;
+    let state_sub = channels::subscriber(&rc.agent_state(&node)?, &names.agent_state)?;
     let spec_sub = channels::subscriber(&rc.task_spec(&node)?, &names.task_spec)?;
     // Centralized baselines: the world also waits for the planner's plan of each tick.
     let centralized = env.scenario.algorithm.is_centralized();
@@ -84,10 +343,11 @@ pub fn run(args: &WorldArgs) -> Result<()> {
         if centralized { Some(channels::subscriber(&rc.assignment(&node)?, &names.assignment)?) } else { None };
     let mut planned_tick: Option<u64> = None;
 
+    let mut watch = Watch::new(n);
     let deadline = Instant::now() + Duration::from_secs_f64(args.startup_timeout_s);
     let specs = receive_specs(&spec_sub, env.city.params.size_m, deadline)?;
     sim::queue_specs(&mut state, specs);
-    wait_for_hellos(&cmd_sub, &cmd_listener, n, deadline)?;
+    wait_for_hellos(&cmd_sub, &cmd_listener, &mut watch, deadline)?;
     if let Some(sub) = &assign_sub {
         // The planner says hello with plan_tick = u64::MAX until the first tick.
         loop {
@@ -109,13 +369,14 @@ pub fn run(args: &WorldArgs) -> Result<()> {
     let mut cmds: Vec<Option<Vec2>> = vec![None; n];
     let mut newest: Vec<Option<(u64, Vec2)>> = vec![None; n];
     let mut tick_us = Vec::with_capacity(env.scenario.n_ticks() as usize);
-    let mut decision_us: Vec<f64> = Vec::new();
-    let mut rejected = 0u64;
+    let mut round_trip = Histogram::new();
     let mut missed = 0u64;
-    let mut detected_dead = 0u64;
+    let mut incomplete = 0u64;
     let period = Duration::from_secs_f64(env.scenario.tick_s);
     let lockstep_deadline = Duration::from_secs_f64(env.scenario.lockstep.deadline_ms / 1000.0);
+    let liveness_every = Duration::from_millis(20);
     let mut next_tick_at = Instant::now();
+    let mut before: Vec<u8> = Vec::with_capacity(n);
     while !sim::finished(&state, &env) {
         let t0 = Instant::now();
         log.record(&state);
@@ -123,10 +384,21 @@ pub fn run(args: &WorldArgs) -> Result<()> {
         let _ = tick_notifier.notify();
         let k = state.tick;
         cmds.iter_mut().for_each(|c| *c = None);
+        let answered = |newest: &[Option<(u64, Vec2)>], state: &WorldState| {
+            state
+                .uavs
+                .iter()
+                .all(|u| u.status == uav_status::LOST || newest[u.id as usize].is_some_and(|(t, _)| t == k))
+        };
         if args.realtime {
             next_tick_at += period;
+            let mut complete = false;
             loop {
-                drain_commands(&cmd_sub, n, &mut newest, &mut decision_us, &mut rejected, |_| true);
+                watch.drain_commands(&cmd_sub, &mut state, &mut newest, |_| true);
+                if !complete && answered(&newest, &state) {
+                    complete = true;
+                    round_trip.record(t0.elapsed().as_nanos() as u64);
+                }
                 let now = Instant::now();
                 if now >= next_tick_at {
                     break;
@@ -136,15 +408,32 @@ pub fn run(args: &WorldArgs) -> Result<()> {
             if Instant::now() > next_tick_at + period / 2 {
                 missed += 1;
             }
+            if !complete {
+                incomplete += 1;
+            }
             for (c, latest) in cmds.iter_mut().zip(&newest) {
                 // Newest command of the last few ticks; older ones count as missing.
                 *c = latest.filter(|(t, _)| t + 5 >= k).map(|(_, v)| v);
             }
+            if k.is_multiple_of(10) {
+                let silent: Vec<u32> = state
+                    .uavs
+                    .iter()
+                    .filter(|u| u.status != uav_status::LOST && newest[u.id as usize].is_none_or(|(t, _)| t + 1 < k))
+                    .map(|u| u.id)
+                    .collect();
+                for id in dead_agents(&rc, &silent) {
+                    sim::mark_lost(&mut state, id);
+                    watch.detected_dead += 1;
+                    watch.on_lost(&state, id, "dead");
+                }
+            }
         } else {
             let until = t0 + lockstep_deadline;
-            let mut checked_liveness = false;
+            let mut next_liveness = t0 + liveness_every;
+            let mut recorded = false;
             loop {
-                drain_commands(&cmd_sub, n, &mut newest, &mut decision_us, &mut rejected, |t| t == k);
+                watch.drain_commands(&cmd_sub, &mut state, &mut newest, |t| t == k);
                 for (c, latest) in cmds.iter_mut().zip(&newest) {
                     if let Some((t, v)) = latest
                         && *t == k
@@ -166,6 +455,10 @@ pub fn run(args: &WorldArgs) -> Result<()> {
                     .filter(|u| u.status != uav_status::LOST && cmds[u.id as usize].is_none())
                     .map(|u| u.id)
                     .collect();
+                if waiting.is_empty() && !recorded {
+                    recorded = true;
+                    round_trip.record(t0.elapsed().as_nanos() as u64);
+                }
                 if waiting.is_empty() && plan_ready {
                     break;
                 }
@@ -173,18 +466,39 @@ pub fn run(args: &WorldArgs) -> Result<()> {
                 if now >= until {
                     break;
                 }
-                if !checked_liveness && now - t0 > Duration::from_millis(20) {
-                    checked_liveness = true;
+                if now >= next_liveness {
+                    next_liveness = now + liveness_every;
                     for id in dead_agents(&rc, &waiting) {
                         sim::mark_lost(&mut state, id);
-                        detected_dead += 1;
+                        watch.detected_dead += 1;
+                        watch.on_lost(&state, id, "dead");
+                    }
+                    // Agents that already missed the last tick (hung, or just restarted)
+                    // are not worth the full deadline again.
+                    let all_late = state
+                        .uavs
+                        .iter()
+                        .filter(|u| u.status != uav_status::LOST && cmds[u.id as usize].is_none())
+                        .all(|u| u.missing > 0 || watch.fresh[u.id as usize]);
+                    if all_late && plan_ready {
+                        break;
                     }
                     continue;
                 }
-                let _ = cmd_listener.timed_wait(|_| {}, (until - now).min(Duration::from_millis(5)));
+                let _ = cmd_listener.timed_wait(|_| {}, (until.min(next_liveness) - now).min(Duration::from_millis(5)));
             }
         }
+        watch.drain_states(&state_sub);
+        for (i, c) in cmds.iter().enumerate() {
+            if c.is_some() {
+                watch.last_answer[i] = Some(k);
+                watch.fresh[i] = false;
+            }
+        }
+        before.clear();
+        before.extend(state.uavs.iter().map(|u| u.status));
         sim::step(&mut state, &env, &cmds);
+        watch.after_step(&before, &state);
         tick_us.push(t0.elapsed().as_secs_f64() * 1e6);
     }
     // Tell the agents to stop (twice: a slow one may miss the first wake-up).
@@ -198,17 +512,36 @@ pub fn run(args: &WorldArgs) -> Result<()> {
     let tasks_path = args.out.join("tasks.csv");
     std::fs::write(&tasks_path, sim::task_csv(&sim::task_table(&state)))
         .with_context(|| format!("cannot write {}", tasks_path.display()))?;
+    for a in &mut watch.abandoned {
+        a.completed = state.tasks.get(a.task as usize).is_some_and(|t| t.status == crate::task::Status::Completed);
+    }
+    for &(event, service_then) in &watch.rejoined_at_service {
+        let id = watch.events[event].id as usize;
+        watch.events[event].service_s_after = state.metrics.service_s[id] - service_then;
+    }
+    let mut completed_at_s: Vec<f64> =
+        state.tasks.iter().filter(|t| t.status == crate::task::Status::Completed).map(|t| t.end_t).collect();
+    completed_at_s.sort_by(f64::total_cmp);
     let result = WorldResult {
         summary: sim::summary(&state, &env),
         tick_wall_us_p50: quantile(&tick_us, 0.5),
         tick_wall_us_p99: quantile(&tick_us, 0.99),
-        decision_us_p50: quantile(&decision_us, 0.5),
-        decision_us_p99: quantile(&decision_us, 0.99),
-        decision_us_mean: crate::metrics::mean(&decision_us),
-        rejected_messages: rejected,
+        decision_us_p50: quantile(&watch.decision_us, 0.5),
+        decision_us_p99: quantile(&watch.decision_us, 0.99),
+        decision_us_mean: crate::metrics::mean(&watch.decision_us),
+        rejected_messages: watch.ipc.total(),
         missed_deadlines: missed,
-        agents_detected_dead: detected_dead,
+        agents_detected_dead: watch.detected_dead,
         wall_time_s: started.elapsed().as_secs_f64(),
+        ipc: watch.ipc,
+        uav_events: watch.events,
+        abandoned: watch.abandoned,
+        completed_at_s,
+        agents_rejoined: watch.rejoined,
+        round_trip,
+        agent_to_world: watch.agent_to_world,
+        incomplete_ticks: incomplete,
+        tick_s: env.scenario.tick_s,
     };
     let path = args.out.join("world-result.json");
     std::fs::write(&path, serde_json::to_string_pretty(&result)?)
@@ -260,86 +593,71 @@ fn receive_specs(sub: &channels::Sub<TaskSpecMsg>, map_size: f64, deadline: Inst
     }
 }
 
-/// Wait until every agent has said hello (a command with tick `u64::MAX`).
+/// Wait until every agent has said hello (a command with tick `u64::MAX`); the sender of
+/// each first hello owns that UAV id from then on.
 fn wait_for_hellos(
     sub: &channels::Sub<AgentCommand>,
     listener: &iceoryx2::port::listener::Listener<channels::Svc>,
-    n: usize,
+    watch: &mut Watch,
     deadline: Instant,
 ) -> Result<()> {
-    let mut seen = vec![false; n];
+    let n = watch.n;
     loop {
         while let Some(sample) = sub.receive().map_err(|e| anyhow::anyhow!("command receive: {e:?}"))? {
+            let sender = sample.header().publisher_id().value();
             let c: AgentCommand = *sample;
-            if c.tick == u64::MAX && (c.id as usize) < n && c.version == ipc_types::PROTOCOL_VERSION {
-                seen[c.id as usize] = true;
+            if c.tick != u64::MAX {
+                continue;
+            }
+            if c.version != ipc_types::PROTOCOL_VERSION {
+                watch.ipc.bad_version += 1;
+            } else if let Err(e) = watch.commands.check(c.id, sender, 0) {
+                watch.ipc.count_command(&e);
             }
         }
-        if seen.iter().all(|s| *s) {
+        if (0..n as u32).all(|i| watch.commands.is_bound(i)) {
             return Ok(());
         }
         if Instant::now() > deadline {
-            let missing: Vec<usize> = (0..n).filter(|i| !seen[*i]).collect();
+            let missing: Vec<u32> = (0..n as u32).filter(|i| !watch.commands.is_bound(*i)).collect();
             bail!("timed out waiting for agents {missing:?} to connect");
         }
         let _ = listener.timed_wait(|_| {}, Duration::from_millis(10));
     }
 }
 
-fn drain_commands(
-    sub: &channels::Sub<AgentCommand>,
-    n: usize,
-    newest: &mut [Option<(u64, Vec2)>],
-    decision_us: &mut Vec<f64>,
-    rejected: &mut u64,
-    keep: impl Fn(u64) -> bool,
-) {
-    loop {
-        let sample = match sub.receive() {
-            Ok(Some(s)) => s,
-            Ok(None) => break,
-            Err(_) => {
-                *rejected += 1;
-                break;
-            }
-        };
-        let c: AgentCommand = *sample;
-        if c.tick == u64::MAX {
-            continue; // a late hello
-        }
-        match wire::command_velocity(&c, n) {
-            Ok(v) => {
-                if keep(c.tick) || newest[c.id as usize].is_none_or(|(t, _)| c.tick > t) {
-                    newest[c.id as usize] = Some((c.tick, v));
-                }
-                if decision_us.len() < 2_000_000 {
-                    decision_us.push(c.decision_ns as f64 / 1000.0);
-                }
-            }
-            Err(_) => *rejected += 1,
-        }
-    }
-}
-
-/// Ids among `waiting` whose agent node iceoryx2 lists as dead.
+/// Ids among `waiting` whose agent has no live iceoryx2 node: listed as dead, or (once a
+/// supervisor swept the dead node away) not listed at all. While any node of the run is in
+/// an undecided state, only nodes listed as dead count.
 fn dead_agents(rc: &RunConfig, waiting: &[u32]) -> Vec<u32> {
-    let mut dead = Vec::new();
-    let _ = Node::<channels::Svc>::list(&rc.config, |node_state| {
-        if let NodeState::Dead(view) = &node_state
-            && let Some(details) = view.details()
-        {
-            let name = details.name().as_str().to_owned();
-            if let Some(id) = name.strip_prefix("cf-agent-").and_then(|s| s.parse::<u32>().ok())
-                && waiting.contains(&id)
-            {
-                dead.push(id);
-            }
+    if waiting.is_empty() {
+        return Vec::new();
+    }
+    let mut alive: Vec<u32> = Vec::new();
+    let mut dead: Vec<u32> = Vec::new();
+    let mut undecided = false;
+    let agent_id = |d: &iceoryx2::node::NodeDetails| {
+        d.name().as_str().strip_prefix("cf-agent-").and_then(|s| s.parse::<u32>().ok())
+    };
+    let listed = Node::<channels::Svc>::list(&rc.config, |node_state| {
+        match &node_state {
+            NodeState::Alive(view) => match view.details() {
+                Some(d) => alive.extend(agent_id(d)),
+                None => undecided = true,
+            },
+            NodeState::Dead(view) => dead.extend(view.details().as_ref().and_then(agent_id)),
+            NodeState::Inaccessible(_) | NodeState::Undefined(_) => undecided = true,
         }
         CallbackProgression::Continue
     });
-    dead.sort_unstable();
-    dead.dedup();
-    dead
+    if listed.is_err() {
+        return Vec::new();
+    }
+    let mut out: Vec<u32> =
+        waiting.iter().copied().filter(|id| !alive.contains(id) && (dead.contains(id) || !undecided)).collect();
+    out.sort_unstable();
+    out.dedup();
+    out
 }
 
 /// Trajectory log `trajectories.csv` (one row per UAV per second of sim time).

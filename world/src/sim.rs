@@ -200,6 +200,21 @@ pub fn mark_lost(state: &mut WorldState, id: u32) {
     }
 }
 
+/// Bring a lost UAV back into service (a new agent process took it over): it resumes from
+/// where it was given up, at rest, with no command history. Returns false if it was not lost.
+pub fn revive(state: &mut WorldState, id: u32) -> bool {
+    match state.uavs.get_mut(id as usize) {
+        Some(u) if u.status == uav_status::LOST => {
+            u.status = uav_status::ALIVE;
+            u.vel = Vec2::zeros();
+            u.last_cmd = Vec2::zeros();
+            u.missing = 0;
+            true
+        }
+        _ => false,
+    }
+}
+
 /// Advance the episode by one tick. `commands[i]` is UAV i's desired velocity for this tick,
 /// `None` when its agent sent nothing.
 pub fn step(state: &mut WorldState, env: &Env, commands: &[Option<Vec2>]) {

@@ -1,7 +1,8 @@
 //! Conversions between the simulation's types and the wire payloads of `ipc-types`, with
 //! the validation every message from another process gets.
 
-use ipc_types::{AgentCommand, PROTOCOL_VERSION, TaskSpecMsg, task_kind};
+use ipc_types::{AgentCommand, AgentState, PROTOCOL_VERSION, TaskSpecMsg, task_kind};
+use serde::{Deserialize, Serialize};
 
 use crate::geom::{Vec2, v2};
 use crate::scenario::{Target, TaskSpec, TaskType};
@@ -25,6 +26,145 @@ pub enum WireError {
     /// A UAV id this run does not have.
     #[error("UAV id {id} does not exist (the run has {n})")]
     UnknownUav { id: u32, n: usize },
+    /// A NaN or infinite number where a finite one is needed.
+    #[error("{field} is not finite")]
+    NonFinite { field: &'static str },
+    /// A sender speaking for a UAV that another, still live, sender owns.
+    #[error("UAV id {id} belongs to another sender")]
+    Impostor { id: u32 },
+}
+
+/// Largest speed (m/s) a command may carry on the wire; beyond it the command is garbage
+/// (the simulation separately quarantines anything above 10 × the UAV's own limit).
+pub const MAX_WIRE_SPEED: f64 = 1.0e4;
+
+/// What the world rejected at the wire, by reason (`world-result.json`, `ipc` object).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct IpcCounters {
+    /// Messages of another protocol version.
+    pub bad_version: u64,
+    /// Messages naming a UAV id the run does not have.
+    pub unknown_id: u64,
+    /// Commands with NaN or infinite numbers.
+    pub nonfinite: u64,
+    /// Commands with absurdly large speeds.
+    pub huge: u64,
+    /// Commands or hellos for a UAV from a sender other than its agent.
+    pub impostor_commands: u64,
+    /// A second command for the same UAV and tick (the first one counts).
+    pub duplicate_commands: u64,
+    /// States with a bad version, id or non-finite numbers.
+    pub bad_states: u64,
+    /// States claiming the id of a UAV another, live, sender speaks for.
+    pub impostor_states: u64,
+    /// Receive errors reported by iceoryx2.
+    pub receive_errors: u64,
+}
+
+impl IpcCounters {
+    /// Count the rejection `e` of a command.
+    pub fn count_command(&mut self, e: &WireError) {
+        match e {
+            WireError::Version { .. } => self.bad_version += 1,
+            WireError::UnknownUav { .. } => self.unknown_id += 1,
+            WireError::NonFinite { .. } => self.nonfinite += 1,
+            WireError::OutOfRange { .. } | WireError::BadCode { .. } => self.huge += 1,
+            WireError::Impostor { .. } => self.impostor_commands += 1,
+        }
+    }
+
+    /// Every rejected message.
+    pub fn total(&self) -> u64 {
+        self.bad_version
+            + self.unknown_id
+            + self.nonfinite
+            + self.huge
+            + self.impostor_commands
+            + self.duplicate_commands
+            + self.bad_states
+            + self.impostor_states
+            + self.receive_errors
+    }
+}
+
+/// Which sender (an iceoryx2 publisher id) speaks for which UAV id.
+///
+/// The first sender heard for an id owns it. Another sender is an impostor, unless the owner
+/// has been released (its UAV was given up) or, for `takeover`, has been silent for more
+/// than `silence_ticks` ticks (a restarted agent replacing its dead predecessor).
+#[derive(Clone, Debug, Default)]
+pub struct SenderBinding {
+    owners: Vec<Option<(u128, u64)>>,
+}
+
+impl SenderBinding {
+    /// A table for `n` UAVs, nobody bound.
+    pub fn new(n: usize) -> Self {
+        Self { owners: vec![None; n] }
+    }
+
+    /// Accept `sender` for `id` at `tick` if it owns the id or the id is free (binding it).
+    pub fn check(&mut self, id: u32, sender: u128, tick: u64) -> Result<(), WireError> {
+        self.accept(id, sender, tick, None)
+    }
+
+    /// As [`Self::check`], but a sender may also take over an owner silent for more than
+    /// `silence_ticks` ticks.
+    pub fn takeover(&mut self, id: u32, sender: u128, tick: u64, silence_ticks: u64) -> Result<(), WireError> {
+        self.accept(id, sender, tick, Some(silence_ticks))
+    }
+
+    fn accept(&mut self, id: u32, sender: u128, tick: u64, silence: Option<u64>) -> Result<(), WireError> {
+        let n = self.owners.len();
+        let Some(slot) = self.owners.get_mut(id as usize) else { return Err(WireError::UnknownUav { id, n }) };
+        match *slot {
+            Some((owner, last)) if owner != sender => {
+                if silence.is_some_and(|s| tick > last.saturating_add(s)) {
+                    *slot = Some((sender, tick));
+                    Ok(())
+                } else {
+                    Err(WireError::Impostor { id })
+                }
+            }
+            Some((_, last)) => {
+                *slot = Some((sender, last.max(tick)));
+                Ok(())
+            }
+            None => {
+                *slot = Some((sender, tick));
+                Ok(())
+            }
+        }
+    }
+
+    /// Forget the owner of `id` (its UAV was given up).
+    pub fn release(&mut self, id: u32) {
+        if let Some(slot) = self.owners.get_mut(id as usize) {
+            *slot = None;
+        }
+    }
+
+    /// True when somebody owns `id`.
+    pub fn is_bound(&self, id: u32) -> bool {
+        self.owners.get(id as usize).is_some_and(|s| s.is_some())
+    }
+}
+
+/// A neighbour state's header and numbers checked (version, id, finite position and velocity).
+pub fn check_state(s: &AgentState, n_uavs: usize) -> Result<(), WireError> {
+    if s.version != PROTOCOL_VERSION {
+        return Err(WireError::Version { got: s.version });
+    }
+    if s.id as usize >= n_uavs {
+        return Err(WireError::UnknownUav { id: s.id, n: n_uavs });
+    }
+    let finite = s.pos.iter().chain(&s.vel).chain(&s.capability).all(|v| v.is_finite())
+        && s.gamma.is_finite()
+        && s.phi.is_finite();
+    if !finite {
+        return Err(WireError::NonFinite { field: "state" });
+    }
+    Ok(())
 }
 
 /// The wire form of a queued spec.
@@ -133,7 +273,14 @@ pub fn command_velocity(c: &AgentCommand, n_uavs: usize) -> Result<Vec2, WireErr
     if c.id as usize >= n_uavs {
         return Err(WireError::UnknownUav { id: c.id, n: n_uavs });
     }
-    Ok(v2(c.vel[0], c.vel[1]))
+    if !(c.vel[0].is_finite() && c.vel[1].is_finite()) {
+        return Err(WireError::NonFinite { field: "vel" });
+    }
+    let v = v2(c.vel[0], c.vel[1]);
+    if v.norm() > MAX_WIRE_SPEED {
+        return Err(WireError::OutOfRange { field: "vel", value: v.norm() });
+    }
+    Ok(v)
 }
 
 #[cfg(test)]
@@ -193,5 +340,37 @@ mod tests {
             AgentCommand { version: PROTOCOL_VERSION, id: 20, tick: 0, vel: [1.0, 0.0], decision_ns: 0, sent_ns: 0 };
         assert!(matches!(command_velocity(&c, 20), Err(WireError::UnknownUav { .. })));
         assert!(command_velocity(&c, 21).is_ok());
+    }
+
+    #[test]
+    fn nan_infinite_and_huge_commands_are_rejected_at_the_wire() {
+        let ok =
+            AgentCommand { version: PROTOCOL_VERSION, id: 1, tick: 0, vel: [1.0, 0.0], decision_ns: 0, sent_ns: 0 };
+        for vel in [[f64::NAN, 0.0], [0.0, f64::INFINITY], [1e300, 0.0]] {
+            let c = AgentCommand { vel, ..ok };
+            assert!(command_velocity(&c, 4).is_err(), "{vel:?}");
+        }
+        let mut counters = IpcCounters::default();
+        for vel in [[f64::NAN, 0.0], [1e300, 0.0]] {
+            if let Err(e) = command_velocity(&AgentCommand { vel, ..ok }, 4) {
+                counters.count_command(&e);
+            }
+        }
+        assert_eq!((counters.nonfinite, counters.huge), (1, 1));
+    }
+
+    #[test]
+    fn a_second_sender_for_a_bound_uav_is_an_impostor_until_the_owner_is_released_or_silent() {
+        let mut sut = SenderBinding::new(4);
+        assert!(sut.check(2, 77, 10).is_ok());
+        assert!(sut.check(2, 77, 11).is_ok());
+        assert_eq!(sut.check(2, 99, 11), Err(WireError::Impostor { id: 2 }));
+        assert_eq!(sut.takeover(2, 99, 13, 5), Err(WireError::Impostor { id: 2 }));
+        assert!(sut.takeover(2, 99, 17, 5).is_ok(), "the owner was silent for 6 ticks");
+        assert_eq!(sut.check(2, 77, 18), Err(WireError::Impostor { id: 2 }));
+        sut.release(2);
+        assert!(!sut.is_bound(2));
+        assert!(sut.check(2, 77, 19).is_ok());
+        assert!(matches!(sut.check(9, 1, 0), Err(WireError::UnknownUav { .. })));
     }
 }
