@@ -217,7 +217,7 @@ fn hostile_messages_on_a_runs_services_are_counted_and_change_nothing() {
 
     let t0 = Instant::now();
     let mut rounds = 0;
-    while t0.elapsed() < Duration::from_secs(20) && rounds < 400 {
+    while t0.elapsed() < Duration::from_secs(20) && rounds < 700 {
         let mut tick = None;
         while let Ok(Some(s)) = tick_sub.receive() {
             let m: &TickMsg = &s;
@@ -231,20 +231,18 @@ fn hostile_messages_on_a_runs_services_are_counted_and_change_nothing() {
         rounds += 1;
         let mut older = hostile(1, k, [1.0, 0.0]);
         older.version = PROTOCOL_VERSION - 1;
-        let mut hello = hostile(5, u64::MAX, [0.0; 2]);
-        hello.vel = [0.0; 2];
-        for c in [
+        let kinds = [
             hostile(0, k, [f64::NAN, 0.0]),
             hostile(1, k, [f64::INFINITY, 0.0]),
             hostile(2, k, [1e300, 1e300]),
             hostile(99, k, [1.0, 0.0]),
             hostile(3, k, [9.0, 9.0]),
-            hostile(3, k, [9.0, 9.0]),
             older,
-            hello,
-        ] {
-            channels::send_copy(&cmd_pub, c).expect("send");
-        }
+            hostile(5, u64::MAX, [0.0; 2]),
+        ];
+        // One kind per round and at most two messages in flight: the world's queue for this
+        // sender holds 4, and the oldest would be overwritten.
+        channels::send_copy(&cmd_pub, kinds[rounds % kinds.len()]).expect("send");
         let _ = channels::send_with(&state_pub, |slot| {
             // SAFETY: AgentState is plain old data; all-zero bytes are a valid value.
             let st = slot.write(unsafe { std::mem::zeroed() });

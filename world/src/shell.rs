@@ -129,6 +129,8 @@ struct Watch {
     last_target: Vec<Option<u32>>,
     /// Revived this tick or since: do not wait the full deadline for it.
     fresh: Vec<bool>,
+    /// The last tick each UAV's agent missed (no usable command when the world stepped).
+    last_miss: Vec<Option<u64>>,
     events: Vec<UavEvent>,
     abandoned: Vec<AbandonedTask>,
     rejoined_at_service: Vec<(usize, f64)>,
@@ -149,6 +151,7 @@ impl Watch {
             last_answer: vec![None; n],
             last_target: vec![None; n],
             fresh: vec![false; n],
+            last_miss: vec![None; n],
             events: Vec::new(),
             abandoned: Vec::new(),
             rejoined_at_service: Vec::new(),
@@ -157,6 +160,13 @@ impl Watch {
             detected_dead: 0,
             rejoined: 0,
         }
+    }
+
+    /// An agent that missed a tick within the last [`UNRELIABLE_TICKS`] (or just rejoined):
+    /// once every punctual agent has answered, the world does not wait for it.
+    fn unreliable(&self, id: u32, k: u64) -> bool {
+        let i = id as usize;
+        self.fresh[i] || self.last_miss[i].is_some_and(|m| m + UNRELIABLE_TICKS > k)
     }
 
     fn event(&mut self, state: &WorldState, id: u32, kind: &str) {
@@ -316,6 +326,15 @@ impl Watch {
     }
 }
 
+/// Lockstep: how long after publishing a tick the world waits for unreliable agents only.
+pub const UNRELIABLE_WAIT: Duration = Duration::from_millis(2);
+
+/// Lockstep: liveness of agents that are only unreliable is checked every this many ticks.
+pub const UNRELIABLE_CHECK_EVERY: u64 = 10;
+
+/// How long a missed tick makes an agent unreliable (see `Watch::unreliable`).
+pub const UNRELIABLE_TICKS: u64 = 100;
+
 /// A neighbour state may come from a new sender once the old one was silent this long.
 pub const STATE_SILENCE_TICKS: u64 = 10;
 
@@ -403,7 +422,7 @@ pub fn run(args: &WorldArgs) -> Result<()> {
                 if now >= next_tick_at {
                     break;
                 }
-                let _ = cmd_listener.timed_wait(|_| {}, next_tick_at - now);
+                nap(&cmd_listener, next_tick_at - now);
             }
             if Instant::now() > next_tick_at + period / 2 {
                 missed += 1;
@@ -466,26 +485,33 @@ pub fn run(args: &WorldArgs) -> Result<()> {
                 if now >= until {
                     break;
                 }
-                if now >= next_liveness {
+                // Agents that missed a tick lately (hung, misbehaving, just restarted) are not
+                // worth the full deadline: once only they are missing, wait briefly, check
+                // liveness and step without them.
+                let only_unreliable = plan_ready && waiting.iter().all(|id| watch.unreliable(*id, k));
+                let unreliable_until = t0 + UNRELIABLE_WAIT;
+                let give_up = only_unreliable && now >= unreliable_until;
+                if now >= next_liveness || give_up {
                     next_liveness = now + liveness_every;
-                    for id in dead_agents(&rc, &waiting) {
+                    // Listing nodes costs milliseconds: for agents that are only unreliable,
+                    // look every UNRELIABLE_CHECK_EVERY ticks.
+                    let check = !give_up || k.is_multiple_of(UNRELIABLE_CHECK_EVERY);
+                    for id in if check { dead_agents(&rc, &waiting) } else { Vec::new() } {
                         sim::mark_lost(&mut state, id);
                         watch.detected_dead += 1;
                         watch.on_lost(&state, id, "dead");
                     }
-                    // Agents that already missed the last tick (hung, or just restarted)
-                    // are not worth the full deadline again.
-                    let all_late = state
-                        .uavs
-                        .iter()
-                        .filter(|u| u.status != uav_status::LOST && cmds[u.id as usize].is_none())
-                        .all(|u| u.missing > 0 || watch.fresh[u.id as usize]);
-                    if all_late && plan_ready {
+                    if give_up {
                         break;
                     }
                     continue;
                 }
-                let _ = cmd_listener.timed_wait(|_| {}, (until.min(next_liveness) - now).min(Duration::from_millis(5)));
+                if only_unreliable {
+                    // iceoryx2's timed wait oversleeps short timeouts by milliseconds: poll.
+                    std::thread::sleep(Duration::from_micros(100));
+                } else {
+                    nap(&cmd_listener, (next_liveness.min(until) - now).min(Duration::from_millis(5)));
+                }
             }
         }
         watch.drain_states(&state_sub);
@@ -493,6 +519,8 @@ pub fn run(args: &WorldArgs) -> Result<()> {
             if c.is_some() {
                 watch.last_answer[i] = Some(k);
                 watch.fresh[i] = false;
+            } else if state.uavs[i].status != uav_status::LOST {
+                watch.last_miss[i] = Some(k);
             }
         }
         before.clear();
@@ -547,6 +575,12 @@ pub fn run(args: &WorldArgs) -> Result<()> {
     std::fs::write(&path, serde_json::to_string_pretty(&result)?)
         .with_context(|| format!("cannot write {}", path.display()))?;
     Ok(())
+}
+
+/// Sleep on `listener` for at most `d`. iceoryx2 turns the timeout into a socket timeout of
+/// whole microseconds, and 0 means *forever*: never pass less than 20 µs.
+fn nap(listener: &iceoryx2::port::listener::Listener<channels::Svc>, d: Duration) {
+    let _ = listener.timed_wait(|_| {}, d.max(Duration::from_micros(20)));
 }
 
 fn publish_tick(publisher: &channels::Pub<TickMsg>, state: &WorldState, env: &Env, stop: bool) -> Result<()> {
