@@ -209,6 +209,9 @@ impl Default for SupervisionPlan {
 /// agent needs a moment before its first command).
 const HANG_GRACE: Duration = Duration::from_secs(2);
 
+/// How often the supervisor looks at its children and at the newest tick.
+const POLL: Duration = Duration::from_millis(10);
+
 /// Run an episode as a world process plus one agent process per UAV, supervised. The
 /// resolved scenario is written to `out/scenario.toml` and every child logs to `out/logs/`.
 pub fn run_process(scenario: &Scenario, specs: Vec<Pending>, out: &Path, opts: &ProcessOptions) -> Result<Outcome> {
@@ -266,7 +269,6 @@ pub fn run_supervised(
             None
         };
         let tick_sub = channels::subscriber(&rc.tick(&node)?, &rc.names.tick)?;
-        let tick_listener = channels::listener(&rc.tick_event(&node)?, &rc.names.tick_event)?;
         let mut sup = Supervisor::default();
         let common = |extra: &[String]| {
             let mut a = vec![
@@ -400,7 +402,9 @@ pub fn run_supervised(
                 report.restarts += 1;
                 eprintln!("coordfield: {} restarted", sup.children[idx].role);
             }
-            let _ = tick_listener.timed_wait(|_| {}, Duration::from_millis(5));
+            // Polled, not woken by every tick: the supervisor should not compete with the
+            // agents for the CPU at each tick. Faster while a chaos plan is pending.
+            std::thread::sleep(if chaos.iter().any(|(_, f)| !*f) { Duration::from_millis(1) } else { POLL });
         };
         sup.kill_hung();
         sup.shutdown(Duration::from_secs(3));
@@ -414,7 +418,6 @@ pub fn run_supervised(
         }
         drop(spec_pub);
         drop(tick_sub);
-        drop(tick_listener);
         drop(node);
         let t_wait = Instant::now();
         while !supervisor::processes_of_run(&run_id).is_empty() && t_wait.elapsed() < Duration::from_secs(2) {

@@ -288,6 +288,7 @@ pub fn cmd_latency(args: LatencyArgs) -> Result<()> {
         "raw_event_wake_us": qjson(&wk),
         "raw_busy_poll_us": qjson(&pl),
         "missed_deadlines": missed,
+        "protocol_overhead_us": qjson(&q(&w.protocol_overhead)),
         "realtime": args.realtime,
         "hz": 1.0 / sc.tick_s,
         "ratios": {
@@ -335,6 +336,7 @@ pub fn cmd_latency(args: LatencyArgs) -> Result<()> {
             "agent_to_agent_us",
             "raw_event_wake_us",
             "raw_busy_poll_us",
+            "protocol_overhead_us",
         ] {
             line(k, &doc[k]);
         }

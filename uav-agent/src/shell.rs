@@ -10,7 +10,10 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use ipc_types::channels::{self, RunConfig};
-use ipc_types::{AgentCommand, AgentState, MAX_TASKS, PROTOCOL_VERSION, ServiceNames, TaskWire, TickMsg, tick_flags};
+use ipc_types::{
+    AgentCommand, AgentState, MAX_TASKS, MAX_UAVS, PROTOCOL_VERSION, ServiceNames, TaskWire, TickMsg, tick_flags,
+    uav_status,
+};
 use world::city::City;
 use world::hist::Histogram;
 use world::scenario::Scenario;
@@ -139,6 +142,11 @@ impl NeighbourTable {
         }
     }
 
+    /// True when a state of UAV `id` for `tick` is remembered.
+    pub fn has(&self, id: u32, tick: u64) -> bool {
+        self.slots.get(id as usize).is_some_and(|s| s.iter().flatten().any(|st| st.tick == tick))
+    }
+
     /// Every remembered state.
     pub fn iter(&self) -> impl Iterator<Item = &AgentState> {
         self.slots.iter().flat_map(|s| s.iter().flatten())
@@ -187,6 +195,8 @@ pub fn run(args: &AgentArgs) -> Result<()> {
     let mut stats = AgentStats { id: args.id, ..Default::default() };
     let mut decided = 0u64;
     let mut table = NeighbourTable::new(n);
+    // The other UAVs flying at the current tick (their agents are expected to answer it).
+    let mut flying: Vec<u32> = Vec::with_capacity(n);
     let mut tasks: Vec<TaskWire> = Vec::with_capacity(MAX_TASKS);
     let mut last_tick: Option<u64> = None;
     let mut last_heard = Instant::now();
@@ -221,6 +231,13 @@ pub fn run(args: &AgentArgs) -> Result<()> {
             tasks.clear();
             tasks.extend_from_slice(&msg.tasks[..(msg.n_tasks as usize).min(MAX_TASKS)]);
             stats.world_to_agent.record(channels::wall_ns().saturating_sub(msg.sent_ns));
+            flying.clear();
+            flying.extend(
+                msg.uavs[..n.min(MAX_UAVS)]
+                    .iter()
+                    .filter(|u| u.status == uav_status::ALIVE && u.id != args.id)
+                    .map(|u| u.id),
+            );
             fresh = Some((msg.tick, msg.sim_time, msg.dt, msg.n_uavs, me));
         }
         let Some((tick, sim_time, dt, _n_uavs, me)) = fresh else {
@@ -232,22 +249,7 @@ pub fn run(args: &AgentArgs) -> Result<()> {
         };
         last_heard = Instant::now();
         last_tick = Some(tick);
-        loop {
-            match state_sub.receive() {
-                Ok(Some(s)) => {
-                    let now = channels::wall_ns();
-                    let sender = s.header().publisher_id().value();
-                    let st: AgentState = *s;
-                    if !table.insert_from(st, sender) {
-                        stats.rejected_states += 1;
-                    } else if st.id != args.id {
-                        stats.agent_to_agent.record(now.saturating_sub(st.sent_ns));
-                    }
-                }
-                Ok(None) => break,
-                Err(_) => break,
-            }
-        }
+        drain_states(&state_sub, &mut table, &mut stats, args.id);
         if me.status == ipc_types::uav_status::LOST {
             // The world gave this UAV up (this process is a restart, or was stalled): ask to
             // take it over again, and decide nothing until the world agrees.
@@ -299,7 +301,7 @@ pub fn run(args: &AgentArgs) -> Result<()> {
             c.sent_ns = channels::wall_ns();
             channels::send_copy(&cmd_pub, c).map_err(|e| anyhow::anyhow!("command: {e}"))
         };
-        match args.fault {
+        let honest = match args.fault {
             Some(f) if decided > f.after => {
                 for m in misbehave(f.kind, &decision, n, tick) {
                     match m {
@@ -307,15 +309,38 @@ pub fn run(args: &AgentArgs) -> Result<()> {
                         Outgoing::Command(c) => send_command(c)?,
                     };
                 }
+                false
             }
             _ => {
                 // State first, then command: once the world holds every command of tick k,
                 // every state of tick k is published.
                 send_state(decision.state)?;
                 send_command(decision.command)?;
+                true
             }
+        };
+        // Wake the world only when this agent is (as far as it can see) the last of the tick:
+        // every other flying UAV's state for this tick is already out. States go out before
+        // commands, so the last agent to look always sees them all; a spurious extra wake-up
+        // is harmless, and the world also wakes on its own every few ms.
+        drain_states(&state_sub, &mut table, &mut stats, args.id);
+        if !honest || flying.iter().all(|&j| table.has(j, tick)) {
+            let _ = cmd_notifier.notify();
         }
-        let _ = cmd_notifier.notify();
+    }
+}
+
+/// Take every waiting neighbour state into `table` (timing the hop for `stats`).
+fn drain_states(sub: &channels::Sub<AgentState>, table: &mut NeighbourTable, stats: &mut AgentStats, me: u32) {
+    while let Ok(Some(s)) = sub.receive() {
+        let now = channels::wall_ns();
+        let sender = s.header().publisher_id().value();
+        let st: AgentState = *s;
+        if !table.insert_from(st, sender) {
+            stats.rejected_states += 1;
+        } else if st.id != me {
+            stats.agent_to_agent.record(now.saturating_sub(st.sent_ns));
+        }
     }
 }
 

@@ -83,6 +83,10 @@ pub struct WorldResult {
     /// Command `sent_ns` → received by the world (ns).
     #[serde(default)]
     pub agent_to_world: Histogram,
+    /// Lockstep: the round trip minus the slowest decision of that tick (ns): what the
+    /// protocol and the scheduling of N processes cost above the agents' own compute.
+    #[serde(default)]
+    pub protocol_overhead: Histogram,
     /// Real-time: ticks at whose end some live agent had not sent its command for the tick.
     #[serde(default)]
     pub incomplete_ticks: u64,
@@ -136,6 +140,8 @@ struct Watch {
     rejoined_at_service: Vec<(usize, f64)>,
     agent_to_world: Histogram,
     decision_us: Vec<f64>,
+    /// Slowest decision (ns) among the commands of the current tick.
+    tick_max_decision_ns: u64,
     detected_dead: u64,
     rejoined: u64,
 }
@@ -157,6 +163,7 @@ impl Watch {
             rejoined_at_service: Vec::new(),
             agent_to_world: Histogram::new(),
             decision_us: Vec::new(),
+            tick_max_decision_ns: 0,
             detected_dead: 0,
             rejoined: 0,
         }
@@ -237,6 +244,9 @@ impl Watch {
             self.last_cmd_tick[id] = Some(c.tick);
             if keep(c.tick) || newest[id].is_none_or(|(t, _)| c.tick > t) {
                 newest[id] = Some((c.tick, v));
+            }
+            if c.tick == state.tick {
+                self.tick_max_decision_ns = self.tick_max_decision_ns.max(c.decision_ns);
             }
             self.agent_to_world.record(recv_ns.saturating_sub(c.sent_ns));
             if self.decision_us.len() < 2_000_000 {
@@ -389,6 +399,7 @@ pub fn run(args: &WorldArgs) -> Result<()> {
     let mut newest: Vec<Option<(u64, Vec2)>> = vec![None; n];
     let mut tick_us = Vec::with_capacity(env.scenario.n_ticks() as usize);
     let mut round_trip = Histogram::new();
+    let mut protocol_overhead = Histogram::new();
     let mut missed = 0u64;
     let mut incomplete = 0u64;
     let period = Duration::from_secs_f64(env.scenario.tick_s);
@@ -396,6 +407,7 @@ pub fn run(args: &WorldArgs) -> Result<()> {
     let liveness_every = Duration::from_millis(20);
     let mut next_tick_at = Instant::now();
     let mut before: Vec<u8> = Vec::with_capacity(n);
+    let mut waiting: Vec<u32> = Vec::with_capacity(n);
     while !sim::finished(&state, &env) {
         let t0 = Instant::now();
         log.record(&state);
@@ -403,6 +415,7 @@ pub fn run(args: &WorldArgs) -> Result<()> {
         let _ = tick_notifier.notify();
         let k = state.tick;
         cmds.iter_mut().for_each(|c| *c = None);
+        watch.tick_max_decision_ns = 0;
         let answered = |newest: &[Option<(u64, Vec2)>], state: &WorldState| {
             state
                 .uavs
@@ -468,15 +481,19 @@ pub fn run(args: &WorldArgs) -> Result<()> {
                     }
                 }
                 let plan_ready = !centralized || planned_tick.is_some_and(|t| t >= k);
-                let waiting: Vec<u32> = state
-                    .uavs
-                    .iter()
-                    .filter(|u| u.status != uav_status::LOST && cmds[u.id as usize].is_none())
-                    .map(|u| u.id)
-                    .collect();
+                waiting.clear();
+                waiting.extend(
+                    state
+                        .uavs
+                        .iter()
+                        .filter(|u| u.status != uav_status::LOST && cmds[u.id as usize].is_none())
+                        .map(|u| u.id),
+                );
                 if waiting.is_empty() && !recorded {
                     recorded = true;
-                    round_trip.record(t0.elapsed().as_nanos() as u64);
+                    let rt = t0.elapsed().as_nanos() as u64;
+                    round_trip.record(rt);
+                    protocol_overhead.record(rt.saturating_sub(watch.tick_max_decision_ns));
                 }
                 if waiting.is_empty() && plan_ready {
                     break;
@@ -568,6 +585,7 @@ pub fn run(args: &WorldArgs) -> Result<()> {
         agents_rejoined: watch.rejoined,
         round_trip,
         agent_to_world: watch.agent_to_world,
+        protocol_overhead,
         incomplete_ticks: incomplete,
         tick_s: env.scenario.tick_s,
     };
