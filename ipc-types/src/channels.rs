@@ -132,10 +132,27 @@ impl RunConfig {
         self.pubsub(node, &self.names.tick, 2, l.tick_subscribers, l.tick_buffer, 0)
     }
 
-    /// The agent-state service (each agent → other agents, world).
-    pub fn agent_state(&self, node: &Node<Svc>) -> Result<ps_factory::PortFactory<Svc, AgentState, ()>, ChannelError> {
+    /// One shard of the agent-state service (its agents → every agent, world): agent `id`
+    /// publishes on shard [`crate::state_shard_of`]`(id)`; readers subscribe to every shard.
+    pub fn agent_state(
+        &self,
+        node: &Node<Svc>,
+        shard: usize,
+    ) -> Result<ps_factory::PortFactory<Svc, AgentState, ()>, ChannelError> {
         let l = &self.limits;
-        self.pubsub(node, &self.names.agent_state, l.agent_publishers, l.state_subscribers, l.state_buffer, 0)
+        let name = self.names.agent_state_shard(shard);
+        self.pubsub(node, &name, l.shard_publishers, l.state_subscribers, l.state_buffer, 0)
+    }
+
+    /// A subscriber on every agent-state shard of a swarm of `n_uavs`.
+    pub fn agent_state_subscribers(
+        &self,
+        node: &Node<Svc>,
+        n_uavs: usize,
+    ) -> Result<Vec<Sub<AgentState>>, ChannelError> {
+        (0..crate::state_shards(n_uavs))
+            .map(|shard| subscriber(&self.agent_state(node, shard)?, &self.names.agent_state_shard(shard)))
+            .collect()
     }
 
     /// The agent-command service (each agent → world).

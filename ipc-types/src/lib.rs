@@ -12,8 +12,23 @@ use iceoryx2::prelude::ZeroCopySend;
 
 pub mod channels;
 
-/// Bumped whenever any payload below changes its layout or meaning.
-pub const PROTOCOL_VERSION: u32 = 1;
+/// Bumped whenever any payload below, or the set of services, changes its layout or meaning.
+/// 2: agent states travel on sharded services (`agent-state/<shard>`).
+pub const PROTOCOL_VERSION: u32 = 2;
+/// Agents per agent-state shard. A subscriber's `receive()` scans its publisher connections
+/// from the first one each time, so draining one state from each of N publishers costs
+/// O(N²) checks of shared memory; with shards it costs O(N · shard).
+pub const STATE_SHARD_SIZE: usize = 16;
+
+/// Number of agent-state shards for a swarm of `n_uavs`.
+pub fn state_shards(n_uavs: usize) -> usize {
+    n_uavs.clamp(1, MAX_UAVS).div_ceil(STATE_SHARD_SIZE)
+}
+
+/// The agent-state shard agent `id` publishes on.
+pub fn state_shard_of(id: u32) -> usize {
+    id as usize / STATE_SHARD_SIZE
+}
 /// Most UAVs (and so agent processes) one run can have.
 pub const MAX_UAVS: usize = 256;
 /// Most live tasks the world publishes in one tick.
@@ -346,6 +361,11 @@ impl ServiceNames {
         }
     }
 
+    /// The agent-state service of shard `shard` (agents `shard·16 ..`).
+    pub fn agent_state_shard(&self, shard: usize) -> String {
+        format!("{}/{shard}", self.agent_state)
+    }
+
     /// The iceoryx2 node name of agent `id` (used to find it in `Node::list`).
     pub fn agent_node(id: u32) -> String {
         format!("cf-agent-{id}")
@@ -367,6 +387,8 @@ pub struct ServiceLimits {
     pub agent_publishers: usize,
     /// Subscribers on the agent-state service (every agent, the world, observers).
     pub state_subscribers: usize,
+    /// Publishers on one agent-state shard (its agents, restarted ones, two observers).
+    pub shard_publishers: usize,
     /// Queue length per publisher–subscriber connection for agent states: a reader must hold
     /// a neighbour's state of tick k−1 while the same neighbour already published tick k.
     pub state_buffer: usize,
@@ -392,6 +414,7 @@ impl ServiceLimits {
             max_nodes: n + spares + 4,
             agent_publishers: n + spares,
             state_subscribers: n + spares + 3,
+            shard_publishers: STATE_SHARD_SIZE + 6,
             state_buffer: 3,
             command_buffer: 4,
             tick_buffer: 2,

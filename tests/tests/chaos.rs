@@ -208,7 +208,9 @@ fn hostile_messages_on_a_runs_services_are_counted_and_change_nothing() {
     let node = rc.node("cf-hostile").expect("node");
     let tick_sub = channels::subscriber(&rc.tick(&node).expect("tick"), "tick").expect("tick sub");
     let cmd_pub = channels::publisher(&rc.agent_command(&node).expect("cmd"), "cmd").expect("cmd pub");
-    let state_pub = channels::publisher(&rc.agent_state(&node).expect("state"), "state").expect("state pub");
+    // An impostor state for UAV 4, on the shard UAV 4 publishes on.
+    let shard = ipc_types::state_shard_of(4);
+    let state_pub = channels::publisher(&rc.agent_state(&node, shard).expect("state"), "state").expect("state pub");
     let notifier = channels::notifier(&rc.command_event(&node).expect("ev"), "ev").expect("notifier");
     // A payload of another layout cannot even open the run's services.
     let wrong = iceoryx2::prelude::ServiceName::new(&rc.names.agent_command).expect("name");

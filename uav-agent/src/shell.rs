@@ -171,9 +171,9 @@ pub fn run(args: &AgentArgs) -> Result<()> {
     let names = rc.names.clone();
     let tick_sub = channels::subscriber(&rc.tick(&node)?, &names.tick)?;
     let tick_listener = channels::listener(&rc.tick_event(&node)?, &names.tick_event)?;
-    let state_factory = rc.agent_state(&node)?;
-    let state_pub = channels::publisher(&state_factory, &names.agent_state)?;
-    let state_sub = channels::subscriber(&state_factory, &names.agent_state)?;
+    let shard = ipc_types::state_shard_of(args.id);
+    let state_pub = channels::publisher(&rc.agent_state(&node, shard)?, &names.agent_state_shard(shard))?;
+    let state_subs = rc.agent_state_subscribers(&node, n)?;
     let cmd_pub = channels::publisher(&rc.agent_command(&node)?, &names.agent_command)?;
     let cmd_notifier = channels::notifier(&rc.command_event(&node)?, &names.command_event)?;
     // Centralized baselines: the planner's assignments.
@@ -249,7 +249,7 @@ pub fn run(args: &AgentArgs) -> Result<()> {
         };
         last_heard = Instant::now();
         last_tick = Some(tick);
-        drain_states(&state_sub, &mut table, &mut stats, args.id);
+        drain_states(&state_subs, &mut table, &mut stats, args.id);
         if me.status == ipc_types::uav_status::LOST {
             // The world gave this UAV up (this process is a restart, or was stalled): ask to
             // take it over again, and decide nothing until the world agrees.
@@ -323,7 +323,7 @@ pub fn run(args: &AgentArgs) -> Result<()> {
         // every other flying UAV's state for this tick is already out. States go out before
         // commands, so the last agent to look always sees them all; a spurious extra wake-up
         // is harmless, and the world also wakes on its own every few ms.
-        drain_states(&state_sub, &mut table, &mut stats, args.id);
+        drain_states(&state_subs, &mut table, &mut stats, args.id);
         if !honest || flying.iter().all(|&j| table.has(j, tick)) {
             let _ = cmd_notifier.notify();
         }
@@ -331,7 +331,13 @@ pub fn run(args: &AgentArgs) -> Result<()> {
 }
 
 /// Take every waiting neighbour state into `table` (timing the hop for `stats`).
-fn drain_states(sub: &channels::Sub<AgentState>, table: &mut NeighbourTable, stats: &mut AgentStats, me: u32) {
+fn drain_states(subs: &[channels::Sub<AgentState>], table: &mut NeighbourTable, stats: &mut AgentStats, me: u32) {
+    for sub in subs {
+        drain_one(sub, table, stats, me);
+    }
+}
+
+fn drain_one(sub: &channels::Sub<AgentState>, table: &mut NeighbourTable, stats: &mut AgentStats, me: u32) {
     while let Ok(Some(s)) = sub.receive() {
         let now = channels::wall_ns();
         let sender = s.header().publisher_id().value();

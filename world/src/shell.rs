@@ -364,7 +364,7 @@ pub fn run(args: &WorldArgs) -> Result<()> {
     let tick_notifier = channels::notifier(&rc.tick_event(&node)?, &names.tick_event)?;
     let cmd_sub = channels::subscriber(&rc.agent_command(&node)?, &names.agent_command)?;
     let cmd_listener = channels::listener(&rc.command_event(&node)?, &names.command_event)?;
-    let state_sub = channels::subscriber(&rc.agent_state(&node)?, &names.agent_state)?;
+    let state_subs = rc.agent_state_subscribers(&node, n)?;
     let spec_sub = channels::subscriber(&rc.task_spec(&node)?, &names.task_spec)?;
     // Centralized baselines: the world also waits for the planner's plan of each tick.
     let centralized = env.scenario.algorithm.is_centralized();
@@ -531,7 +531,9 @@ pub fn run(args: &WorldArgs) -> Result<()> {
                 }
             }
         }
-        watch.drain_states(&state_sub);
+        for sub in &state_subs {
+            watch.drain_states(sub);
+        }
         for (i, c) in cmds.iter().enumerate() {
             if c.is_some() {
                 watch.last_answer[i] = Some(k);
