@@ -274,3 +274,23 @@ fn hostile_messages_on_a_runs_services_are_counted_and_change_nothing() {
     }
     assert_nothing_left(&sut);
 }
+
+#[test]
+fn bad_fault_options_exit_2_with_a_reason_naming_the_option() {
+    for (args, needle) in [
+        (&["chaos", "--uavs", "20", "--kill", "30"][..], "--kill"),
+        (&["chaos", "--at", "9999"][..], "--at"),
+        (&["run", "--agent-fault", "3=melt-after:1"][..], "melt"),
+        (&["run", "--uavs", "4", "--agent-fault", "9=crash-after:1"][..], "agent 9"),
+        (&["latency", "--ticks", "0"][..], "--ticks"),
+    ] {
+        let sut = coordfield().args(args).arg("--json").output().expect("spawn");
+        assert_eq!(sut.status.code(), Some(2), "{args:?}");
+        assert!(
+            String::from_utf8_lossy(&sut.stderr).contains(needle),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&sut.stderr)
+        );
+        assert!(sut.stdout.is_empty());
+    }
+}
