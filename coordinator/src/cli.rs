@@ -62,6 +62,13 @@ pub enum Command {
     Bench(crate::bench::BenchArgs),
     /// A recorded run (its trace) as one self-contained HTML page that animates it.
     Replay(crate::replay::ReplayArgs),
+    /// Fault injection: kill or hang agents mid-run, compare with the no-fault baseline.
+    Chaos(crate::chaos::ChaosArgs),
+    /// The IPC and control loop, measured against raw iceoryx2 on this machine.
+    Latency(crate::latency::LatencyArgs),
+    /// The peer process of `latency`'s raw ping-pong.
+    #[command(hide = true)]
+    LatencyPeer(crate::latency::PeerArgs),
     /// The world process of a run (started by `run`; also the `world` binary).
     #[command(hide = true)]
     World(world::shell::WorldArgs),
@@ -131,6 +138,8 @@ pub struct RunArgs {
     /// Skip the figures and the replay page (the trace is still written).
     #[arg(long)]
     pub no_figures: bool,
+    #[command(flatten)]
+    pub supervision: crate::supervisor::SupervisionArgs,
 }
 
 #[derive(Debug, clap::Args)]
@@ -324,6 +333,9 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::ParseBench(args) => crate::parse_cmd::cmd_parse_bench(args),
         Command::Bench(args) => crate::bench::cmd_bench(args),
         Command::Replay(args) => crate::replay::cmd_replay(args),
+        Command::Chaos(args) => crate::chaos::cmd_chaos(args),
+        Command::Latency(args) => crate::latency::cmd_latency(args),
+        Command::LatencyPeer(args) => crate::latency::cmd_peer(args),
         Command::World(args) => world::shell::run(&args),
         Command::Agent(args) => {
             let id = args.id;
@@ -384,7 +396,15 @@ fn cmd_run(mut args: RunArgs) -> Result<()> {
                 agent_args.extend(["--mavlink-out".to_owned(), out.display().to_string()]);
             }
             let opts = ProcessOptions { realtime: args.realtime, agent_args };
-            episode::run_process(&sc, specs, &out, &opts)?
+            let plan = episode::SupervisionPlan {
+                policy: args.supervision.policy(),
+                faults: args.supervision.agent_faults.clone(),
+                ..Default::default()
+            };
+            if let Some((id, _)) = plan.faults.iter().find(|(id, _)| *id as usize >= sc.n_uavs()) {
+                return Err(bad(format!("--agent-fault names agent {id}, but the run has {}", sc.n_uavs())));
+            }
+            episode::run_supervised(&sc, specs, &out, &opts, &plan)?
         }
     };
     let mut doc = run_json(&args, &sc, &outcome, &out);
@@ -428,7 +448,7 @@ fn mavlink_summary(out: &std::path::Path) -> serde_json::Value {
 /// The `run --json` document (CONTRACT.md keys first, extras after).
 pub fn run_json(args: &RunArgs, sc: &Scenario, o: &Outcome, out: &std::path::Path) -> serde_json::Value {
     let s = &o.summary;
-    json!({
+    let mut doc = json!({
         "algorithm": args.algorithm,
         "mode": args.mode.name(),
         "uavs": sc.n_uavs(),
@@ -468,7 +488,14 @@ pub fn run_json(args: &RunArgs, sc: &Scenario, o: &Outcome, out: &std::path::Pat
         "plan_ms_p50": world::metrics::quantile(&o.plan_ms, 0.5),
         "plan_ms_p99": world::metrics::quantile(&o.plan_ms, 0.99),
         "plan_ms_mean": world::metrics::mean(&o.plan_ms),
-    })
+    });
+    // Supervision and IPC health (process mode).
+    doc["supervision"] = json!(o.supervision);
+    doc["ipc"] = json!(o.world.as_ref().map(|w| w.ipc));
+    doc["agents_detected_dead"] = json!(o.world.as_ref().map(|w| w.agents_detected_dead));
+    doc["agents_rejoined"] = json!(o.world.as_ref().map(|w| w.agents_rejoined));
+    doc["orphan_processes"] = json!(o.orphan_processes);
+    doc
 }
 
 fn print_human(doc: &serde_json::Value) {

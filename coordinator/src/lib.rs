@@ -2,10 +2,12 @@
 //! the supervisor. `main.rs` only calls [`cli::main_exit`].
 
 pub mod bench;
+pub mod chaos;
 pub mod charts;
 pub mod cli;
 pub mod episode;
 pub mod figures;
+pub mod latency;
 pub mod parse_cmd;
 pub mod planner;
 pub mod replay;

@@ -49,6 +49,19 @@ pub struct MavlinkArgs {
     pub mavlink_timeout_s: f64,
 }
 
+impl Default for MavlinkArgs {
+    /// No MAVLink (the defaults of the command line).
+    fn default() -> Self {
+        Self {
+            mavlink: None,
+            mavlink_sysid_base: 1,
+            mavlink_altitude: 20.0,
+            pose_source: PoseSource::World,
+            mavlink_timeout_s: mavlink::DEFAULT_TELEMETRY_TIMEOUT_S,
+        }
+    }
+}
+
 impl MavlinkArgs {
     /// Check the flags for a fleet of `n` UAVs: a one-line reason naming the flag when wrong.
     pub fn validate(&self, n: usize) -> std::result::Result<(), String> {
