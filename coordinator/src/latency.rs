@@ -262,7 +262,13 @@ pub fn cmd_latency(args: LatencyArgs) -> Result<()> {
     }
     let specs = resolve_instructions(&mut sc, &[], crate::parse_cmd::BackendName::Embedded)?;
     let plan = SupervisionPlan { agent_stats: true, ..Default::default() };
-    let o = episode::run_supervised(&sc, specs, &out, &ProcessOptions { realtime: args.realtime, ..Default::default() }, &plan)?;
+    let o = episode::run_supervised(
+        &sc,
+        specs,
+        &out,
+        &ProcessOptions { realtime: args.realtime, ..Default::default() },
+        &plan,
+    )?;
     let Some(w) = o.world.as_deref() else { bail!("the world wrote no result") };
     let mut world_to_agent = Histogram::new();
     let mut agent_to_agent = Histogram::new();

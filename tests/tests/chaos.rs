@@ -193,7 +193,7 @@ fn when_the_world_dies_the_supervisor_stops_every_agent_and_reports_it() {
 
 /// A command for `tick` from a process that is no agent of the run.
 fn hostile(id: u32, tick: u64, vel: [f64; 2]) -> AgentCommand {
-    AgentCommand { version: PROTOCOL_VERSION, id, tick, vel, decision_ns: 0, sent_ns: 0 }
+    AgentCommand::new(id, tick, vel)
 }
 
 #[test]

@@ -343,8 +343,7 @@ mod tests {
 
     #[test]
     fn nan_infinite_and_huge_commands_are_rejected_at_the_wire() {
-        let ok =
-            AgentCommand { version: PROTOCOL_VERSION, id: 1, tick: 0, vel: [1.0, 0.0], decision_ns: 0, sent_ns: 0 };
+        let ok = AgentCommand::new(1, 0, [1.0, 0.0]);
         for vel in [[f64::NAN, 0.0], [0.0, f64::INFINITY], [1e300, 0.0]] {
             let c = AgentCommand { vel, ..ok };
             assert!(command_velocity(&c, 4).is_err(), "{vel:?}");
