@@ -294,6 +294,11 @@ impl Link {
         }
     }
 
+    /// True once this link reported its vehicle lost (vehicle mode; the loss is final).
+    pub fn vehicle_reported_lost(&self) -> bool {
+        self.stats.vehicle_lost != 0
+    }
+
     /// Vehicle mode: no telemetry for longer than the timeout since the watchdog started.
     fn is_lost(&self, now: Instant) -> bool {
         if self.stats.vehicle_lost != 0 {

@@ -262,6 +262,10 @@ pub fn run(args: &AgentArgs) -> Result<()> {
         last_tick = Some(tick);
         drain_states(&state_subs, &mut table, &mut stats, args.id);
         if me.status == ipc_types::uav_status::LOST {
+            if link.as_ref().is_some_and(|l| l.vehicle_reported_lost()) {
+                // Its MAVLink vehicle went silent: the loss is final, no rejoin.
+                continue;
+            }
             // The world gave this UAV up (this process is a restart, or was stalled): ask to
             // take it over again, and decide nothing until the world agrees.
             channels::send_copy(&cmd_pub, hello).map_err(|e| anyhow::anyhow!("hello: {e}"))?;
