@@ -248,8 +248,11 @@ pub fn run_rng(seed: u64, stream: u64, problem: &Problem) -> Rng {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::planner::tests::assert_feasible;
     use crate::planner::tests::random_problem;
+    use crate::planner::tests::{
+        assert_empty_problems_give_plans_of_the_right_length, assert_feasible_with_incapable_uavs_and_shared_tasks,
+        assert_same_seed_same_plan,
+    };
 
     #[test]
     fn the_best_fitness_never_gets_worse_than_the_initial_pack_and_improves_somewhere() {
@@ -279,34 +282,17 @@ mod tests {
 
     #[test]
     fn the_returned_plan_is_feasible_even_with_incapable_uavs_and_shared_tasks() {
-        let mut problem = random_problem(5, 10, 4);
-        problem.uavs[2].capability = [0.0; 3];
-        problem.uavs[7].alive = false;
-        problem.tasks[1].capacity = 3;
-        problem.travel_s[4][0] = f64::INFINITY;
-        let mut sut = Gwo::new(1);
-        let plan = sut.assign(&problem);
-        assert_feasible(&problem, &plan);
-        assert_eq!(plan[2], None);
-        assert_eq!(plan[7], None);
+        assert_feasible_with_incapable_uavs_and_shared_tasks(&mut Gwo::new(1));
     }
 
     #[test]
     fn the_same_seed_and_problem_give_the_same_plan() {
-        let problem = random_problem(9, 15, 10);
-        let mut sut = Gwo::new(42);
-        let first = sut.assign(&problem);
-        let _ = sut.assign(&random_problem(10, 15, 10));
-        assert_eq!(sut.assign(&problem), first);
-        assert_eq!(Gwo::new(42).assign(&problem), first);
+        assert_same_seed_same_plan(Gwo::new);
     }
 
     #[test]
     fn an_empty_problem_gives_a_plan_of_the_right_length() {
-        let mut sut = Gwo::new(1);
-        assert_eq!(sut.assign(&random_problem(1, 0, 5)), Vec::<Option<usize>>::new());
-        assert_eq!(sut.assign(&random_problem(1, 4, 0)), vec![None; 4]);
-        assert_eq!(sut.assign(&random_problem(1, 0, 0)), Vec::<Option<usize>>::new());
+        assert_empty_problems_give_plans_of_the_right_length(&mut Gwo::new(1));
     }
 
     #[test]

@@ -291,6 +291,40 @@ pub(crate) mod tests {
         }
     }
 
+    /// A problem with an incapable UAV (2), a dead one (7), a shared task (1) and an
+    /// unreachable pair (4 → 0); `sut`'s plan must be feasible and leave 2 and 7 idle.
+    /// Returns the problem for further checks.
+    pub fn assert_feasible_with_incapable_uavs_and_shared_tasks(sut: &mut dyn Allocator) -> Problem {
+        let mut problem = random_problem(5, 10, 4);
+        problem.uavs[2].capability = [0.0; 3];
+        problem.uavs[7].alive = false;
+        problem.tasks[1].capacity = 3;
+        problem.travel_s[4][0] = f64::INFINITY;
+        let plan = sut.assign(&problem);
+        assert_feasible(&problem, &plan);
+        assert_eq!(plan[2], None);
+        assert_eq!(plan[7], None);
+        problem
+    }
+
+    /// `make(42)` gives the same plan for the same problem, before and after another
+    /// problem, and a fresh allocator from the same seed agrees.
+    pub fn assert_same_seed_same_plan<A: Allocator>(make: impl Fn(u64) -> A) {
+        let problem = random_problem(9, 15, 10);
+        let mut sut = make(42);
+        let first = sut.assign(&problem);
+        let _ = sut.assign(&random_problem(10, 15, 10));
+        assert_eq!(sut.assign(&problem), first);
+        assert_eq!(make(42).assign(&problem), first);
+    }
+
+    /// Empty fleets and empty task sets give plans of the fleet's length.
+    pub fn assert_empty_problems_give_plans_of_the_right_length(sut: &mut dyn Allocator) {
+        assert_eq!(sut.assign(&random_problem(1, 0, 5)), Vec::<Option<usize>>::new());
+        assert_eq!(sut.assign(&random_problem(1, 4, 0)), vec![None; 4]);
+        assert_eq!(sut.assign(&random_problem(1, 0, 0)), Vec::<Option<usize>>::new());
+    }
+
     #[test]
     fn an_incapable_uav_cannot_take_a_task() {
         let mut sut = random_problem(1, 2, 2);
