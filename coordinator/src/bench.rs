@@ -357,15 +357,7 @@ pub fn cmd_bench(args: BenchArgs) -> Result<()> {
         return write_markdown(md, &doc, out);
     }
     let started = Instant::now();
-    if args.rounds == 0 {
-        return Err(bad("--rounds must be at least 1"));
-    }
-    if args.jobs == Some(0) {
-        return Err(bad("--jobs must be at least 1"));
-    }
-    if args.seed_base.checked_add(args.rounds as u64 - 1).is_none() {
-        return Err(bad(format!("--seed-base {} + {} rounds overflows the seed range", args.seed_base, args.rounds)));
-    }
+    check_rounds(&args)?;
     let variants = select_variants(args.algorithms.as_deref(), args.ablation, &available_algorithms())?;
     let base = load_scenario(args.scenario.as_ref(), args.uavs, None, args.duration)?;
     let jobs = match args.mode {
@@ -375,17 +367,14 @@ pub fn cmd_bench(args: BenchArgs) -> Result<()> {
             }
             1
         }
-        Mode::Inproc => args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)),
+        Mode::Inproc => inproc_jobs(&args),
     };
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("out").join(format!("bench-{}", timestamp())));
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create output folder {}", out.display()))?;
     std::fs::write(out.join("scenario.toml"), base.to_toml())
         .with_context(|| format!("cannot write {}", out.join("scenario.toml").display()))?;
 
-    let queue: Vec<Job> = (0..args.rounds)
-        .flat_map(|round| (0..variants.len()).map(move |variant| (round, variant)))
-        .map(|(round, variant)| Job { variant, round, seed: args.seed_base + round as u64 })
-        .collect();
+    let queue = job_queue(&args, variants.len());
     let jobs = jobs.min(queue.len()).max(1);
     let names: Vec<&str> = variants.iter().map(|v| v.name.as_str()).collect();
     eprintln!(
@@ -485,6 +474,33 @@ pub fn cmd_bench(args: BenchArgs) -> Result<()> {
         print_table(&doc, &variants, &table, &out);
     }
     Ok(())
+}
+
+/// The checks of `--rounds`, `--jobs` and `--seed-base` shared by the bench and the sweep.
+fn check_rounds(args: &BenchArgs) -> Result<()> {
+    if args.rounds == 0 {
+        return Err(bad("--rounds must be at least 1"));
+    }
+    if args.jobs == Some(0) {
+        return Err(bad("--jobs must be at least 1"));
+    }
+    if args.seed_base.checked_add(args.rounds as u64 - 1).is_none() {
+        return Err(bad(format!("--seed-base {} + {} rounds overflows the seed range", args.seed_base, args.rounds)));
+    }
+    Ok(())
+}
+
+/// In-process worker threads: `--jobs`, or the available cores.
+fn inproc_jobs(args: &BenchArgs) -> usize {
+    args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1))
+}
+
+/// Every (round, variant) episode, round-major, with round r on seed `seed-base + r`.
+fn job_queue(args: &BenchArgs, variants: usize) -> Vec<Job> {
+    (0..args.rounds)
+        .flat_map(|round| (0..variants).map(move |variant| (round, variant)))
+        .map(|(round, variant)| Job { variant, round, seed: args.seed_base + round as u64 })
+        .collect()
 }
 
 /// Run every job of `queue` on `jobs` threads; the outcomes come back in queue order.
@@ -737,9 +753,7 @@ struct SweepCell {
 /// `bench --sweep`: the bench at every (fleet size, arrival scale).
 fn cmd_sweep(args: &BenchArgs) -> Result<()> {
     let started = Instant::now();
-    if args.rounds == 0 {
-        return Err(bad("--rounds must be at least 1"));
-    }
+    check_rounds(args)?;
     if args.mode != Mode::Inproc {
         return Err(bad("--sweep runs in --mode inproc only"));
     }
@@ -749,11 +763,8 @@ fn cmd_sweep(args: &BenchArgs) -> Result<()> {
     if args.sweep_arrivals.is_empty() || args.sweep_arrivals.iter().any(|f| !(f.is_finite() && *f >= 0.0)) {
         return Err(bad("--sweep-arrivals needs finite, non-negative factors"));
     }
-    if args.seed_base.checked_add(args.rounds as u64 - 1).is_none() {
-        return Err(bad(format!("--seed-base {} + {} rounds overflows the seed range", args.seed_base, args.rounds)));
-    }
     let variants = select_variants(args.algorithms.as_deref(), args.ablation, &available_algorithms())?;
-    let jobs = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)).max(1);
+    let jobs = inproc_jobs(args);
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("out").join(format!("sweep-{}", timestamp())));
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create output folder {}", out.display()))?;
     let mut cells = Vec::new();
@@ -763,17 +774,10 @@ fn cmd_sweep(args: &BenchArgs) -> Result<()> {
     for &n in &args.sweep_uavs {
         for &scale in &args.sweep_arrivals {
             let mut base = load_scenario(args.scenario.as_ref(), Some(n), None, args.duration)?;
-            let ev = &mut base.events;
-            ev.crowd_per_min *= scale;
-            ev.incident_per_min *= scale;
-            ev.signal_fault_per_min *= scale;
-            ev.suspect_per_min *= scale;
+            base.events = base.events.scaled(scale);
             scenario_name.clone_from(&base.name);
             duration = base.duration_s;
-            let queue: Vec<Job> = (0..args.rounds)
-                .flat_map(|round| (0..variants.len()).map(move |variant| (round, variant)))
-                .map(|(round, variant)| Job { variant, round, seed: args.seed_base + round as u64 })
-                .collect();
+            let queue = job_queue(args, variants.len());
             eprintln!("coordfield: sweep cell {n} UAVs, arrivals ×{scale}: {} episodes", queue.len());
             let outcomes = run_queue(&base, &variants, &queue, jobs.min(queue.len()), Mode::Inproc, &out)?;
             let mut values: Vec<Vec<Vec<f64>>> = vec![vec![Vec::new(); METRICS.len()]; variants.len()];

@@ -310,6 +310,19 @@ pub struct EventRates {
     pub until_s: f64,
 }
 
+impl EventRates {
+    /// The same events, every rate multiplied by `factor` (weights and the cut-off unchanged).
+    pub fn scaled(self, factor: f64) -> Self {
+        Self {
+            crowd_per_min: self.crowd_per_min * factor,
+            incident_per_min: self.incident_per_min * factor,
+            signal_fault_per_min: self.signal_fault_per_min * factor,
+            suspect_per_min: self.suspect_per_min * factor,
+            ..self
+        }
+    }
+}
+
 impl Default for EventRates {
     fn default() -> Self {
         Self {
