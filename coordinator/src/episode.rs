@@ -535,8 +535,7 @@ fn planner_loop(
 }
 
 /// Raise this process's soft limit of open files to its hard limit when a big swarm needs it
-/// (each agent process inherits it; agent-state is N × N connections, ~2 fds per publisher
-/// for every subscriber).
+/// (each agent process inherits it; an agent holds ~5 fds per state board it reads, so ~5·N).
 pub fn raise_fd_limit(n_uavs: usize) {
     let want = (8 * n_uavs as u64 + 1024).max(4096);
     let mut lim = libc::rlimit { rlim_cur: 0, rlim_max: 0 };

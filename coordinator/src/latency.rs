@@ -272,12 +272,14 @@ pub fn cmd_latency(args: LatencyArgs) -> Result<()> {
     let Some(w) = o.world.as_deref() else { bail!("the world wrote no result") };
     let mut world_to_agent = Histogram::new();
     let mut agent_to_agent = Histogram::new();
+    let mut neighbour_read = Histogram::new();
     for i in 0..sc.n_uavs() {
         let path = out.join("logs").join(format!("agent-{i}.stats.json"));
         let Ok(text) = std::fs::read_to_string(&path) else { continue };
         if let Ok(s) = serde_json::from_str::<uav_agent::shell::AgentStats>(&text) {
             world_to_agent.merge(&s.world_to_agent);
             agent_to_agent.merge(&s.agent_to_agent);
+            neighbour_read.merge(&s.neighbour_read);
         }
     }
     let period_ns = (sc.tick_s * 1e9) as u64;
@@ -291,6 +293,7 @@ pub fn cmd_latency(args: LatencyArgs) -> Result<()> {
         "world_to_agent_us": qjson(&q(&world_to_agent)),
         "agent_to_world_us": qjson(&q(&w.agent_to_world)),
         "agent_to_agent_us": qjson(&q(&agent_to_agent)),
+        "neighbour_read_us": qjson(&q(&neighbour_read)),
         "raw_event_wake_us": qjson(&wk),
         "raw_busy_poll_us": qjson(&pl),
         "missed_deadlines": missed,
@@ -340,6 +343,7 @@ pub fn cmd_latency(args: LatencyArgs) -> Result<()> {
             "world_to_agent_us",
             "agent_to_world_us",
             "agent_to_agent_us",
+            "neighbour_read_us",
             "raw_event_wake_us",
             "raw_busy_poll_us",
             "protocol_overhead_us",
@@ -347,7 +351,10 @@ pub fn cmd_latency(args: LatencyArgs) -> Result<()> {
             line(k, &doc[k]);
         }
         print_line(&format!("  ratios {}", doc["ratios"]));
-        print_line(&format!("  missed deadlines {}", doc["missed_deadlines"]));
+        print_line(&format!(
+            "  missed deadlines {}, incomplete ticks {}, missing commands {}",
+            doc["missed_deadlines"], doc["incomplete_ticks"], doc["missing_commands"]
+        ));
     }
     Ok(())
 }

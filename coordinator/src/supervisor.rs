@@ -342,7 +342,9 @@ pub fn processes_of_run(run_id: &str) -> Vec<u32> {
     found
 }
 
-/// The folders where iceoryx2 keeps a run's files.
+/// The folders where iceoryx2 keeps a run's files: shared memory in `/dev/shm`, its
+/// bookkeeping in [`ipc_types::channels::IOX2_ROOT`] (inside `/dev/shm`) and, on machines
+/// without `/dev/shm`, in iceoryx2's default `/tmp/iceoryx2`.
 pub const IOX2_DIRS: [&str; 2] = ["/dev/shm", "/tmp/iceoryx2"];
 
 /// Remove every file of the run whose name starts with `prefix` (only safe once no process
@@ -364,7 +366,11 @@ pub fn wipe_prefix(prefix: &str) -> usize {
                 removed_here = true;
             }
         }
-        if removed_here && d.parent() == Some(Path::new("/tmp/iceoryx2/nodes")) {
+        let nodes_dir = |root: &str| Path::new(root).join("nodes");
+        if removed_here
+            && d.parent()
+                .is_some_and(|p| p == nodes_dir(ipc_types::channels::IOX2_ROOT) || p == nodes_dir("/tmp/iceoryx2"))
+        {
             let _ = std::fs::remove_dir(&d);
         }
     }

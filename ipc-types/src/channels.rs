@@ -9,11 +9,18 @@ use core::fmt::Debug;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::reader::EntryHandle;
 use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::writer::{EntryHandleMut, WriterCreateError};
 use iceoryx2::prelude::*;
-use iceoryx2::service::port_factory::{event as event_factory, publish_subscribe as ps_factory};
+use iceoryx2::service::builder::blackboard::{BlackboardCreateError, BlackboardOpenError};
+use iceoryx2::service::port_factory::{
+    blackboard as board_factory, event as event_factory, publish_subscribe as ps_factory,
+};
 
-use crate::{AgentCommand, AgentState, AssignmentMsg, ServiceLimits, ServiceNames, TaskSpecMsg, TickMsg};
+use crate::{
+    AgentCommand, AgentState, AssignmentMsg, NO_TICK, ServiceLimits, ServiceNames, TaskSpecMsg, TickMsg, board_key,
+};
 
 /// The iceoryx2 service flavour every process uses (inter-process, single-threaded ports).
 pub type Svc = ipc::Service;
@@ -21,6 +28,12 @@ pub type Svc = ipc::Service;
 pub type Pub<T> = Publisher<Svc, T, ()>;
 /// A subscriber of `T` in a run.
 pub type Sub<T> = Subscriber<Svc, T, ()>;
+
+/// Where iceoryx2 keeps a run's bookkeeping files (node and service records, port tags):
+/// on tmpfs, beside the shared memory itself. iceoryx2's default, `/tmp/iceoryx2`, is on disk
+/// on many machines (ext4 here), and every port creates a file there: opening the 199 state
+/// boards of a 200-UAV swarm took each agent 260 ms on ext4 and 66 ms on tmpfs.
+pub const IOX2_ROOT: &str = "/dev/shm/coordfield-iox2/";
 
 /// Longest run id accepted: the file prefix must stay short (Unix socket path limit).
 pub const MAX_RUN_ID_LEN: usize = 24;
@@ -38,9 +51,20 @@ pub enum ChannelError {
     /// protocol version, whose payload type does not match).
     #[error("cannot open service {name}: {reason}")]
     Service { name: String, reason: String },
-    /// A publisher, subscriber, notifier or listener could not be created.
+    /// A publisher, subscriber, notifier, listener, blackboard reader or writer could not be
+    /// created.
     #[error("cannot create a {port} on {name}: {reason}")]
     Port { port: &'static str, name: String, reason: String },
+    /// A UAV's state blackboard does not exist, or not completely, yet: its agent creates it
+    /// when it starts (`reason` says which).
+    #[error("the state board {name} is not ready: {reason} (has its agent started?)")]
+    NoBoard { name: String, reason: &'static str },
+    /// Every board number of a UAV is taken ([`crate::MAX_BOARDS_PER_UAV`] incarnations).
+    #[error("UAV {id} has used up its {} state boards", crate::MAX_BOARDS_PER_UAV)]
+    NoFreeBoard { id: u32 },
+    /// A UAV's state blackboard already has its one writer: the agent that created it.
+    #[error("the state board of UAV {id} already has a writer (the agent that created it)")]
+    BoardTaken { id: u32 },
 }
 
 /// The iceoryx2 configuration and names of one run.
@@ -65,6 +89,19 @@ impl RunConfig {
         let prefix = Self::file_prefix(run_id);
         config.global.prefix =
             FileName::new(prefix.as_bytes()).map_err(|_| ChannelError::BadRunId(run_id.to_owned()))?;
+        // Dead nodes are swept by the supervisor (it knows when an agent died). iceoryx2's own
+        // sweeps on node creation, node destruction and service opening list every node of
+        // the run or of the service, reading and parsing each node's record: with N agents
+        // opening N state boards that is O(N³) file reads, and at N = 200 agents could not
+        // even start within a minute.
+        config.global.node.cleanup_dead_nodes_on_creation = false;
+        config.global.node.cleanup_dead_nodes_on_destruction = false;
+        config.global.service.cleanup_dead_nodes_on_open = false;
+        if std::path::Path::new("/dev/shm").is_dir()
+            && let Ok(root) = Path::new(IOX2_ROOT.as_bytes())
+        {
+            config.global.set_root_path(&root);
+        }
         Ok(Self {
             run_id: run_id.to_owned(),
             config,
@@ -73,7 +110,7 @@ impl RunConfig {
         })
     }
 
-    /// The prefix of every file this run creates under `/dev/shm` and `/tmp/iceoryx2`.
+    /// The prefix of every file this run creates under `/dev/shm` (and [`IOX2_ROOT`] in it).
     pub fn file_prefix(run_id: &str) -> String {
         format!("cf_{run_id}_")
     }
@@ -132,27 +169,54 @@ impl RunConfig {
         self.pubsub(node, &self.names.tick, 2, l.tick_subscribers, l.tick_buffer, 0)
     }
 
-    /// One shard of the agent-state service (its agents → every agent, world): agent `id`
-    /// publishes on shard [`crate::state_shard_of`]`(id)`; readers subscribe to every shard.
-    pub fn agent_state(
-        &self,
-        node: &Node<Svc>,
-        shard: usize,
-    ) -> Result<ps_factory::PortFactory<Svc, AgentState, ()>, ChannelError> {
-        let l = &self.limits;
-        let name = self.names.agent_state_shard(shard);
-        self.pubsub(node, &name, l.shard_publishers, l.state_subscribers, l.state_buffer, 0)
+    /// Create a fresh state blackboard for UAV `id`: the first of `state/<id>/0`,
+    /// `state/<id>/1`, ... that does not exist yet (a restarted agent never reuses its dead
+    /// predecessor's board, whose entries stay locked to the dead writer). Returns the
+    /// board's number and the board.
+    pub fn create_state_board(&self, node: &Node<Svc>, id: u32) -> Result<(u16, Board), ChannelError> {
+        for board in 0..crate::MAX_BOARDS_PER_UAV {
+            let name = self.names.state_board_of(id, board);
+            let err = |e: &dyn Debug| ChannelError::Service { name: name.clone(), reason: format!("{e:?}") };
+            let service_name = ServiceName::new(&name).map_err(|e| err(&e))?;
+            match node
+                .service_builder(&service_name)
+                .blackboard_creator::<u32>()
+                .max_readers(self.limits.board_readers)
+                .max_nodes(self.limits.max_nodes)
+                .add::<AgentState>(board_key::EVEN, AgentState::unwritten(id))
+                .add::<AgentState>(board_key::ODD, AgentState::unwritten(id))
+                .add::<u64>(board_key::NEWEST_TICK, NO_TICK)
+                .create()
+            {
+                Ok(b) => return Ok((board, b)),
+                Err(BlackboardCreateError::AlreadyExists | BlackboardCreateError::IsBeingCreatedByAnotherInstance) => {}
+                Err(e) => return Err(err(&e)),
+            }
+        }
+        Err(ChannelError::NoFreeBoard { id })
     }
 
-    /// A subscriber on every agent-state shard of a swarm of `n_uavs`.
-    pub fn agent_state_subscribers(
-        &self,
-        node: &Node<Svc>,
-        n_uavs: usize,
-    ) -> Result<Vec<Sub<AgentState>>, ChannelError> {
-        (0..crate::state_shards(n_uavs))
-            .map(|shard| subscriber(&self.agent_state(node, shard)?, &self.names.agent_state_shard(shard)))
-            .collect()
+    /// Open state blackboard `board` of UAV `id` ([`ChannelError::NoBoard`] while its agent
+    /// has not created it yet).
+    pub fn open_state_board(&self, node: &Node<Svc>, id: u32, board: u16) -> Result<Board, ChannelError> {
+        let name = self.names.state_board_of(id, board);
+        let err = |e: &dyn Debug| ChannelError::Service { name: name.clone(), reason: format!("{e:?}") };
+        let service_name = ServiceName::new(&name).map_err(|e| err(&e))?;
+        match node
+            .service_builder(&service_name)
+            .blackboard_opener::<u32>()
+            .max_readers(self.limits.board_readers)
+            .max_nodes(self.limits.max_nodes)
+            .open()
+        {
+            Ok(board) => Ok(board),
+            Err(BlackboardOpenError::DoesNotExist) => Err(ChannelError::NoBoard { name, reason: "it does not exist" }),
+            // Seen while the creator is still writing the board's records.
+            Err(BlackboardOpenError::ServiceInCorruptedState | BlackboardOpenError::HangsInCreation) => {
+                Err(ChannelError::NoBoard { name, reason: "it is being created or was left half-made" })
+            }
+            Err(e) => Err(err(&e)),
+        }
     }
 
     /// The agent-command service (each agent → world).
@@ -187,6 +251,95 @@ impl RunConfig {
     /// The event that wakes the world when a command is published.
     pub fn command_event(&self, node: &Node<Svc>) -> Result<event_factory::PortFactory<Svc>, ChannelError> {
         self.event(node, &self.names.command_event)
+    }
+}
+
+/// A UAV's state blackboard (see [`crate::board_key`]).
+pub type Board = board_factory::PortFactory<Svc, u32>;
+
+/// The one writer of a UAV's state blackboard: its agent.
+pub struct BoardWriter {
+    slots: [EntryHandleMut<Svc, u32, AgentState>; 2],
+    newest: EntryHandleMut<Svc, u32, u64>,
+}
+
+impl BoardWriter {
+    /// Become the writer of `board`, the board of UAV `id` ([`ChannelError::BoardTaken`]
+    /// when it has one).
+    pub fn new(board: &Board, id: u32) -> Result<Self, ChannelError> {
+        let name = || format!("state board {id}");
+        let port =
+            |e: &dyn Debug| ChannelError::Port { port: "blackboard writer", name: name(), reason: format!("{e:?}") };
+        let writer = match board.writer_builder().create() {
+            Ok(w) => w,
+            Err(WriterCreateError::ExceedsMaxSupportedWriters) => return Err(ChannelError::BoardTaken { id }),
+            Err(e) => return Err(port(&e)),
+        };
+        let even = writer.entry::<AgentState>(&board_key::EVEN).map_err(|e| port(&e))?;
+        let odd = writer.entry::<AgentState>(&board_key::ODD).map_err(|e| port(&e))?;
+        let newest = writer.entry::<u64>(&board_key::NEWEST_TICK).map_err(|e| port(&e))?;
+        Ok(Self { slots: [even, odd], newest })
+    }
+
+    /// Write `state` into the slot of its tick, then mark its tick the newest.
+    pub fn write(&self, state: &AgentState) {
+        self.slots[board_key::slot(state.tick) as usize].update_with_copy(*state);
+        self.newest.update_with_copy(state.tick);
+    }
+}
+
+/// A reader of one UAV's state blackboard.
+pub struct BoardReader {
+    /// The UAV whose board this is.
+    pub id: u32,
+    slots: [EntryHandle<Svc, u32, AgentState>; 2],
+    newest: EntryHandle<Svc, u32, u64>,
+}
+
+impl BoardReader {
+    /// Read `board`, the board of UAV `id`.
+    pub fn new(board: &Board, id: u32) -> Result<Self, ChannelError> {
+        let port = |e: &dyn Debug| ChannelError::Port {
+            port: "blackboard reader",
+            name: format!("state board {id}"),
+            reason: format!("{e:?}"),
+        };
+        let reader = board.reader_builder().create().map_err(|e| port(&e))?;
+        let even = reader.entry::<AgentState>(&board_key::EVEN).map_err(|e| port(&e))?;
+        let odd = reader.entry::<AgentState>(&board_key::ODD).map_err(|e| port(&e))?;
+        let newest = reader.entry::<u64>(&board_key::NEWEST_TICK).map_err(|e| port(&e))?;
+        Ok(Self { id, slots: [even, odd], newest })
+    }
+
+    /// The newest tick whose state was written ([`NO_TICK`] before the first).
+    pub fn newest_tick(&self) -> u64 {
+        *self.newest.get()
+    }
+
+    /// The state in the slot of `tick`: the state of `tick` if it was written, else an older
+    /// one (check its `tick`). Whatever the writer put there: validate before use.
+    pub fn slot_of(&self, tick: u64) -> AgentState {
+        *self.slots[board_key::slot(tick) as usize].get()
+    }
+
+    /// The newest state written (its `tick` is [`NO_TICK`] before the first).
+    pub fn newest(&self) -> AgentState {
+        match self.newest_tick() {
+            NO_TICK => self.slot_of(0),
+            t => self.slot_of(t),
+        }
+    }
+}
+
+impl Debug for BoardWriter {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("BoardWriter").finish_non_exhaustive()
+    }
+}
+
+impl Debug for BoardReader {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("BoardReader").field("id", &self.id).finish_non_exhaustive()
     }
 }
 

@@ -14,22 +14,42 @@ pub mod channels;
 
 /// Bumped whenever any payload below, or the set of services, changes its layout or meaning.
 /// 2: agent states travel on sharded services (`agent-state/<shard>`); 3: [`AgentCommand`]
-/// carries an external pose and [`command_flags`].
-pub const PROTOCOL_VERSION: u32 = 3;
-/// Agents per agent-state shard. A subscriber's `receive()` scans its publisher connections
-/// from the first one each time, so draining one state from each of N publishers costs
-/// O(N²) checks of shared memory; with shards it costs O(N · shard).
-pub const STATE_SHARD_SIZE: usize = 16;
+/// carries an external pose and [`command_flags`]; 4: agent states live on one blackboard
+/// per UAV and agent incarnation (`state/<id>/<board>`, keys [`board_key`]) instead of
+/// publish-subscribe; [`UavPose::board`] and [`AgentCommand::board`] name the board.
+pub const PROTOCOL_VERSION: u32 = 4;
 
-/// Number of agent-state shards for a swarm of `n_uavs`.
-pub fn state_shards(n_uavs: usize) -> usize {
-    n_uavs.clamp(1, MAX_UAVS).div_ceil(STATE_SHARD_SIZE)
+/// The keys of a UAV's state blackboard (`state/<id>/<board>`): two [`AgentState`] slots written in
+/// turn by tick parity, so that the state of tick k − 1 is still readable while its agent
+/// already wrote tick k, and the newest tick written.
+///
+/// Why a blackboard: every agent needs the newest state of every other agent each tick. On
+/// publish-subscribe that is N² deliveries and N² queue scans per tick (at N = 200 they took
+/// 80 % of two cores); a blackboard entry is one copy out of shared memory, and writing it
+/// costs the same however many readers there are.
+pub mod board_key {
+    /// The [`crate::AgentState`] of even ticks.
+    pub const EVEN: u32 = 0;
+    /// The [`crate::AgentState`] of odd ticks.
+    pub const ODD: u32 = 1;
+    /// `u64`: the newest tick whose state was written ([`crate::NO_TICK`] before the first).
+    pub const NEWEST_TICK: u32 = 2;
+
+    /// The slot the state of `tick` is written to.
+    pub const fn slot(tick: u64) -> u32 {
+        if tick.is_multiple_of(2) { EVEN } else { ODD }
+    }
 }
 
-/// The agent-state shard agent `id` publishes on.
-pub fn state_shard_of(id: u32) -> usize {
-    id as usize / STATE_SHARD_SIZE
-}
+/// "No tick yet" in [`board_key::NEWEST_TICK`] and in the tick of an unwritten state slot.
+pub const NO_TICK: u64 = u64::MAX;
+
+/// "No state board known" in [`UavPose::board`].
+pub const NO_BOARD: u16 = u16::MAX;
+
+/// Most state boards one UAV's agents may create in a run (one per incarnation: the first
+/// start and each restart).
+pub const MAX_BOARDS_PER_UAV: u16 = 1024;
 /// Most UAVs (and so agent processes) one run can have.
 pub const MAX_UAVS: usize = 256;
 /// Most live tasks the world publishes in one tick.
@@ -90,7 +110,9 @@ pub struct UavPose {
     pub kind: u8,
     /// [`uav_status`].
     pub status: u8,
-    pub _pad: [u8; 2],
+    /// The state board this UAV's agent writes (`state/<id>/<board>`), as its hello told the
+    /// world; [`NO_BOARD`] before any.
+    pub board: u16,
     pub pos: [f64; 2],
     pub vel: [f64; 2],
 }
@@ -98,7 +120,7 @@ pub struct UavPose {
 impl UavPose {
     /// An all-zero pose (used to fill unused slots).
     pub const EMPTY: Self =
-        Self { id: NONE_ID, kind: 0, status: uav_status::LOST, _pad: [0; 2], pos: [0.0; 2], vel: [0.0; 2] };
+        Self { id: NONE_ID, kind: 0, status: uav_status::LOST, board: NO_BOARD, pos: [0.0; 2], vel: [0.0; 2] };
 }
 
 /// One live task as published by the world every tick.
@@ -292,10 +314,39 @@ pub struct AgentCommand {
     pub sent_ns: u64,
     /// [`command_flags`].
     pub flags: u32,
-    pub _pad: u32,
+    /// The state board this agent writes (`state/<id>/<board>`); read by the world from
+    /// hellos.
+    pub board: u32,
     /// External pose (map frame, m and m/s), valid with [`command_flags::EXTERNAL_POSE`].
     pub ext_pos: [f64; 2],
     pub ext_vel: [f64; 2],
+}
+
+impl AgentState {
+    /// The value of an unwritten state slot of UAV `id`: no tick, not active, nowhere.
+    pub const fn unwritten(id: u32) -> Self {
+        Self {
+            version: PROTOCOL_VERSION,
+            id,
+            tick: NO_TICK,
+            kind: 0,
+            flags: 0,
+            _pad: [0; 2],
+            target_task: NONE_ID,
+            pos: [0.0; 2],
+            vel: [0.0; 2],
+            target_pos: [0.0; 2],
+            target_dist: 0.0,
+            capability: [0.0; task_kind::COUNT],
+            capability_score: 0.0,
+            gamma: 0.0,
+            phi: 0.0,
+            sent_ns: 0,
+            n_claims: 0,
+            _pad2: 0,
+            claims: [Claim::EMPTY; MAX_CLAIMS],
+        }
+    }
 }
 
 impl AgentCommand {
@@ -309,7 +360,7 @@ impl AgentCommand {
             decision_ns: 0,
             sent_ns: 0,
             flags: 0,
-            _pad: 0,
+            board: 0,
             ext_pos: [0.0; 2],
             ext_vel: [0.0; 2],
         }
@@ -374,7 +425,8 @@ pub struct TaskSpecMsg {
 pub struct ServiceNames {
     pub tick: String,
     pub tick_event: String,
-    pub agent_state: String,
+    /// Prefix of the per-UAV state blackboards (see [`ServiceNames::state_board_of`]).
+    pub state_board: String,
     pub agent_command: String,
     pub command_event: String,
     pub task_spec: String,
@@ -388,7 +440,7 @@ impl ServiceNames {
         Self {
             tick: format!("{base}/tick"),
             tick_event: format!("{base}/tick-event"),
-            agent_state: format!("{base}/agent-state"),
+            state_board: format!("{base}/state"),
             agent_command: format!("{base}/agent-command"),
             command_event: format!("{base}/command-event"),
             task_spec: format!("{base}/task-spec"),
@@ -396,9 +448,9 @@ impl ServiceNames {
         }
     }
 
-    /// The agent-state service of shard `shard` (agents `shard·16 ..`).
-    pub fn agent_state_shard(&self, shard: usize) -> String {
-        format!("{}/{shard}", self.agent_state)
+    /// State blackboard `board` of UAV `id` (created and written by one agent incarnation).
+    pub fn state_board_of(&self, id: u32, board: u16) -> String {
+        format!("{}/{id}/{board}", self.state_board)
     }
 
     /// The iceoryx2 node name of agent `id` (used to find it in `Node::list`).
@@ -417,16 +469,12 @@ impl ServiceNames {
 pub struct ServiceLimits {
     /// Nodes that may open any one service: agents, world, coordinator and two observers.
     pub max_nodes: usize,
-    /// Publishers on the agent-state and agent-command services (one per agent, with spares
-    /// for restarted agents whose dead predecessor is not yet swept).
+    /// Publishers on the agent-command service (one per agent, with spares for restarted
+    /// agents whose dead predecessor is not yet swept).
     pub agent_publishers: usize,
-    /// Subscribers on the agent-state service (every agent, the world, observers).
-    pub state_subscribers: usize,
-    /// Publishers on one agent-state shard (its agents, restarted ones, two observers).
-    pub shard_publishers: usize,
-    /// Queue length per publisher–subscriber connection for agent states: a reader must hold
-    /// a neighbour's state of tick k−1 while the same neighbour already published tick k.
-    pub state_buffer: usize,
+    /// Readers of one state blackboard (every other agent, restarted ones, the world,
+    /// observers). Each board has exactly one writer: its agent.
+    pub board_readers: usize,
     /// Queue length per connection for commands.
     pub command_buffer: usize,
     /// Queue length per connection for ticks (agents read only the newest).
@@ -448,9 +496,7 @@ impl ServiceLimits {
         Self {
             max_nodes: n + spares + 4,
             agent_publishers: n + spares,
-            state_subscribers: n + spares + 3,
-            shard_publishers: STATE_SHARD_SIZE + 6,
-            state_buffer: 3,
+            board_readers: n + spares + 3,
             command_buffer: 4,
             tick_buffer: 2,
             tick_subscribers: n + spares + 3,
@@ -470,7 +516,7 @@ mod tests {
         for name in [
             &sut.tick,
             &sut.tick_event,
-            &sut.agent_state,
+            &sut.state_board,
             &sut.agent_command,
             &sut.command_event,
             &sut.task_spec,
@@ -489,7 +535,7 @@ mod tests {
         assert!(small.agent_publishers > 20);
         assert!(big.agent_publishers > 200);
         assert!(big.max_nodes > big.agent_publishers);
-        assert!(small.state_subscribers > 20);
+        assert!(small.board_readers > 20);
     }
 
     #[test]

@@ -206,11 +206,17 @@ fn hostile_messages_on_a_runs_services_are_counted_and_change_nothing() {
     let run_id = std::fs::read_to_string(out.join("run-id")).expect("run-id").trim().to_owned();
     let rc = RunConfig::new(&run_id, 8).expect("run config");
     let node = rc.node("cf-hostile").expect("node");
+    let t_open = Instant::now();
     let tick_sub = channels::subscriber(&rc.tick(&node).expect("tick"), "tick").expect("tick sub");
     let cmd_pub = channels::publisher(&rc.agent_command(&node).expect("cmd"), "cmd").expect("cmd pub");
-    // An impostor state for UAV 4, on the shard UAV 4 publishes on.
-    let shard = ipc_types::state_shard_of(4);
-    let state_pub = channels::publisher(&rc.agent_state(&node, shard).expect("state"), "state").expect("state pub");
+    // UAV 4's state board has its one writer, UAV 4's agent: nobody else can write there.
+    let board = loop {
+        match rc.open_state_board(&node, 4, 0) {
+            Ok(b) => break b,
+            Err(_) if t_open.elapsed() < Duration::from_secs(20) => std::thread::sleep(Duration::from_millis(10)),
+            Err(e) => panic!("UAV 4's board never appeared: {e}"),
+        }
+    };
     let notifier = channels::notifier(&rc.command_event(&node).expect("ev"), "ev").expect("notifier");
     // A payload of another layout cannot even open the run's services.
     let wrong = iceoryx2::prelude::ServiceName::new(&rc.names.agent_command).expect("name");
@@ -245,22 +251,17 @@ fn hostile_messages_on_a_runs_services_are_counted_and_change_nothing() {
         // One kind per round and at most two messages in flight: the world's queue for this
         // sender holds 4, and the oldest would be overwritten.
         channels::send_copy(&cmd_pub, kinds[rounds % kinds.len()]).expect("send");
-        let _ = channels::send_with(&state_pub, |slot| {
-            // SAFETY: AgentState is plain old data; all-zero bytes are a valid value.
-            let st = slot.write(unsafe { std::mem::zeroed() });
-            st.version = PROTOCOL_VERSION;
-            st.id = 4;
-            st.tick = k;
-            st.flags = ipc_types::state_flags::ACTIVE;
-            st.pos = [500.0, 500.0];
-        });
+        if rounds % 50 == 1 {
+            let sut = channels::BoardWriter::new(&board, 4);
+            assert!(matches!(sut, Err(channels::ChannelError::BoardTaken { id: 4 })), "{sut:?}");
+        }
         let _ = notifier.notify();
         std::thread::sleep(Duration::from_micros(300));
     }
-    drop((tick_sub, cmd_pub, state_pub, notifier, node));
+    drop((tick_sub, cmd_pub, board, notifier, node));
     let sut = json_of(&child.wait_with_output().expect("wait"));
     assert!(rounds > 0, "the test never saw a tick");
-    for k in ["nonfinite", "huge", "unknown_id", "impostor_commands", "bad_version", "impostor_states"] {
+    for k in ["nonfinite", "huge", "unknown_id", "impostor_commands", "bad_version"] {
         assert!(ipc(&sut, k) > 0, "no {k} counted: {}", sut["ipc"]);
     }
     assert_eq!(sut["uavs_lost"], 0, "hostile traffic cost a UAV: {sut}");

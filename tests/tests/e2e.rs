@@ -192,7 +192,7 @@ fn two_runs_at_once_do_not_cross_talk() {
 fn ctrl_c_stops_the_run_and_leaves_no_process_and_no_shared_memory_behind() {
     let out = out_dir("int");
     let mut child = coordfield()
-        .args(["run", "--uavs", "8", "--duration", "600", "--json", "--out"])
+        .args(["run", "--uavs", "8", "--duration", "6000", "--json", "--out"])
         .arg(&out)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())

@@ -374,25 +374,15 @@ impl Agent {
         let v = v2(me.vel[0], me.vel[1]);
         let fp = self.params;
         let mut state = AgentState {
-            version: PROTOCOL_VERSION,
-            id: self.id,
             tick: obs.tick,
             kind: self.kind,
             flags: state_flags::ACTIVE,
-            _pad: [0; 2],
-            target_task: NONE_ID,
             pos: me.pos,
             vel: me.vel,
             target_pos: me.pos,
-            target_dist: 0.0,
             capability: self.capability,
             capability_score: self.capability_score(),
-            gamma: 0.0,
-            phi: 0.0,
-            sent_ns: 0,
-            n_claims: 0,
-            _pad2: 0,
-            claims: [Claim::EMPTY; MAX_CLAIMS],
+            ..AgentState::unwritten(self.id)
         };
         let mut command = AgentCommand::new(self.id, obs.tick, [0.0; 2]);
         if me.status == uav_status::LOST || !finite(p) || !finite(v) {

@@ -1,15 +1,16 @@
 //! The `uav-agent` process: the IPC shell around [`crate::decide::Agent`].
 //!
 //! Loop: sleep on the tick event; take the newest tick; read the neighbours' states of the
-//! previous tick from the agent-state channel; decide; publish state, then command, then wake
-//! the world.
+//! previous tick from their state boards; decide; write this UAV's state to its own board,
+//! publish the command, then wake the world.
 
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
-use ipc_types::channels::{self, RunConfig};
+use iceoryx2::prelude::Node;
+use ipc_types::channels::{self, BoardReader, BoardWriter, RunConfig, Svc};
 use ipc_types::{
     AgentCommand, AgentState, MAX_TASKS, MAX_UAVS, PROTOCOL_VERSION, ServiceNames, TaskWire, TickMsg, tick_flags,
     uav_status,
@@ -17,8 +18,7 @@ use ipc_types::{
 use world::city::City;
 use world::hist::Histogram;
 use world::scenario::Scenario;
-use world::shell::STATE_SILENCE_TICKS;
-use world::wire::{SenderBinding, check_state};
+use world::wire::check_board_state;
 
 use crate::decide::{Agent, Observation, select_neighbours};
 
@@ -95,66 +95,101 @@ pub struct AgentStats {
     pub id: u32,
     /// Tick `sent_ns` → this agent took it (ns).
     pub world_to_agent: Histogram,
-    /// Neighbour state `sent_ns` → this agent read it (ns).
+    /// Neighbour state written (`sent_ns`) → this agent read it for its decision (ns).
     pub agent_to_agent: Histogram,
-    /// Neighbour states dropped as malformed or from a sender not owning the id.
+    /// Reading every neighbour's board for one decision (ns): the cost of the agent-to-agent
+    /// transport itself, which on a blackboard has no hop to time.
+    #[serde(default)]
+    pub neighbour_read: Histogram,
+    /// Neighbour states dropped as malformed or claiming another UAV's id.
     pub rejected_states: u64,
 }
 
-/// Per-neighbour memory of the last two states heard (a fast neighbour may already have
-/// published tick k while this agent still decides tick k from states of k − 1).
-#[derive(Debug, Default, Clone)]
-pub struct NeighbourTable {
-    slots: Vec<[Option<AgentState>; 2]>,
-    senders: SenderBinding,
+/// The state boards of the other UAVs, read at each tick.
+#[derive(Debug)]
+pub struct Neighbours {
+    n: usize,
+    me: u32,
+    /// Per UAV id: the board number open and its reader (`None` for this agent's own UAV and
+    /// for boards not open yet).
+    readers: Vec<Option<(u16, BoardReader)>>,
+    heard: Vec<AgentState>,
 }
 
-impl NeighbourTable {
-    /// A table for `n` UAVs.
-    pub fn new(n: usize) -> Self {
-        Self { slots: vec![[None, None]; n], senders: SenderBinding::new(n) }
+impl Neighbours {
+    /// No board open yet, for agent `me` of a swarm of `n`.
+    pub fn new(n: usize, me: u32) -> Self {
+        Self { n, me, readers: (0..n).map(|_| None).collect(), heard: Vec::with_capacity(n) }
     }
 
-    /// Remember a state from publisher `sender` if it is well-formed and `sender` speaks for
-    /// its id (the first sender heard for an id owns it until silent for
-    /// [`STATE_SILENCE_TICKS`]). Returns false when it was rejected.
-    pub fn insert_from(&mut self, s: AgentState, sender: u128) -> bool {
-        if check_state(&s, self.slots.len()).is_err()
-            || self.senders.takeover(s.id, sender, s.tick, STATE_SILENCE_TICKS).is_err()
-        {
-            return false;
-        }
-        self.insert(s);
-        true
-    }
-
-    /// Remember a state (ignoring ids outside the run and older duplicates).
-    pub fn insert(&mut self, s: AgentState) {
-        let Some(slot) = self.slots.get_mut(s.id as usize) else { return };
-        if slot[0].is_some_and(|o| o.tick == s.tick) || slot[1].is_some_and(|o| o.tick == s.tick) {
-            return;
-        }
-        // Keep the two newest by tick.
-        match (slot[0], slot[1]) {
-            (None, _) => slot[0] = Some(s),
-            (Some(_), None) => slot[1] = Some(s),
-            (Some(a), Some(b)) => {
-                let older = if a.tick <= b.tick { 0 } else { 1 };
-                if s.tick > slot[older].map_or(0, |o| o.tick) {
-                    slot[older] = Some(s);
+    /// At start-up: open board 0 of every other UAV (what every first incarnation creates),
+    /// retrying those that do not exist yet until all are open or `stop()` says so (a tick
+    /// arrived: the run is under way, and [`Self::sync`] follows the boards the tick names).
+    pub fn open_first_boards(&mut self, rc: &RunConfig, node: &Node<Svc>, mut stop: impl FnMut() -> bool) {
+        loop {
+            let mut missing = false;
+            for (id, slot) in (0u32..).zip(self.readers.iter_mut()) {
+                if id == self.me || slot.is_some() {
+                    continue;
                 }
+                match rc.open_state_board(node, id, 0).and_then(|b| BoardReader::new(&b, id)) {
+                    Ok(r) => *slot = Some((0, r)),
+                    Err(_) => missing = true,
+                }
+            }
+            if !missing || stop() {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+
+    /// Follow the boards the newest tick names (`boards[id]`): open those not open yet or
+    /// replaced by a restarted agent's new board. One try each; a failure is retried at the
+    /// next tick.
+    pub fn sync(&mut self, rc: &RunConfig, node: &Node<Svc>, boards: &[u16]) {
+        for ((id, slot), &want) in (0u32..).zip(self.readers.iter_mut()).zip(boards) {
+            if id == self.me || want == ipc_types::NO_BOARD || slot.as_ref().is_some_and(|(b, _)| *b == want) {
+                continue;
+            }
+            if let Ok(r) = rc.open_state_board(node, id, want).and_then(|b| BoardReader::new(&b, id)) {
+                *slot = Some((want, r));
             }
         }
     }
 
-    /// True when a state of UAV `id` for `tick` is remembered.
-    pub fn has(&self, id: u32, tick: u64) -> bool {
-        self.slots.get(id as usize).is_some_and(|s| s.iter().flatten().any(|st| st.tick == tick))
+    /// The neighbours' states of tick `tick − 1` that are well-formed and speak for their own
+    /// board, timing each one's age and the whole read for `stats`.
+    pub fn read(&mut self, tick: u64, stats: &mut AgentStats) -> &[AgentState] {
+        self.heard.clear();
+        let Some(prev) = tick.checked_sub(1) else { return &self.heard };
+        let t0 = Instant::now();
+        let now = channels::wall_ns();
+        for board in self.readers.iter().flatten().map(|(_, r)| r) {
+            let st = board.slot_of(prev);
+            if st.tick != prev {
+                continue;
+            }
+            if check_board_state(board.id, &st, self.n).is_err() {
+                stats.rejected_states += 1;
+                continue;
+            }
+            stats.agent_to_agent.record(now.saturating_sub(st.sent_ns));
+            self.heard.push(st);
+        }
+        stats.neighbour_read.record(t0.elapsed().as_nanos() as u64);
+        &self.heard
     }
 
-    /// Every remembered state.
-    pub fn iter(&self) -> impl Iterator<Item = &AgentState> {
-        self.slots.iter().flat_map(|s| s.iter().flatten())
+    /// True when every UAV in `flying` has written a state of `tick` or later (a UAV whose
+    /// board is not open counts as not done).
+    pub fn all_wrote(&self, flying: &[u32], tick: u64) -> bool {
+        flying.iter().all(|&j| {
+            self.readers
+                .get(j as usize)
+                .and_then(Option::as_ref)
+                .is_some_and(|(_, r)| r.newest_tick() != ipc_types::NO_TICK && r.newest_tick() >= tick)
+        })
     }
 }
 
@@ -176,9 +211,14 @@ pub fn run(args: &AgentArgs) -> Result<()> {
     let names = rc.names.clone();
     let tick_sub = channels::subscriber(&rc.tick(&node)?, &names.tick)?;
     let tick_listener = channels::listener(&rc.tick_event(&node)?, &names.tick_event)?;
-    let shard = ipc_types::state_shard_of(args.id);
-    let state_pub = channels::publisher(&rc.agent_state(&node, shard)?, &names.agent_state_shard(shard))?;
-    let state_subs = rc.agent_state_subscribers(&node, n)?;
+    // A board of its own (a restarted agent gets a fresh one), then the others' boards.
+    let (board_no, my_board) = rc.create_state_board(&node, args.id)?;
+    let board_writer = BoardWriter::new(&my_board, args.id)?;
+    let mut neighbours = Neighbours::new(n, args.id);
+    let startup_deadline = Instant::now() + Duration::from_secs_f64(args.idle_timeout_s);
+    neighbours
+        .open_first_boards(&rc, &node, || Instant::now() > startup_deadline || tick_sub.has_samples().unwrap_or(false));
+    let mut board_nos: Vec<u16> = Vec::with_capacity(n);
     let cmd_pub = channels::publisher(&rc.agent_command(&node)?, &names.agent_command)?;
     let cmd_notifier = channels::notifier(&rc.command_event(&node)?, &names.command_event)?;
     // Centralized baselines: the planner's assignments.
@@ -189,7 +229,7 @@ pub fn run(args: &AgentArgs) -> Result<()> {
     };
     let mut plans: Vec<ipc_types::AssignmentMsg> = Vec::new();
 
-    let hello = AgentCommand::new(args.id, u64::MAX, [0.0; 2]);
+    let hello = AgentCommand { board: u32::from(board_no), ..AgentCommand::new(args.id, u64::MAX, [0.0; 2]) };
     // MAVLink execution (`--mavlink`): setpoints out, the vehicle's telemetry in.
     let mut link = match args.mavlink.mavlink {
         Some(_) => Some(crate::mavlink_link::Link::open(&args.mavlink, args.id, args.mavlink_out.as_deref())?),
@@ -198,7 +238,6 @@ pub fn run(args: &AgentArgs) -> Result<()> {
     let mut last_cmd: Option<(u64, [f64; 2])> = None;
     let mut stats = AgentStats { id: args.id, ..Default::default() };
     let mut decided = 0u64;
-    let mut table = NeighbourTable::new(n);
     // The other UAVs flying at the current tick (their agents are expected to answer it).
     let mut flying: Vec<u32> = Vec::with_capacity(n);
     let mut tasks: Vec<TaskWire> = Vec::with_capacity(MAX_TASKS);
@@ -238,6 +277,8 @@ pub fn run(args: &AgentArgs) -> Result<()> {
             tasks.clear();
             tasks.extend_from_slice(&msg.tasks[..(msg.n_tasks as usize).min(MAX_TASKS)]);
             stats.world_to_agent.record(channels::wall_ns().saturating_sub(msg.sent_ns));
+            board_nos.clear();
+            board_nos.extend(msg.uavs[..n.min(MAX_UAVS)].iter().map(|u| u.board));
             flying.clear();
             flying.extend(
                 msg.uavs[..n.min(MAX_UAVS)]
@@ -260,7 +301,7 @@ pub fn run(args: &AgentArgs) -> Result<()> {
         }
         last_heard = Instant::now();
         last_tick = Some(tick);
-        drain_states(&state_subs, &mut table, &mut stats, args.id);
+        neighbours.sync(&rc, &node, &board_nos);
         if me.status == ipc_types::uav_status::LOST {
             if link.as_ref().is_some_and(|l| l.vehicle_reported_lost()) {
                 // Its MAVLink vehicle went silent: the loss is final, no rejoin.
@@ -285,8 +326,9 @@ pub fn run(args: &AgentArgs) -> Result<()> {
         }
         decided += 1;
         let t0 = Instant::now();
-        let neighbours =
-            select_neighbours(table.iter(), &me, tick, scenario.comm_radius_m, scenario.packet_loss, scenario.seed);
+        let heard = neighbours.read(tick, &mut stats);
+        let neighbours_heard =
+            select_neighbours(heard, &me, tick, scenario.comm_radius_m, scenario.packet_loss, scenario.seed);
         let assignment = match &assign_sub {
             Some(sub) => {
                 while let Ok(Some(a)) = sub.receive() {
@@ -304,7 +346,7 @@ pub fn run(args: &AgentArgs) -> Result<()> {
             }
             None => None,
         };
-        let obs = Observation { tick, sim_time, dt, me, tasks: &tasks, neighbours: &neighbours, assignment };
+        let obs = Observation { tick, sim_time, dt, me, tasks: &tasks, neighbours: &neighbours_heard, assignment };
         let mut decision = agent.decide(&obs);
         let took = t0.elapsed().as_nanos() as u64;
         if let Some(l) = link.as_mut() {
@@ -312,9 +354,10 @@ pub fn run(args: &AgentArgs) -> Result<()> {
         }
         last_cmd = Some((tick, decision.command.vel));
         decision.command.decision_ns = took;
-        let send_state = |mut st: AgentState| {
+        let send_state = |mut st: AgentState| -> Result<()> {
             st.sent_ns = channels::wall_ns();
-            channels::send_copy(&state_pub, st).map_err(|e| anyhow::anyhow!("state: {e}"))
+            board_writer.write(&st);
+            Ok(())
         };
         let send_command = |mut c: AgentCommand| {
             c.sent_ns = channels::wall_ns();
@@ -325,7 +368,9 @@ pub fn run(args: &AgentArgs) -> Result<()> {
                 for m in misbehave(f.kind, &decision, n, tick) {
                     match m {
                         Outgoing::State(st) => send_state(*st)?,
-                        Outgoing::Command(c) => send_command(c)?,
+                        Outgoing::Command(c) => {
+                            send_command(c)?;
+                        }
                     };
                 }
                 false
@@ -339,32 +384,11 @@ pub fn run(args: &AgentArgs) -> Result<()> {
             }
         };
         // Wake the world only when this agent is (as far as it can see) the last of the tick:
-        // every other flying UAV's state for this tick is already out. States go out before
-        // commands, so the last agent to look always sees them all; a spurious extra wake-up
-        // is harmless, and the world also wakes on its own every few ms.
-        drain_states(&state_subs, &mut table, &mut stats, args.id);
-        if !honest || flying.iter().all(|&j| table.has(j, tick)) {
+        // every other flying UAV's state for this tick is already written. States are written
+        // before commands are sent, so the last agent to look always sees them all; a
+        // spurious extra wake-up is harmless, and the world also wakes on its own every few ms.
+        if !honest || neighbours.all_wrote(&flying, tick) {
             let _ = cmd_notifier.notify();
-        }
-    }
-}
-
-/// Take every waiting neighbour state into `table` (timing the hop for `stats`).
-fn drain_states(subs: &[channels::Sub<AgentState>], table: &mut NeighbourTable, stats: &mut AgentStats, me: u32) {
-    for sub in subs {
-        drain_one(sub, table, stats, me);
-    }
-}
-
-fn drain_one(sub: &channels::Sub<AgentState>, table: &mut NeighbourTable, stats: &mut AgentStats, me: u32) {
-    while let Ok(Some(s)) = sub.receive() {
-        let now = channels::wall_ns();
-        let sender = s.header().publisher_id().value();
-        let st: AgentState = *s;
-        if !table.insert_from(st, sender) {
-            stats.rejected_states += 1;
-        } else if st.id != me {
-            stats.agent_to_agent.record(now.saturating_sub(st.sent_ns));
         }
     }
 }
@@ -424,35 +448,84 @@ mod tests {
         assert!(Fault::parse("nan").is_err());
     }
 
+    fn state(id: u32, tick: u64) -> AgentState {
+        let mut s = AgentState::unwritten(id);
+        s.tick = tick;
+        s.flags = ipc_types::state_flags::ACTIVE;
+        s.pos = [10.0 * f64::from(id), 10.0];
+        s
+    }
+
+    /// Boards and writers for UAVs `1..n` of run `run_id`, as their agents create them.
+    fn boards(rc: &RunConfig, node: &Node<Svc>, n: u32) -> Vec<BoardWriter> {
+        (1..n)
+            .map(|id| {
+                let (no, board) = rc.create_state_board(node, id).expect("board");
+                assert_eq!(no, 0, "a first incarnation gets board 0");
+                BoardWriter::new(&board, id).expect("writer")
+            })
+            .collect()
+    }
+
     #[test]
-    fn a_state_from_a_second_sender_for_a_live_id_is_rejected() {
-        let mut sut = NeighbourTable::new(4);
-        let mut s = AgentState {
-            version: PROTOCOL_VERSION,
-            id: 2,
-            tick: 5,
-            kind: 0,
-            flags: ipc_types::state_flags::ACTIVE,
-            _pad: [0; 2],
-            target_task: ipc_types::NONE_ID,
-            pos: [10.0, 10.0],
-            vel: [0.0; 2],
-            target_pos: [0.0; 2],
-            target_dist: 0.0,
-            capability: [1.0; 3],
-            capability_score: 1.0,
-            gamma: 0.0,
-            phi: 0.0,
-            sent_ns: 0,
-            n_claims: 0,
-            _pad2: 0,
-            claims: [ipc_types::Claim::EMPTY; ipc_types::MAX_CLAIMS],
-        };
-        assert!(sut.insert_from(s, 1));
-        s.tick = 6;
-        assert!(!sut.insert_from(s, 2), "an impostor");
-        s.pos = [f64::NAN, 0.0];
-        assert!(!sut.insert_from(s, 1), "NaN position");
-        assert_eq!(sut.iter().count(), 1);
+    fn neighbours_read_the_previous_tick_and_reject_lies_and_bad_numbers() {
+        let rc = RunConfig::new(&format!("nb{}", std::process::id()), 4).expect("run config");
+        let node = rc.node("cf-agent-1").expect("node");
+        let writers = boards(&rc, &node, 4);
+        let agent = rc.node("cf-agent-0").expect("agent node");
+        let mut sut = Neighbours::new(4, 0);
+        sut.open_first_boards(&rc, &agent, || panic!("every board exists"));
+        let mut stats = AgentStats::default();
+
+        writers[0].write(&state(1, 6));
+        // UAV 2's agent lies about its id; UAV 3's sends NaN.
+        writers[1].write(&state(1, 6));
+        let mut nan = state(3, 6);
+        nan.pos[0] = f64::NAN;
+        writers[2].write(&nan);
+        let heard: Vec<u32> = sut.read(7, &mut stats).iter().map(|s| s.id).collect();
+        assert_eq!(heard, vec![1]);
+        assert_eq!(stats.rejected_states, 2);
+
+        // UAV 1 already wrote tick 7: its tick-6 state is still what tick 7 decides from.
+        writers[0].write(&state(1, 7));
+        assert_eq!(sut.read(7, &mut stats).iter().map(|s| (s.id, s.tick)).collect::<Vec<_>>(), vec![(1, 6)]);
+        assert!(sut.all_wrote(&[1], 7));
+        assert!(!sut.all_wrote(&[1, 2], 7), "UAV 2 has not written tick 7");
+        assert!(sut.read(9, &mut stats).is_empty(), "nobody wrote tick 8");
+    }
+
+    #[test]
+    fn a_restarted_agents_new_board_is_followed_from_the_tick() {
+        let rc = RunConfig::new(&format!("nr{}", std::process::id()), 3).expect("run config");
+        let node = rc.node("cf-agent-1").expect("node");
+        let writers = boards(&rc, &node, 3);
+        let mut sut = Neighbours::new(3, 0);
+        sut.open_first_boards(&rc, &node, || panic!("every board exists"));
+        let mut stats = AgentStats::default();
+        writers[0].write(&state(1, 4));
+        assert_eq!(sut.read(5, &mut stats).len(), 1);
+
+        // UAV 1's agent dies; its replacement cannot reuse board 0 and makes board 1.
+        drop(writers);
+        let (no, board) = rc.create_state_board(&node, 1).expect("new board");
+        assert_eq!(no, 1);
+        let replacement = BoardWriter::new(&board, 1).expect("writer");
+        replacement.write(&state(1, 5));
+        assert!(sut.read(6, &mut stats).is_empty(), "still reading the dead board");
+        sut.sync(&rc, &node, &[ipc_types::NO_BOARD, 1, 0]);
+        assert_eq!(sut.read(6, &mut stats).iter().map(|s| (s.id, s.tick)).collect::<Vec<_>>(), vec![(1, 5)]);
+    }
+
+    #[test]
+    fn a_second_writer_for_a_board_is_refused() {
+        let rc = RunConfig::new(&format!("nw{}", std::process::id()), 2).expect("run config");
+        let node = rc.node("cf-agent-1").expect("node");
+        let (_, board) = rc.create_state_board(&node, 1).expect("board");
+        let _first = BoardWriter::new(&board, 1).expect("first writer");
+        let sut = BoardWriter::new(&board, 1);
+        assert!(matches!(sut, Err(channels::ChannelError::BoardTaken { id: 1 })), "{sut:?}");
+        let missing = rc.open_state_board(&node, 1, 7);
+        assert!(matches!(missing, Err(channels::ChannelError::NoBoard { .. })), "{missing:?}");
     }
 }

@@ -5,8 +5,7 @@
 use std::sync::Arc;
 
 use ipc_types::{
-    AgentState, Claim, MAX_CLAIMS, MAX_TASKS, NONE_ID, PROTOCOL_VERSION, TickMsg, UavPose, state_flags, task_kind,
-    uav_status,
+    AgentState, MAX_TASKS, NONE_ID, PROTOCOL_VERSION, TickMsg, UavPose, state_flags, task_kind, uav_status,
 };
 use uav_agent::decide::{Agent, Decision, Observation, select_neighbours};
 use uav_agent::execute::{Limits, predict, safe_setpoint};
@@ -350,7 +349,7 @@ fn a_lost_or_non_finite_uav_gets_a_zero_command_and_an_inactive_state() {
         urgency: 0.5,
         ..ipc_types::TaskWire::EMPTY
     };
-    let pose = |status: u8, pos: [f64; 2], vel: [f64; 2]| UavPose { id: 0, kind: 0, status, _pad: [0; 2], pos, vel };
+    let pose = |status: u8, pos: [f64; 2], vel: [f64; 2]| UavPose { id: 0, kind: 0, status, board: 0, pos, vel };
     let cases = [
         pose(uav_status::LOST, [p.x, p.y], [0.0, 0.0]),
         pose(uav_status::ALIVE, [f64::NAN, p.y], [0.0, 0.0]),
@@ -389,30 +388,18 @@ fn a_lost_or_non_finite_uav_gets_a_zero_command_and_an_inactive_state() {
 
 fn neighbour(id: u32, tick: u64, pos: [f64; 2]) -> AgentState {
     AgentState {
-        version: PROTOCOL_VERSION,
-        id,
         tick,
-        kind: 0,
         flags: state_flags::ACTIVE,
-        _pad: [0; 2],
-        target_task: NONE_ID,
         pos,
-        vel: [0.0; 2],
         target_pos: pos,
-        target_dist: 0.0,
         capability: [1.0, 0.0, 0.8],
         capability_score: 0.6,
-        gamma: 0.0,
-        phi: 0.0,
-        sent_ns: 0,
-        n_claims: 0,
-        _pad2: 0,
-        claims: [Claim::EMPTY; MAX_CLAIMS],
+        ..AgentState::unwritten(id)
     }
 }
 
 fn me_at(id: u32, pos: [f64; 2]) -> UavPose {
-    UavPose { id, kind: 0, status: uav_status::ALIVE, _pad: [0; 2], pos, vel: [0.0; 2] }
+    UavPose { id, kind: 0, status: uav_status::ALIVE, board: 0, pos, vel: [0.0; 2] }
 }
 
 fn ids(states: &[AgentState]) -> Vec<u32> {

@@ -12,7 +12,7 @@ use anyhow::{Context, Result, bail};
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 use ipc_types::channels::{self, RunConfig};
-use ipc_types::{AgentCommand, AgentState, ServiceNames, TaskSpecMsg, TickMsg, uav_status};
+use ipc_types::{AgentCommand, ServiceNames, TaskSpecMsg, TickMsg, uav_status};
 use serde::Serialize;
 
 use crate::geom::Vec2;
@@ -135,10 +135,11 @@ struct Watch {
     n: usize,
     ipc: IpcCounters,
     commands: SenderBinding,
-    states: SenderBinding,
     last_cmd_tick: Vec<Option<u64>>,
     last_answer: Vec<Option<u64>>,
     last_target: Vec<Option<u32>>,
+    /// The state board each UAV's agent said (in its accepted hello) it writes.
+    board_of: Vec<Option<u16>>,
     /// Revived this tick or since: do not wait the full deadline for it.
     fresh: Vec<bool>,
     /// The last tick each UAV's agent missed (no usable command when the world stepped).
@@ -160,10 +161,10 @@ impl Watch {
             n,
             ipc: IpcCounters::default(),
             commands: SenderBinding::new(n),
-            states: SenderBinding::new(n),
             last_cmd_tick: vec![None; n],
             last_answer: vec![None; n],
             last_target: vec![None; n],
+            board_of: vec![None; n],
             fresh: vec![false; n],
             last_miss: vec![None; n],
             events: Vec::new(),
@@ -285,6 +286,9 @@ impl Watch {
             // A restarted agent whose predecessor died before the world noticed.
             self.commands.takeover(id, sender, state.tick, 2)
         };
+        if accepted.is_ok() {
+            self.note_board(c);
+        }
         match accepted {
             Err(e) => self.ipc.count_command(&e),
             Ok(()) if lost => {
@@ -304,28 +308,34 @@ impl Watch {
         }
     }
 
-    /// Drain the agent-state channel: check each state, remember each UAV's target task.
-    fn drain_states(&mut self, sub: &channels::Sub<AgentState>) {
-        loop {
-            let sample = match sub.receive() {
-                Ok(Some(s)) => s,
-                Ok(None) => break,
-                Err(_) => {
-                    self.ipc.receive_errors += 1;
-                    break;
+    /// Remember the state board an accepted hello names (a number beyond
+    /// `MAX_BOARDS_PER_UAV` is garbage and counted).
+    fn note_board(&mut self, c: &AgentCommand) {
+        match u16::try_from(c.board) {
+            Ok(b) if b < ipc_types::MAX_BOARDS_PER_UAV => {
+                if let Some(slot) = self.board_of.get_mut(c.id as usize) {
+                    *slot = Some(b);
                 }
-            };
-            let sender = sample.header().publisher_id().value();
-            let s: &AgentState = &sample;
-            if wire::check_state(s, self.n).is_err() {
-                self.ipc.bad_states += 1;
+            }
+            _ => self.ipc.huge += 1,
+        }
+    }
+
+    /// Read every UAV's state of tick `k` from its board: check it, remember its target task.
+    /// A board whose agent has not written tick `k` (dead, late, lost) is skipped.
+    fn read_states(&mut self, boards: &Boards, k: u64) {
+        for board in boards.readers.iter().flatten().filter_map(|(_, r)| r.as_ref()) {
+            let s = board.slot_of(k);
+            if s.tick != k {
                 continue;
             }
-            if self.states.takeover(s.id, sender, s.tick, STATE_SILENCE_TICKS).is_err() {
-                self.ipc.impostor_states += 1;
-                continue;
+            match wire::check_board_state(board.id, &s, self.n) {
+                Ok(()) => {
+                    self.last_target[s.id as usize] = (s.target_task != ipc_types::NONE_ID).then_some(s.target_task);
+                }
+                Err(wire::WireError::Impostor { .. }) => self.ipc.impostor_states += 1,
+                Err(_) => self.ipc.bad_states += 1,
             }
-            self.last_target[s.id as usize] = (s.target_task != ipc_types::NONE_ID).then_some(s.target_task);
         }
     }
 
@@ -349,6 +359,36 @@ impl Watch {
     }
 }
 
+/// The world's readers of the UAVs' state boards, following the board each agent names.
+struct Boards {
+    /// Per UAV: the board number last named, and its reader (`None` when it could not be
+    /// opened; not retried until the agent names another).
+    readers: Vec<Option<(u16, Option<channels::BoardReader>)>>,
+}
+
+impl Boards {
+    fn new(n: usize) -> Self {
+        Self { readers: (0..n).map(|_| None).collect() }
+    }
+
+    /// Open the boards named in `board_of` that are not open yet, retrying until `deadline`.
+    fn sync(&mut self, rc: &RunConfig, node: &Node<channels::Svc>, board_of: &[Option<u16>], deadline: Instant) {
+        for ((slot, want), id) in self.readers.iter_mut().zip(board_of).zip(0u32..) {
+            let Some(want) = *want else { continue };
+            if slot.as_ref().is_some_and(|(b, _)| *b == want) {
+                continue;
+            }
+            *slot = loop {
+                match rc.open_state_board(node, id, want).and_then(|b| channels::BoardReader::new(&b, id)) {
+                    Ok(r) => break Some((want, Some(r))),
+                    Err(_) if Instant::now() < deadline => std::thread::sleep(Duration::from_millis(2)),
+                    Err(_) => break Some((want, None)),
+                }
+            };
+        }
+    }
+}
+
 /// Lockstep: how long after publishing a tick the world waits for unreliable agents only.
 pub const UNRELIABLE_WAIT: Duration = Duration::from_millis(2);
 
@@ -357,9 +397,6 @@ pub const UNRELIABLE_CHECK_EVERY: u64 = 10;
 
 /// How long a missed tick makes an agent unreliable (see `Watch::unreliable`).
 pub const UNRELIABLE_TICKS: u64 = 100;
-
-/// A neighbour state may come from a new sender once the old one was silent this long.
-pub const STATE_SILENCE_TICKS: u64 = 10;
 
 /// Run the world process to the end of its episode.
 pub fn run(args: &WorldArgs) -> Result<()> {
@@ -377,7 +414,8 @@ pub fn run(args: &WorldArgs) -> Result<()> {
     let tick_notifier = channels::notifier(&rc.tick_event(&node)?, &names.tick_event)?;
     let cmd_sub = channels::subscriber(&rc.agent_command(&node)?, &names.agent_command)?;
     let cmd_listener = channels::listener(&rc.command_event(&node)?, &names.command_event)?;
-    let state_subs = rc.agent_state_subscribers(&node, n)?;
+    // Each agent creates its own state board and names it in its hello.
+    let mut boards = Boards::new(n);
     let spec_sub = channels::subscriber(&rc.task_spec(&node)?, &names.task_spec)?;
     // Centralized baselines: the world also waits for the planner's plan of each tick.
     let centralized = env.scenario.algorithm.is_centralized();
@@ -390,6 +428,7 @@ pub fn run(args: &WorldArgs) -> Result<()> {
     let specs = receive_specs(&spec_sub, env.city.params.size_m, deadline)?;
     sim::queue_specs(&mut state, specs);
     wait_for_hellos(&cmd_sub, &cmd_listener, &mut watch, deadline)?;
+    boards.sync(&rc, &node, &watch.board_of, deadline);
     if let Some(sub) = &assign_sub {
         // The planner says hello with plan_tick = u64::MAX until the first tick.
         loop {
@@ -427,7 +466,8 @@ pub fn run(args: &WorldArgs) -> Result<()> {
     while !sim::finished(&state, &env) {
         let t0 = Instant::now();
         log.record(&state);
-        publish_tick(&tick_pub, &state, &env, false)?;
+        boards.sync(&rc, &node, &watch.board_of, Instant::now());
+        publish_tick(&tick_pub, &state, &env, &watch.board_of, false)?;
         let _ = tick_notifier.notify();
         let k = state.tick;
         cmds.iter_mut().for_each(|c| *c = None);
@@ -547,9 +587,7 @@ pub fn run(args: &WorldArgs) -> Result<()> {
                 }
             }
         }
-        for sub in &state_subs {
-            watch.drain_states(sub);
-        }
+        watch.read_states(&boards, k);
         for (i, c) in cmds.iter().enumerate() {
             if c.is_some() {
                 watch.last_answer[i] = Some(k);
@@ -567,7 +605,7 @@ pub fn run(args: &WorldArgs) -> Result<()> {
     }
     // Tell the agents to stop (twice: a slow one may miss the first wake-up).
     for _ in 0..2 {
-        publish_tick(&tick_pub, &state, &env, true)?;
+        publish_tick(&tick_pub, &state, &env, &watch.board_of, true)?;
         let _ = tick_notifier.notify();
         std::thread::sleep(Duration::from_millis(20));
     }
@@ -623,10 +661,19 @@ fn nap(listener: &iceoryx2::port::listener::Listener<channels::Svc>, d: Duration
     let _ = listener.timed_wait(|_| {}, d.max(Duration::from_micros(20)));
 }
 
-fn publish_tick(publisher: &channels::Pub<TickMsg>, state: &WorldState, env: &Env, stop: bool) -> Result<()> {
+fn publish_tick(
+    publisher: &channels::Pub<TickMsg>,
+    state: &WorldState,
+    env: &Env,
+    board_of: &[Option<u16>],
+    stop: bool,
+) -> Result<()> {
     channels::send_with(publisher, |slot| {
         let msg = slot.write(TickMsg::EMPTY);
         sim::fill_tick(state, env, stop, msg);
+        for (pose, board) in msg.uavs.iter_mut().zip(board_of) {
+            pose.board = board.unwrap_or(ipc_types::NO_BOARD);
+        }
         msg.sent_ns = channels::wall_ns();
     })
     .map_err(|e| anyhow::anyhow!("cannot publish tick: {e}"))?;
@@ -687,6 +734,8 @@ fn wait_for_hellos(
                 watch.ipc.bad_version += 1;
             } else if let Err(e) = watch.commands.check(c.id, sender, 0) {
                 watch.ipc.count_command(&e);
+            } else {
+                watch.note_board(&c);
             }
         }
         if (0..n as u32).all(|i| watch.commands.is_bound(i)) {

@@ -689,7 +689,7 @@ pub fn fill_tick(state: &WorldState, env: &Env, stop: bool, msg: &mut TickMsg) {
             id: u.id,
             kind: u.kind.code(),
             status: u.status,
-            _pad: [0; 2],
+            board: ipc_types::NO_BOARD,
             pos: [u.pos.x, u.pos.y],
             vel: [u.vel.x, u.vel.y],
         };

@@ -55,7 +55,7 @@ pub struct IpcCounters {
     pub duplicate_commands: u64,
     /// States with a bad version, id or non-finite numbers.
     pub bad_states: u64,
-    /// States claiming the id of a UAV another, live, sender speaks for.
+    /// States on one UAV's board claiming another UAV's id.
     pub impostor_states: u64,
     /// Receive errors reported by iceoryx2.
     pub receive_errors: u64,
@@ -163,6 +163,16 @@ pub fn check_state(s: &AgentState, n_uavs: usize) -> Result<(), WireError> {
         && s.phi.is_finite();
     if !finite {
         return Err(WireError::NonFinite { field: "state" });
+    }
+    Ok(())
+}
+
+/// A state read from UAV `board`'s blackboard: [`check_state`], and it must speak for that
+/// UAV (only its agent can write there, so another id is a lie by that agent).
+pub fn check_board_state(board: u32, s: &AgentState, n_uavs: usize) -> Result<(), WireError> {
+    check_state(s, n_uavs)?;
+    if s.id != board {
+        return Err(WireError::Impostor { id: s.id });
     }
     Ok(())
 }
