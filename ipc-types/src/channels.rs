@@ -321,14 +321,6 @@ impl BoardReader {
     pub fn slot_of(&self, tick: u64) -> AgentState {
         *self.slots[board_key::slot(tick) as usize].get()
     }
-
-    /// The newest state written (its `tick` is [`NO_TICK`] before the first).
-    pub fn newest(&self) -> AgentState {
-        match self.newest_tick() {
-            NO_TICK => self.slot_of(0),
-            t => self.slot_of(t),
-        }
-    }
 }
 
 impl Debug for BoardWriter {
