@@ -3,12 +3,12 @@
 
 use std::sync::Arc;
 
+use citymap::geom::{Vec2, v2};
+use citymap::grid::DistanceField;
+use citymap::scenario::{Algorithm, Scenario};
 use coordinator::planner::{Planner, allocator_for};
 use ipc_types::{AgentState, MAX_TASKS, TickMsg};
 use uav_agent::decide::{Agent, Observation, select_neighbours};
-use world::geom::{Vec2, v2};
-use world::grid::DistanceField;
-use world::scenario::{Algorithm, Scenario};
 use world::sim::{self, Env};
 
 /// The default scenario, its instructions parsed, run with CoordField agents to `until_s`.

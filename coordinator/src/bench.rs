@@ -15,9 +15,9 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::time::Instant;
 
 use anyhow::{Context, Result, anyhow};
+use citymap::scenario::{Algorithm, Scenario};
 use serde::Serialize;
 use serde::ser::SerializeMap;
-use world::scenario::{Algorithm, Scenario};
 
 use crate::charts::{self, Bar, GroupedBars};
 use crate::cli::{BadInput, Mode, available_algorithms, load_scenario, resolve_instructions, timestamp};

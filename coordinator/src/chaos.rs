@@ -6,8 +6,8 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
+use citymap::rng::Rng;
 use serde_json::json;
-use world::rng::Rng;
 
 use crate::cli::{BadInput, Mode, RunArgs, load_scenario, print_line, resolve_instructions, run_json, timestamp};
 use crate::episode::{self, ChaosAction, ChaosKind, Outcome, ProcessOptions, SupervisionPlan};

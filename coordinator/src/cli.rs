@@ -3,9 +3,9 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
+use citymap::scenario::Scenario;
 use clap::{Parser, Subcommand, ValueEnum};
 use serde_json::json;
-use world::scenario::Scenario;
 use world::sim;
 
 use crate::episode::{self, Outcome, ProcessOptions};
@@ -163,7 +163,7 @@ fn cmd_map(args: MapArgs) -> Result<()> {
         return Err(bad("map needs --gazetteer (the only view so far)"));
     }
     let sc = load_scenario(args.scenario.as_ref(), None, args.seed, None)?;
-    let city = world::city::City::generate(&sc.city, sc.seed);
+    let city = citymap::city::City::generate(&sc.city, sc.seed);
     let places: Vec<serde_json::Value> = city
         .places
         .iter()
@@ -196,8 +196,8 @@ fn cmd_map(args: MapArgs) -> Result<()> {
 }
 
 /// Algorithms this build can run (the others of CONTRACT.md are not built yet).
-pub fn available_algorithms() -> Vec<world::scenario::Algorithm> {
-    world::scenario::Algorithm::ALL
+pub fn available_algorithms() -> Vec<citymap::scenario::Algorithm> {
+    citymap::scenario::Algorithm::ALL
         .into_iter()
         .filter(|a| !a.is_centralized() || crate::planner::allocator_for(*a).is_some())
         .collect()
@@ -290,10 +290,10 @@ pub fn resolve_instructions(
 ) -> Result<Vec<sim::Pending>> {
     let needs_parser = !extra.is_empty() || sc.instructions.iter().any(|i| i.tasks.is_empty());
     if needs_parser {
-        let city = world::city::City::generate(&sc.city, sc.seed);
+        let city = citymap::city::City::generate(&sc.city, sc.seed);
         let parser = crate::parse_cmd::Parser::new(backend, &city)?;
         for text in extra {
-            sc.instructions.push(world::scenario::Instruction {
+            sc.instructions.push(citymap::scenario::Instruction {
                 at_s: 0.0,
                 text: text.clone(),
                 repeat_every_s: None,
@@ -346,7 +346,7 @@ pub fn run(cli: Cli) -> Result<()> {
 
 fn cmd_run(mut args: RunArgs) -> Result<()> {
     let available = available_algorithms();
-    let algorithm = match world::scenario::Algorithm::from_name(&args.algorithm) {
+    let algorithm = match citymap::scenario::Algorithm::from_name(&args.algorithm) {
         Some(a) if available.contains(&a) => a,
         _ => {
             let names: Vec<&str> = available.iter().map(|a| a.name()).collect();

@@ -6,13 +6,13 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
+use citymap::geom::{Vec2, v2};
+use citymap::scenario::Scenario;
 use iceoryx2::port::update_connections::UpdateConnections;
 use ipc_types::channels::{self, RunConfig};
 use ipc_types::{AgentState, MAX_TASKS, ServiceNames, TickMsg};
 use uav_agent::decide::{Agent, Observation, select_neighbours};
-use world::geom::{Vec2, v2};
 use world::metrics::{Summary, quantile};
-use world::scenario::Scenario;
 use world::shell::WorldResult;
 use world::sim::{self, Env, Pending};
 
@@ -482,7 +482,7 @@ fn planner_loop(
     let tick_listener = channels::listener(&rc.tick_event(&node)?, &names.tick_event)?;
     let assign_pub = channels::publisher(&rc.assignment(&node)?, &names.assignment)?;
     let notifier = channels::notifier(&rc.command_event(&node)?, &names.command_event)?;
-    let city = Arc::new(world::city::City::generate(&scenario.city, scenario.seed));
+    let city = Arc::new(citymap::city::City::generate(&scenario.city, scenario.seed));
     let mut planner = crate::planner::Planner::new(scenario, city, alloc);
     let mut plan_ms = Vec::new();
     let mut last: Option<u64> = None;

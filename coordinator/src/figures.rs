@@ -13,14 +13,14 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
+use citymap::city::City;
+use citymap::geom::v2;
+use citymap::grid::DistanceField;
+use citymap::scenario::Scenario;
 use plotters::coord::Shift;
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
-use world::city::City;
-use world::geom::v2;
-use world::grid::DistanceField;
-use world::scenario::Scenario;
 use world::trace::{CityGeometry, LIGHT_DARK, SceneFrame, TaskEvent, TaskSample, Trace};
 
 use crate::charts::{FAMILY, Figure, draw_err, save_png_svg};

@@ -10,12 +10,12 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
+use citymap::hist::{Histogram, Quantiles};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
 use ipc_types::channels::{self, RunConfig, Svc};
 use serde_json::json;
-use world::hist::{Histogram, Quantiles};
 
 use crate::cli::{BadInput, load_scenario, print_line, resolve_instructions, timestamp};
 use crate::episode::{self, ProcessOptions, SupervisionPlan};

@@ -5,10 +5,10 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
+use citymap::city::City;
 use clap::ValueEnum;
 use serde::Deserialize;
 use serde_json::json;
-use world::city::City;
 
 use crate::cli::{BadInput, load_scenario};
 use crate::semantic::openai::OpenAi;

@@ -21,7 +21,7 @@ fn a_scenario_file_error_names_the_key_and_the_line() {
     let dir = std::env::temp_dir().join(format!("cf-cli-test-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("tmp");
     let path = dir.join("bad.toml");
-    std::fs::write(&path, world::scenario::DEFAULT_SCENARIO.replace("comm_radius_m = 400.0", "comm_radius_m = -5.0"))
+    std::fs::write(&path, citymap::scenario::DEFAULT_SCENARIO.replace("comm_radius_m = 400.0", "comm_radius_m = -5.0"))
         .expect("write");
     let out = coordfield().args(["run", "--mode", "inproc", "--scenario"]).arg(&path).output().expect("spawn");
     assert_eq!(out.status.code(), Some(2));

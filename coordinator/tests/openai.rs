@@ -11,11 +11,11 @@ use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+use citymap::city::{City, CityParams};
+use citymap::scenario::{Target, TaskType};
 use coordinator::semantic::openai::{OpenAi, ReplyStats};
 use coordinator::semantic::{Backend, ParseError, ParsedTask, parse_with};
 use serde_json::{Value, json};
-use world::city::{City, CityParams};
-use world::scenario::{Target, TaskType};
 
 // ---- the replay server ----
 
@@ -606,7 +606,7 @@ fn the_environment_sets_endpoint_model_timeout_and_retries_with_deepseek_default
 fn the_city_s_named_places_reach_the_prompt() {
     let c = city();
     let sut = OpenAi::new("http://127.0.0.1:9", "m", "k").unwrap().with_city(&c);
-    let landmark = c.places.iter().find(|p| p.kind == world::city::PlaceKind::Landmark).unwrap();
+    let landmark = c.places.iter().find(|p| p.kind == citymap::city::PlaceKind::Landmark).unwrap();
     assert!(sut.system_prompt().contains(&landmark.name));
     assert!(sut.system_prompt().contains(&c.roads[0].name));
 }

@@ -172,7 +172,7 @@ impl Cbba {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use world::rng::Rng;
+    use citymap::rng::Rng;
 
     /// `n` agents on a line graph (each hears its neighbours), random tasks; rounds until
     /// quiet. Returns the bundles.

@@ -22,15 +22,15 @@
 use std::collections::{BTreeMap, HashMap};
 use std::sync::Arc;
 
+use citymap::city::City;
+use citymap::geom::{Vec2, clamp_norm, finite, v2};
+use citymap::grid::DistanceField;
+use citymap::rng::hash_unit;
+use citymap::scenario::{FieldParams, Scenario};
 use ipc_types::{
     AgentCommand, AgentState, Claim, MAX_CLAIMS, NONE_ID, PATROL_GRID, PROTOCOL_VERSION, TaskWire, UavPose,
     state_flags, task_kind, uav_status,
 };
-use world::city::City;
-use world::geom::{Vec2, clamp_norm, finite, v2};
-use world::grid::DistanceField;
-use world::rng::hash_unit;
-use world::scenario::{FieldParams, Scenario};
 
 use crate::execute::{Limits, safe_setpoint};
 use crate::field;
@@ -129,7 +129,7 @@ pub struct Agent {
     claims: BTreeMap<u32, Claim>,
     /// The current target is a point task (claims are relayed for those only).
     target_is_point: bool,
-    algorithm: world::scenario::Algorithm,
+    algorithm: citymap::scenario::Algorithm,
     /// CBBA baseline: bundle and winning-bid beliefs.
     cbba: crate::cbba::Cbba,
     /// Lloyd baseline: the last centroid and the tick it was computed at.
@@ -399,7 +399,7 @@ impl Agent {
 
         // A centralized baseline's agent follows its assignment: the same field machinery and
         // execution, over the one task it was given (grid shortest paths, no claims).
-        use world::scenario::Algorithm;
+        use citymap::scenario::Algorithm;
         let mut cbba_claims: Option<Vec<Claim>> = None;
         if self.algorithm == Algorithm::Cbba {
             let view: Vec<crate::cbba::CbbaTask> = obs

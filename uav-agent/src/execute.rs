@@ -6,8 +6,8 @@
 //! of every wall. Candidates are tried from the wanted velocity down to a full brake; the
 //! brake always passes while the invariant holds.
 
-use world::city::City;
-use world::geom::{Vec2, clamp_norm, finite};
+use citymap::city::City;
+use citymap::geom::{Vec2, clamp_norm, finite};
 
 /// Vehicle limits the filter respects.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -6,7 +6,7 @@
 //!   `p = κ ρ`, viscosity as SPH velocity smoothing;
 //! - the per-UAV Lamb–Oseen vortex `v_θ(r) = Γ/(2πr) (1 − exp(−(r/r0)²))`.
 
-use world::geom::{Vec2, v2};
+use citymap::geom::{Vec2, v2};
 
 /// One Gaussian term of φ seen from a point at distance `d`: its log weight
 /// `ln w − d²/2σ²` (−∞ for a zero weight).
@@ -46,7 +46,7 @@ pub fn grad_phi_euclidean(p: Vec2, sources: &[(Vec2, f64, f64)]) -> Vec2 {
 /// φ at `x` for tasks given as `(distance field from the task, weight, sigma)`: the
 /// Gaussian of the distance through free space, and exactly zero inside buildings (the paper:
 /// "obstacles such as buildings are excluded from the field domain").
-pub fn phi_geodesic(city: &world::city::City, x: Vec2, sources: &[(&world::grid::DistanceField, f64, f64)]) -> f64 {
+pub fn phi_geodesic(city: &citymap::city::City, x: Vec2, sources: &[(&citymap::grid::DistanceField, f64, f64)]) -> f64 {
     if !city.is_free(x) {
         return 0.0;
     }
@@ -147,9 +147,9 @@ mod tests {
 
     #[test]
     fn phi_is_zero_inside_buildings_and_follows_the_streets_outside() {
-        let city = world::city::City::generate(&world::city::CityParams::default(), 1);
+        let city = citymap::city::City::generate(&citymap::city::CityParams::default(), 1);
         let task = v2(450.0, 550.0); // an intersection
-        let f = world::grid::DistanceField::compute(&city.grid, task);
+        let f = citymap::grid::DistanceField::compute(&city.grid, task);
         let sources = [(&f, 1.0, 150.0)];
         let inside = city.buildings[0].centre();
         assert_eq!(phi_geodesic(&city, inside, &sources), 0.0);

@@ -8,8 +8,8 @@
 //! density is the agent's own type-aware task potential φ (Gaussian, straight distance),
 //! plus a small floor so an empty cell still has a centroid (its geometric centre).
 
-use world::city::City;
-use world::geom::{Vec2, v2};
+use citymap::city::City;
+use citymap::geom::{Vec2, v2};
 
 /// Density floor relative to the peak, so cells without demand stay spread out.
 pub const DENSITY_FLOOR: f64 = 1e-3;
@@ -60,7 +60,7 @@ pub fn weighted_centroid(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use world::city::CityParams;
+    use citymap::city::CityParams;
 
     #[test]
     fn the_centroid_is_pulled_toward_demand_and_stays_in_free_space() {

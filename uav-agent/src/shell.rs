@@ -9,16 +9,16 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
+use citymap::city::City;
+use citymap::hist::Histogram;
+use citymap::scenario::Scenario;
 use iceoryx2::prelude::Node;
 use ipc_types::channels::{self, BoardReader, BoardWriter, RunConfig, Svc};
+use ipc_types::check::check_board_state;
 use ipc_types::{
     AgentCommand, AgentState, MAX_TASKS, MAX_UAVS, PROTOCOL_VERSION, ServiceNames, TaskWire, TickMsg, tick_flags,
     uav_status,
 };
-use world::city::City;
-use world::hist::Histogram;
-use world::scenario::Scenario;
-use world::wire::check_board_state;
 
 use crate::decide::{Agent, Observation, select_neighbours};
 

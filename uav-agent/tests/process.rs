@@ -8,7 +8,7 @@ fn an_agent_with_an_id_outside_the_fleet_refuses_to_start() {
     let dir = std::env::temp_dir().join(format!("cf-agent-test-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("tmp");
     let path = dir.join("s.toml");
-    std::fs::write(&path, world::scenario::DEFAULT_SCENARIO).expect("write");
+    std::fs::write(&path, citymap::scenario::DEFAULT_SCENARIO).expect("write");
     let out = Command::new(env!("CARGO_BIN_EXE_uav-agent"))
         .args(["--run-id", "t2", "--id", "999", "--scenario"])
         .arg(&path)
@@ -24,7 +24,7 @@ fn an_agent_without_a_world_gives_up_after_its_idle_timeout() {
     let dir = std::env::temp_dir().join(format!("cf-agent-test2-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("tmp");
     let path = dir.join("s.toml");
-    std::fs::write(&path, world::scenario::DEFAULT_SCENARIO).expect("write");
+    std::fs::write(&path, citymap::scenario::DEFAULT_SCENARIO).expect("write");
     let run_id = format!("t3{}", std::process::id());
     let out = Command::new(env!("CARGO_BIN_EXE_uav-agent"))
         .args(["--run-id", &run_id, "--id", "0", "--idle-timeout-s", "0.5", "--scenario"])

@@ -9,8 +9,8 @@
 
 use ipc_types::{command_flags, uav_status};
 
-use crate::geom::{Vec2, finite};
 use crate::sim::{self, WorldState};
+use citymap::geom::{Vec2, finite};
 
 /// A reported speed, or a jump between two reports, beyond this many times the UAV's speed
 /// limit (plus [`JUMP_SLACK_M`]) is implausible.
@@ -129,9 +129,9 @@ pub fn check(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geom::v2;
-    use crate::scenario::Scenario;
     use crate::sim::Env;
+    use citymap::geom::v2;
+    use citymap::scenario::Scenario;
 
     fn world() -> (Env, WorldState) {
         let mut sc = Scenario::builtin();

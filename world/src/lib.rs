@@ -1,18 +1,13 @@
-//! The CoordField world: the seeded city, its traffic, the task lifecycle, UAV kinematics
-//! and the metrics, as a pure deterministic simulation core, plus the process shell.
+//! The CoordField world: the city's traffic, the task lifecycle, UAV kinematics and the
+//! metrics, as a pure deterministic simulation core, plus the process shell. The map, the
+//! scenario schema and the other pieces an agent may also know live in `citymap`.
 //!
 //! **Architecture invariant:** every module but [`shell`] is pure: no I/O, no clock, no
-//! global state, randomness only from seeded [`rng::Rng`] streams. `shell` is the only place
+//! global state, randomness only from seeded [`citymap::rng::Rng`] streams. `shell` is the only place
 //! in this crate that talks to iceoryx2 or the file system.
 
-pub mod city;
 pub mod external;
-pub mod geom;
-pub mod grid;
-pub mod hist;
 pub mod metrics;
-pub mod rng;
-pub mod scenario;
 pub mod shell;
 pub mod sim;
 pub mod task;

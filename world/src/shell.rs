@@ -15,13 +15,13 @@ use ipc_types::channels::{self, RunConfig};
 use ipc_types::{AgentCommand, ServiceNames, TaskSpecMsg, TickMsg, uav_status};
 use serde::Serialize;
 
-use crate::geom::Vec2;
-use crate::hist::Histogram;
 use crate::metrics::{Summary, quantile};
-use crate::scenario::Scenario;
 use crate::sim::{self, Env, Pending, WorldState};
 use crate::trace::{Recorder, Trace};
 use crate::wire::{self, IpcCounters, SPEC_END, SenderBinding};
+use citymap::geom::Vec2;
+use citymap::hist::Histogram;
+use citymap::scenario::Scenario;
 
 /// Command-line options of the `world` process.
 #[derive(Debug, Clone, clap::Parser)]
@@ -329,11 +329,11 @@ impl Watch {
             if s.tick != k {
                 continue;
             }
-            match wire::check_board_state(board.id, &s, self.n) {
+            match ipc_types::check::check_board_state(board.id, &s, self.n) {
                 Ok(()) => {
                     self.last_target[s.id as usize] = (s.target_task != ipc_types::NONE_ID).then_some(s.target_task);
                 }
-                Err(wire::WireError::Impostor { .. }) => self.ipc.impostor_states += 1,
+                Err(ipc_types::check::WireError::Impostor { .. }) => self.ipc.impostor_states += 1,
                 Err(_) => self.ipc.bad_states += 1,
             }
         }

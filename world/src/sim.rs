@@ -7,13 +7,13 @@
 
 use ipc_types::{MAX_TASKS, MAX_UAVS, TickMsg, UavPose, tick_flags, uav_status};
 
-use crate::city::City;
-use crate::geom::{Vec2, finite, v2};
 use crate::metrics::{MetricsAccum, Summary};
-use crate::rng::Rng;
-use crate::scenario::{Scenario, Target, TaskSpec, TaskType, UavType};
 use crate::task::{Entity, Origin, Status, Task, patrol_grid_for};
 use crate::traffic::Traffic;
+use citymap::city::City;
+use citymap::geom::{Vec2, finite, v2};
+use citymap::rng::Rng;
+use citymap::scenario::{Scenario, Target, TaskSpec, TaskType, UavType};
 
 /// A command speed beyond this many times the UAV's limit is absurd: quarantined, not
 /// clamped.
@@ -292,8 +292,8 @@ fn stage_kinematics(state: &mut WorldState, env: &Env, desired: &[Vec2], dt: f64
         if u.status == uav_status::LOST {
             continue;
         }
-        let dv = crate::geom::clamp_norm(want - u.vel, u.max_accel * dt);
-        let mut v = crate::geom::clamp_norm(u.vel + dv, u.max_speed);
+        let dv = citymap::geom::clamp_norm(want - u.vel, u.max_accel * dt);
+        let mut v = citymap::geom::clamp_norm(u.vel + dv, u.max_speed);
         let mut next = u.pos + v * dt;
         if !city.segment_free(u.pos, next) {
             state.metrics.building_incursions += 1;

@@ -3,9 +3,9 @@
 
 use ipc_types::{PATROL_GRID, TaskWire};
 
-use crate::city::City;
-use crate::geom::{Vec2, v2};
-use crate::scenario::{Target, TaskParams, TaskType};
+use citymap::city::City;
+use citymap::geom::{Vec2, v2};
+use citymap::scenario::{Target, TaskParams, TaskType};
 
 /// What a task watches in the world.
 #[derive(Clone, Copy, Debug, PartialEq)]

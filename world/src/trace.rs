@@ -26,10 +26,12 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::city::Axis;
 use crate::sim::{Env, WorldState};
 use crate::task::Status;
-use crate::traffic::{Signal, TrafficParams};
+use citymap::city::Axis;
+use citymap::scenario::TrafficParams;
+
+use crate::traffic::Signal;
 
 /// The first eight bytes of every trace file.
 pub const MAGIC: [u8; 8] = *b"CFTRACE\n";
@@ -390,7 +392,7 @@ impl Recorder {
     pub fn new(env: &Env) -> Self {
         let sc = &env.scenario;
         let city = &env.city;
-        let rect = |r: &crate::geom::Rect| [r.x0 as f32, r.y0 as f32, r.x1 as f32, r.y1 as f32];
+        let rect = |r: &citymap::geom::Rect| [r.x0 as f32, r.y0 as f32, r.x1 as f32, r.y1 as f32];
         let types = sc.uav_types();
         let scene_every = (SCENE_PERIOD_S / sc.tick_s).round().max(1.0) as u32;
         let lights: Vec<[f32; 2]> = city.intersections.iter().map(|i| [i.pos.x as f32, i.pos.y as f32]).collect();
@@ -418,7 +420,7 @@ impl Recorder {
                 landmarks: city
                     .places
                     .iter()
-                    .filter(|p| matches!(p.kind, crate::city::PlaceKind::Landmark))
+                    .filter(|p| matches!(p.kind, citymap::city::PlaceKind::Landmark))
                     .map(|p| (p.name.clone(), [p.pos.x as f32, p.pos.y as f32]))
                     .collect(),
             },
@@ -432,7 +434,7 @@ impl Recorder {
         if self.trace.ticks.last().is_some_and(|f| f.tick >= state.tick) {
             return;
         }
-        let f32p = |v: crate::geom::Vec2| [v.x as f32, v.y as f32];
+        let f32p = |v: citymap::geom::Vec2| [v.x as f32, v.y as f32];
         let uavs = state
             .uavs
             .iter()
@@ -481,7 +483,7 @@ impl Recorder {
     }
 
     fn scene(&self, state: &WorldState) -> SceneFrame {
-        let f32p = |v: crate::geom::Vec2| [v.x as f32, v.y as f32];
+        let f32p = |v: citymap::geom::Vec2| [v.x as f32, v.y as f32];
         let aspect = |s: Signal| match s {
             Signal::Green => 0u8,
             Signal::Yellow => 1,

@@ -18,9 +18,10 @@
 //!
 //! Each [`Traffic::step`] evaluates signals at the *end* time of the (sub)step.
 
-use crate::city::{Axis, City};
-use crate::geom::{Vec2, v2};
-use crate::rng::Rng;
+use citymap::city::{Axis, City};
+use citymap::geom::{Vec2, v2};
+use citymap::rng::Rng;
+use citymap::scenario::TrafficParams;
 
 /// Minimum centre-to-centre distance between consecutive vehicles in one lane (m).
 pub const MIN_GAP_M: f64 = 6.0;
@@ -44,63 +45,6 @@ const MAX_SUBSTEP: f64 = 0.2;
 const MAX_MOVE: f64 = 8.0;
 /// Sidewalk inset from the road edge (m).
 const SIDEWALK_INSET: f64 = 1.5;
-
-/// Traffic parameters; [`TrafficParams::sanitized`] clamps silly values.
-#[derive(Clone, Copy, Debug, serde::Serialize, serde::Deserialize, PartialEq)]
-#[serde(deny_unknown_fields, default)]
-pub struct TrafficParams {
-    /// Number of vehicles to spawn (default 120; at most 5000, fewer if lanes are full).
-    pub vehicles: usize,
-    /// Number of pedestrians to spawn (default 400; at most 20000).
-    pub pedestrians: usize,
-    /// Green time per axis (s, default 25; 1..=600).
-    pub green_s: f64,
-    /// Yellow time per axis (s, default 3; 0..=60).
-    pub yellow_s: f64,
-    /// All-red clearance after each yellow (s, default 2; 0..=60).
-    pub all_red_s: f64,
-    /// Cruise speed limit of vehicles (m/s, default 10; 0.5..=40).
-    pub vehicle_speed: f64,
-    /// Mean walking speed (m/s, default 1.4; 0.1..=5).
-    pub pedestrian_speed: f64,
-}
-
-impl Default for TrafficParams {
-    fn default() -> Self {
-        TrafficParams {
-            vehicles: 120,
-            pedestrians: 400,
-            green_s: 25.0,
-            yellow_s: 3.0,
-            all_red_s: 2.0,
-            vehicle_speed: 10.0,
-            pedestrian_speed: 1.4,
-        }
-    }
-}
-
-impl TrafficParams {
-    /// A copy with every field clamped to a sane range (non-finite values take defaults).
-    pub fn sanitized(&self) -> TrafficParams {
-        let d = TrafficParams::default();
-        let f = |v: f64, def: f64, lo: f64, hi: f64| if v.is_finite() { v.clamp(lo, hi) } else { def };
-        TrafficParams {
-            vehicles: self.vehicles.min(5000),
-            pedestrians: self.pedestrians.min(20_000),
-            green_s: f(self.green_s, d.green_s, 1.0, 600.0),
-            yellow_s: f(self.yellow_s, d.yellow_s, 0.0, 60.0),
-            all_red_s: f(self.all_red_s, d.all_red_s, 0.0, 60.0),
-            vehicle_speed: f(self.vehicle_speed, d.vehicle_speed, 0.5, 40.0),
-            pedestrian_speed: f(self.pedestrian_speed, d.pedestrian_speed, 0.1, 5.0),
-        }
-    }
-
-    /// Length of one full signal cycle (s): both axes' green + yellow + all-red.
-    pub fn cycle_s(&self) -> f64 {
-        let p = self.sanitized();
-        2.0 * (p.green_s + p.yellow_s + p.all_red_s)
-    }
-}
 
 /// A signal aspect.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -800,7 +744,7 @@ fn advance_vehicle(
 #[allow(clippy::unwrap_used)] // tests may panic on purpose
 mod tests {
     use super::*;
-    use crate::city::CityParams;
+    use citymap::city::CityParams;
 
     fn city() -> City {
         City::generate(&CityParams::default(), 42)

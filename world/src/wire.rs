@@ -1,38 +1,16 @@
 //! Conversions between the simulation's types and the wire payloads of `ipc-types`, with
 //! the validation every message from another process gets.
 
-use ipc_types::{AgentCommand, AgentState, PROTOCOL_VERSION, TaskSpecMsg, task_kind};
+use ipc_types::check::WireError;
+use ipc_types::{AgentCommand, PROTOCOL_VERSION, TaskSpecMsg, task_kind};
 use serde::{Deserialize, Serialize};
 
-use crate::geom::{Vec2, v2};
-use crate::scenario::{Target, TaskSpec, TaskType};
 use crate::sim::Pending;
+use citymap::geom::{Vec2, v2};
+use citymap::scenario::{Target, TaskSpec, TaskType};
 
 /// `kind` of the marker that closes a batch of specs.
 pub const SPEC_END: u8 = 255;
-
-/// Why a message from another process was rejected.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum WireError {
-    /// Built from another layout version.
-    #[error("protocol version {got}, expected {PROTOCOL_VERSION}")]
-    Version { got: u32 },
-    /// A code outside its enumeration.
-    #[error("unknown {field} code {code}")]
-    BadCode { field: &'static str, code: u8 },
-    /// A number that is NaN, infinite or outside its range.
-    #[error("{field} = {value} is out of range")]
-    OutOfRange { field: &'static str, value: f64 },
-    /// A UAV id this run does not have.
-    #[error("UAV id {id} does not exist (the run has {n})")]
-    UnknownUav { id: u32, n: usize },
-    /// A NaN or infinite number where a finite one is needed.
-    #[error("{field} is not finite")]
-    NonFinite { field: &'static str },
-    /// A sender speaking for a UAV that another, still live, sender owns.
-    #[error("UAV id {id} belongs to another sender")]
-    Impostor { id: u32 },
-}
 
 /// Largest speed (m/s) a command may carry on the wire; beyond it the command is garbage
 /// (the simulation separately quarantines anything above 10 × the UAV's own limit).
@@ -148,33 +126,6 @@ impl SenderBinding {
     pub fn is_bound(&self, id: u32) -> bool {
         self.owners.get(id as usize).is_some_and(|s| s.is_some())
     }
-}
-
-/// A neighbour state's header and numbers checked (version, id, finite position and velocity).
-pub fn check_state(s: &AgentState, n_uavs: usize) -> Result<(), WireError> {
-    if s.version != PROTOCOL_VERSION {
-        return Err(WireError::Version { got: s.version });
-    }
-    if s.id as usize >= n_uavs {
-        return Err(WireError::UnknownUav { id: s.id, n: n_uavs });
-    }
-    let finite = s.pos.iter().chain(&s.vel).chain(&s.capability).all(|v| v.is_finite())
-        && s.gamma.is_finite()
-        && s.phi.is_finite();
-    if !finite {
-        return Err(WireError::NonFinite { field: "state" });
-    }
-    Ok(())
-}
-
-/// A state read from UAV `board`'s blackboard: [`check_state`], and it must speak for that
-/// UAV (only its agent can write there, so another id is a lie by that agent).
-pub fn check_board_state(board: u32, s: &AgentState, n_uavs: usize) -> Result<(), WireError> {
-    check_state(s, n_uavs)?;
-    if s.id != board {
-        return Err(WireError::Impostor { id: s.id });
-    }
-    Ok(())
 }
 
 /// The wire form of a queued spec.

@@ -19,7 +19,7 @@ fn the_world_process_rejects_a_bad_run_id() {
     let dir = std::env::temp_dir().join(format!("cf-world-test-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("tmp");
     let path = dir.join("s.toml");
-    std::fs::write(&path, world::scenario::DEFAULT_SCENARIO).expect("write");
+    std::fs::write(&path, citymap::scenario::DEFAULT_SCENARIO).expect("write");
     let out = Command::new(env!("CARGO_BIN_EXE_world"))
         .args(["--run-id", "bad/id", "--scenario"])
         .arg(&path)

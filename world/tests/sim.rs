@@ -1,11 +1,11 @@
 //! The simulation core through its public API: determinism, walls, command quarantine,
 //! kinematic limits, the task lifecycle of DESIGN.md §3 and the staleness policy.
 
+use citymap::city::City;
+use citymap::geom::{Vec2, clamp_norm, finite, v2};
+use citymap::rng::Rng;
+use citymap::scenario::{EventRates, Scenario, Target, TaskSpec, TaskType};
 use ipc_types::uav_status;
-use world::city::City;
-use world::geom::{Vec2, clamp_norm, finite, v2};
-use world::rng::Rng;
-use world::scenario::{EventRates, Scenario, Target, TaskSpec, TaskType};
 use world::sim::{self, Env, WorldState};
 use world::task::{Entity, Origin, PatrolGrid, Status};
 

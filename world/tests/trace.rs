@@ -1,8 +1,8 @@
 //! The recorded trace: it round-trips through its bytes, and every kind of damaged file is
 //! rejected with an error that says what is wrong.
 
-use world::geom::v2;
-use world::scenario::{Scenario, Target, TaskSpec, TaskType};
+use citymap::geom::v2;
+use citymap::scenario::{Scenario, Target, TaskSpec, TaskType};
 use world::sim::{self, Env, Pending};
 use world::trace::{FORMAT_VERSION, MAGIC, Recorder, TaskEvent, Trace, TraceError};
 

@@ -27,7 +27,7 @@
 //! of the problem ([`run_rng`]), so `assign` is a pure function of (seed, problem). The
 //! allocator built by [`super::allocator_for`] uses [`DEFAULT_SEED`].
 
-use world::rng::{Rng, splitmix64};
+use citymap::rng::{Rng, splitmix64};
 
 use super::greedy::NearestFirst;
 use super::{Allocator, Problem};

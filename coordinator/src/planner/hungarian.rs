@@ -127,7 +127,7 @@ mod tests {
 
     #[test]
     fn the_hungarian_solution_equals_brute_force_on_random_matrices() {
-        let mut rng = world::rng::Rng::new(42);
+        let mut rng = citymap::rng::Rng::new(42);
         for n in 1..=7 {
             for _ in 0..20 {
                 let cost: Vec<Vec<f64>> = (0..n).map(|_| (0..n).map(|_| rng.range(-50.0, 100.0)).collect()).collect();
@@ -149,7 +149,7 @@ mod tests {
             let mut sut = Hungarian;
             let plan = sut.assign(&problem);
             let best = problem.objective(&plan);
-            let mut rng = world::rng::Rng::new(seed + 100);
+            let mut rng = citymap::rng::Rng::new(seed + 100);
             for _ in 0..200 {
                 let mut other: Vec<Option<usize>> =
                     (0..5).map(|_| if rng.chance(0.2) { None } else { Some(rng.below(4)) }).collect();

@@ -20,11 +20,11 @@ pub mod woa;
 use std::collections::HashMap;
 use std::sync::Arc;
 
+use citymap::city::City;
+use citymap::geom::{Vec2, v2};
+use citymap::grid::DistanceField;
+use citymap::scenario::{Algorithm, PlannerParams, Scenario};
 use ipc_types::{NONE_ID, TaskWire, TickMsg, task_kind, uav_status};
-use world::city::City;
-use world::geom::{Vec2, v2};
-use world::grid::DistanceField;
-use world::scenario::{Algorithm, PlannerParams, Scenario};
 
 /// Cost of an impossible pairing.
 pub const INFEASIBLE: f64 = 1e12;
@@ -266,7 +266,7 @@ pub(crate) mod tests {
 
     /// A random problem of `n` UAVs and `m` unit-capacity tasks (seeded).
     pub fn random_problem(seed: u64, n: usize, m: usize) -> Problem {
-        let mut rng = world::rng::Rng::new(seed);
+        let mut rng = citymap::rng::Rng::new(seed);
         let uavs = (0..n)
             .map(|i| PlanUav { id: i as u32, pos: v2(0.0, 0.0), speed: 10.0, capability: [1.0, 1.0, 1.0], alive: true })
             .collect();

@@ -26,8 +26,8 @@
 
 use std::collections::{HashMap, HashSet};
 
-use world::city::{Axis, City, PlaceKind};
-use world::scenario::{Target, TaskType};
+use citymap::city::{Axis, City, PlaceKind};
+use citymap::scenario::{Target, TaskType};
 
 use super::{Backend, MAX_INPUT_BYTES, MAX_TASKS, ParseError, ParsedTask};
 
@@ -1809,7 +1809,7 @@ impl Backend for Embedded {
 mod tests {
     use super::*;
     use crate::semantic::parse_with;
-    use world::city::CityParams;
+    use citymap::city::CityParams;
 
     fn city() -> City {
         City::generate(&CityParams::default(), 1)
@@ -2248,7 +2248,7 @@ mod tests {
     fn arbitrary_input_never_panics_and_every_task_passes_validation() {
         let c = city();
         let sut = Embedded::new(&c);
-        let mut rng = world::rng::Rng::new(11);
+        let mut rng = citymap::rng::Rng::new(11);
         let words = [
             "patrol",
             "inspect",
@@ -2307,8 +2307,8 @@ mod tests {
                 assert!(!tasks.is_empty() && tasks.len() <= MAX_TASKS);
                 for t in &tasks {
                     assert!(crate::semantic::validate::allowed(t.kind, t.target));
-                    assert!(c.in_map(world::geom::v2(t.x, t.y)) && t.weight > 0.0 && t.weight <= 1.0);
-                    assert!(c.is_free(world::geom::v2(t.x, t.y)), "{text:?} {t:?}");
+                    assert!(c.in_map(citymap::geom::v2(t.x, t.y)) && t.weight > 0.0 && t.weight <= 1.0);
+                    assert!(c.is_free(citymap::geom::v2(t.x, t.y)), "{text:?} {t:?}");
                 }
             }
             let _ = sut.parse(&text);

@@ -11,9 +11,9 @@ pub mod embedded;
 pub mod openai;
 pub mod validate;
 
+use citymap::city::City;
+use citymap::scenario::{Target, TaskSpec, TaskType};
 use serde::Serialize;
-use world::city::City;
-use world::scenario::{Target, TaskSpec, TaskType};
 
 pub use embedded::Embedded;
 

@@ -25,10 +25,10 @@ use std::fmt;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
+use citymap::city::{Axis, City, PlaceKind};
+use citymap::scenario::{Target, TaskType};
 use serde::Deserialize;
 use serde_json::{Value, json};
-use world::city::{Axis, City, PlaceKind};
-use world::scenario::{Target, TaskType};
 
 use super::{Backend, MAX_TASKS, ParseError, ParsedTask};
 

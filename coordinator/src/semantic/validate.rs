@@ -14,9 +14,9 @@
 //! - `weight` is finite and in (0, 1];
 //! - `radius` is finite and positive; one larger than the map's edge is clamped to it.
 
-use world::city::City;
-use world::geom::v2;
-use world::scenario::{Target, TaskType};
+use citymap::city::City;
+use citymap::geom::v2;
+use citymap::scenario::{Target, TaskType};
 
 use super::{MAX_TASKS, ParseError, ParsedTask};
 
@@ -82,7 +82,7 @@ pub fn validate(city: &City, tasks: Vec<ParsedTask>) -> Result<Vec<ParsedTask>, 
 #[allow(clippy::unwrap_used)] // tests may panic on purpose
 mod tests {
     use super::*;
-    use world::city::CityParams;
+    use citymap::city::CityParams;
 
     fn city() -> City {
         City::generate(&CityParams::default(), 1)

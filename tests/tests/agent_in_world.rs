@@ -4,16 +4,16 @@
 
 use std::sync::Arc;
 
+use citymap::city::City;
+use citymap::geom::{Vec2, finite, v2};
+use citymap::rng::Rng;
+use citymap::scenario::{EventRates, Scenario, Target, TaskSpec, TaskType};
 use ipc_types::{
     AgentState, MAX_TASKS, NONE_ID, PROTOCOL_VERSION, TickMsg, UavPose, state_flags, task_kind, uav_status,
 };
 use uav_agent::decide::{Agent, Decision, Observation, select_neighbours};
 use uav_agent::execute::{Limits, predict, safe_setpoint};
 use uav_agent::field;
-use world::city::City;
-use world::geom::{Vec2, finite, v2};
-use world::rng::Rng;
-use world::scenario::{EventRates, Scenario, Target, TaskSpec, TaskType};
 use world::sim::{self, Env, WorldState};
 use world::task::Origin;
 

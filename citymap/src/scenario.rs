@@ -6,7 +6,6 @@
 use serde::{Deserialize, Serialize};
 
 use crate::city::CityParams;
-use crate::traffic::TrafficParams;
 
 /// The built-in default scenario (the file `scenarios/default.toml` of the repository).
 pub const DEFAULT_SCENARIO: &str = include_str!("../../scenarios/default.toml");
@@ -708,6 +707,63 @@ fn line_of_key(text: &str, key: &str) -> Option<usize> {
             l.strip_prefix(key).is_some_and(|rest| rest.trim_start().starts_with('='))
         })
         .map(|i| i + 1)
+}
+
+/// Traffic parameters; [`TrafficParams::sanitized`] clamps silly values.
+#[derive(Clone, Copy, Debug, serde::Serialize, serde::Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrafficParams {
+    /// Number of vehicles to spawn (default 120; at most 5000, fewer if lanes are full).
+    pub vehicles: usize,
+    /// Number of pedestrians to spawn (default 400; at most 20000).
+    pub pedestrians: usize,
+    /// Green time per axis (s, default 25; 1..=600).
+    pub green_s: f64,
+    /// Yellow time per axis (s, default 3; 0..=60).
+    pub yellow_s: f64,
+    /// All-red clearance after each yellow (s, default 2; 0..=60).
+    pub all_red_s: f64,
+    /// Cruise speed limit of vehicles (m/s, default 10; 0.5..=40).
+    pub vehicle_speed: f64,
+    /// Mean walking speed (m/s, default 1.4; 0.1..=5).
+    pub pedestrian_speed: f64,
+}
+
+impl Default for TrafficParams {
+    fn default() -> Self {
+        TrafficParams {
+            vehicles: 120,
+            pedestrians: 400,
+            green_s: 25.0,
+            yellow_s: 3.0,
+            all_red_s: 2.0,
+            vehicle_speed: 10.0,
+            pedestrian_speed: 1.4,
+        }
+    }
+}
+
+impl TrafficParams {
+    /// A copy with every field clamped to a sane range (non-finite values take defaults).
+    pub fn sanitized(&self) -> TrafficParams {
+        let d = TrafficParams::default();
+        let f = |v: f64, def: f64, lo: f64, hi: f64| if v.is_finite() { v.clamp(lo, hi) } else { def };
+        TrafficParams {
+            vehicles: self.vehicles.min(5000),
+            pedestrians: self.pedestrians.min(20_000),
+            green_s: f(self.green_s, d.green_s, 1.0, 600.0),
+            yellow_s: f(self.yellow_s, d.yellow_s, 0.0, 60.0),
+            all_red_s: f(self.all_red_s, d.all_red_s, 0.0, 60.0),
+            vehicle_speed: f(self.vehicle_speed, d.vehicle_speed, 0.5, 40.0),
+            pedestrian_speed: f(self.pedestrian_speed, d.pedestrian_speed, 0.1, 5.0),
+        }
+    }
+
+    /// Length of one full signal cycle (s): both axes' green + yellow + all-red.
+    pub fn cycle_s(&self) -> f64 {
+        let p = self.sanitized();
+        2.0 * (p.green_s + p.yellow_s + p.all_red_s)
+    }
 }
 
 #[cfg(test)]
