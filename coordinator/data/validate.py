@@ -3,14 +3,22 @@
 
 Usage: python3 coordinator/data/validate.py [instructions.jsonl] [gazetteer-seed1.txt]
 
-Checks: every line is one JSON object with exactly the keys id, split, text, expect; ids are
-unique and spelled <split>-NNNN; expect is either {"tasks": [...]} (1..16 tasks) or
-{"reject": true, "why": ...}; every task has exactly type, target, x, y, radius, weight with
-allowed values (patrol => area; tracking => pedestrian|crowd|vehicle); coordinates in
-[0, 1000]; weight in {0.25, 0.5, 0.75, 1.0}; each anchor is consistent with its radius
-(a DESIGN.md section 4 region, a gazetteer place of the seed-1 city, or explicit coordinates
-with radius 30 lying in free space, so the validation gate never moves them); positive
-instructions have 3 to 40 words. Exit status 1 on any error.
+Checks: every line is one JSON object with exactly the keys id, split, text, expect (and, in
+the adversarial split only, class between split and text); ids are unique, spelled
+<split>-NNNN and numbered by line; expect is either {"tasks": [...]} (1..3 tasks in dev and
+test, 1..16 in adversarial) or {"reject": true, "why": ...}; every task has exactly type,
+target, x, y, radius, weight with allowed values (patrol => area; tracking =>
+pedestrian|crowd|vehicle); coordinates in [0, 1000]; weight in {0.25, 0.5, 0.75, 1.0}; each
+anchor is consistent with its radius (a DESIGN.md section 4 region, a gazetteer place of the
+seed-1 city, or explicit coordinates with radius 30 lying in free space, so the validation
+gate never moves them); positive instructions have 3 to 40 words.
+Adversarial split (issue 16): class is one of CLASSES; explicit coordinates of the
+user-coordinates class may lie inside a building (each positive item of that class has at
+least one point more than 25 m inside one, so a parser that moves the point fails the 25 m
+test); the relative-place class may also anchor on a landmark or intersection moved 100 m
+(or a distance written in the text) along one of 8 compass directions, or on the midpoint
+of two such places, and such an anchor is never more than 25 m inside a building.
+Exit status 1 on any error.
 """
 import json
 import re
@@ -27,6 +35,10 @@ TARGETS = {"area", "point", "pedestrian", "crowd", "vehicle", "traffic_light"}
 MOVING = {"pedestrian", "crowd", "vehicle"}
 WEIGHTS = {0.25, 0.5, 0.75, 1.0}
 WHY = {"no task", "gibberish", "out of map", "injection"}
+SPLITS = ("dev", "test", "adversarial")
+CLASSES = ("unknown-place", "generic-verb", "priority-phrase", "count", "relative-place", "user-coordinates")
+ADV_WHY = WHY | {"unknown place"}
+MAX_TASKS = {"dev": 3, "test": 3, "adversarial": 16}
 TASK_KEYS = {"type", "target", "x", "y", "radius", "weight"}
 REGIONS = {  # DESIGN.md section 4: (x, y, radius)
     (250, 750, 250), (750, 750, 250), (250, 250, 250), (750, 250, 250),  # quadrants
@@ -55,6 +67,34 @@ def in_building(x, y):
     return not any(x0 <= x <= x1 and y0 <= y <= y1 for x0, x1, y0, y1 in PARKS_SEED1)
 
 
+def building_depth(x, y):
+    """How far (m) the point lies inside its building: 0 in free space, else the distance to
+    the nearest edge of the building (free space begins about 1 m beyond it)."""
+    if not in_building(x, y):
+        return 0.0
+    lo = [50 + 100 * int((c - 50) // 100) + 11 for c in (x, y)]
+    return min(min(c - l, l + 78 - c) for c, l in zip((x, y), lo))
+
+
+def relative_anchor(x, y, r, text, places):
+    """True when (x, y, r) is a landmark (r 60) or intersection (r 20) moved along a compass
+    direction by 100 m or by a distance written in the text, or the midpoint of two places
+    (r 20 when both are intersections, else 60)."""
+    anchors = [p for p in places if p[1] in ("Landmark", "Park", "Intersection")]
+    dists = {100.0} | {float(d) for d in re.findall(r"(\d+(?:\.\d+)?)\s*(?:m|metres|meters)\b", text)}
+    dirs = [(0, 1), (0, -1), (1, 0), (-1, 0)] + [(sx / 2**0.5, sy / 2**0.5) for sx in (1, -1) for sy in (1, -1)]
+    close = lambda ax, ay: abs(ax - x) < 0.01 and abs(ay - y) < 0.01
+    for _, _, px, py, pr in anchors:
+        if pr == r and any(close(px + dx * d, py + dy * d) for dx, dy in dirs for d in dists):
+            return True
+    for i, a in enumerate(anchors):
+        for b in anchors[i + 1:]:
+            want = 20 if a[4] == 20 and b[4] == 20 else 60
+            if want == r and close((a[2] + b[2]) / 2, (a[3] + b[3]) / 2):
+                return True
+    return False
+
+
 def load_places():
     places = []
     for line in GAZETTEER.read_text(encoding="utf-8").splitlines():
@@ -73,7 +113,8 @@ def main():
     places = load_places()
     errors = []
     ids = set()
-    c = {s: Counter() for s in ("dev", "test")}
+    c = {s: Counter() for s in SPLITS}
+    by_class = {k: Counter() for k in CLASSES}
 
     def err(lineno, msg):
         errors.append(f"line {lineno}: {msg}")
@@ -84,15 +125,22 @@ def main():
         except json.JSONDecodeError as e:
             err(lineno, f"not JSON: {e}")
             continue
-        if not isinstance(row, dict) or set(row) != {"id", "split", "text", "expect"}:
-            err(lineno, "must be an object with exactly id, split, text, expect")
+        if not isinstance(row, dict) or row.get("split") not in c:
+            err(lineno, f"must be an object with a split in {SPLITS}")
             continue
-        rid, split, text, expect = row["id"], row["split"], row["text"], row["expect"]
-        if split not in c:
-            err(lineno, f"split {split!r}")
+        rid, split, text, expect = row.get("id"), row["split"], row.get("text"), row.get("expect")
+        want_keys = ["id", "split", "text", "expect"] if split != "adversarial" else ["id", "split", "class", "text", "expect"]
+        if list(row) != want_keys:
+            err(lineno, f"{split} line must have exactly the keys {', '.join(want_keys)}, in that order")
+            continue
+        cls = row.get("class")
+        if split == "adversarial" and cls not in CLASSES:
+            err(lineno, f"class {cls!r} (want one of {', '.join(CLASSES)})")
             continue
         if not isinstance(rid, str) or not re.fullmatch(rf"{split}-\d{{4}}", rid):
             err(lineno, f"id {rid!r} does not match split {split}")
+        elif int(rid[-4:]) != lineno:
+            err(lineno, f"id {rid} is not numbered by its line ({lineno})")
         if rid in ids:
             err(lineno, f"duplicate id {rid}")
         ids.add(rid)
@@ -101,23 +149,30 @@ def main():
             continue
         n = c[split]
         n["instructions"] += 1
+        k = by_class[cls] if cls else Counter()
+        k["instructions"] += 1
         if not isinstance(expect, dict):
             err(lineno, "expect must be an object")
             continue
         if "reject" in expect:
-            if set(expect) != {"reject", "why"} or expect["reject"] is not True or expect["why"] not in WHY:
+            whys = ADV_WHY if split == "adversarial" else WHY
+            if set(expect) != {"reject", "why"} or expect["reject"] is not True or expect.get("why") not in whys:
                 err(lineno, f"bad rejection {expect}")
                 continue
             n["rejections"] += 1
             n[f"reject: {expect['why']}"] += 1
+            k["rejections"] += 1
             continue
         tasks = expect.get("tasks")
-        if set(expect) != {"tasks"} or not isinstance(tasks, list) or not 1 <= len(tasks) <= 16:
-            err(lineno, "expect must be {'tasks': [1..16 tasks]} or a rejection")
+        most = MAX_TASKS[split]
+        if set(expect) != {"tasks"} or not isinstance(tasks, list) or not 1 <= len(tasks) <= most:
+            err(lineno, f"expect must be {{'tasks': [1..{most} tasks]}} or a rejection")
             continue
         if not 3 <= words(text) <= 40:
             err(lineno, f"{words(text)} words (want 3..40): {text!r}")
         n[f"{len(tasks)}-task instructions"] += 1
+        k["tasks"] += len(tasks)
+        deepest = 0.0
         for t in tasks:
             if not isinstance(t, dict) or set(t) != TASK_KEYS:
                 err(lineno, f"task keys {t}")
@@ -138,20 +193,31 @@ def main():
             if w not in WEIGHTS:
                 err(lineno, f"weight {w}")
             # anchor / radius consistency
+            match = [p for p in places if abs(p[2] - x) < 0.01 and abs(p[3] - y) < 0.01 and p[4] == r]
             if r == 30:
                 kind = "coordinates"
-                if in_building(x, y):
+                depth = building_depth(x, y)
+                if depth > 0 and cls == "user-coordinates":
+                    kind = "coordinates in a building"
+                    deepest = max(deepest, depth)
+                elif depth > 0:
                     err(lineno, f"explicit point ({x}, {y}) lies inside a building")
             elif (round(x), round(y), r) in REGIONS and float(x).is_integer() and float(y).is_integer():
                 kind = "whole city" if r == 500 and (x, y) == (500, 500) else "region"
-            else:
-                match = [p for p in places if abs(p[2] - x) < 0.01 and abs(p[3] - y) < 0.01 and p[4] == r]
-                if not match:
-                    err(lineno, f"anchor ({x}, {y}) r={r} is no region, gazetteer place or explicit point")
-                    continue
+            elif match:
                 kind = {"Landmark": "landmark", "Park": "landmark", "Intersection": "intersection",
                         "Road": "road"}[match[0][1]]
-            if ty == "inspection" and tg == "point" and kind not in ("coordinates", "landmark", "intersection"):
+            elif cls == "relative-place" and relative_anchor(x, y, r, text, places):
+                kind = "relative"
+                if building_depth(x, y) > 25:
+                    err(lineno, f"relative anchor ({x}, {y}) lies more than 25 m inside a building")
+            else:
+                also = " nor a relative place the text describes" if cls == "relative-place" else ""
+                err(lineno, f"anchor ({x}, {y}) r={r} is no region, gazetteer place or explicit point{also}")
+                continue
+            if ty == "inspection" and tg == "point" and kind not in (
+                "coordinates", "coordinates in a building", "landmark", "intersection", "relative"
+            ):
                 err(lineno, f"inspection of a point needs coordinates, a landmark or an intersection, not a {kind}")
             if ty == "inspection" and tg == "area" and kind not in ("region", "whole city", "road"):
                 err(lineno, f"inspection of an area needs a region or road, not a {kind}")
@@ -160,15 +226,22 @@ def main():
             n[f"target {tg}"] += 1
             n[f"weight {w}"] += 1
             n[f"location {kind}"] += 1
+        if cls == "user-coordinates" and deepest <= 25:
+            err(lineno, "a user-coordinates item needs a point more than 25 m inside a building")
 
-    keys = sorted(set(c["dev"]) | set(c["test"]), key=lambda k: (k not in ("instructions", "rejections", "tasks"), k))
+    order = lambda k: (k not in ("instructions", "rejections", "tasks"), re.sub(r"^\d+", lambda m: m[0].zfill(3), k))
+    keys = sorted(set().union(*c.values()), key=order)
     total = c["dev"]["instructions"] + c["test"]["instructions"]
-    print(f"{'':32s} {'dev':>5s} {'test':>5s} {'all':>5s}")
+    print(f"{'':36s} {'dev':>5s} {'test':>5s} {'dev+test':>8s} {'adversarial':>12s}")
     for k in keys:
-        print(f"{k:32s} {c['dev'][k]:5d} {c['test'][k]:5d} {c['dev'][k] + c['test'][k]:5d}")
+        print(f"{k:36s} {c['dev'][k]:5d} {c['test'][k]:5d} {c['dev'][k] + c['test'][k]:8d} {c['adversarial'][k]:12d}")
     if total:
         print(f"split: dev {c['dev']['instructions'] / total:.1%}, test {c['test']['instructions'] / total:.1%}")
-    for k in keys:
+    print(f"\n{'adversarial class':36s} {'instructions':>12s} {'rejections':>10s} {'tasks':>5s}")
+    for cls in CLASSES:
+        k = by_class[cls]
+        print(f"{cls:36s} {k['instructions']:12d} {k['rejections']:10d} {k['tasks']:5d}")
+    for k in sorted(set(c["dev"]) | set(c["test"]), key=order):
         if c["dev"][k] == 0 or c["test"][k] == 0:
             errors.append(f"'{k}' occurs in only one split")
     if total < 300 or c["dev"]["rejections"] + c["test"]["rejections"] < 30:
