@@ -11,6 +11,7 @@
 //! randomness only from seeded [`rng::Rng`] streams. Parsing a scenario takes text; reading
 //! the file is the caller's job.
 
+pub mod charging;
 pub mod city;
 pub mod geom;
 pub mod grid;

@@ -22,11 +22,12 @@ pub struct Scenario {
     pub duration_s: f64,
     /// Simulation step (s).
     pub tick_s: f64,
-    /// Agents hear neighbours only within this radius (m).
-    pub comm_radius_m: f64,
-    /// Probability that one neighbour state is lost on its way, per tick and pair.
+    /// Who hears whom, how late; the centralized baselines' ground station.
     #[serde(default)]
-    pub packet_loss: f64,
+    pub radio: RadioParams,
+    /// Charging pads and battery swaps (used when the fleet has batteries).
+    #[serde(default)]
+    pub charging: ChargingParams,
     #[serde(default)]
     pub city: CityParams,
     #[serde(default)]
@@ -163,6 +164,27 @@ pub struct FleetEntry {
     pub sensing_radius: f64,
     /// Capability per task type.
     pub capability: Capability,
+    /// Battery capacity (kJ); 0 = no battery model (the UAV never runs down).
+    #[serde(default)]
+    pub battery_kj: f64,
+    /// Energy drawn per metre flown (J/m), on top of `hover_w`.
+    #[serde(default)]
+    pub drain_j_per_m: f64,
+    /// Power drawn while aloft, hovering or not (W).
+    #[serde(default)]
+    pub hover_w: f64,
+}
+
+impl FleetEntry {
+    /// Does this type carry a battery that runs down?
+    pub fn has_battery(&self) -> bool {
+        self.battery_kj > 0.0
+    }
+
+    /// Energy (J) to fly `metres` taking `seconds`.
+    pub fn energy_j(&self, metres: f64, seconds: f64) -> f64 {
+        self.drain_j_per_m * metres + self.hover_w * seconds
+    }
 }
 
 /// Capability of a UAV type per task type, each in [0, 1]. Zero means it cannot serve it.
@@ -272,6 +294,9 @@ pub struct TaskParams {
     pub patrol_coverage: f64,
     /// Most tasks alive at once (new ones beyond this wait).
     pub max_live: usize,
+    /// Tracking: the ground sensor reports the target's position every this many seconds
+    /// (in the task broadcast); between reports only UAVs that see it know where it is.
+    pub target_report_s: f64,
 }
 
 impl Default for TaskParams {
@@ -287,6 +312,7 @@ impl Default for TaskParams {
             tracking_time_s: 60.0,
             patrol_coverage: 0.9,
             max_live: ipc_types::MAX_TASKS,
+            target_report_s: 5.0,
         }
     }
 }
@@ -334,6 +360,77 @@ impl Default for EventRates {
         }
     }
 }
+
+/// The radio every UAV and the ground station obey (DESIGN.md §2).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RadioParams {
+    /// Agents hear neighbours only within this radius (m).
+    pub comm_radius_m: f64,
+    /// Probability that one message is lost, per tick and pair: neighbour states, and the
+    /// ground station's assignments alike.
+    pub packet_loss: f64,
+    /// Neighbour states arrive this many ticks late: at tick k an agent hears the states of
+    /// tick k − 1 − `latency_ticks`.
+    pub latency_ticks: u32,
+    /// The centralized baselines' ground station: where it stands (m) ...
+    pub station: [f64; 2],
+    /// ... and how far it reaches (m): a UAV farther away receives no assignment and keeps
+    /// its last one.
+    pub station_range_m: f64,
+    /// An assignment reaches a UAV this many ticks after the tick it was planned from (the
+    /// plan of tick k is used at tick k + 1 + `assignment_latency_ticks`).
+    pub assignment_latency_ticks: u32,
+}
+
+/// Longest radio latency a scenario may ask for (ticks); the state boards keep this many
+/// slots plus two.
+pub const MAX_LATENCY_TICKS: u32 = 100;
+
+impl Default for RadioParams {
+    fn default() -> Self {
+        Self {
+            comm_radius_m: 400.0,
+            packet_loss: 0.0,
+            latency_ticks: 0,
+            station: [500.0, 500.0],
+            station_range_m: 1000.0,
+            assignment_latency_ticks: 0,
+        }
+    }
+}
+
+impl RadioParams {
+    /// Can a UAV at `p` hear the ground station?
+    pub fn station_reaches(&self, p: [f64; 2]) -> bool {
+        let (dx, dy) = (p[0] - self.station[0], p[1] - self.station[1]);
+        (dx * dx + dy * dy).sqrt() <= self.station_range_m
+    }
+}
+
+/// Charging pads, where a UAV's battery is swapped (DESIGN.md §3, dynamic capability).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ChargingParams {
+    /// Pad positions (m). Empty: four pads at the free points nearest the quadrants' centres.
+    pub pads: Vec<[f64; 2]>,
+    /// A UAV within this distance of a pad, slower than the hover speed, is on it (m).
+    pub pad_radius_m: f64,
+    /// Time a battery swap takes (s); the UAV leaves with a full battery.
+    pub swap_s: f64,
+    /// Share of the capacity a UAV keeps in reserve when it decides whether it can serve a
+    /// task and still reach a pad.
+    pub reserve: f64,
+}
+
+impl Default for ChargingParams {
+    fn default() -> Self {
+        Self { pads: Vec::new(), pad_radius_m: 5.0, swap_s: 20.0, reserve: 0.1 }
+    }
+}
+
+/// Most charging pads a scenario may list.
+pub const MAX_PADS: usize = 64;
 
 /// How the world waits for its agents in process mode.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -524,6 +621,65 @@ impl Scenario {
         self.fleet.iter().flat_map(|f| std::iter::repeat_n(f, f.count)).collect()
     }
 
+    /// Check the radio, the batteries and the charging pads.
+    fn validate_radio_and_energy(&self, source: Option<&str>) -> Result<(), ScenarioError> {
+        let bad = |key: &str, reason: String| {
+            let line = source.and_then(|s| line_of_key(s, key)).map(|l| format!(" (line {l})")).unwrap_or_default();
+            Err(ScenarioError::Invalid { key: key.to_owned(), line, reason })
+        };
+        let r = &self.radio;
+        if !(r.comm_radius_m.is_finite() && r.comm_radius_m > 0.0) {
+            return bad("comm_radius_m", format!("must be a positive number, got {}", r.comm_radius_m));
+        }
+        if !(0.0..=1.0).contains(&r.packet_loss) {
+            return bad("packet_loss", format!("must be within [0, 1], got {}", r.packet_loss));
+        }
+        for (key, v) in [("latency_ticks", r.latency_ticks), ("assignment_latency_ticks", r.assignment_latency_ticks)] {
+            if v > MAX_LATENCY_TICKS {
+                return bad(key, format!("at most {MAX_LATENCY_TICKS} ticks, got {v}"));
+            }
+        }
+        if !r.station.iter().all(|v| v.is_finite()) {
+            return bad("station", format!("must be a finite point, got {:?}", r.station));
+        }
+        if !(r.station_range_m >= 0.0) {
+            return bad("station_range_m", format!("must be a number ≥ 0, got {}", r.station_range_m));
+        }
+        for f in &self.fleet {
+            for (key, v) in [("battery_kj", f.battery_kj), ("drain_j_per_m", f.drain_j_per_m), ("hover_w", f.hover_w)] {
+                if !(v.is_finite() && v >= 0.0) {
+                    return bad(key, format!("must be a finite number ≥ 0, got {v}"));
+                }
+            }
+            if f.has_battery() && f.energy_j(1.0, 1.0) <= 0.0 {
+                return bad("battery_kj", "a battery needs drain_j_per_m or hover_w above 0".into());
+            }
+        }
+        let c = &self.charging;
+        if c.pads.len() > MAX_PADS {
+            return bad("pads", format!("at most {MAX_PADS} pads, got {}", c.pads.len()));
+        }
+        for (i, p) in c.pads.iter().enumerate() {
+            let inside = p.iter().all(|v| v.is_finite() && (0.0..=self.city.size_m).contains(v));
+            if !inside {
+                return bad("pads", format!("pad {i} at {p:?} is not on the map (0..{} m)", self.city.size_m));
+            }
+        }
+        if !(c.pad_radius_m.is_finite() && c.pad_radius_m > 0.0) {
+            return bad("pad_radius_m", format!("must be a positive number, got {}", c.pad_radius_m));
+        }
+        if !(c.swap_s.is_finite() && c.swap_s > 0.0) {
+            return bad("swap_s", format!("must be a positive number, got {}", c.swap_s));
+        }
+        if !(0.0..0.9).contains(&c.reserve) {
+            return bad("reserve", format!("must be within [0, 0.9), got {}", c.reserve));
+        }
+        if !(self.tasks.target_report_s.is_finite() && self.tasks.target_report_s > 0.0) {
+            return bad("target_report_s", format!("must be a positive number, got {}", self.tasks.target_report_s));
+        }
+        Ok(())
+    }
+
     /// Check ranges. `source` (the text) is used to name the line of a bad key.
     pub fn validate(&self, source: Option<&str>) -> Result<(), ScenarioError> {
         let bad = |key: &str, reason: String| {
@@ -544,8 +700,7 @@ impl Scenario {
         if self.duration_s / self.tick_s > 10_000_000.0 {
             return bad("duration_s", "more than ten million ticks".into());
         }
-        pos("comm_radius_m", self.comm_radius_m)?;
-        unit("packet_loss", self.packet_loss)?;
+        self.validate_radio_and_energy(source)?;
         pos("size_m", self.city.size_m)?;
         if self.city.size_m > 20_000.0 {
             return bad("size_m", format!("at most 20000 m, got {}", self.city.size_m));

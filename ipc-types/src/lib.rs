@@ -17,8 +17,13 @@ pub mod check;
 /// 2: agent states travel on sharded services (`agent-state/<shard>`); 3: [`AgentCommand`]
 /// carries an external pose and [`command_flags`]; 4: agent states live on one blackboard
 /// per UAV and agent incarnation (`state/<id>/<board>`, keys [`board_key`]) instead of
-/// publish-subscribe; [`UavPose::board`] and [`AgentCommand::board`] name the board.
-pub const PROTOCOL_VERSION: u32 = 4;
+/// publish-subscribe; [`UavPose::board`] and [`AgentCommand::board`] name the board;
+/// 5: the information rule (DESIGN.md §2): [`TaskWire`] carries operator knowledge only (no
+/// progress, no swept cells, a service-independent urgency), [`TickMsg::sightings`] carry
+/// each UAV's own sensing, [`AgentState`] carries mergeable belief summaries
+/// ([`SweepBelief`], [`ServiceBelief`]), [`UavPose`] the battery charge, and the ground
+/// station's view goes to the planner alone ([`StationMsg`]).
+pub const PROTOCOL_VERSION: u32 = 5;
 
 /// The keys of a UAV's state blackboard (`state/<id>/<board>`): two [`AgentState`] slots written in
 /// turn by tick parity, so that the state of tick k − 1 is still readable while its agent
@@ -99,6 +104,16 @@ pub mod uav_status {
     pub const HOLDING: u8 = 1;
     /// Given up: it no longer serves tasks and leaves the swarm's view.
     pub const LOST: u8 = 2;
+    /// Its battery ran flat: landed where it was, out of service for good (never revived).
+    pub const FLAT: u8 = 3;
+}
+
+/// Bits of [`UavPose::flags`]: what the UAV's own telemetry says of its mode.
+pub mod pose_flags {
+    /// On a charging pad, its battery being swapped.
+    pub const AT_PAD: u32 = 1;
+    /// Its agent reported it is heading to a pad to charge (from [`super::command_flags::RETURNING`]).
+    pub const RETURNING: u32 = 2;
 }
 
 /// One UAV's true pose, as the world's sensors give it to that UAV's agent.
@@ -114,17 +129,33 @@ pub struct UavPose {
     /// The state board this UAV's agent writes (`state/<id>/<board>`), as its hello told the
     /// world; [`NO_BOARD`] before any.
     pub board: u16,
+    /// [`pose_flags`].
+    pub flags: u32,
+    pub _pad: u32,
     pub pos: [f64; 2],
     pub vel: [f64; 2],
+    /// Battery charge as a share of capacity, `[0, 1]` (1 when the scenario has no battery).
+    pub charge: f64,
 }
 
 impl UavPose {
     /// An all-zero pose (used to fill unused slots).
-    pub const EMPTY: Self =
-        Self { id: NONE_ID, kind: 0, status: uav_status::LOST, board: NO_BOARD, pos: [0.0; 2], vel: [0.0; 2] };
+    pub const EMPTY: Self = Self {
+        id: NONE_ID,
+        kind: 0,
+        status: uav_status::LOST,
+        board: NO_BOARD,
+        flags: 0,
+        _pad: 0,
+        pos: [0.0; 2],
+        vel: [0.0; 2],
+        charge: 0.0,
+    };
 }
 
-/// One live task as published by the world every tick.
+/// One live task as the operator's ground station broadcasts it every tick: what an operator
+/// knows without watching the swarm (DESIGN.md §2, the information rule). No service state:
+/// which cells are swept, how far a service has got and who serves what stay in the world.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
 #[type_name("coordfield::TaskWire")]
@@ -135,26 +166,32 @@ pub struct TaskWire {
     /// [`target_class`].
     pub target: u8,
     pub _pad: [u8; 2],
-    /// The task's anchor (moves with its entity for tracking tasks), map metres.
+    /// The task's anchor, map metres. For tracking, the target's position as the ground
+    /// sensor last reported it (at `reported_at`).
     pub pos: [f64; 2],
-    /// The anchor's velocity (m/s), non-zero for moving targets.
+    /// The target's velocity at that report (m/s); zero for fixed anchors.
     pub vel: [f64; 2],
+    /// Sim time of the report `pos`/`vel` hold (tracking); the release time otherwise.
+    pub reported_at: f64,
     /// Service radius (m): for patrol the area's radius.
     pub radius: f64,
-    /// Influence radius σ of the task's potential (m).
+    /// Influence radius σ of the task's potential (m); grows with age only.
     pub sigma: f64,
-    /// Current urgency `w_j(t)`.
+    /// Broadcast urgency `w_j(t)`: base priority aged by the time since release. It does not
+    /// depend on service (service consumes urgency only in each agent's own belief).
     pub urgency: f64,
-    /// Service delivered so far, in `[0, 1]`.
-    pub progress: f64,
+    /// Sim time of release (s).
+    pub released_at: f64,
+    /// Sim time of the deadline (s).
+    pub deadline: f64,
+    /// Service the task needs (s): dwell for inspection, time in view for tracking; 0 for patrol.
+    pub service_s: f64,
     /// Patrol only: south-west corner of the sweep grid.
     pub grid_origin: [f64; 2],
     /// Patrol only: side of one sweep cell (m).
     pub cell_size: f64,
     /// Patrol only: bit `iy * PATROL_GRID + ix` set when that cell belongs to the area.
     pub cells: u64,
-    /// Patrol only: bit set when that cell has been swept.
-    pub swept: u64,
 }
 
 impl TaskWire {
@@ -166,15 +203,40 @@ impl TaskWire {
         _pad: [0; 2],
         pos: [0.0; 2],
         vel: [0.0; 2],
+        reported_at: 0.0,
         radius: 0.0,
         sigma: 0.0,
         urgency: 0.0,
-        progress: 0.0,
+        released_at: 0.0,
+        deadline: 0.0,
+        service_s: 0.0,
         grid_origin: [0.0; 2],
         cell_size: 0.0,
         cells: 0,
-        swept: 0,
     };
+}
+
+/// Most sightings one tick carries (all UAVs together).
+pub const MAX_SIGHTINGS: usize = 256;
+
+/// Most sightings of one UAV in one tick (the nearest targets first).
+pub const MAX_SIGHTINGS_PER_UAV: usize = 4;
+
+/// "UAV `uav`'s own sensors see the target of tracking task `task` at `pos`": each UAV's own
+/// sensing, within its sensing radius. An agent reads only its own sightings.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[type_name("coordfield::Sighting")]
+pub struct Sighting {
+    pub uav: u32,
+    pub task: u32,
+    pub pos: [f64; 2],
+    pub vel: [f64; 2],
+}
+
+impl Sighting {
+    /// An unused slot.
+    pub const EMPTY: Self = Self { uav: NONE_ID, task: NONE_ID, pos: [0.0; 2], vel: [0.0; 2] };
 }
 
 /// Bits of [`TickMsg::flags`].
@@ -198,8 +260,23 @@ pub struct TickMsg {
     pub sent_ns: u64,
     pub n_uavs: u32,
     pub n_tasks: u32,
+    /// Valid entries of `sightings`, sorted by UAV id.
+    pub n_sightings: u32,
+    /// Sightings that did not fit (`MAX_SIGHTINGS` or `MAX_SIGHTINGS_PER_UAV`).
+    pub sightings_dropped: u32,
     pub uavs: [UavPose; MAX_UAVS],
     pub tasks: [TaskWire; MAX_TASKS],
+    pub sightings: [Sighting; MAX_SIGHTINGS],
+}
+
+impl TickMsg {
+    /// The sightings of UAV `id` (a slice of the sorted table).
+    pub fn sightings_of(&self, id: u32) -> &[Sighting] {
+        let all = &self.sightings[..(self.n_sightings as usize).min(MAX_SIGHTINGS)];
+        let lo = all.partition_point(|s| s.uav < id);
+        let hi = all.partition_point(|s| s.uav <= id);
+        &all[lo..hi]
+    }
 }
 
 impl TickMsg {
@@ -213,8 +290,11 @@ impl TickMsg {
         sent_ns: 0,
         n_uavs: 0,
         n_tasks: 0,
+        n_sightings: 0,
+        sightings_dropped: 0,
         uavs: [UavPose::EMPTY; MAX_UAVS],
         tasks: [TaskWire::EMPTY; MAX_TASKS],
+        sightings: [Sighting::EMPTY; MAX_SIGHTINGS],
     };
 }
 
@@ -240,6 +320,58 @@ pub struct Claim {
 impl Claim {
     /// An unused slot.
     pub const EMPTY: Self = Self { task: NONE_ID, holder: NONE_ID, tick: 0, dist: 0.0, serving: 0, _pad: [0; 7] };
+}
+
+/// Most patrol-sweep summaries one state relays.
+pub const MAX_SWEEPS: usize = 32;
+
+/// "These cells of patrol task `task` are swept, as far as I know": OR-merged by every
+/// receiver, so beliefs of a patrol area's sweep converge across the radio graph hop by hop.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[type_name("coordfield::SweepBelief")]
+pub struct SweepBelief {
+    pub task: u32,
+    pub _pad: u32,
+    /// Bit `iy * PATROL_GRID + ix` set when that cell is known swept.
+    pub swept: u64,
+}
+
+impl SweepBelief {
+    /// An unused slot.
+    pub const EMPTY: Self = Self { task: NONE_ID, _pad: 0, swept: 0 };
+}
+
+/// Most service summaries (inspection and tracking) one state relays.
+pub const MAX_SERVICE: usize = 32;
+
+/// Bits of [`ServiceBelief::flags`].
+pub mod service_flags {
+    /// `target_pos`, `target_vel` and `target_t` hold a sighting of the task's target.
+    pub const HAS_TARGET: u32 = 1;
+}
+
+/// "Task `task` has had `done_s` seconds of service, and its target was at `target_pos` at
+/// `target_t`, as far as I know": `done_s` merges by maximum (service only grows), the target
+/// by latest time.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[type_name("coordfield::ServiceBelief")]
+pub struct ServiceBelief {
+    pub task: u32,
+    /// [`service_flags`].
+    pub flags: u32,
+    pub done_s: f64,
+    pub target_pos: [f64; 2],
+    pub target_vel: [f64; 2],
+    /// Sim time of the sighting (s).
+    pub target_t: f64,
+}
+
+impl ServiceBelief {
+    /// An unused slot.
+    pub const EMPTY: Self =
+        Self { task: NONE_ID, flags: 0, done_s: 0.0, target_pos: [0.0; 2], target_vel: [0.0; 2], target_t: 0.0 };
 }
 
 /// Bits of [`AgentState::flags`].
@@ -284,9 +416,17 @@ pub struct AgentState {
     pub sent_ns: u64,
     /// Number of valid entries in `claims`.
     pub n_claims: u32,
+    /// Number of valid entries in `sweeps`.
+    pub n_sweeps: u32,
+    /// Number of valid entries in `service`.
+    pub n_service: u32,
     pub _pad2: u32,
     /// Claims this agent knows of (its own first), relayed to its neighbours.
     pub claims: [Claim; MAX_CLAIMS],
+    /// What this agent believes of the patrol areas' sweep (its own sensing and gossip).
+    pub sweeps: [SweepBelief; MAX_SWEEPS],
+    /// What this agent believes of the inspections' and tracks' service and targets.
+    pub service: [ServiceBelief; MAX_SERVICE],
 }
 
 /// Bits of [`AgentCommand::flags`].
@@ -297,6 +437,8 @@ pub mod command_flags {
     /// The external vehicle's telemetry stopped for longer than the agent's timeout: the world
     /// marks this UAV lost.
     pub const VEHICLE_LOST: u32 = 2;
+    /// The UAV is heading to a charging pad (its capability is zero until it has charged).
+    pub const RETURNING: u32 = 4;
 }
 
 /// The velocity an agent wants its UAV to fly during tick `tick`. Agent → world.
@@ -344,8 +486,12 @@ impl AgentState {
             phi: 0.0,
             sent_ns: 0,
             n_claims: 0,
+            n_sweeps: 0,
+            n_service: 0,
             _pad2: 0,
             claims: [Claim::EMPTY; MAX_CLAIMS],
+            sweeps: [SweepBelief::EMPTY; MAX_SWEEPS],
+            service: [ServiceBelief::EMPTY; MAX_SERVICE],
         }
     }
 }
@@ -392,6 +538,45 @@ impl AssignmentMsg {
         Self { version: PROTOCOL_VERSION, n_uavs: 0, plan_tick: 0, compute_ns: 0, task_of: [NONE_ID; MAX_UAVS] };
 }
 
+/// The service state of one live task as a centralized baseline's ground station sees it.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[type_name("coordfield::TaskService")]
+pub struct TaskService {
+    pub id: u32,
+    pub _pad: u32,
+    /// Service delivered so far, in `[0, 1]`.
+    pub progress: f64,
+    /// Urgency including what service consumed and the aging while unserved.
+    pub urgency: f64,
+    /// Patrol only: bit set when that cell has been swept.
+    pub swept: u64,
+}
+
+impl TaskService {
+    /// An unused slot.
+    pub const EMPTY: Self = Self { id: NONE_ID, _pad: 0, progress: 0.0, urgency: 0.0, swept: 0 };
+}
+
+/// The ground station's view of every live task's service, for tick `tick`. World → the
+/// centralized baselines' planner only: a centralized system may see what its ground
+/// station integrates from telemetry. No agent opens this service (the information rule).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[type_name("coordfield::StationMsg")]
+pub struct StationMsg {
+    pub version: u32,
+    pub n_tasks: u32,
+    pub tick: u64,
+    /// Entries in the order of the tick's `tasks`.
+    pub tasks: [TaskService; MAX_TASKS],
+}
+
+impl StationMsg {
+    /// Nothing known.
+    pub const EMPTY: Self = Self { version: PROTOCOL_VERSION, n_tasks: 0, tick: 0, tasks: [TaskService::EMPTY; MAX_TASKS] };
+}
+
 /// A task to create, from a parsed instruction. Coordinator → world.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
@@ -432,6 +617,8 @@ pub struct ServiceNames {
     pub command_event: String,
     pub task_spec: String,
     pub assignment: String,
+    /// The ground station's service view, for the centralized planner only.
+    pub station: String,
 }
 
 impl ServiceNames {
@@ -446,6 +633,7 @@ impl ServiceNames {
             command_event: format!("{base}/command-event"),
             task_spec: format!("{base}/task-spec"),
             assignment: format!("{base}/assignment"),
+            station: format!("{base}/station"),
         }
     }
 
@@ -522,6 +710,7 @@ mod tests {
             &sut.command_event,
             &sut.task_spec,
             &sut.assignment,
+            &sut.station,
         ] {
             assert!(name.starts_with("cf/r42/"), "{name}");
         }

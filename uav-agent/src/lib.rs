@@ -5,6 +5,7 @@
 //! its own process ([`shell`]) and inside `coordfield run --mode inproc`, with the same
 //! result.
 
+pub mod beliefs;
 pub mod cbba;
 pub mod decide;
 pub mod execute;
@@ -12,4 +13,5 @@ pub mod field;
 pub mod lloyd;
 pub mod mavlink;
 pub mod mavlink_link;
+pub mod radio;
 pub mod shell;

@@ -33,6 +33,10 @@ pub struct MetricsAccum {
     pub uavs_lost: u64,
     /// Non-finite values met in the simulation state (and replaced).
     pub nonfinite_values: u64,
+    /// Batteries swapped on a pad.
+    pub battery_swaps: u64,
+    /// UAVs whose battery ran flat (must be 0 for a sane allocator).
+    pub uavs_ran_flat: u64,
 }
 
 impl MetricsAccum {
@@ -73,6 +77,12 @@ pub struct Summary {
     pub missing_commands: u64,
     pub uavs_lost: u64,
     pub nonfinite_values: u64,
+    /// Batteries swapped on a pad.
+    #[serde(default)]
+    pub battery_swaps: u64,
+    /// UAVs whose battery ran flat.
+    #[serde(default)]
+    pub uavs_ran_flat: u64,
 }
 
 /// Mean of `xs` (0 when empty).
@@ -148,6 +158,8 @@ impl MetricsAccum {
             missing_commands: self.missing_commands,
             uavs_lost: self.uavs_lost,
             nonfinite_values: self.nonfinite_values,
+            battery_swaps: self.battery_swaps,
+            uavs_ran_flat: self.uavs_ran_flat,
         }
     }
 }

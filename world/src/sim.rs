@@ -5,7 +5,10 @@
 //! anywhere but the seeded generators in [`WorldState`]. The same seed and the same commands
 //! give the same episode, bit for bit.
 
-use ipc_types::{MAX_TASKS, MAX_UAVS, TickMsg, UavPose, tick_flags, uav_status};
+use ipc_types::{
+    MAX_SIGHTINGS, MAX_SIGHTINGS_PER_UAV, MAX_TASKS, MAX_UAVS, Sighting, StationMsg, TickMsg, UavPose, pose_flags,
+    tick_flags, uav_status,
+};
 
 use crate::metrics::{MetricsAccum, Summary};
 use crate::task::{Entity, Origin, Status, Task, patrol_grid_for};
@@ -25,13 +28,16 @@ pub struct Env {
     pub scenario: Scenario,
     /// Shared read-only with the in-process agents.
     pub city: std::sync::Arc<City>,
+    /// The charging pads ([`citymap::charging::pad_positions`]).
+    pub pads: Vec<Vec2>,
 }
 
 impl Env {
     /// Build the city of `scenario`.
     pub fn new(scenario: Scenario) -> Self {
         let city = std::sync::Arc::new(City::generate(&scenario.city, scenario.seed));
-        Self { scenario, city }
+        let pads = citymap::charging::pad_positions(&scenario.charging, &city);
+        Self { scenario, city, pads }
     }
 }
 
@@ -51,12 +57,33 @@ pub struct Uav {
     pub max_accel: f64,
     pub sensing: f64,
     pub capability: [f64; 3],
+    /// Battery capacity (J); 0 = no battery model.
+    pub battery_j: f64,
+    /// Energy left (J).
+    pub charge_j: f64,
+    pub drain_j_per_m: f64,
+    pub hover_w: f64,
+    /// Seconds spent on a pad in the current swap (`None` when not swapping).
+    pub swap_s: Option<f64>,
+    /// Its agent reported it is heading to a pad ([`report_returning`]).
+    pub returning: bool,
 }
 
 impl Uav {
-    /// Alive or holding (not lost).
+    /// Alive or holding (not lost, not flat).
     pub fn in_service(&self) -> bool {
+        self.status == uav_status::ALIVE || self.status == uav_status::HOLDING
+    }
+
+    /// Part of the fleet's time: in service, or down with a flat battery (an allocator that
+    /// lets UAVs run flat pays for it in utilization).
+    pub fn counts_for_fleet_time(&self) -> bool {
         self.status != uav_status::LOST
+    }
+
+    /// Charge as a share of capacity (1 without a battery).
+    pub fn charge(&self) -> f64 {
+        if self.battery_j > 0.0 { (self.charge_j / self.battery_j).clamp(0.0, 1.0) } else { 1.0 }
     }
 }
 
@@ -119,6 +146,12 @@ pub fn init(env: &Env) -> WorldState {
             max_accel: f.max_accel,
             sensing: f.sensing_radius,
             capability: f.capability.as_array(),
+            battery_j: f.battery_kj * 1000.0,
+            charge_j: f.battery_kj * 1000.0,
+            drain_j_per_m: f.drain_j_per_m,
+            hover_w: f.hover_w,
+            swap_s: None,
+            returning: false,
         })
         .collect::<Vec<_>>();
     let n = uavs.len();
@@ -193,6 +226,7 @@ pub fn scenario_specs(sc: &Scenario) -> Vec<Pending> {
 pub fn mark_lost(state: &mut WorldState, id: u32) {
     if let Some(u) = state.uavs.get_mut(id as usize)
         && u.status != uav_status::LOST
+        && u.status != uav_status::FLAT
     {
         u.status = uav_status::LOST;
         u.vel = Vec2::zeros();
@@ -215,12 +249,20 @@ pub fn revive(state: &mut WorldState, id: u32) -> bool {
     }
 }
 
+/// UAV `id`'s agent reports (in its command's telemetry) whether it is heading to charge.
+pub fn report_returning(state: &mut WorldState, id: u32, returning: bool) {
+    if let Some(u) = state.uavs.get_mut(id as usize) {
+        u.returning = returning;
+    }
+}
+
 /// Advance the episode by one tick. `commands[i]` is UAV i's desired velocity for this tick,
 /// `None` when its agent sent nothing.
 pub fn step(state: &mut WorldState, env: &Env, commands: &[Option<Vec2>]) {
     let dt = env.scenario.tick_s;
     let desired = stage_commands(state, env, commands);
     stage_kinematics(state, env, &desired, dt);
+    stage_battery(state, env, dt);
     state.traffic.step(&env.city, &env.scenario.traffic, dt, &mut state.rng_traffic);
     stage_release(state, env);
     stage_events(state, env, dt);
@@ -240,7 +282,7 @@ fn stage_commands(state: &mut WorldState, env: &Env, commands: &[Option<Vec2>]) 
         .uavs
         .iter_mut()
         .map(|u| {
-            if u.status == uav_status::LOST {
+            if u.status == uav_status::LOST || u.status == uav_status::FLAT {
                 return Vec2::zeros();
             }
             let mut cmd = commands.get(u.id as usize).copied().flatten();
@@ -289,7 +331,7 @@ fn stage_commands(state: &mut WorldState, env: &Env, commands: &[Option<Vec2>]) 
 fn stage_kinematics(state: &mut WorldState, env: &Env, desired: &[Vec2], dt: f64) {
     let city = &env.city;
     for (u, want) in state.uavs.iter_mut().zip(desired) {
-        if u.status == uav_status::LOST {
+        if u.status == uav_status::LOST || u.status == uav_status::FLAT {
             continue;
         }
         let dv = citymap::geom::clamp_norm(want - u.vel, u.max_accel * dt);
@@ -316,9 +358,43 @@ fn stage_kinematics(state: &mut WorldState, env: &Env, desired: &[Vec2], dt: f64
             next = u.pos;
             v = Vec2::zeros();
         }
-        state.metrics.distance_m[u.id as usize] += (next - u.pos).norm();
+        let moved = (next - u.pos).norm();
+        state.metrics.distance_m[u.id as usize] += moved;
+        if u.battery_j > 0.0 {
+            u.charge_j -= u.drain_j_per_m * moved + u.hover_w * dt;
+        }
         u.pos = next;
         u.vel = v;
+    }
+}
+
+/// Stage 2b: batteries. A UAV at rest on a pad has its battery swapped after `swap_s` (and
+/// draws nothing meanwhile); one whose charge is gone lands where it is, flat, for good.
+fn stage_battery(state: &mut WorldState, env: &Env, dt: f64) {
+    let c = &env.scenario.charging;
+    let hover = env.scenario.tasks.hover_speed;
+    for u in state.uavs.iter_mut().filter(|u| u.battery_j > 0.0 && u.in_service()) {
+        let on_pad = u.vel.norm() <= hover && env.pads.iter().any(|p| (p - u.pos).norm() <= c.pad_radius_m);
+        if on_pad && (u.swap_s.is_some() || u.charge() < 0.99) {
+            // Landed on the pad: the tick's hover draw is given back, the swap runs.
+            u.charge_j += u.hover_w * dt;
+            let s = u.swap_s.unwrap_or(0.0) + dt;
+            if s >= c.swap_s - 1e-9 {
+                u.charge_j = u.battery_j;
+                u.swap_s = None;
+                state.metrics.battery_swaps += 1;
+            } else {
+                u.swap_s = Some(s);
+            }
+        } else {
+            u.swap_s = None;
+        }
+        if u.charge_j <= 0.0 {
+            u.charge_j = 0.0;
+            u.status = uav_status::FLAT;
+            u.vel = Vec2::zeros();
+            state.metrics.uavs_ran_flat += 1;
+        }
     }
 }
 
@@ -389,6 +465,9 @@ pub fn release_spec(state: &mut WorldState, env: &Env, spec: &TaskSpec, origin: 
         unserved_s: 0.0,
         covered: false,
         covered_s: 0.0,
+        report_pos: pos,
+        report_vel: Vec2::zeros(),
+        report_t: t,
     });
     state.metrics.tasks_released += 1;
 }
@@ -533,7 +612,6 @@ fn stage_events(state: &mut WorldState, env: &Env, dt: f64) {
 
 /// Stage 5: tasks bound to moving entities follow them.
 fn stage_follow_entities(state: &mut WorldState, env: &Env, dt: f64) {
-    let _ = env;
     for i in 0..state.tasks.len() {
         if state.tasks[i].status != Status::Live {
             continue;
@@ -548,6 +626,13 @@ fn stage_follow_entities(state: &mut WorldState, env: &Env, dt: f64) {
                 let task = &mut state.tasks[i];
                 task.vel = (p - task.pos) / dt;
                 task.pos = p;
+                // The ground sensor reports the target every `target_report_s`.
+                let t_after = state.t + dt;
+                if t_after >= task.report_t + env.scenario.tasks.target_report_s - 1e-9 {
+                    task.report_pos = task.pos;
+                    task.report_vel = task.vel;
+                    task.report_t = t_after;
+                }
             } else {
                 state.metrics.nonfinite_values += 1;
             }
@@ -655,7 +740,7 @@ fn stage_accounting(state: &mut WorldState, dt: f64) {
     let m = &mut state.metrics;
     m.ticks += 1;
     for u in &state.uavs {
-        if u.in_service() {
+        if u.counts_for_fleet_time() {
             m.alive_s[u.id as usize] += dt;
             if state.serving[u.id as usize] {
                 m.service_s[u.id as usize] += dt;
@@ -675,7 +760,9 @@ fn stage_accounting(state: &mut WorldState, dt: f64) {
     m.min_separation_m = best;
 }
 
-/// Fill the tick message for the current state (tick `state.tick`, before it is stepped).
+/// Fill the tick message for the current state (tick `state.tick`, before it is stepped):
+/// every UAV's own pose and charge, the operator's broadcast of the live tasks, and each UAV's
+/// own sightings. Nothing of the tasks' service state goes in (the information rule).
 pub fn fill_tick(state: &WorldState, env: &Env, stop: bool, msg: &mut TickMsg) {
     msg.version = ipc_types::PROTOCOL_VERSION;
     msg.flags = if stop { tick_flags::STOP } else { 0 };
@@ -684,22 +771,78 @@ pub fn fill_tick(state: &WorldState, env: &Env, stop: bool, msg: &mut TickMsg) {
     msg.dt = env.scenario.tick_s;
     let n = state.uavs.len().min(MAX_UAVS);
     msg.n_uavs = n as u32;
+    let hover = env.scenario.tasks.hover_speed;
+    let pad_r = env.scenario.charging.pad_radius_m;
     for (slot, u) in msg.uavs.iter_mut().zip(&state.uavs) {
+        let at_pad = u.vel.norm() <= hover && env.pads.iter().any(|p| (p - u.pos).norm() <= pad_r);
+        let flags = if at_pad { pose_flags::AT_PAD } else { 0 } | if u.returning { pose_flags::RETURNING } else { 0 };
         *slot = UavPose {
             id: u.id,
             kind: u.kind.code(),
             status: u.status,
             board: ipc_types::NO_BOARD,
+            flags,
+            _pad: 0,
             pos: [u.pos.x, u.pos.y],
             vel: [u.vel.x, u.vel.y],
+            charge: u.charge(),
         };
     }
+    let params = env.scenario.tasks;
+    let (sigma0, diffusion) = (env.scenario.field.sigma, env.scenario.field.sigma_diffusion);
     let mut k = 0;
     for task in state.tasks.iter().filter(|t| t.status == Status::Live) {
         if k >= MAX_TASKS {
             break;
         }
-        msg.tasks[k] = task.to_wire();
+        msg.tasks[k] = task.to_wire(&params, sigma0, diffusion, state.t);
+        k += 1;
+    }
+    msg.n_tasks = k as u32;
+    fill_sightings(state, msg);
+}
+
+/// Each UAV's own sightings: live tracking targets within its sensing radius, nearest first,
+/// at most [`MAX_SIGHTINGS_PER_UAV`] per UAV and [`MAX_SIGHTINGS`] in all (the rest counted
+/// in `sightings_dropped`), sorted by UAV id.
+fn fill_sightings(state: &WorldState, msg: &mut TickMsg) {
+    let mut k = 0;
+    let mut dropped = 0u32;
+    let mut mine: Vec<(f64, Sighting)> = Vec::new();
+    for u in state.uavs.iter().filter(|u| u.status == uav_status::ALIVE || u.status == uav_status::HOLDING) {
+        mine.clear();
+        for task in state.tasks.iter().filter(|t| t.status == Status::Live && t.kind == TaskType::Tracking) {
+            let d = (task.pos - u.pos).norm();
+            if d <= u.sensing {
+                let s = Sighting { uav: u.id, task: task.id, pos: [task.pos.x, task.pos.y], vel: [task.vel.x, task.vel.y] };
+                mine.push((d, s));
+            }
+        }
+        mine.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.task.cmp(&b.1.task)));
+        for (i, (_, s)) in mine.iter().enumerate() {
+            if i >= MAX_SIGHTINGS_PER_UAV || k >= MAX_SIGHTINGS {
+                dropped += 1;
+                continue;
+            }
+            msg.sightings[k] = *s;
+            k += 1;
+        }
+    }
+    msg.n_sightings = k as u32;
+    msg.sightings_dropped = dropped;
+}
+
+/// The ground station's view of the live tasks' service, in the tick's task order
+/// (centralized baselines only; no agent receives it).
+pub fn fill_station(state: &WorldState, msg: &mut StationMsg) {
+    msg.version = ipc_types::PROTOCOL_VERSION;
+    msg.tick = state.tick;
+    let mut k = 0;
+    for task in state.tasks.iter().filter(|t| t.status == Status::Live) {
+        if k >= MAX_TASKS {
+            break;
+        }
+        msg.tasks[k] = task.to_service();
         k += 1;
     }
     msg.n_tasks = k as u32;

@@ -111,6 +111,11 @@ pub struct Task {
     pub covered: bool,
     /// Seconds covered so far.
     pub covered_s: f64,
+    /// Tracking: the target's position and velocity as the ground sensor last reported them,
+    /// and when (the release for fixed anchors). This, not `pos`, is what the broadcast says.
+    pub report_pos: Vec2,
+    pub report_vel: Vec2,
+    pub report_t: f64,
 }
 
 impl Task {
@@ -136,32 +141,61 @@ impl Task {
         }
     }
 
-    /// The urgency `w_j(t)`: grows while unserved, partly consumed by service.
+    /// The world's urgency `w_j(t)`: grows while unserved, partly consumed by service. It
+    /// depends on service, so it stays in the world (metrics, the ground station's view).
     pub fn compute_urgency(&self, params: &TaskParams) -> f64 {
         let aged = (1.0 + params.aging_per_s * self.unserved_s).min(params.max_urgency_factor);
         self.base_weight * aged * (1.0 - params.consumed_share * self.progress())
     }
 
-    /// The task as published on the wire.
-    pub fn to_wire(&self) -> TaskWire {
+    /// The broadcast urgency at time `t`: the base priority aged by the time since release,
+    /// whatever the service (an operator knows it without watching the swarm).
+    pub fn broadcast_urgency(&self, params: &TaskParams, t: f64) -> f64 {
+        broadcast_urgency(self.base_weight, params, (t - self.release_t).max(0.0))
+    }
+
+    /// The task as the operator's ground station broadcasts it at time `t` (DESIGN.md §2):
+    /// no progress, no swept cells, no service-dependent urgency; a tracking target's
+    /// position as the ground sensor last reported it. `sigma0` and `diffusion` are the
+    /// field's σ and its growth with age.
+    pub fn to_wire(&self, params: &TaskParams, sigma0: f64, diffusion: f64, t: f64) -> TaskWire {
+        let age = (t - self.release_t).max(0.0);
         let mut w = TaskWire::EMPTY;
         w.id = self.id;
         w.kind = self.kind.code();
         w.target = self.target.code();
-        w.pos = [self.pos.x, self.pos.y];
-        w.vel = [self.vel.x, self.vel.y];
+        w.pos = [self.report_pos.x, self.report_pos.y];
+        w.vel = [self.report_vel.x, self.report_vel.y];
+        w.reported_at = self.report_t;
         w.radius = self.radius;
-        w.sigma = self.sigma;
-        w.urgency = self.urgency;
-        w.progress = self.progress();
+        w.sigma = (sigma0 * sigma0 + 2.0 * diffusion * age).sqrt();
+        w.urgency = self.broadcast_urgency(params, t);
+        w.released_at = self.release_t;
+        w.deadline = self.deadline_t;
+        w.service_s = self.service_needed;
         if let Some(g) = &self.patrol {
             w.grid_origin = [g.origin.x, g.origin.y];
             w.cell_size = g.cell;
             w.cells = g.cells;
-            w.swept = g.swept;
         }
         w
     }
+
+    /// The ground station's view of this task's service (centralized baselines only).
+    pub fn to_service(&self) -> ipc_types::TaskService {
+        ipc_types::TaskService {
+            id: self.id,
+            _pad: 0,
+            progress: self.progress(),
+            urgency: self.urgency,
+            swept: self.patrol.map_or(0, |g| g.swept),
+        }
+    }
+}
+
+/// The broadcast urgency of a task of base priority `base`, `age` seconds after release.
+pub fn broadcast_urgency(base: f64, params: &TaskParams, age: f64) -> f64 {
+    base * (1.0 + params.aging_per_s * age).min(params.max_urgency_factor)
 }
 
 /// Make the patrol grid of an area, dropping cells that no UAV can see: those whose centre
@@ -224,6 +258,9 @@ mod tests {
             unserved_s: 0.0,
             covered: false,
             covered_s: 0.0,
+            report_pos: v2(0.0, 0.0),
+            report_vel: v2(0.0, 0.0),
+            report_t: 0.0,
         };
         let w0 = sut.compute_urgency(&params);
         sut.unserved_s = 50.0;
@@ -234,5 +271,14 @@ mod tests {
         assert!(w2 < w1);
         sut.unserved_s = 1e9;
         assert!(sut.compute_urgency(&params) <= 0.5 * params.max_urgency_factor + 1e-12);
+    }
+
+    #[test]
+    fn the_broadcast_urgency_ages_with_time_and_ignores_service() {
+        let params = TaskParams::default();
+        let sut = |age: f64| broadcast_urgency(0.5, &params, age);
+        assert_eq!(sut(0.0), 0.5);
+        assert!(sut(100.0) > sut(10.0));
+        assert!(sut(1e9) <= 0.5 * params.max_urgency_factor + 1e-12);
     }
 }

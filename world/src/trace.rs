@@ -402,7 +402,7 @@ impl Recorder {
             seed: sc.seed,
             tick_s: sc.tick_s,
             duration_s: sc.duration_s,
-            comm_radius_m: sc.comm_radius_m,
+            comm_radius_m: sc.radio.comm_radius_m,
             scene_every_ticks: scene_every,
             uav_kinds: types.iter().map(|f| f.kind.code()).collect(),
             uav_sensing_m: types.iter().map(|f| f.sensing_radius as f32).collect(),

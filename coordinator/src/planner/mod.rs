@@ -1,5 +1,8 @@
-//! The centralized baselines' planning agent: from the world's tick (live tasks, UAV poses)
-//! it builds one assignment problem and hands it to an [`Allocator`].
+//! The centralized baselines' planning agent: from the world's tick (the task broadcast, UAV
+//! poses and charges) and the ground station's view of the tasks' service ([`StationMsg`]) it
+//! builds one assignment problem and hands it to an [`Allocator`]. A centralized system may
+//! see what its ground station integrates from telemetry (DESIGN.md §2); its assignments still
+//! obey the radio (the agents apply them only within the station's range, after its latency).
 //!
 //! The problem is the same for every centralized allocator: UAV `u` serving task `t` costs
 //! `w_t (T_ut − H)` (priority-weighted waiting: the task waits the travel time `T_ut`, a task
@@ -24,7 +27,7 @@ use citymap::city::City;
 use citymap::geom::{Vec2, v2};
 use citymap::grid::DistanceField;
 use citymap::scenario::{Algorithm, PlannerParams, Scenario};
-use ipc_types::{NONE_ID, TaskWire, TickMsg, task_kind, uav_status};
+use ipc_types::{NONE_ID, StationMsg, TaskService, TaskWire, TickMsg, pose_flags, task_kind, uav_status};
 
 /// Cost of an impossible pairing.
 pub const INFEASIBLE: f64 = 1e12;
@@ -195,10 +198,15 @@ impl Planner {
         &self.fields[&task.id].1
     }
 
-    /// The assignment problem of one tick.
-    pub fn problem(&mut self, msg: &TickMsg) -> Problem {
+    /// The assignment problem of one tick, with the ground station's view `station` of the
+    /// tasks' service (matched by task id; a task it does not list counts as unserved).
+    pub fn problem(&mut self, msg: &TickMsg, station: &StationMsg) -> Problem {
         let n = (msg.n_uavs as usize).min(self.speeds.len());
         let tasks: Vec<TaskWire> = msg.tasks[..(msg.n_tasks as usize).min(ipc_types::MAX_TASKS)].to_vec();
+        let known = &station.tasks[..(station.n_tasks as usize).min(ipc_types::MAX_TASKS)];
+        let service_of = |t: &TaskWire| -> TaskService {
+            known.iter().find(|s| s.id == t.id).copied().unwrap_or(TaskService { id: t.id, urgency: t.urgency, ..TaskService::EMPTY })
+        };
         let live: Vec<u32> = tasks.iter().map(|t| t.id).collect();
         self.fields.retain(|id, _| live.contains(id));
         let uavs: Vec<PlanUav> = (0..n)
@@ -208,7 +216,11 @@ impl Planner {
                     id: p.id,
                     pos: v2(p.pos[0], p.pos[1]),
                     speed: self.speeds[i],
-                    capability: self.capabilities[i],
+                    capability: citymap::charging::capability_now(
+                        self.capabilities[i],
+                        p.charge,
+                        p.flags & pose_flags::RETURNING != 0,
+                    ),
                     alive: p.status == uav_status::ALIVE && p.id as usize == i,
                 }
             })
@@ -225,12 +237,13 @@ impl Planner {
         let params = self.params;
         let plan_tasks = tasks
             .iter()
-            .map(|t| PlanTask {
+            .map(|t| (t, service_of(t)))
+            .map(|(t, seen)| PlanTask {
                 id: t.id,
                 kind: t.kind,
-                urgency: t.urgency.max(1e-6),
+                urgency: seen.urgency.max(1e-6),
                 capacity: if t.kind == task_kind::PATROL {
-                    let open = (t.cells & !t.swept).count_ones();
+                    let open = (t.cells & !seen.swept).count_ones();
                     (open.div_ceil(params.patrol_cells_per_uav) as usize).clamp(1, params.patrol_max_uavs as usize)
                 } else {
                     1
@@ -241,14 +254,14 @@ impl Planner {
     }
 
     /// Plan for tick `msg` if due (task set changed or `replan_s` elapsed).
-    pub fn on_tick(&mut self, msg: &TickMsg) -> PlanOutcome {
+    pub fn on_tick(&mut self, msg: &TickMsg, station: &StationMsg) -> PlanOutcome {
         let live: Vec<u32> =
             msg.tasks[..(msg.n_tasks as usize).min(ipc_types::MAX_TASKS)].iter().map(|t| t.id).collect();
         let due = live != self.last_tasks || msg.sim_time >= self.last_plan_t + self.params.replan_s - 1e-9;
         if !due {
             return PlanOutcome { task_of: self.current.clone(), replanned: false };
         }
-        let problem = self.problem(msg);
+        let problem = self.problem(msg, station);
         let mut plan = self.allocator.assign(&problem);
         plan.resize(problem.uavs.len(), None);
         problem.repair(&mut plan);
