@@ -1,5 +1,5 @@
 //! `coordfield`: run the decentralized CoordField swarm and report on it.
-//! See `../shared/CONTRACT.md` for what users and scripts rely on.
+//! See `docs/CONTRACT.md` for what users and scripts rely on.
 
 fn main() -> std::process::ExitCode {
     coordinator::cli::main_exit()
