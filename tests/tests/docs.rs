@@ -1,0 +1,322 @@
+//! The documentation holds together: every relative link in README.md, ARCHITECTURE.md,
+//! CHANGELOG.md and every `.md` file under `docs/` points at a file that exists inside the
+//! repository, every `#fragment` names a heading of its target, and the README and
+//! ARCHITECTURE stay within their size limits.
+//!
+//! Links are `[text](target)` and `![alt](target)`; `http(s)://` and `mailto:` targets are
+//! not followed. Headings become anchors by GitHub's rule: lowercase, spaces to `-`, every
+//! character other than a letter, a digit, `-` or `_` dropped, and `-1`, `-2`, … appended to
+//! repeats. Fenced code blocks and inline code are not Markdown, so links and headings there
+//! do not count.
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+
+/// Largest README.md, in bytes.
+const README_MAX_BYTES: u64 = 12_288;
+/// Largest ARCHITECTURE.md, in bytes.
+const ARCHITECTURE_MAX_BYTES: u64 = 25_600;
+
+fn repo_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("tests/ has a parent").to_path_buf()
+}
+
+/// The Markdown files the link check covers, sorted.
+fn doc_files(root: &Path) -> Vec<PathBuf> {
+    let mut files: Vec<PathBuf> =
+        ["README.md", "ARCHITECTURE.md", "CHANGELOG.md"].iter().map(|f| root.join(f)).collect();
+    let mut dirs = vec![root.join("docs")];
+    while let Some(dir) = dirs.pop() {
+        let entries = std::fs::read_dir(&dir).unwrap_or_else(|e| panic!("cannot list {}: {e}", dir.display()));
+        for entry in entries {
+            let path = entry.expect("directory entry").path();
+            if path.is_dir() {
+                dirs.push(path);
+            } else if path.extension().is_some_and(|x| x == "md") {
+                files.push(path);
+            }
+        }
+    }
+    files.sort();
+    files
+}
+
+/// The lines of `text` that are Markdown: fenced code blocks (``` or ~~~) are blanked, so
+/// line numbers stay right.
+fn prose_lines(text: &str) -> Vec<&str> {
+    let mut fence: Option<&str> = None;
+    text.lines()
+        .map(|line| {
+            let trimmed = line.trim_start();
+            match fence {
+                Some(f) => {
+                    if trimmed.starts_with(f) {
+                        fence = None;
+                    }
+                    ""
+                }
+                None if trimmed.starts_with("```") || trimmed.starts_with("~~~") => {
+                    fence = Some(&trimmed[..3]);
+                    ""
+                }
+                None => line,
+            }
+        })
+        .collect()
+}
+
+/// `line` with its inline code spans (a run of backticks up to the next run of the same
+/// length) removed.
+fn without_code_spans(line: &str) -> String {
+    let mut out = String::new();
+    let mut rest = line;
+    while let Some(start) = rest.find('`') {
+        out.push_str(&rest[..start]);
+        let ticks = rest[start..].len() - rest[start..].trim_start_matches('`').len();
+        let after = &rest[start + ticks..];
+        let fence = &rest[start..start + ticks];
+        match after.find(fence) {
+            Some(end) => rest = &after[end + ticks..],
+            None => {
+                // An unmatched backtick is a literal backtick.
+                out.push_str(fence);
+                rest = after;
+            }
+        }
+    }
+    out.push_str(rest);
+    out
+}
+
+/// The targets of the inline links and images on one line of prose.
+fn link_targets(line: &str) -> Vec<String> {
+    let line = without_code_spans(line);
+    let mut targets = Vec::new();
+    let mut rest = line.as_str();
+    while let Some(i) = rest.find("](") {
+        let after = &rest[i + 2..];
+        // The target runs to the `)` that balances the `(`.
+        let mut depth = 0usize;
+        let mut end = None;
+        for (j, c) in after.char_indices() {
+            match c {
+                '(' => depth += 1,
+                ')' if depth == 0 => {
+                    end = Some(j);
+                    break;
+                }
+                ')' => depth -= 1,
+                _ => {}
+            }
+        }
+        let Some(end) = end else { break };
+        let inner = after[..end].trim();
+        // `(<target> "title")` or `(target "title")`: the target is the first word.
+        let target = match inner.strip_prefix('<') {
+            Some(t) => t.split('>').next().unwrap_or_default(),
+            None => inner.split_whitespace().next().unwrap_or_default(),
+        };
+        targets.push(target.to_owned());
+        rest = &after[end..];
+    }
+    targets
+}
+
+/// GitHub's anchor for a heading's text (code spans keep their text: `` `coordfield run` ``
+/// becomes `coordfield-run`).
+fn slug(heading: &str) -> String {
+    heading
+        .trim()
+        .to_lowercase()
+        .chars()
+        .filter_map(|c| match c {
+            ' ' => Some('-'),
+            '-' | '_' => Some(c),
+            c if c.is_alphanumeric() => Some(c),
+            _ => None,
+        })
+        .collect()
+}
+
+/// Every anchor the headings of `text` define, repeats numbered as GitHub numbers them.
+fn anchors(text: &str) -> Vec<String> {
+    let mut seen: HashMap<String, usize> = HashMap::new();
+    let mut out = Vec::new();
+    for line in prose_lines(text) {
+        let hashes = line.len() - line.trim_start_matches('#').len();
+        if !(1..=6).contains(&hashes) || !line[hashes..].starts_with(' ') {
+            continue;
+        }
+        let title = line[hashes..].trim().trim_end_matches('#');
+        let base = slug(title);
+        let n = seen.entry(base.clone()).or_insert(0);
+        out.push(if *n == 0 { base.clone() } else { format!("{base}-{n}") });
+        *n += 1;
+    }
+    out
+}
+
+/// One link that does not resolve, and why.
+#[derive(Debug, PartialEq)]
+struct Broken {
+    file: PathBuf,
+    line: usize,
+    target: String,
+    why: String,
+}
+
+/// Check every relative link of the Markdown file `file` (contents `text`) against the
+/// files under `root`. `anchors_of` gives the anchors of another Markdown file.
+fn check_file(
+    root: &Path,
+    file: &Path,
+    text: &str,
+    anchors_of: &mut dyn FnMut(&Path) -> Option<Vec<String>>,
+) -> (usize, Vec<Broken>) {
+    let own = anchors(text);
+    let mut checked = 0;
+    let mut broken = Vec::new();
+    let dir = file.parent().expect("a file has a folder");
+    for (i, line) in prose_lines(text).iter().enumerate() {
+        for target in link_targets(line) {
+            if target.starts_with("http://") || target.starts_with("https://") || target.starts_with("mailto:") {
+                continue;
+            }
+            checked += 1;
+            let mut report = |why: String| {
+                broken.push(Broken { file: file.to_path_buf(), line: i + 1, target: target.clone(), why })
+            };
+            let (path, fragment) = match target.split_once('#') {
+                Some((p, f)) => (p, Some(f)),
+                None => (target.as_str(), None),
+            };
+            if path.is_empty() {
+                match fragment {
+                    Some(f) if own.iter().any(|a| a == f) => {}
+                    Some(f) => report(format!("no heading with the anchor #{f} in this file")),
+                    None => report("an empty link".into()),
+                }
+                continue;
+            }
+            let resolved = dir.join(path);
+            let Ok(canonical) = resolved.canonicalize() else {
+                report(format!("{} does not exist", resolved.display()));
+                continue;
+            };
+            if !canonical.starts_with(root) {
+                report(format!("{} is outside the repository", canonical.display()));
+                continue;
+            }
+            let Some(f) = fragment else { continue };
+            if canonical.extension().is_some_and(|x| x == "md") {
+                match anchors_of(&canonical) {
+                    Some(list) if list.iter().any(|a| a == f) => {}
+                    Some(_) => report(format!("no heading with the anchor #{f} in {}", canonical.display())),
+                    None => report(format!("cannot read {}", canonical.display())),
+                }
+            }
+        }
+    }
+    (checked, broken)
+}
+
+fn read(path: &Path) -> String {
+    std::fs::read_to_string(path).unwrap_or_else(|e| panic!("cannot read {}: {e}", path.display()))
+}
+
+#[test]
+fn every_relative_link_in_the_docs_resolves() {
+    let root = repo_root().canonicalize().expect("repository root");
+    let files = doc_files(&root);
+    let mut cache: BTreeMap<PathBuf, Option<Vec<String>>> = BTreeMap::new();
+    let mut anchors_of = |p: &Path| {
+        cache.entry(p.to_path_buf()).or_insert_with(|| std::fs::read_to_string(p).ok().map(|t| anchors(&t))).clone()
+    };
+    let mut checked = 0;
+    let mut broken = Vec::new();
+    for file in &files {
+        let (n, b) = check_file(&root, file, &read(file), &mut anchors_of);
+        checked += n;
+        broken.extend(b);
+    }
+    let report: Vec<String> = broken
+        .iter()
+        .map(|b| {
+            let file = b.file.strip_prefix(&root).unwrap_or(&b.file);
+            format!("{}:{}: ({}) {}", file.display(), b.line, b.target, b.why)
+        })
+        .collect();
+    assert!(report.is_empty(), "{} of {checked} relative links do not resolve:\n{}", report.len(), report.join("\n"));
+    // A parser that found nothing would pass vacuously: the docs hold far more links than this.
+    assert!(checked >= 100, "only {checked} relative links found in {} files: is the link parser broken?", files.len());
+}
+
+#[test]
+fn the_readme_is_at_most_12_kib() {
+    let sut = repo_root().join("README.md");
+    let len = std::fs::metadata(&sut).expect("README.md").len();
+    assert!(len <= README_MAX_BYTES, "README.md is {len} bytes, more than {README_MAX_BYTES}: move detail into docs/");
+}
+
+#[test]
+fn the_architecture_document_is_at_most_25_kib() {
+    let sut = repo_root().join("ARCHITECTURE.md");
+    let len = std::fs::metadata(&sut).expect("ARCHITECTURE.md").len();
+    assert!(len <= ARCHITECTURE_MAX_BYTES, "ARCHITECTURE.md is {len} bytes, more than {ARCHITECTURE_MAX_BYTES}");
+}
+
+#[test]
+fn headings_become_github_anchors() {
+    let sut = anchors(
+        "# The tick, in lockstep mode (the default)\n## `coordfield run`\n### 2026-12-14 — protocol 4\n\
+         ## Notes\n## Notes\n```\n# not a heading\n```\n#no-space\n### φ and σ_j: 30% less\n",
+    );
+    assert_eq!(
+        sut,
+        [
+            "the-tick-in-lockstep-mode-the-default",
+            "coordfield-run",
+            "2026-12-14--protocol-4",
+            "notes",
+            "notes-1",
+            "φ-and-σ_j-30-less",
+        ]
+    );
+}
+
+#[test]
+fn links_in_code_are_not_links_and_titles_are_not_targets() {
+    assert_eq!(link_targets("see [a](x.md) and ![b](img/c.png \"title\")"), ["x.md", "img/c.png"]);
+    assert_eq!(link_targets("`[a](not-a-link)` but [b](<d e.md>) and [f](g_(h).md#i)"), ["d e.md", "g_(h).md#i"]);
+    assert!(link_targets("``code with ` and [a](b)`` only").is_empty());
+}
+
+#[test]
+fn a_missing_file_a_missing_anchor_and_a_link_out_of_the_repo_are_each_reported() {
+    let base = std::env::temp_dir().join(format!("cf-docs-check-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&base);
+    std::fs::create_dir_all(base.join("repo/docs")).expect("temp dir");
+    let base = base.canonicalize().expect("temp dir");
+    let root = base.join("repo");
+    std::fs::write(root.join("docs/other.md"), "# Other page\n## Its section\n").expect("write");
+    std::fs::write(base.join("outside.md"), "# Outside\n").expect("write");
+    let text = "# Top\n[ok](docs/other.md#its-section) [ok](#top) [web](https://example.com/x)\n\
+                [gone](docs/missing.md)\n[bad anchor](docs/other.md#no-such-section)\n\
+                [bad own anchor](#nowhere)\n[outside](../outside.md)\n\
+                ```\n[in a fence](docs/also-missing.md)\n```\n";
+    let mut anchors_of = |p: &Path| std::fs::read_to_string(p).ok().map(|t| anchors(&t));
+    let (checked, sut) = check_file(&root, &root.join("README.md"), text, &mut anchors_of);
+    let _ = std::fs::remove_dir_all(&base);
+    assert_eq!(checked, 6);
+    let found: Vec<(usize, &str, &str)> =
+        sut.iter().map(|b| (b.line, b.target.as_str(), b.why.split(' ').next_back().unwrap_or_default())).collect();
+    assert_eq!(
+        found,
+        [
+            (3, "docs/missing.md", "exist"),
+            (4, "docs/other.md#no-such-section", &*root.join("docs/other.md").display().to_string()),
+            (5, "#nowhere", "file"),
+            (6, "../outside.md", "repository"),
+        ]
+    );
+}
