@@ -377,27 +377,69 @@ pub fn listener(factory: &event_factory::PortFactory<Svc>, name: &str) -> Result
     })
 }
 
+/// What failed while publishing one message ([`send_with`], [`send_copy`]). The iceoryx2
+/// error is kept for matching and named in the message.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum SendError {
+    /// No sample could be loaned from the publisher's shared memory: every sample it may
+    /// hold at once is loaned out, or its data segment is full.
+    #[error("cannot loan a sample: {0:?}")]
+    Loan(iceoryx2::port::LoanError),
+    /// The sample was written but could not be delivered to every subscriber (a connection
+    /// broke or was corrupted, or could not be established).
+    #[error("cannot deliver the sample: {0:?}")]
+    Deliver(iceoryx2::port::SendError),
+}
+
+impl From<iceoryx2::port::SendError> for SendError {
+    fn from(e: iceoryx2::port::SendError) -> Self {
+        match e {
+            iceoryx2::port::SendError::LoanError(l) => SendError::Loan(l),
+            other => SendError::Deliver(other),
+        }
+    }
+}
+
 /// Publish `value` by writing it straight into shared memory (no stack copy of big
 /// payloads). Returns how many subscribers it reached.
 pub fn send_with<T: Debug + ZeroCopySend>(
     publisher: &Pub<T>,
     fill: impl FnOnce(&mut core::mem::MaybeUninit<T>),
-) -> Result<usize, String> {
-    let mut sample = publisher.loan_uninit().map_err(|e| format!("{e:?}"))?;
+) -> Result<usize, SendError> {
+    let mut sample = publisher.loan_uninit().map_err(SendError::Loan)?;
     fill(sample.payload_mut());
     // SAFETY: every `fill` passed in this crate's users writes the whole value (they start
     // with `MaybeUninit::write` of a complete value).
     let sample = unsafe { sample.assume_init() };
-    sample.send().map_err(|e| format!("{e:?}"))
+    Ok(sample.send()?)
 }
 
 /// Publish a small `Copy` value.
-pub fn send_copy<T: Debug + ZeroCopySend + Copy>(publisher: &Pub<T>, value: T) -> Result<usize, String> {
-    publisher.send_copy(value).map_err(|e| format!("{e:?}"))
+pub fn send_copy<T: Debug + ZeroCopySend + Copy>(publisher: &Pub<T>, value: T) -> Result<usize, SendError> {
+    Ok(publisher.send_copy(value)?)
 }
 
 /// Wall-clock nanoseconds since the Unix epoch, comparable across the processes of a run
 /// (latency stamps only; the simulation never reads a clock).
 pub fn wall_ns() -> u64 {
     std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos() as u64).unwrap_or(0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_loan_failure_reported_by_a_send_is_a_loan_error() {
+        let sut = SendError::from(iceoryx2::port::SendError::LoanError(iceoryx2::port::LoanError::ExceedsMaxLoans));
+        assert_eq!(sut, SendError::Loan(iceoryx2::port::LoanError::ExceedsMaxLoans));
+        assert_eq!(sut.to_string(), "cannot loan a sample: ExceedsMaxLoans");
+    }
+
+    #[test]
+    fn a_delivery_failure_names_the_iceoryx2_error() {
+        let sut = SendError::from(iceoryx2::port::SendError::UnableToDeliver);
+        assert_eq!(sut, SendError::Deliver(iceoryx2::port::SendError::UnableToDeliver));
+        assert_eq!(sut.to_string(), "cannot deliver the sample: UnableToDeliver");
+    }
 }
