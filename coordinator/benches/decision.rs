@@ -6,6 +6,8 @@ use std::sync::Arc;
 use citymap::geom::{Vec2, v2};
 use citymap::grid::DistanceField;
 use citymap::scenario::{Algorithm, Scenario};
+use coordinator::commands::parse::BackendName;
+use coordinator::instructions::resolve_instructions;
 use coordinator::planner::{Planner, allocator_for};
 use ipc_types::{AgentState, MAX_TASKS, TickMsg};
 use uav_agent::decide::{Agent, Observation, select_neighbours};
@@ -14,8 +16,7 @@ use world::sim::{self, Env};
 /// The default scenario, its instructions parsed, run with CoordField agents to `until_s`.
 fn episode_at(until_s: f64) -> (Scenario, Env, Box<TickMsg>, Vec<AgentState>, Vec<Agent>) {
     let mut sc = Scenario::builtin();
-    let specs = coordinator::cli::resolve_instructions(&mut sc, &[], coordinator::parse_cmd::BackendName::Embedded)
-        .expect("the built-in instructions parse");
+    let specs = resolve_instructions(&mut sc, &[], BackendName::Embedded).expect("the built-in instructions parse");
     let env = Env::new(sc.clone());
     let mut state = sim::init(&env);
     sim::queue_specs(&mut state, specs);

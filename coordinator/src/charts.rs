@@ -203,7 +203,12 @@ fn draw_grouped_bars<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, chart: &
         }
     }
 
-    // The legend: one swatch and name per series, top right.
+    draw_legend(&legend_area, chart)
+}
+
+/// The legend: one swatch and name per series, top right, and what bars and whiskers mean.
+fn draw_legend<DB: DrawingBackend>(legend_area: &DrawingArea<DB, Shift>, chart: &GroupedBars<'_>) -> Result<()> {
+    let err = |e: &dyn std::fmt::Display| draw_err(e);
     let row = 24i32;
     legend_area
         .draw(&Text::new("algorithm".to_owned(), (12, 14), (FAMILY, 16).into_font().color(&BLACK)))

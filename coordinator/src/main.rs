@@ -2,5 +2,5 @@
 //! See `../shared/CONTRACT.md` for what users and scripts rely on.
 
 fn main() -> std::process::ExitCode {
-    coordinator::cli::main_exit()
+    coordinator::run()
 }

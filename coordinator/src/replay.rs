@@ -8,7 +8,7 @@
 //! light aspects, live tasks and metrics once per scene frame (1 s); φ every 5 s on a 20 m
 //! grid, one byte per cell.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use anyhow::{Context, Result};
 use serde_json::{Value, json};
@@ -25,31 +25,6 @@ pub const POSE_DT_S: f64 = 0.5;
 pub const PHI_DT_S: f64 = 5.0;
 /// Seconds between embedded pedestrian positions.
 pub const PEDESTRIAN_DT_S: f64 = 2.0;
-
-/// Command-line options of `coordfield replay`.
-#[derive(Debug, clap::Args)]
-pub struct ReplayArgs {
-    /// The trace of a run (`trace.cftrace` in its output folder).
-    pub trace: PathBuf,
-    /// The page to write (default: `replay.html` next to the trace).
-    #[arg(long)]
-    pub out: Option<PathBuf>,
-}
-
-/// `coordfield replay`: a trace that cannot be read is bad input (exit 2) naming the defect.
-pub fn cmd_replay(args: ReplayArgs) -> Result<()> {
-    let bytes = std::fs::read(&args.trace)
-        .map_err(|e| crate::cli::bad(format!("cannot read trace {}: {e}", args.trace.display())))?;
-    let trace = Trace::decode(&bytes).map_err(|e| crate::cli::bad(format!("trace {}: {e}", args.trace.display())))?;
-    let out = args.out.unwrap_or_else(|| args.trace.with_file_name("replay.html"));
-    let size = write_replay(&trace, &out)?;
-    crate::cli::print_line(&format!(
-        "replay page {} ({:.1} MB); open it in a browser",
-        out.display(),
-        size as f64 / 1e6
-    ));
-    Ok(())
-}
 
 /// Write the replay page of `trace` to `path`; returns its size in bytes.
 pub fn write_replay(trace: &Trace, path: &Path) -> Result<usize> {
@@ -86,15 +61,45 @@ fn r3(v: f64) -> Value {
     if v.is_finite() { json!((v * 1000.0).round() / 1000.0) } else { Value::Null }
 }
 
+/// The data of the page: what the run was, the city, and the thinned streams.
 fn page_data(trace: &Trace) -> Result<Value> {
     let h = &trace.header;
-    let g = &h.city;
-    let size = g.size_m;
-    let n = h.uav_kinds.len();
+    let size = h.city.size_m;
     let t_end = trace.ticks.last().map_or(0.0, |f| f.t);
     let scene_dt = f64::from(h.scene_every_ticks) * h.tick_s;
+    Ok(json!({
+        "format": 1,
+        "meta": {
+            "scenario": h.scenario, "algorithm": h.algorithm, "seed": h.seed, "n_uavs": h.uav_kinds.len(),
+            "tick_s": h.tick_s, "t_end": t_end, "size_m": size, "comm_radius_m": h.comm_radius_m,
+            "scene_dt": scene_dt, "kinds": h.uav_kinds, "sensing": h.uav_sensing_m,
+        },
+        "city": city_data(&h.city),
+        "poses": pose_data(trace, size),
+        "entities": entity_data(trace, size, scene_dt),
+        "tasks": task_data(trace, size, scene_dt),
+        "phi": phi_data(trace, scene_dt)?,
+        "metrics": metric_data(trace),
+    }))
+}
 
-    // UAVs every POSE_DT_S: exact multiples of it, so the page indexes frames by t / dt.
+/// Roads, buildings, parks, lights and landmarks, to 0.1 m.
+fn city_data(g: &world::trace::CityGeometry) -> Value {
+    let rect =
+        |r: &[f32; 4]| json!([r1(f64::from(r[0])), r1(f64::from(r[1])), r1(f64::from(r[2])), r1(f64::from(r[3]))]);
+    json!({
+        "roads": g.roads.iter().map(|(ns, c, w)| json!([ns, r1(f64::from(*c)), r1(f64::from(*w))])).collect::<Vec<_>>(),
+        "buildings": g.buildings.iter().map(rect).collect::<Vec<_>>(),
+        "parks": g.parks.iter().map(rect).collect::<Vec<_>>(),
+        "lights": g.lights.iter().map(|p| json!([r1(f64::from(p[0])), r1(f64::from(p[1]))])).collect::<Vec<_>>(),
+        "landmarks": g.landmarks.iter().map(|(n, p)| json!([n, r1(f64::from(p[0])), r1(f64::from(p[1]))])).collect::<Vec<_>>(),
+    })
+}
+
+/// UAVs every [`POSE_DT_S`]: exact multiples of it, so the page indexes frames by t / dt.
+fn pose_data(trace: &Trace, size: f32) -> Value {
+    let h = &trace.header;
+    let n = h.uav_kinds.len();
     let pose_every = (POSE_DT_S / h.tick_s).round().max(1.0) as usize;
     let pose_frames: Vec<_> = trace.ticks.iter().step_by(pose_every).collect();
     let (mut xy, mut status) = (Vec::new(), Vec::new());
@@ -107,8 +112,12 @@ fn page_data(trace: &Trace) -> Result<Value> {
             status.push(u.map_or(2, |u| (u.status & 3) | if u.serving { 4 } else { 0 }));
         }
     }
+    json!({ "dt": pose_every as f64 * h.tick_s, "frames": pose_frames.len(), "xy": b64(&xy), "status": b64(&status) })
+}
 
-    // Entities.
+/// Vehicles every scene frame, pedestrians every [`PEDESTRIAN_DT_S`], light aspects.
+fn entity_data(trace: &Trace, size: f32, scene_dt: f64) -> Value {
+    let g = &trace.header.city;
     let ped_every = (PEDESTRIAN_DT_S / scene_dt).round().max(1.0) as usize;
     let entity_block = |frames: &[&world::trace::SceneFrame],
                         pick: &dyn Fn(&world::trace::SceneFrame) -> &[[f32; 2]]| {
@@ -132,8 +141,15 @@ fn page_data(trace: &Trace) -> Result<Value> {
     for s in &trace.scenes {
         lights.extend((0..g.lights.len()).map(|j| s.lights.get(j).copied().unwrap_or(world::trace::LIGHT_DARK)));
     }
+    json!({
+        "n_vehicles": n_veh, "vehicle_dt": scene_dt, "vehicle_frames": all_scenes.len(), "vehicles": b64(&veh),
+        "n_pedestrians": n_ped, "pedestrian_dt": scene_dt * ped_every as f64, "pedestrian_frames": ped_scenes.len(),
+        "pedestrians": b64(&ped), "light_dt": scene_dt, "light_frames": trace.scenes.len(), "lights": b64(&lights),
+    })
+}
 
-    // Tasks: what each one is, and where the live ones are at each scene frame.
+/// Tasks: what each one is, and where the live ones are at each scene frame.
+fn task_data(trace: &Trace, size: f32, scene_dt: f64) -> Value {
     let mut meta: Vec<(u32, u8, f64, f64, f32)> = Vec::new();
     for f in &trace.ticks {
         for e in &f.events {
@@ -159,8 +175,14 @@ fn page_data(trace: &Trace) -> Result<Value> {
             push_u16(&mut positions, u16::from(t.covered));
         }
     }
+    json!({
+        "meta": meta.iter().map(|(id, kind, rel, end, radius)| json!([id, kind, r1(*rel), if end.is_finite() { json!(r1(*end)) } else { Value::Null }, r1(f64::from(*radius))])).collect::<Vec<_>>(),
+        "dt": scene_dt, "frames": trace.scenes.len(), "positions": b64(&positions),
+    })
+}
 
-    // φ every PHI_DT_S on a grid of two occupancy cells, normalised by its largest value.
+/// φ every [`PHI_DT_S`] on a grid of two occupancy cells, normalised by its largest value.
+fn phi_data(trace: &Trace, scene_dt: f64) -> Result<Value> {
     let city = city_of(trace)?;
     let mut sampler = PhiSampler::new(&city);
     let phi_every = (PHI_DT_S / scene_dt).round().max(1.0) as usize;
@@ -168,6 +190,7 @@ fn page_data(trace: &Trace) -> Result<Value> {
     let step = 2;
     let grids: Vec<_> = phi_scenes.iter().map(|s| sampler.sample(&s.tasks, step)).collect();
     let phi_max = grids.iter().map(|g| g.max()).fold(0.0, f64::max);
+    let size = trace.header.city.size_m;
     let (phi_nx, phi_ny, phi_cell) = grids.first().map_or((1, 1, f64::from(size)), |g| (g.nx, g.ny, g.cell));
     let mut phi = Vec::with_capacity(grids.len() * phi_nx * phi_ny);
     for grid in &grids {
@@ -175,47 +198,26 @@ fn page_data(trace: &Trace) -> Result<Value> {
             if phi_max > 0.0 && *v > 0.0 { ((v / phi_max) * 254.0).round().clamp(1.0, 255.0) as u8 } else { 0 }
         }));
     }
+    Ok(json!({
+        "nx": phi_nx, "ny": phi_ny, "cell": phi_cell, "dt": scene_dt * phi_every as f64, "frames": grids.len(),
+        "max": phi_max, "values": b64(&phi),
+    }))
+}
 
+/// The metrics once per scene frame.
+fn metric_data(trace: &Trace) -> Value {
     let m = |f: &dyn Fn(&world::trace::MetricsSample) -> Value| -> Value {
         Value::Array(trace.scenes.iter().map(|s| f(&s.metrics)).collect())
     };
-    let rect =
-        |r: &[f32; 4]| json!([r1(f64::from(r[0])), r1(f64::from(r[1])), r1(f64::from(r[2])), r1(f64::from(r[3]))]);
-    Ok(json!({
-        "format": 1,
-        "meta": {
-            "scenario": h.scenario, "algorithm": h.algorithm, "seed": h.seed, "n_uavs": n, "tick_s": h.tick_s,
-            "t_end": t_end, "size_m": size, "comm_radius_m": h.comm_radius_m, "scene_dt": scene_dt,
-            "kinds": h.uav_kinds, "sensing": h.uav_sensing_m,
-        },
-        "city": {
-            "roads": g.roads.iter().map(|(ns, c, w)| json!([ns, r1(f64::from(*c)), r1(f64::from(*w))])).collect::<Vec<_>>(),
-            "buildings": g.buildings.iter().map(rect).collect::<Vec<_>>(),
-            "parks": g.parks.iter().map(rect).collect::<Vec<_>>(),
-            "lights": g.lights.iter().map(|p| json!([r1(f64::from(p[0])), r1(f64::from(p[1]))])).collect::<Vec<_>>(),
-            "landmarks": g.landmarks.iter().map(|(n, p)| json!([n, r1(f64::from(p[0])), r1(f64::from(p[1]))])).collect::<Vec<_>>(),
-        },
-        "poses": { "dt": pose_every as f64 * h.tick_s, "frames": pose_frames.len(), "xy": b64(&xy), "status": b64(&status) },
-        "entities": {
-            "n_vehicles": n_veh, "vehicle_dt": scene_dt, "vehicle_frames": all_scenes.len(), "vehicles": b64(&veh),
-            "n_pedestrians": n_ped, "pedestrian_dt": scene_dt * ped_every as f64, "pedestrian_frames": ped_scenes.len(),
-            "pedestrians": b64(&ped), "light_dt": scene_dt, "light_frames": trace.scenes.len(), "lights": b64(&lights),
-        },
-        "tasks": {
-            "meta": meta.iter().map(|(id, kind, rel, end, radius)| json!([id, kind, r1(*rel), if end.is_finite() { json!(r1(*end)) } else { Value::Null }, r1(f64::from(*radius))])).collect::<Vec<_>>(),
-            "dt": scene_dt, "frames": trace.scenes.len(), "positions": b64(&positions),
-        },
-        "phi": { "nx": phi_nx, "ny": phi_ny, "cell": phi_cell, "dt": scene_dt * phi_every as f64, "frames": grids.len(), "max": phi_max, "values": b64(&phi) },
-        "metrics": {
-            "t": Value::Array(trace.scenes.iter().map(|s| json!(r1(s.t))).collect()),
-            "released": m(&|x| json!(x.tasks_released)), "completed": m(&|x| json!(x.tasks_completed)),
-            "expired": m(&|x| json!(x.tasks_expired)), "live": m(&|x| json!(x.tasks_live)),
-            "cr": m(&|x| r3(f64::from(x.completion_rate))), "ce": m(&|x| r3(f64::from(x.coverage_efficiency))),
-            "jain": m(&|x| r3(f64::from(x.jain_index))), "uur": m(&|x| r3(f64::from(x.utilization))),
-            "resp": m(&|x| r3(f64::from(x.response_time_mean_s))), "serving": m(&|x| json!(x.uavs_serving)),
-            "minsep": m(&|x| r3(f64::from(x.min_separation_m))), "dist": m(&|x| r3(f64::from(x.distance_m) / 1000.0)),
-        },
-    }))
+    json!({
+        "t": Value::Array(trace.scenes.iter().map(|s| json!(r1(s.t))).collect()),
+        "released": m(&|x| json!(x.tasks_released)), "completed": m(&|x| json!(x.tasks_completed)),
+        "expired": m(&|x| json!(x.tasks_expired)), "live": m(&|x| json!(x.tasks_live)),
+        "cr": m(&|x| r3(f64::from(x.completion_rate))), "ce": m(&|x| r3(f64::from(x.coverage_efficiency))),
+        "jain": m(&|x| r3(f64::from(x.jain_index))), "uur": m(&|x| r3(f64::from(x.utilization))),
+        "resp": m(&|x| r3(f64::from(x.response_time_mean_s))), "serving": m(&|x| json!(x.uavs_serving)),
+        "minsep": m(&|x| r3(f64::from(x.min_separation_m))), "dist": m(&|x| r3(f64::from(x.distance_m) / 1000.0)),
+    })
 }
 
 /// Standard base64 (RFC 4648, with padding).

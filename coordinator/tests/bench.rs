@@ -5,30 +5,20 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+use coordinator::report::METRICS;
 use serde_json::Value;
 
 const ALGORITHMS: [&str; 2] = ["coordfield", "hungarian"];
 
-/// Every metric key of `run --json` that the bench summarises.
-const METRICS: [&str; 14] = [
-    "completion_rate",
-    "coverage_efficiency",
-    "load_balance_cv",
-    "jain_index",
-    "utilization",
-    "response_time_mean_s",
-    "response_time_p95_s",
-    "tasks_never_served",
-    "distance_per_completed_task_m",
-    "min_separation_m",
-    "building_incursions",
-    "wall_time_s",
-    "plan_ms_mean",
-    "decision_us_mean",
-];
+/// Every metric the bench summarises, as the report defines them.
+fn metric_keys() -> impl Iterator<Item = &'static str> {
+    METRICS.iter().map(|m| m.key)
+}
 
-/// Keys that measure the machine (compute and wall time), not the allocation.
-const TIMING: [&str; 3] = ["wall_time_s", "plan_ms_mean", "decision_us_mean"];
+/// The metrics that measure the machine (compute and wall time), not the allocation.
+fn timing_keys() -> impl Iterator<Item = &'static str> {
+    METRICS.iter().filter(|m| m.is_timing()).map(|m| m.key)
+}
 
 fn tmp(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("cf-bench-test-{}-{name}", std::process::id()));
@@ -71,7 +61,7 @@ fn without_timing(mut doc: Value) -> Value {
     if let Some(Value::Object(algs)) = top.get_mut("algorithms") {
         for metrics in algs.values_mut() {
             let m = metrics.as_object_mut().expect("metrics object");
-            for t in TIMING {
+            for t in timing_keys() {
                 assert!(m.remove(t).is_some(), "timing metric {t} is missing");
             }
         }
@@ -90,7 +80,7 @@ fn the_same_seeds_give_the_same_document_with_every_algorithm_and_metric() {
     assert_eq!(algs.len(), ALGORITHMS.len(), "{algs:?}");
     for a in ALGORITHMS {
         let metrics = algs.get(a).and_then(Value::as_object).unwrap_or_else(|| panic!("algorithm {a} missing"));
-        for m in METRICS {
+        for m in metric_keys() {
             let s = metrics.get(m).and_then(Value::as_object).unwrap_or_else(|| panic!("{a}: metric {m} missing"));
             for k in ["mean", "ci95", "min", "max"] {
                 let v =
@@ -116,7 +106,7 @@ fn the_same_seeds_give_the_same_document_with_every_algorithm_and_metric() {
     let rounds = std::fs::read_to_string(d1.join("rounds.csv")).expect("rounds.csv");
     assert_eq!(rounds.lines().count(), 1 + 2 * ALGORITHMS.len(), "{rounds}");
     let header = rounds.lines().next().unwrap_or_default();
-    for m in METRICS {
+    for m in metric_keys() {
         assert!(header.split(',').any(|h| h == m), "rounds.csv lacks {m}: {header}");
     }
     let summary = std::fs::read_to_string(d1.join("summary.csv")).expect("summary.csv");

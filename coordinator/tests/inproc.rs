@@ -1,14 +1,16 @@
 //! Whole episodes with every agent in this process (`run --mode inproc`): reproducible.
 
-use coordinator::cli::load_scenario;
+use coordinator::args::ScenarioArgs;
+use coordinator::commands::parse::BackendName;
 use coordinator::episode::run_inproc;
+use coordinator::instructions::resolve_instructions;
 use world::metrics::Summary;
 
 /// The built-in scenario, six UAVs, 30 s, in process.
 fn episode(seed: u64) -> Summary {
-    let mut sc = load_scenario(None, Some(6), Some(seed), Some(30.0)).expect("built-in scenario");
-    let specs = coordinator::cli::resolve_instructions(&mut sc, &[], coordinator::parse_cmd::BackendName::Embedded)
-        .expect("the built-in instructions parse");
+    let args = ScenarioArgs { scenario: None, uavs: Some(6), seed: Some(seed), duration: Some(30.0) };
+    let mut sc = args.load().expect("built-in scenario");
+    let specs = resolve_instructions(&mut sc, &[], BackendName::Embedded).expect("the built-in instructions parse");
     assert!(!specs.is_empty());
     run_inproc(&sc, specs, None).expect("episode").summary
 }

@@ -1,16 +1,17 @@
-//! `coordfield parse` and `coordfield parse-bench` (CONTRACT.md): the semantic module alone,
-//! and its accuracy on a labeled dataset (DESIGN.md §5, TPA).
+//! `coordfield parse` (CONTRACT.md): the semantic module alone; the parser backends every
+//! command uses ([`Parser`]); and the scoring of parses against a labeled dataset (DESIGN.md
+//! §5, TPA) that `coordfield parse-bench` ([`super::parse_bench`]) reports.
 
-use std::path::PathBuf;
 use std::time::Instant;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use citymap::city::City;
 use clap::ValueEnum;
 use serde::Deserialize;
 use serde_json::json;
 
-use crate::cli::{BadInput, load_scenario};
+use crate::args::CityArgs;
+use crate::output::{BadInput, OutputArgs};
 use crate::semantic::openai::OpenAi;
 use crate::semantic::{Backend, Embedded, ParseError, ParsedTask, parse_with};
 
@@ -109,71 +110,41 @@ pub struct ParseArgs {
     /// Parser backend.
     #[arg(long, value_enum, default_value_t = BackendName::Embedded)]
     pub backend: BackendName,
-    /// Scenario whose city (gazetteer) to use (the built-in default when absent).
-    #[arg(long)]
-    pub scenario: Option<PathBuf>,
-    /// Print exactly one JSON document on stdout.
-    #[arg(long)]
-    pub json: bool,
+    #[command(flatten)]
+    pub scenario: CityArgs,
+    #[command(flatten)]
+    pub output: OutputArgs,
     /// The instruction.
     #[arg(required = true, num_args = 1.., trailing_var_arg = true)]
     pub text: Vec<String>,
 }
 
 /// The instruction's tasks, or bad input (exit 2) naming why there are none.
-pub fn cmd_parse(args: ParseArgs) -> Result<()> {
-    let sc = load_scenario(args.scenario.as_ref(), None, None, None)?;
+pub fn run(args: ParseArgs) -> Result<()> {
+    let sc = args.scenario.load("parse")?;
     let city = City::generate(&sc.city, sc.seed);
     let parser = Parser::new(args.backend, &city)?;
     let text = args.text.join(" ");
     let parsed = parser.parse(&city, &text);
     match parsed.result {
-        Ok(tasks) => {
-            if args.json {
-                let doc = json!({ "tasks": tasks });
-                crate::cli::print_line(&serde_json::to_string(&doc)?);
-            } else {
-                crate::cli::print_line(&format!("{} task(s) from {:?} ({}):", tasks.len(), text, parser.name()));
-                for t in &tasks {
-                    crate::cli::print_line(&format!(
-                        "  {:<10} {:<13} at ({:>6.1}, {:>6.1}) radius {:>5.0} m, weight {}",
-                        t.kind.name(),
-                        t.target.name(),
-                        t.x,
-                        t.y,
-                        t.radius,
-                        t.weight
-                    ));
-                }
+        Ok(tasks) => args.output.print(&json!({ "tasks": tasks }), |out| {
+            out.line(format_args!("{} task(s) from {:?} ({}):", tasks.len(), text, parser.name()))?;
+            for t in &tasks {
+                out.line(format_args!(
+                    "  {:<10} {:<13} at ({:>6.1}, {:>6.1}) radius {:>5.0} m, weight {}",
+                    t.kind.name(),
+                    t.target.name(),
+                    t.x,
+                    t.y,
+                    t.radius,
+                    t.weight
+                ))?;
             }
             Ok(())
-        }
+        }),
         Err(ParseError::Backend(e)) => Err(anyhow::anyhow!("the {} backend failed: {e}", parser.name())),
         Err(e) => Err(anyhow::Error::new(BadInput(format!("{e}: {text:?}")))),
     }
-}
-
-/// `coordfield parse-bench`.
-#[derive(Debug, clap::Args)]
-pub struct ParseBenchArgs {
-    /// Labeled dataset (JSONL, see coordinator/data/README.md).
-    #[arg(long)]
-    pub dataset: PathBuf,
-    /// Only the lines of this split (`dev` or `test`); all lines when absent.
-    #[arg(long)]
-    pub split: Option<String>,
-    /// Parser backend.
-    #[arg(long, value_enum, default_value_t = BackendName::Embedded)]
-    pub backend: BackendName,
-    /// Scenario whose city (gazetteer) the labels assume (the built-in default, seed 1).
-    #[arg(long)]
-    pub scenario: Option<PathBuf>,
-    /// Print exactly one JSON document on stdout.
-    #[arg(long)]
-    pub json: bool,
-    /// Also list every instruction that was scored wrong (on stderr).
-    #[arg(long)]
-    pub show_errors: bool,
 }
 
 /// One labeled instruction.
@@ -353,58 +324,4 @@ pub fn bench(
         rejections,
         rejections_right,
     }
-}
-
-/// `coordfield parse-bench`.
-pub fn cmd_parse_bench(args: ParseBenchArgs) -> Result<()> {
-    let sc = load_scenario(args.scenario.as_ref(), None, None, None)?;
-    let city = City::generate(&sc.city, sc.seed);
-    let mut lines = load_dataset(&args.dataset)?;
-    if let Some(split) = &args.split {
-        lines.retain(|l| &l.split == split);
-        if lines.is_empty() {
-            return Err(anyhow::Error::new(BadInput(format!(
-                "no line of split {split:?} in {}",
-                args.dataset.display()
-            ))));
-        }
-    }
-    let parser = Parser::new(args.backend, &city)?;
-    let show = args.show_errors;
-    let figures = bench(&parser, &city, &lines, |l, p| {
-        if show {
-            let got = match &p.result {
-                Ok(t) => serde_json::to_string(t).unwrap_or_default(),
-                Err(e) => format!("rejected: {e}"),
-            };
-            eprintln!("wrong {}: {:?}\n  got {got}", l.id, l.text);
-        }
-    });
-    if args.json {
-        let mut doc = serde_json::to_value(&figures).context("figures")?;
-        doc["backend"] = json!(parser.name());
-        doc["split"] = json!(args.split);
-        crate::cli::print_line(&serde_json::to_string(&doc)?);
-    } else {
-        let split = args.split.as_deref().unwrap_or("all");
-        crate::cli::print_line(&format!(
-            "parse-bench — {} backend, {} instructions ({split})",
-            parser.name(),
-            figures.instructions
-        ));
-        crate::cli::print_line(&format!("  TPA (whole parse right)  {:.3}", figures.tpa));
-        crate::cli::print_line(&format!(
-            "  per field: type {:.3}, target {:.3}, location {:.3}, weight {:.3}",
-            figures.type_accuracy, figures.target_accuracy, figures.location_accuracy, figures.weight_accuracy
-        ));
-        crate::cli::print_line(&format!("  rejections right {}/{}", figures.rejections_right, figures.rejections));
-        if let Some(v) = figures.valid_json_rate {
-            crate::cli::print_line(&format!("  valid JSON replies {v:.3}"));
-        }
-        crate::cli::print_line(&format!(
-            "  latency p50 {:.3} ms, p95 {:.3} ms",
-            figures.latency_p50_ms, figures.latency_p95_ms
-        ));
-    }
-    Ok(())
 }

@@ -1,0 +1,371 @@
+//! What a bench writes: the `bench --json` document, `rounds.csv` and `summary.csv`, the
+//! terminal table, the results page (Markdown) and the grouped bar chart. Every per-metric
+//! row comes from [`METRICS`].
+
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use serde::Serialize;
+use serde::ser::SerializeMap;
+
+use super::queue::Job;
+use super::{Stats, Variant, stats};
+use crate::charts::{self, Bar, GroupedBars};
+use crate::episode::Outcome;
+use crate::output::Out;
+use crate::report::{Better, Kind, METRICS, Metric, Metrics};
+
+/// A JSON object whose keys keep their order.
+#[derive(Debug, Clone)]
+pub struct Ordered<V>(pub Vec<(String, V)>);
+
+impl<V: Serialize> Serialize for Ordered<V> {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        let mut m = s.serialize_map(Some(self.0.len()))?;
+        for (k, v) in &self.0 {
+            m.serialize_entry(k, v)?;
+        }
+        m.end()
+    }
+}
+
+/// Per variant, per metric of [`METRICS`]: one value per round, in round order.
+pub type RoundValues = Vec<Vec<Vec<f64>>>;
+
+/// Per variant, per metric of [`METRICS`]: the statistics over the rounds.
+pub type Table = Vec<Vec<Stats>>;
+
+/// The `bench --json` document: CONTRACT.md keys first, extras after.
+#[derive(Debug, Serialize)]
+pub struct BenchDoc<'a> {
+    pub rounds: usize,
+    pub algorithms: Ordered<Ordered<Stats>>,
+    pub seed_base: u64,
+    pub uavs: usize,
+    pub mode: &'static str,
+    pub jobs: usize,
+    pub scenario: &'a str,
+    pub duration_s: f64,
+    pub timing_metrics: Vec<&'static str>,
+    pub wall_time_s: f64,
+}
+
+/// The keys of the timing metrics (the `timing_metrics` of the document).
+pub fn timing_keys() -> Vec<&'static str> {
+    METRICS.iter().filter(|m| m.is_timing()).map(|m| m.key).collect()
+}
+
+/// The values of every round per variant and metric, and `rounds.csv` (one row per variant
+/// and round, in that order), from the outcomes of `queue`.
+pub fn collect(variants: &[Variant], queue: &[Job], outcomes: &[Outcome]) -> (RoundValues, String) {
+    let mut values: RoundValues = vec![vec![Vec::new(); METRICS.len()]; variants.len()];
+    let keys: Vec<&str> = METRICS.iter().map(|m| m.key).collect();
+    let mut csv = format!("algorithm,round,seed,{}\n", keys.join(","));
+    let mut order: Vec<usize> = (0..queue.len()).collect();
+    order.sort_by_key(|&i| (queue[i].variant, queue[i].round));
+    for i in order {
+        let job = queue[i];
+        let vals = Metrics::of(&outcomes[i]).values();
+        for (m, v) in vals.iter().enumerate() {
+            values[job.variant][m].push(*v);
+        }
+        let cells: Vec<String> = vals.iter().map(|v| v.to_string()).collect();
+        csv.push_str(&format!("{},{},{},{}\n", variants[job.variant].name, job.round, job.seed, cells.join(",")));
+    }
+    (values, csv)
+}
+
+/// The statistics of every variant and metric.
+pub fn summarise(values: &RoundValues) -> Table {
+    values.iter().map(|per_metric| per_metric.iter().map(|xs| stats(xs)).collect()).collect()
+}
+
+/// `summary.csv`: one row per variant and metric.
+pub fn summary_csv(variants: &[Variant], table: &Table, rounds: usize) -> String {
+    let mut csv = String::from("algorithm,metric,rounds,mean,ci95,min,max\n");
+    for (v, row) in variants.iter().zip(table) {
+        for (m, s) in METRICS.iter().zip(row) {
+            csv.push_str(&format!("{},{},{rounds},{},{},{},{}\n", v.name, m.key, s.mean, s.ci95, s.min, s.max));
+        }
+    }
+    csv
+}
+
+/// The `algorithms` object: per variant, in run order, the statistics of the metrics picked
+/// by `shown`, keyed by metric.
+pub fn algorithms_of(variants: &[Variant], table: &Table, shown: impl Fn(&Metric) -> bool) -> Ordered<Ordered<Stats>> {
+    Ordered(
+        variants
+            .iter()
+            .zip(table)
+            .map(|(v, row)| {
+                let stats = METRICS.iter().zip(row).filter(|(m, _)| shown(m)).map(|(m, s)| (m.key.to_owned(), *s));
+                (v.name.clone(), Ordered(stats.collect()))
+            })
+            .collect(),
+    )
+}
+
+/// The grouped bar chart: the share metrics (all in [0, 1], higher is better) per variant,
+/// with CIs, as `<stem>.png` and `<stem>.svg`.
+pub fn chart(stem: &Path, title: &str, variants: &[Variant], table: &Table) -> Result<()> {
+    let shown: Vec<usize> = (0..METRICS.len()).filter(|&i| METRICS[i].kind == Kind::Share).collect();
+    let groups: Vec<String> = shown.iter().map(|&i| METRICS[i].short.unwrap_or(METRICS[i].label).to_owned()).collect();
+    let series: Vec<String> = variants.iter().map(|v| v.name.clone()).collect();
+    let values: Vec<Vec<Bar>> =
+        table.iter().map(|row| shown.iter().map(|&i| Bar { value: row[i].mean, err: row[i].ci95 }).collect()).collect();
+    charts::grouped_bars(
+        stem,
+        charts::BENCH_CHART_SIZE,
+        &GroupedBars {
+            title,
+            x_desc: "metric (higher is better)",
+            y_desc: "mean over rounds, 95% CI",
+            groups: &groups,
+            series: &series,
+            values: &values,
+            bound: Some(1.0),
+        },
+    )
+    .map(|_| ())
+}
+
+/// The terminal table: every metric, four variants per block.
+pub fn print_table(
+    out: &mut Out<impl std::io::Write>,
+    doc: &BenchDoc<'_>,
+    variants: &[Variant],
+    table: &Table,
+    dir: &Path,
+) -> Result<()> {
+    out.line(format_args!(
+        "CoordField bench — scenario {}, {} rounds (seeds {}..={}), {} UAVs, {} s, mode {}, {} jobs, {:.1} s wall",
+        doc.scenario,
+        doc.rounds,
+        doc.seed_base,
+        doc.seed_base + doc.rounds as u64 - 1,
+        doc.uavs,
+        doc.duration_s,
+        doc.mode,
+        doc.jobs,
+        doc.wall_time_s
+    ))?;
+    out.line("mean ± 95% CI over the rounds")?;
+    const PER_BLOCK: usize = 4;
+    for (block, chunk) in variants.chunks(PER_BLOCK).enumerate() {
+        let cell = chunk.iter().map(|v| v.name.len()).max().unwrap_or(0).max(20);
+        out.blank()?;
+        let mut head = format!("{:<31}", "metric");
+        for v in chunk {
+            head.push_str(&format!(" {:>cell$}", v.name));
+        }
+        out.line(head)?;
+        for (i, m) in METRICS.iter().enumerate() {
+            let d = m.decimals;
+            let mut line = format!("{:<31}", m.key);
+            for (j, _) in chunk.iter().enumerate() {
+                let s = table[block * PER_BLOCK + j][i];
+                line.push_str(&format!(" {:>cell$}", format!("{:.d$} ± {:.d$}", s.mean, s.ci95)));
+            }
+            out.line(line)?;
+        }
+    }
+    out.blank()?;
+    out.line(format_args!("results in {} (bench.json, rounds.csv, summary.csv, bench.png, bench.svg)", dir.display()))
+}
+
+/// `mean ± ci` with digits by magnitude; `None` for a timing metric of 0 (not measured: no
+/// planner to time).
+pub fn mean_ci_cell(metric: &Metric, m: f64, ci: f64) -> Option<String> {
+    if metric.is_timing() && m == 0.0 {
+        return None;
+    }
+    let digits = if m.abs() >= 100.0 {
+        0
+    } else if m.abs() >= 10.0 {
+        1
+    } else {
+        3
+    };
+    Some(format!("{m:.digits$} ± {ci:.digits$}"))
+}
+
+/// CPU model, cores and memory of this machine, for the pages.
+pub fn machine_line() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|t| {
+            t.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_owned())
+        })
+        .unwrap_or_else(|| "unknown CPU".into());
+    let mem = std::fs::read_to_string("/proc/meminfo")
+        .ok()
+        .and_then(|t| t.lines().next().and_then(|l| l.split_whitespace().nth(1)).and_then(|k| k.parse::<f64>().ok()))
+        .map(|kb| format!("{:.0} GiB", kb / 1024.0 / 1024.0))
+        .unwrap_or_default();
+    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    format!("{cpu}, {cores} cores, {mem}")
+}
+
+/// The folder of page `path` (created) and the page's stem in lower case (`default` when it
+/// has none).
+pub fn page_dir<'a>(path: &'a Path, default: &str) -> Result<(&'a Path, String)> {
+    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let stem = path.file_stem().map(|s| s.to_string_lossy().to_lowercase()).unwrap_or_else(|| default.into());
+    Ok((dir, stem))
+}
+
+/// Append the hand-written commentary `<stem>-commentary.md` beside the page (or a note
+/// saying where to write it) and write the page.
+pub fn finish_page(mut md: String, path: &Path, dir: &Path, stem: &str) -> Result<()> {
+    let commentary_name = format!("{stem}-commentary.md");
+    match std::fs::read_to_string(dir.join(&commentary_name)) {
+        Ok(text) => md.push_str(&text),
+        Err(_) => md.push_str(&format!("(No commentary: write it in {commentary_name} beside this page.)\n")),
+    }
+    std::fs::write(path, md).with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// The results page of a bench document: the command, the machine, the table with the best
+/// value of each row in bold, the chart, and the hand-written commentary kept in
+/// `results-commentary.md` beside the page.
+pub fn write_markdown(path: &Path, doc: &serde_json::Value, out: &Path) -> Result<()> {
+    let algos = doc["algorithms"].as_object().context("bench document without algorithms")?;
+    let names: Vec<&String> = algos.keys().collect();
+    let rounds = doc["rounds"].as_u64().unwrap_or(0);
+    let seed_base = doc["seed_base"].as_u64().unwrap_or(1);
+    let ablation = names.iter().all(|n| n.starts_with("coordfield"));
+    let mut md = String::new();
+    if ablation {
+        md.push_str("# Ablation: CoordField with one term of the field switched off\n\n");
+    } else {
+        md.push_str("# Results: CoordField against the baselines\n\n");
+    }
+    md.push_str(&format!(
+        "Generated by `coordfield bench --rounds {rounds} --algorithms {} --seed-base {seed_base} --out {} --markdown {}` \
+         (this page only: the same command with `--report-only`).\n\n",
+        names.iter().map(|s| s.as_str()).collect::<Vec<_>>().join(","),
+        out.display(),
+        path.display()
+    ));
+    md.push_str(&format!(
+        "Machine: {}. Scenario `{}`, {} UAVs, {} s per episode, seeds {}..={}, mode {}, {} parallel jobs; the whole run took {:.0} s wall.\n\n",
+        machine_line(),
+        doc["scenario"].as_str().unwrap_or("?"),
+        doc["uavs"],
+        doc["duration_s"],
+        seed_base,
+        seed_base + rounds.saturating_sub(1),
+        doc["mode"].as_str().unwrap_or("?"),
+        doc["jobs"],
+        doc["wall_time_s"].as_f64().unwrap_or(0.0)
+    ));
+    md.push_str(&format!("## Mean ± 95% confidence interval over {rounds} rounds\n\n"));
+    md.push_str(&results_table(algos, &names));
+    md.push_str("\nBold: the best mean of the row (not a significance test; compare the intervals).\n\n");
+    let (dir, stem) = page_dir(path, "results")?;
+    let png = out.join("bench.png");
+    if png.is_file() {
+        let name = format!("{stem}.png");
+        std::fs::copy(&png, dir.join(&name)).with_context(|| format!("cannot copy {}", png.display()))?;
+        md.push_str(&format!("![CR, CE, UUR and Jain per algorithm with 95% CIs]({name})\n\n"));
+    }
+    finish_page(md, path, dir, &stem)
+}
+
+/// The head of a Markdown table: the `first` columns, then one per variant of `names`.
+pub fn table_head(first: &[&str], names: &[impl std::fmt::Display]) -> String {
+    let mut md = String::from("|");
+    for c in first {
+        md.push_str(&format!(" {c} |"));
+    }
+    for n in names {
+        md.push_str(&format!(" {n} |"));
+    }
+    md.push_str("\n|");
+    md.push_str(&"---|".repeat(first.len() + names.len()));
+    md.push('\n');
+    md
+}
+
+/// The table of the results page: a row per metric of the page, a column per variant, the
+/// best mean of an allocation metric in bold.
+fn results_table(algos: &serde_json::Map<String, serde_json::Value>, names: &[&String]) -> String {
+    let mut md = table_head(&["metric"], names);
+    for metric in METRICS.iter().filter(|m| m.results_page) {
+        let key = metric.key;
+        let cells: Vec<(f64, f64)> = names
+            .iter()
+            .map(|n| {
+                (
+                    algos[n.as_str()][key]["mean"].as_f64().unwrap_or(f64::NAN),
+                    algos[n.as_str()][key]["ci95"].as_f64().unwrap_or(0.0),
+                )
+            })
+            .collect();
+        let higher = metric.better == Better::Higher;
+        let best = cells
+            .iter()
+            .map(|c| c.0)
+            .filter(|v| v.is_finite())
+            .fold(None, |b: Option<f64>, v| Some(b.map_or(v, |b| if higher { b.max(v) } else { b.min(v) })));
+        md.push_str(&format!("| {} |", metric.label));
+        for (m, ci) in cells {
+            let Some(cell) = mean_ci_cell(metric, m, ci) else {
+                md.push_str(" — |");
+                continue;
+            };
+            if !metric.is_timing() && best.is_some_and(|b| (b - m).abs() < 1e-12) && names.len() > 1 {
+                md.push_str(&format!(" **{cell}** |"));
+            } else {
+                md.push_str(&format!(" {cell} |"));
+            }
+        }
+        md.push('\n');
+    }
+    md
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)] // tests may panic on purpose
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_json_document_starts_with_rounds_then_algorithms_in_run_order() {
+        let doc = BenchDoc {
+            rounds: 2,
+            algorithms: Ordered(vec![
+                ("zeta".to_owned(), Ordered(vec![("b".to_owned(), stats(&[1.0]))])),
+                ("alpha".to_owned(), Ordered(vec![("a".to_owned(), stats(&[1.0, 3.0]))])),
+            ]),
+            seed_base: 1,
+            uavs: 6,
+            mode: "inproc",
+            jobs: 2,
+            scenario: "default",
+            duration_s: 40.0,
+            timing_metrics: timing_keys(),
+            wall_time_s: 0.0,
+        };
+        let text = serde_json::to_string(&doc).unwrap();
+        assert!(
+            text.starts_with(
+                r#"{"rounds":2,"algorithms":{"zeta":{"b":{"mean":1.0,"ci95":0.0,"min":1.0,"max":1.0}},"alpha":"#
+            ),
+            "{text}"
+        );
+        assert!(text.contains(r#""timing_metrics":["wall_time_s","plan_ms_mean","decision_us_mean"]"#), "{text}");
+    }
+
+    #[test]
+    fn an_unmeasured_timing_is_a_dash_and_digits_follow_the_magnitude() {
+        let plan = Metric::by_key("plan_ms_mean").unwrap();
+        let cr = Metric::by_key("completion_rate").unwrap();
+        assert_eq!(mean_ci_cell(plan, 0.0, 0.0), None);
+        assert_eq!(mean_ci_cell(cr, 0.0, 0.0).as_deref(), Some("0.000 ± 0.000"));
+        assert_eq!(mean_ci_cell(plan, 12.345, 1.0).as_deref(), Some("12.3 ± 1.0"));
+        assert_eq!(mean_ci_cell(cr, 123.4, 5.6).as_deref(), Some("123 ± 6"));
+    }
+}

@@ -1,0 +1,218 @@
+//! What a bench runs: the algorithms, CoordField's ablation variants (one term of the field
+//! switched off), and `--algorithms all|a,b,...` parsed through the same names.
+
+use anyhow::Result;
+use citymap::scenario::{Algorithm, Scenario};
+
+use crate::args::AlgorithmArg;
+use crate::output::bad;
+
+/// A term of the coordination field that the ablation switches off.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Ablation {
+    Vortex,
+    Pressure,
+    Viscosity,
+    TypeMatching,
+    Workload,
+}
+
+impl Ablation {
+    /// Every ablation, in report order.
+    pub const ALL: [Ablation; 5] =
+        [Ablation::Vortex, Ablation::Pressure, Ablation::Viscosity, Ablation::TypeMatching, Ablation::Workload];
+
+    /// The variant's name: `coordfield-no-<term>`.
+    pub fn variant_name(self) -> &'static str {
+        match self {
+            Ablation::Vortex => "coordfield-no-vortex",
+            Ablation::Pressure => "coordfield-no-pressure",
+            Ablation::Viscosity => "coordfield-no-viscosity",
+            Ablation::TypeMatching => "coordfield-no-type-matching",
+            Ablation::Workload => "coordfield-no-workload",
+        }
+    }
+}
+
+/// One contestant of a bench: an algorithm, for CoordField possibly with a term switched off.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Variant {
+    pub name: String,
+    pub algorithm: Algorithm,
+    pub ablation: Option<Ablation>,
+}
+
+impl Variant {
+    fn plain(a: Algorithm) -> Self {
+        Self { name: a.name().to_owned(), algorithm: a, ablation: None }
+    }
+
+    fn ablated(ab: Ablation) -> Self {
+        Self { name: ab.variant_name().to_owned(), algorithm: Algorithm::Coordfield, ablation: Some(ab) }
+    }
+
+    /// The variant by its name (`hungarian`, `coordfield-no-vortex`, …): the algorithm names
+    /// of [`AlgorithmArg`], then the ablation variants.
+    pub fn from_name(name: &str) -> Option<Self> {
+        AlgorithmArg::from_name(name)
+            .map(|a| Self::plain(a.0))
+            .or_else(|| Ablation::ALL.into_iter().find(|a| a.variant_name() == name).map(Self::ablated))
+    }
+
+    /// Set `sc` up for this variant.
+    pub fn apply(&self, sc: &mut Scenario) {
+        sc.algorithm = self.algorithm;
+        let f = &mut sc.field;
+        match self.ablation {
+            None => {}
+            Some(Ablation::Vortex) => f.vortex = false,
+            Some(Ablation::Pressure) => f.pressure = false,
+            Some(Ablation::Viscosity) => f.viscosity = false,
+            Some(Ablation::TypeMatching) => f.type_matching = false,
+            Some(Ablation::Workload) => f.workload = false,
+        }
+    }
+}
+
+/// The ablation set: CoordField as configured, then one variant per switched-off term.
+pub fn ablation_variants() -> Vec<Variant> {
+    std::iter::once(Variant::plain(Algorithm::Coordfield))
+        .chain(Ablation::ALL.into_iter().map(Variant::ablated))
+        .collect()
+}
+
+/// One name of `--algorithms`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Pick {
+    /// `all`: every algorithm this build has.
+    All,
+    Variant(Variant),
+}
+
+/// `--algorithms all|a,b,...`: the names in order (blank ones skipped). An unknown name is
+/// rejected by the command-line parser, naming it and the names there are.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Selection(pub Vec<Pick>);
+
+impl std::str::FromStr for Selection {
+    type Err = String;
+
+    fn from_str(text: &str) -> Result<Self, String> {
+        let mut picks = Vec::new();
+        for name in text.split(',').map(str::trim).filter(|n| !n.is_empty()) {
+            if name == "all" {
+                picks.push(Pick::All);
+                continue;
+            }
+            let Some(v) = Variant::from_name(name) else {
+                let names: Vec<&str> = Algorithm::ALL.iter().map(|a| a.name()).collect();
+                return Err(format!(
+                    "unknown algorithm {name:?}; the names are all, {} and the ablation variants {}",
+                    names.join(", "),
+                    Ablation::ALL.map(Ablation::variant_name).join(", ")
+                ));
+            };
+            picks.push(Pick::Variant(v));
+        }
+        Ok(Self(picks))
+    }
+}
+
+/// The variants a bench runs, from `--algorithms` and `--ablation`, in order, without
+/// repeats. An algorithm this build cannot run is bad input that names it.
+pub fn select_variants(selection: Option<&Selection>, ablation: bool, available: &[Algorithm]) -> Result<Vec<Variant>> {
+    let mut list: Vec<Variant> = Vec::new();
+    let all = || available.iter().copied().map(Variant::plain).collect::<Vec<_>>();
+    match selection {
+        None if !ablation => list.extend(all()),
+        None => {}
+        Some(Selection(picks)) => {
+            for pick in picks {
+                match pick {
+                    Pick::All => list.extend(all()),
+                    Pick::Variant(v) if available.contains(&v.algorithm) => list.push(v.clone()),
+                    Pick::Variant(v) => {
+                        let names: Vec<&str> = available.iter().map(|a| a.name()).collect();
+                        return Err(bad(format!(
+                            "unavailable algorithm {:?}; this build has: {} (and the ablation variants {})",
+                            v.name,
+                            names.join(", "),
+                            Ablation::ALL.map(Ablation::variant_name).join(", ")
+                        )));
+                    }
+                }
+            }
+        }
+    }
+    if ablation {
+        list.extend(ablation_variants());
+    }
+    let mut seen = std::collections::HashSet::new();
+    list.retain(|v| seen.insert(v.name.clone()));
+    if list.is_empty() {
+        return Err(bad("--algorithms names no algorithm"));
+    }
+    Ok(list)
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)] // tests may panic on purpose
+mod tests {
+    use super::*;
+    use crate::output::BadInput;
+
+    fn select(text: Option<&str>, ablation: bool, avail: &[Algorithm]) -> Result<Vec<String>> {
+        let selection = text.map(|t| t.parse::<Selection>().unwrap());
+        Ok(select_variants(selection.as_ref(), ablation, avail)?.into_iter().map(|v| v.name).collect())
+    }
+
+    #[test]
+    fn variants_are_selected_in_order_without_repeats_and_unavailable_ones_are_bad_input() {
+        let avail = [Algorithm::Coordfield, Algorithm::Astar, Algorithm::Hungarian];
+        assert_eq!(select(None, false, &avail).unwrap(), ["coordfield", "astar", "hungarian"]);
+        assert_eq!(select(Some("all"), false, &avail).unwrap(), ["coordfield", "astar", "hungarian"]);
+        assert_eq!(
+            select(Some("hungarian, coordfield,hungarian"), false, &avail).unwrap(),
+            ["hungarian", "coordfield"]
+        );
+        let abl = select(None, true, &avail).unwrap();
+        assert_eq!(abl.len(), 6);
+        assert_eq!(abl[0], "coordfield");
+        assert!(abl.contains(&"coordfield-no-type-matching".to_owned()));
+        let both = select(Some("hungarian,coordfield"), true, &avail).unwrap();
+        assert_eq!(both.len(), 7);
+        assert_eq!(&both[..2], ["hungarian", "coordfield"]);
+        assert_eq!(select(Some("coordfield-no-vortex"), false, &avail).unwrap(), ["coordfield-no-vortex"]);
+        for wrong in ["cbba", "", " , "] {
+            let e = select(Some(wrong), false, &avail).unwrap_err();
+            assert!(e.downcast_ref::<BadInput>().is_some(), "{wrong}: {e}");
+            if wrong.contains(char::is_alphanumeric) {
+                assert!(e.to_string().contains(wrong), "{e}");
+            }
+        }
+    }
+
+    #[test]
+    fn an_unknown_name_in_the_list_is_rejected_by_name() {
+        let e = "coordfield,warpdrive".parse::<Selection>().unwrap_err();
+        assert!(e.contains("\"warpdrive\"") && e.contains("hungarian") && e.contains("coordfield-no-vortex"), "{e}");
+        assert_eq!(
+            "all, hungarian".parse::<Selection>().unwrap(),
+            Selection(vec![Pick::All, Pick::Variant(Variant::from_name("hungarian").unwrap())])
+        );
+    }
+
+    #[test]
+    fn ablation_variants_switch_exactly_their_term_off() {
+        let base = Scenario::builtin();
+        for v in ablation_variants() {
+            let mut sc = base.clone();
+            v.apply(&mut sc);
+            assert_eq!(sc.algorithm, Algorithm::Coordfield);
+            let f = sc.field;
+            let off = [!f.vortex, !f.pressure, !f.viscosity, !f.type_matching, !f.workload];
+            let expected = Ablation::ALL.map(|a| v.ablation == Some(a));
+            assert_eq!(off, expected, "{}", v.name);
+        }
+    }
+}

@@ -1,0 +1,228 @@
+//! `coordfield bench` (CONTRACT.md): R rounds × a set of algorithms, the mean and 95%
+//! confidence interval of every metric per algorithm ([`crate::bench`]); `--sweep` runs it at
+//! every (fleet size, arrival scale); `--report-only` rebuilds the results page.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::Result;
+use citymap::scenario::Scenario;
+
+use super::write_file;
+use crate::args::{Mode, Override, ScenarioArgs, available_algorithms};
+use crate::bench::queue::{Rounds, run_queue};
+use crate::bench::report::{self, BenchDoc};
+use crate::bench::sweep::{self, SweepPlan};
+use crate::bench::{Selection, Variant, select_variants};
+use crate::output::{OutputArgs, bad};
+
+/// `coordfield bench`.
+#[derive(Debug, clap::Args)]
+#[command(mut_arg("seed", |a| a.hide(true)))]
+pub struct BenchArgs {
+    /// Rounds per algorithm; round r runs seed `seed-base + r` for every algorithm.
+    #[arg(long, default_value_t = 50)]
+    pub rounds: usize,
+    /// `all` (every algorithm this build has, the default) or a comma-separated list; the
+    /// CoordField ablation variants (`coordfield-no-vortex`, …) may be named too.
+    #[arg(long)]
+    pub algorithms: Option<Selection>,
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    /// Seed of round 0.
+    #[arg(long, default_value_t = 1)]
+    pub seed_base: u64,
+    /// Process layout of every episode (`process` runs one episode at a time).
+    #[arg(long, value_enum, default_value_t = Mode::Inproc)]
+    pub mode: Mode,
+    /// Episodes run at once (inproc; default: the available cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Run the CoordField ablation variants (with --algorithms: in addition to those).
+    #[arg(long)]
+    pub ablation: bool,
+    /// Output folder (default `out/bench-<timestamp>`).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    #[command(flatten)]
+    pub output: OutputArgs,
+    /// Also write a results page (Markdown) here, with the chart copied beside it and the
+    /// commentary of `results-commentary.md` from the same folder appended.
+    #[arg(long)]
+    pub markdown: Option<PathBuf>,
+    /// Run nothing: rebuild the `--markdown` page from the `bench.json` already in `--out`.
+    #[arg(long, requires_all = ["markdown", "out"])]
+    pub report_only: bool,
+    /// Scaling sweep: every algorithm at each fleet size of `--sweep-uavs` and each arrival
+    /// scale of `--sweep-arrivals` (`--rounds` rounds per cell); writes `sweep.json`,
+    /// `sweep.csv` and, with `--markdown`, a scaling page.
+    #[arg(long, conflicts_with_all = ["report_only", "uavs"])]
+    pub sweep: bool,
+    /// Fleet sizes of the sweep.
+    #[arg(long, value_delimiter = ',', default_value = "10,20,50,100")]
+    pub sweep_uavs: Vec<usize>,
+    /// Arrival scales of the sweep: factors on the scenario's emergent-event rates.
+    #[arg(long, value_delimiter = ',', default_value = "1,3")]
+    pub sweep_arrivals: Vec<f64>,
+}
+
+impl BenchArgs {
+    fn rounds(&self) -> Rounds {
+        Rounds { rounds: self.rounds, seed_base: self.seed_base, jobs: self.jobs }
+    }
+
+    fn variants(&self) -> Result<Vec<Variant>> {
+        select_variants(self.algorithms.as_ref(), self.ablation, &available_algorithms())
+    }
+}
+
+/// Run the bench, the sweep, or rebuild the page.
+pub fn run(args: BenchArgs) -> Result<()> {
+    args.scenario.refuse("bench", &[Override::Seed], "round r runs seed --seed-base + r")?;
+    if args.sweep {
+        return run_sweep(&args);
+    }
+    if args.report_only {
+        let (Some(out), Some(md)) = (&args.out, &args.markdown) else {
+            return Err(bad("--report-only needs --out DIR and --markdown FILE"));
+        };
+        let path = out.join("bench.json");
+        let text = std::fs::read_to_string(&path).map_err(|e| bad(format!("cannot read {}: {e}", path.display())))?;
+        let doc: serde_json::Value =
+            serde_json::from_str(&text).map_err(|e| bad(format!("{} is not a bench document: {e}", path.display())))?;
+        return report::write_markdown(md, &doc, out);
+    }
+    run_bench(&args)
+}
+
+/// The bench: every episode, then the documents, the chart, the page and the table.
+fn run_bench(args: &BenchArgs) -> Result<()> {
+    let started = Instant::now();
+    let rounds = args.rounds();
+    rounds.check()?;
+    let variants = args.variants()?;
+    let base = args.scenario.load()?;
+    let jobs = match args.mode {
+        Mode::Process => {
+            if args.jobs.is_some_and(|j| j > 1) {
+                eprintln!("coordfield: --mode process runs one episode at a time; --jobs ignored");
+            }
+            1
+        }
+        Mode::Inproc => rounds.inproc_jobs(),
+    };
+    let out = super::output_folder(args.out.as_deref(), "bench")?;
+    write_file(&out.join("scenario.toml"), base.to_toml())?;
+    let queue = rounds.queue(variants.len());
+    let jobs = jobs.min(queue.len()).max(1);
+    let names: Vec<&str> = variants.iter().map(|v| v.name.as_str()).collect();
+    eprintln!(
+        "coordfield: bench of {} × {} rounds ({} episodes; seeds {}..={}), {} UAVs, {} s, mode {}, {} jobs -> {}",
+        names.join(", "),
+        args.rounds,
+        queue.len(),
+        args.seed_base,
+        rounds.last_seed(),
+        base.n_uavs(),
+        base.duration_s,
+        args.mode.name(),
+        jobs,
+        out.display()
+    );
+    let outcomes = run_queue(&base, &variants, &queue, jobs, args.mode, &out)?;
+    let (values, rounds_csv) = report::collect(&variants, &queue, &outcomes);
+    let table = report::summarise(&values);
+    let doc = BenchDoc {
+        rounds: args.rounds,
+        algorithms: report::algorithms_of(&variants, &table, |_| true),
+        seed_base: args.seed_base,
+        uavs: base.n_uavs(),
+        mode: args.mode.name(),
+        jobs,
+        scenario: &base.name,
+        duration_s: base.duration_s,
+        timing_metrics: report::timing_keys(),
+        wall_time_s: started.elapsed().as_secs_f64(),
+    };
+    write_file(&out.join("bench.json"), serde_json::to_string_pretty(&doc)? + "\n")?;
+    write_file(&out.join("rounds.csv"), rounds_csv)?;
+    write_file(&out.join("summary.csv"), report::summary_csv(&variants, &table, args.rounds))?;
+    report::chart(&out.join("bench"), &chart_title(args, &base), &variants, &table)?;
+    if let Some(md) = &args.markdown {
+        report::write_markdown(md, &serde_json::to_value(&doc)?, &out)?;
+    }
+    args.output.print(&doc, |o| report::print_table(o, &doc, &variants, &table, &out))
+}
+
+fn chart_title(args: &BenchArgs, base: &Scenario) -> String {
+    format!(
+        "CoordField bench — scenario {}, {} rounds, seed base {} ({} UAVs, {} s, {})",
+        base.name,
+        args.rounds,
+        args.seed_base,
+        base.n_uavs(),
+        base.duration_s,
+        args.mode.name()
+    )
+}
+
+/// `bench --sweep`: the bench at every (fleet size, arrival scale).
+fn run_sweep(args: &BenchArgs) -> Result<()> {
+    let started = Instant::now();
+    let rounds = args.rounds();
+    rounds.check()?;
+    if args.mode != Mode::Inproc {
+        return Err(bad("--sweep runs in --mode inproc only"));
+    }
+    if args.sweep_uavs.is_empty() || args.sweep_uavs.contains(&0) {
+        return Err(bad("--sweep-uavs needs fleet sizes of at least 1"));
+    }
+    if args.sweep_arrivals.is_empty() || args.sweep_arrivals.iter().any(|f| !(f.is_finite() && *f >= 0.0)) {
+        return Err(bad("--sweep-arrivals needs finite, non-negative factors"));
+    }
+    let variants = args.variants()?;
+    let jobs = rounds.inproc_jobs();
+    let out = super::output_folder(args.out.as_deref(), "sweep")?;
+    let mut cells = Vec::new();
+    let mut csv = String::from(sweep::CSV_HEADER);
+    let mut scenario_name = String::new();
+    let mut duration = 0.0;
+    for &n in &args.sweep_uavs {
+        for &scale in &args.sweep_arrivals {
+            let mut base = ScenarioArgs { uavs: Some(n), ..args.scenario.clone() }.load()?;
+            base.events = base.events.scaled(scale);
+            scenario_name.clone_from(&base.name);
+            duration = base.duration_s;
+            let queue = rounds.queue(variants.len());
+            eprintln!("coordfield: sweep cell {n} UAVs, arrivals ×{scale}: {} episodes", queue.len());
+            let outcomes = run_queue(&base, &variants, &queue, jobs.min(queue.len()), Mode::Inproc, &out)?;
+            let (cell, rows) = sweep::cell(n, scale, &variants, &queue, &outcomes, args.rounds);
+            cells.push(cell);
+            csv.push_str(&rows);
+        }
+    }
+    let doc = serde_json::json!({
+        "rounds": args.rounds,
+        "seed_base": args.seed_base,
+        "scenario": scenario_name,
+        "duration_s": duration,
+        "jobs": jobs,
+        "wall_time_s": started.elapsed().as_secs_f64(),
+        "cells": cells,
+    });
+    write_file(&out.join("sweep.json"), serde_json::to_string_pretty(&doc)? + "\n")?;
+    write_file(&out.join("sweep.csv"), csv)?;
+    if let Some(md) = &args.markdown {
+        let plan = SweepPlan {
+            uavs: args.sweep_uavs.clone(),
+            arrivals: args.sweep_arrivals.clone(),
+            rounds: args.rounds,
+            seed_base: args.seed_base,
+            duration: args.scenario.duration,
+        };
+        sweep::write_markdown(md, &doc, &plan, &out)?;
+    }
+    args.output.print(&doc, |o| {
+        o.line(format_args!("sweep written to {} ({:.0} s wall)", out.display(), started.elapsed().as_secs_f64()))
+    })
+}

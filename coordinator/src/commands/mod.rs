@@ -1,0 +1,82 @@
+//! One module per subcommand, each with its `Args` and its `pub fn run(args)`; [`run`]
+//! dispatches the parsed command line ([`crate::cli`]) to them.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+
+use crate::cli::{Cli, Command};
+
+pub mod agent;
+pub mod bench;
+pub mod chaos;
+pub mod latency;
+pub mod latency_peer;
+pub mod map;
+pub mod parse;
+pub mod parse_bench;
+pub mod replay;
+pub mod run;
+pub mod world;
+
+/// Run the parsed command.
+pub fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Run(args) => run::run(args),
+        Command::Map(args) => map::run(args),
+        Command::Parse(args) => parse::run(args),
+        Command::ParseBench(args) => parse_bench::run(args),
+        Command::Bench(args) => bench::run(args),
+        Command::Replay(args) => replay::run(args),
+        Command::Chaos(args) => chaos::run(args),
+        Command::Latency(args) => latency::run(args),
+        Command::LatencyPeer(args) => latency_peer::run(args),
+        Command::World(args) => world::run(args),
+        Command::Agent(args) => agent::run(args),
+    }
+}
+
+/// The output folder of a command: `given`, or `out/<kind>-<timestamp>`; created.
+pub(crate) fn output_folder(given: Option<&Path>, kind: &str) -> Result<PathBuf> {
+    let out = given.map_or_else(|| PathBuf::from("out").join(format!("{kind}-{}", timestamp())), Path::to_path_buf);
+    std::fs::create_dir_all(&out).with_context(|| format!("cannot create output folder {}", out.display()))?;
+    Ok(out)
+}
+
+/// Write `contents` to `path`, naming the file in the error.
+pub(crate) fn write_file(path: &Path, contents: impl AsRef<[u8]>) -> Result<()> {
+    std::fs::write(path, contents).with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// `YYYYMMDD-HHMMSS` (UTC) for default output folder names.
+pub fn timestamp() -> String {
+    let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
+    let (days, rem) = (secs / 86_400, secs % 86_400);
+    let (y, m, d) = civil_from_days(days as i64);
+    format!("{y:04}{m:02}{d:02}-{:02}{:02}{:02}", rem / 3600, rem % 3600 / 60, rem % 60)
+}
+
+/// Days since 1970-01-01 to (year, month, day) (Howard Hinnant's algorithm).
+fn civil_from_days(z: i64) -> (i64, u32, u32) {
+    let z = z + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let y = yoe + era * 400;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = (doy - (153 * mp + 2) / 5 + 1) as u32;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 } as u32;
+    (if m <= 2 { y + 1 } else { y }, m, d)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn civil_dates_are_right() {
+        assert_eq!(civil_from_days(0), (1970, 1, 1));
+        assert_eq!(civil_from_days(20_800), (2026, 12, 13));
+    }
+}

@@ -1,0 +1,451 @@
+//! A process-mode episode under the supervisor, in named stages: the run's files
+//! ([`RunFiles::prepare`]), the task specs and the planner ([`publish_specs`],
+//! [`PlannerThread`]), the children ([`spawn_children`]), the health loop ([`watch`]: read
+//! the ticks, reap, judge hangs, fire chaos actions, restart), and the finish (shutdown,
+//! orphans, the world's result, the shared memory wiped).
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result};
+use citymap::scenario::Scenario;
+use iceoryx2::port::update_connections::UpdateConnections;
+use ipc_types::channels::{self, RunConfig};
+use ipc_types::{ServiceNames, TaskSpecMsg, TickMsg, uav_status};
+use world::shell::WorldResult;
+use world::sim::Pending;
+
+use super::{ChaosAction, ChaosFired, ChaosKind, Outcome, ProcessOptions, SupervisionPlan};
+use crate::supervisor::{self, Role, SupervisionReport, Supervisor};
+
+/// An agent is judged hung only once its current process has run this long (a restarted
+/// agent needs a moment before its first command).
+const HANG_GRACE: Duration = Duration::from_secs(2);
+
+/// How often the supervisor looks at its children and at the newest tick.
+const POLL: Duration = Duration::from_millis(10);
+
+/// Run an episode as a world process plus one agent process per UAV, supervised. The
+/// resolved scenario is written to `out/scenario.toml` and every child logs to `out/logs/`.
+pub fn run_process(scenario: &Scenario, specs: Vec<Pending>, out: &Path, opts: &ProcessOptions) -> Result<Outcome> {
+    run_supervised(scenario, specs, out, opts, &SupervisionPlan::default())
+}
+
+/// [`run_process`] with a supervision plan: restart policy, injected faults, chaos actions.
+pub fn run_supervised(
+    scenario: &Scenario,
+    specs: Vec<Pending>,
+    out: &Path,
+    opts: &ProcessOptions,
+    plan: &SupervisionPlan,
+) -> Result<Outcome> {
+    let started = Instant::now();
+    let files = RunFiles::prepare(scenario, out)?;
+    let mut report = SupervisionReport::default();
+    let result = supervise(scenario, specs, &files, opts, plan, &mut report);
+    // Whatever happened, the run's shared memory goes.
+    supervisor::wipe_prefix(&files.prefix);
+    let left = supervisor::leftovers(&files.prefix);
+    if report.world_died {
+        eprintln!("coordfield: supervision: {report:?}");
+    }
+    let Finished { world: r, plan_ms, fired } = result?;
+    Ok(Outcome {
+        summary: r.summary.clone(),
+        wall_time_s: started.elapsed().as_secs_f64(),
+        tick_wall_us_p50: r.tick_wall_us_p50,
+        tick_wall_us_p99: r.tick_wall_us_p99,
+        decision_us_p50: r.decision_us_p50,
+        decision_us_p99: r.decision_us_p99,
+        decision_us_mean: r.decision_us_mean,
+        shm_leftovers: left,
+        orphan_processes: report.orphan_processes as usize,
+        run_id: Some(files.run_id),
+        plan_ms,
+        trace: None,
+        supervision: report,
+        world: Some(Box::new(r)),
+        chaos_fired: fired,
+    })
+}
+
+/// The files of a run, written before any child starts.
+#[derive(Debug)]
+struct RunFiles {
+    /// This executable: the world and the agents are it, run with the hidden `world` and
+    /// `agent` subcommands (one binary to build and ship, always of one version).
+    me: PathBuf,
+    run_id: String,
+    /// The prefix of every shared-memory file of the run.
+    prefix: String,
+    out: PathBuf,
+    logs: PathBuf,
+    scenario: PathBuf,
+}
+
+impl RunFiles {
+    /// A fresh run id; `out/logs/`, `out/scenario.toml` and `out/run-id` written.
+    fn prepare(scenario: &Scenario, out: &Path) -> Result<Self> {
+        let me = std::env::current_exe().context("cannot locate the coordfield executable")?;
+        super::raise_fd_limit(scenario.n_uavs());
+        let run_id = super::new_run_id();
+        let prefix = RunConfig::file_prefix(&run_id);
+        let logs = out.join("logs");
+        std::fs::create_dir_all(&logs).with_context(|| format!("cannot create {}", logs.display()))?;
+        let scenario_path = out.join("scenario.toml");
+        std::fs::write(&scenario_path, scenario.to_toml())
+            .with_context(|| format!("cannot write {}", scenario_path.display()))?;
+        std::fs::write(out.join("run-id"), format!("{run_id}\n"))
+            .with_context(|| format!("cannot write {}", out.display()))?;
+        Ok(Self { me, run_id, prefix, out: out.to_path_buf(), logs, scenario: scenario_path })
+    }
+
+    /// The arguments every child gets, then `extra`.
+    fn common_args(&self, extra: &[String]) -> Vec<String> {
+        let mut a = vec![
+            "--run-id".to_owned(),
+            self.run_id.clone(),
+            "--scenario".to_owned(),
+            self.scenario.display().to_string(),
+        ];
+        a.extend_from_slice(extra);
+        a
+    }
+}
+
+/// What a supervised episode that ran to its end leaves.
+#[derive(Debug)]
+struct Finished {
+    world: WorldResult,
+    plan_ms: Vec<f64>,
+    fired: Vec<ChaosFired>,
+}
+
+/// The episode from the task specs to the world's result; `report` collects the health
+/// counters whatever happens.
+fn supervise(
+    scenario: &Scenario,
+    specs: Vec<Pending>,
+    files: &RunFiles,
+    opts: &ProcessOptions,
+    plan: &SupervisionPlan,
+    report: &mut SupervisionReport,
+) -> Result<Finished> {
+    let interrupted = supervisor::interrupt_flag();
+    let n = scenario.n_uavs();
+    let rc = RunConfig::new(&files.run_id, n)?;
+    let (world_end, plan_ms, fired) = {
+        let node = rc.node(ServiceNames::COORDINATOR_NODE)?;
+        let spec_pub = publish_specs(&rc, &node, &specs)?;
+        let planner = PlannerThread::start(scenario, &files.run_id)?;
+        let tick_sub = channels::subscriber(&rc.tick(&node)?, &rc.names.tick)?;
+        let mut sup = spawn_children(files, n, opts, plan)?;
+        let mut health = Health::new(sup.children.len(), n, plan);
+        let ports = Ports { tick_sub: &tick_sub, spec_pub: &spec_pub, rc: &rc };
+        let world_end = match watch(&mut sup, &mut health, &ports, plan, report, &interrupted) {
+            Watched::WorldEnded(r) => r,
+            Watched::Abort(e) => return Err(e),
+        };
+        sup.kill_hung();
+        sup.shutdown(Duration::from_secs(3));
+        (world_end, planner.stop(), health.fired)
+    };
+    wait_for_children_gone(&files.run_id, &rc, report);
+    world_end?;
+    let path = files.out.join("world-result.json");
+    let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
+    let world = serde_json::from_str(&text).with_context(|| format!("{} is not a world result", path.display()))?;
+    Ok(Finished { world, plan_ms, fired })
+}
+
+/// Publish the run's task specs, then the end marker (the service keeps them for a late
+/// world).
+fn publish_specs(
+    rc: &RunConfig,
+    node: &iceoryx2::prelude::Node<channels::Svc>,
+    specs: &[Pending],
+) -> Result<channels::Pub<TaskSpecMsg>> {
+    let spec_pub = channels::publisher(&rc.task_spec(node)?, &rc.names.task_spec)?;
+    let total = specs.len() as u32;
+    for (i, p) in specs.iter().enumerate() {
+        channels::send_copy(&spec_pub, world::wire::spec_to_msg(p, i as u32, total))
+            .context("cannot publish task spec")?;
+    }
+    channels::send_copy(&spec_pub, world::wire::spec_end(total)).context("cannot publish task specs")?;
+    Ok(spec_pub)
+}
+
+/// The planning agent of a centralized baseline, in its own thread of this process.
+#[derive(Debug)]
+struct PlannerThread {
+    stop: Arc<AtomicBool>,
+    handle: Option<JoinHandle<Result<Vec<f64>>>>,
+}
+
+impl PlannerThread {
+    /// The planner of `scenario`'s algorithm, if it is centralized.
+    fn start(scenario: &Scenario, run_id: &str) -> Result<Self> {
+        let stop = Arc::new(AtomicBool::new(false));
+        let handle = match super::allocator_of(scenario)? {
+            Some(alloc) => {
+                let (sc, rid, flag) = (scenario.clone(), run_id.to_owned(), Arc::clone(&stop));
+                Some(std::thread::spawn(move || super::planner_loop::run(&sc, &rid, alloc, &flag)))
+            }
+            None => None,
+        };
+        Ok(Self { stop, handle })
+    }
+
+    /// Stop the planner; its re-plan compute times (ms), none if it failed.
+    fn stop(self) -> Vec<f64> {
+        self.stop.store(true, Ordering::SeqCst);
+        match self.handle.map(JoinHandle::join) {
+            None => Vec::new(),
+            Some(Ok(Ok(ms))) => ms,
+            Some(Ok(Err(e))) => {
+                eprintln!("coordfield: planner: {e:#}");
+                Vec::new()
+            }
+            Some(Err(_)) => {
+                eprintln!("coordfield: the planner thread panicked");
+                Vec::new()
+            }
+        }
+    }
+}
+
+/// Start the world, then one agent per UAV (with its injected fault, if any).
+fn spawn_children(files: &RunFiles, n: usize, opts: &ProcessOptions, plan: &SupervisionPlan) -> Result<Supervisor> {
+    let mut sup = Supervisor::default();
+    let mut world_args = vec!["world".to_owned()];
+    world_args.extend(files.common_args(&["--out".to_owned(), files.out.display().to_string()]));
+    if opts.realtime {
+        world_args.push("--realtime".to_owned());
+    }
+    sup.spawn(Role::World, &files.me, &world_args, &files.logs.join("world.log"))?;
+    for i in 0..n as u32 {
+        let mut agent_args = vec!["agent".to_owned()];
+        agent_args.extend(files.common_args(&["--id".to_owned(), i.to_string()]));
+        agent_args.extend_from_slice(&opts.agent_args);
+        if plan.agent_stats {
+            agent_args.push("--stats".to_owned());
+            agent_args.push(files.logs.join(format!("agent-{i}.stats.json")).display().to_string());
+        }
+        let fault: Vec<String> = plan
+            .faults
+            .iter()
+            .filter(|(id, _)| *id == i)
+            .flat_map(|(_, f)| ["--fault".to_owned(), f.clone()])
+            .collect();
+        sup.spawn_with(Role::Agent(i), &files.me, &agent_args, &fault, &files.logs.join(format!("agent-{i}.log")))?;
+    }
+    Ok(sup)
+}
+
+/// The ports the health loop reads and keeps connected.
+struct Ports<'a> {
+    tick_sub: &'a channels::Sub<TickMsg>,
+    spec_pub: &'a channels::Pub<TaskSpecMsg>,
+    rc: &'a RunConfig,
+}
+
+/// How the health loop ended.
+enum Watched {
+    /// The world process ended (`Err`: it died); the children are shut down next.
+    WorldEnded(Result<()>),
+    /// Ctrl-C, or a replacement that could not start: leave at once.
+    Abort(anyhow::Error),
+}
+
+/// What the supervisor knows of its children while the episode runs.
+#[derive(Debug)]
+struct Health {
+    /// Per child: when its current process started, and whether it has flown its UAV yet.
+    started_at: Vec<Instant>,
+    seen_alive: Vec<bool>,
+    /// Children to restart, and when at the earliest.
+    pending: Vec<(usize, Instant)>,
+    /// Per UAV: its status in the newest tick.
+    statuses: Vec<u8>,
+    /// The newest tick and its sim time.
+    seen: Option<(u64, f64)>,
+    /// The chaos plan, and whether each action has fired.
+    chaos: Vec<(ChaosAction, bool)>,
+    fired: Vec<ChaosFired>,
+}
+
+/// The health loop: until the world ends, read the newest tick, reap the children that
+/// ended, fire the chaos actions that are due, judge hangs, start replacements.
+fn watch(
+    sup: &mut Supervisor,
+    health: &mut Health,
+    ports: &Ports<'_>,
+    plan: &SupervisionPlan,
+    report: &mut SupervisionReport,
+    interrupted: &AtomicBool,
+) -> Watched {
+    loop {
+        if interrupted.load(Ordering::SeqCst) {
+            sup.shutdown(Duration::from_millis(200));
+            return Watched::Abort(anyhow::anyhow!("interrupted"));
+        }
+        let _ = ports.spec_pub.update_connections();
+        health.read_ticks(ports.tick_sub);
+        let ended = sup.reap();
+        if let Some((_, status)) = ended.iter().find(|(r, _)| *r == Role::World) {
+            if status.success() {
+                return Watched::WorldEnded(Ok(()));
+            }
+            report.world_died = true;
+            let tail = sup.log_tail(Role::World, 5);
+            let e = anyhow::anyhow!("the world process died ({status}); every agent was stopped:\n{tail}");
+            return Watched::WorldEnded(Err(e));
+        }
+        let now = Instant::now();
+        health.on_ended(sup, &ended, now, plan, ports.rc, report);
+        if let Some((tick, t)) = health.seen {
+            health.fire_chaos(sup, tick, t);
+            health.judge_hangs(sup, plan, report);
+        }
+        if let Err(e) = health.restart_due(sup, now, report) {
+            return Watched::Abort(e);
+        }
+        // Polled, not woken by every tick: the supervisor should not compete with the
+        // agents for the CPU at each tick. Faster while a chaos plan is pending.
+        std::thread::sleep(if health.chaos.iter().any(|(_, f)| !*f) { Duration::from_millis(1) } else { POLL });
+    }
+}
+
+impl Health {
+    fn new(children: usize, n_uavs: usize, plan: &SupervisionPlan) -> Self {
+        Self {
+            started_at: vec![Instant::now(); children],
+            seen_alive: vec![false; children],
+            pending: Vec::new(),
+            statuses: vec![uav_status::ALIVE; n_uavs],
+            seen: None,
+            chaos: plan.chaos.iter().map(|a| (*a, false)).collect(),
+            fired: Vec::new(),
+        }
+    }
+
+    /// Take every tick published since the last look: the newest tick and the UAVs' status.
+    fn read_ticks(&mut self, tick_sub: &channels::Sub<TickMsg>) {
+        while let Ok(Some(sample)) = tick_sub.receive() {
+            let m: &TickMsg = &sample;
+            if m.version == ipc_types::PROTOCOL_VERSION && m.flags & ipc_types::tick_flags::STOP == 0 {
+                self.seen = Some((m.tick, m.sim_time));
+                for (s, u) in self.statuses.iter_mut().zip(&m.uavs) {
+                    *s = u.status;
+                }
+            }
+        }
+    }
+
+    /// Agents that ended without the world's stop tick: count the crash, sweep the dead
+    /// nodes, schedule a restart if the policy allows one.
+    fn on_ended(
+        &mut self,
+        sup: &Supervisor,
+        ended: &[(Role, std::process::ExitStatus)],
+        now: Instant,
+        plan: &SupervisionPlan,
+        rc: &RunConfig,
+        report: &mut SupervisionReport,
+    ) {
+        for (role, status) in ended {
+            let Some(idx) = sup.index_of(*role) else { continue };
+            let c = &sup.children[idx];
+            if status.success() {
+                continue; // it saw the world's stop tick
+            }
+            if !c.killed_by_us {
+                report.crashes += 1;
+                eprintln!("coordfield: {role} ended ({status})");
+            }
+            report.cleanups += supervisor::sweep_dead_nodes(&rc.config);
+            if plan.policy.allows(c.restarts) {
+                self.pending.push((idx, now + plan.policy.delay()));
+            }
+        }
+    }
+
+    /// Signal the agents whose chaos action is due at sim time `t` (tick `tick`).
+    fn fire_chaos(&mut self, sup: &Supervisor, tick: u64, t: f64) {
+        for (a, fired) in self.chaos.iter_mut().filter(|(a, f)| !*f && t >= a.at_s) {
+            let sig = match a.kind {
+                ChaosKind::Kill => libc::SIGKILL,
+                ChaosKind::Stop => libc::SIGSTOP,
+            };
+            sup.signal(Role::Agent(a.id), sig);
+            *fired = true;
+            self.fired.push(ChaosFired { id: a.id, kind: a.kind, tick, t });
+        }
+    }
+
+    /// Health from the world's per-tick deadline: an agent whose process is alive but whose
+    /// UAV the world put on hold (or gave up) is hung; it is killed when it may be replaced.
+    fn judge_hangs(&mut self, sup: &mut Supervisor, plan: &SupervisionPlan, report: &mut SupervisionReport) {
+        for (i, &st) in self.statuses.iter().enumerate() {
+            let Some(idx) = sup.index_of(Role::Agent(i as u32)) else { continue };
+            let c = &mut sup.children[idx];
+            if st == uav_status::ALIVE && c.exit.is_none() {
+                self.seen_alive[idx] = true;
+            }
+            let unhealthy = st == uav_status::HOLDING || st == uav_status::LOST;
+            // Judged only once this incarnation flew its UAV (a restarted agent starts on a
+            // lost UAV) and had time to start.
+            if unhealthy
+                && c.exit.is_none()
+                && !c.hung
+                && self.seen_alive[idx]
+                && self.started_at[idx].elapsed() > HANG_GRACE
+            {
+                c.hung = true;
+                report.hangs += 1;
+                eprintln!("coordfield: agent {i} is hung (its UAV is on hold)");
+                if plan.policy.allows(c.restarts) {
+                    c.killed_by_us = true;
+                    // SAFETY: kill(2) on our own unreaped child.
+                    unsafe {
+                        libc::kill(c.child.id() as libc::pid_t, libc::SIGKILL);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Start the replacements that are due. A replacement starts once the delay has passed
+    /// *and* the world has given the UAV up: it then rejoins a lost UAV, never races its dead
+    /// predecessor for a live one.
+    fn restart_due(&mut self, sup: &mut Supervisor, now: Instant, report: &mut SupervisionReport) -> Result<()> {
+        let lost = |idx: usize| match sup.children[idx].role {
+            Role::Agent(i) => self.statuses.get(i as usize) == Some(&uav_status::LOST),
+            Role::World => false,
+        };
+        let due: Vec<usize> = self.pending.iter().filter(|(i, at)| *at <= now && lost(*i)).map(|(i, _)| *i).collect();
+        self.pending.retain(|(i, _)| !due.contains(i));
+        for idx in due {
+            sup.restart(idx)?;
+            self.started_at[idx] = Instant::now();
+            self.seen_alive[idx] = false;
+            report.restarts += 1;
+            eprintln!("coordfield: {} restarted", sup.children[idx].role);
+        }
+        Ok(())
+    }
+}
+
+/// After the shutdown: wait up to 2 s for every process of the run to be gone, count the
+/// orphans, sweep the dead nodes.
+fn wait_for_children_gone(run_id: &str, rc: &RunConfig, report: &mut SupervisionReport) {
+    let t_wait = Instant::now();
+    while !supervisor::processes_of_run(run_id).is_empty() && t_wait.elapsed() < Duration::from_secs(2) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    report.orphan_processes = supervisor::processes_of_run(run_id).len() as u64;
+    report.cleanups += supervisor::sweep_dead_nodes(&rc.config);
+}

@@ -1,0 +1,50 @@
+//! A scenario's instructions as timed tasks: the ones without a task list (and the command
+//! line's `--instruction`s) go through the semantic parser over the scenario's city.
+
+use anyhow::Result;
+use citymap::scenario::Scenario;
+use world::sim;
+
+use crate::commands::parse::{BackendName, Parser};
+use crate::output::bad;
+
+/// Turn the scenario's instructions that carry no task list, and the command line's
+/// `--instruction`s (released at t = 0), into tasks with the semantic parser; then expand the
+/// timed releases. An instruction with no task, or naming a place outside the map, is bad
+/// input that names it.
+pub fn resolve_instructions(sc: &mut Scenario, extra: &[String], backend: BackendName) -> Result<Vec<sim::Pending>> {
+    let needs_parser = !extra.is_empty() || sc.instructions.iter().any(|i| i.tasks.is_empty());
+    if needs_parser {
+        let city = citymap::city::City::generate(&sc.city, sc.seed);
+        let parser = Parser::new(backend, &city)?;
+        for text in extra {
+            sc.instructions.push(citymap::scenario::Instruction {
+                at_s: 0.0,
+                text: text.clone(),
+                repeat_every_s: None,
+                deadline_s: None,
+                service_s: None,
+                tasks: Vec::new(),
+            });
+        }
+        for ins in sc.instructions.iter_mut().filter(|i| i.tasks.is_empty()) {
+            let parsed = parser.parse(&city, &ins.text).result.map_err(|e| match e {
+                crate::semantic::ParseError::Backend(m) => {
+                    anyhow::anyhow!("instruction {:?}: the parser failed: {m}", ins.text)
+                }
+                e => bad(format!("instruction {:?}: {e}", ins.text)),
+            })?;
+            ins.tasks = parsed
+                .iter()
+                .map(|t| {
+                    let mut spec = t.to_spec();
+                    spec.deadline_s = ins.deadline_s;
+                    spec.service_s = ins.service_s;
+                    spec
+                })
+                .collect();
+        }
+        sc.validate(None).map_err(|e| bad(e.to_string()))?;
+    }
+    Ok(sim::scenario_specs(sc))
+}
