@@ -1,0 +1,31 @@
+//! Stage 7, execution: the safety filter's setpoint, and what the agent publishes.
+
+use citymap::geom::Vec2;
+use ipc_types::{AgentCommand, AgentState};
+
+use super::{Agent, Decision, Observation};
+use crate::execute::safe_setpoint;
+
+impl Agent {
+    /// **7. Execution.** [`safe_setpoint`] tries `v_new` scaled by 1, 0.75, 0.5, 0.3 and
+    /// 0.15, then its x-only and y-only components, then 0, and keeps the first candidate
+    /// that is safe under the world's own kinematics: the next step's segment is free *and*
+    /// from there a straight full brake (`s²/2a + s·dt + 1 m`) is free, so the agent never
+    /// commands a UAV into a building. Then the allocation's claims go into `state`, which is
+    /// remembered for the next tick. Reads the city; returns the command and the state.
+    pub(super) fn execute(
+        &mut self,
+        obs: &Observation<'_>,
+        p: Vec2,
+        v: Vec2,
+        v_new: Vec2,
+        mut state: AgentState,
+        target_is_point: bool,
+    ) -> Decision {
+        let cmd = safe_setpoint(&self.city, &self.limits, p, v, v_new);
+        let command = AgentCommand::new(self.id, obs.tick, [cmd.x, cmd.y]);
+        self.allocation.publish(&mut state, obs.tick, target_is_point);
+        self.last = Some(state);
+        Decision { state, command }
+    }
+}

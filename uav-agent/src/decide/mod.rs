@@ -1,0 +1,221 @@
+//! One UAV's decision: a pure function of its observation and its own memory.
+//!
+//! **Architecture invariant:** nothing here does I/O or reads a clock; the same observations
+//! give the same commands whether the agent runs in its own process or inside `--mode
+//! inproc`. No input tells the agent where to go: it samples its own field.
+//!
+//! [`Agent::decide`] is the list of the paper's stages, one file each, for UAV i at position
+//! `x_i` with velocity `v_i`:
+//! 1. [`attractors`] (perception mapping): every live task its type can serve becomes one or
+//!    more attractors (a patrol area decomposes into its unswept sweep cells).
+//! 2. [`workload`]: an attractor that a neighbour already holds (it targets it and is closer,
+//!    or it is serving it) loses its pull for this UAV; patrol cells near other patrol UAVs
+//!    are discounted by a Gaussian workload field.
+//! 3. [`potential`]: `φ_i(x) = Σ_a w'_a exp(−d_a(x)²/2σ²)` with `d_a` the geodesic distance
+//!    through free space; its direction is `∇ log φ_i`, its speed comes from the distance to
+//!    the dominant attractor (not from |∇φ|, whose tails vanish).
+//! 4. [`fluid`]: `dv/dt = k (v_pref − v) − (1/ρ)∇p + ν∇²v` with `p = κ ρ_uav`, density and
+//!    viscosity estimated from neighbour states (SPH; each UAV is one parcel).
+//! 5. [`vortices`]: `v_new = v + Σ_{k≠i} v_θ,k(x_i)` from the neighbours' published Γ_k.
+//! 6. [`separation`]: neighbours closer than `separation_m` push apart directly.
+//! 7. [`execution`]: [`crate::execute::safe_setpoint`] turns `v_new` into a setpoint that
+//!    never enters a building; the state and claims are published.
+//!
+//! What differs between CoordField and the baselines that reuse this machinery (CBBA, Lloyd,
+//! the centralized planners) is behind one enum, [`allocation::Allocation`]: which tasks are
+//! seen, which attractors exist, what is exchanged with the neighbours. The caches that keep
+//! the ticks between re-plans cheap (the distance field from the UAV, the free points of
+//! patrol cells, the UAV ends of paths) are in [`distances`]; the claims relay of CoordField
+//! is in [`claims`].
+
+mod allocation;
+mod attractors;
+mod claims;
+mod distances;
+mod execution;
+mod fluid;
+mod potential;
+mod separation;
+mod vortices;
+mod workload;
+
+use std::sync::Arc;
+
+use citymap::city::City;
+use citymap::geom::{finite, v2};
+use citymap::rng::hash_unit;
+use citymap::scenario::{FieldParams, Scenario};
+use ipc_types::{AgentCommand, AgentState, PROTOCOL_VERSION, TaskWire, UavPose, state_flags, task_kind, uav_status};
+
+use crate::execute::Limits;
+use allocation::Allocation;
+use attractors::Attractor;
+use distances::Distances;
+
+/// Everything the agent perceives at one tick.
+#[derive(Clone, Copy, Debug)]
+pub struct Observation<'a> {
+    pub tick: u64,
+    pub sim_time: f64,
+    pub dt: f64,
+    /// Its own true pose (from the world's sensors).
+    pub me: UavPose,
+    /// The live tasks.
+    pub tasks: &'a [TaskWire],
+    /// Neighbour states of tick − 1 it heard (see [`select_neighbours`]).
+    pub neighbours: &'a [AgentState],
+    /// Centralized baselines only: the task the planner assigned to this UAV (`NONE_ID` for
+    /// none), from the newest plan of an earlier tick. `None` in decentralized modes.
+    pub assignment: Option<u32>,
+}
+
+/// What the agent publishes after deciding.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Decision {
+    pub state: AgentState,
+    pub command: AgentCommand,
+}
+
+/// The states of tick `tick − 1` that agent `me` hears: others, active, within the
+/// communication radius, minus the seeded packet loss. Deterministic.
+pub fn select_neighbours<'a>(
+    candidates: impl IntoIterator<Item = &'a AgentState>,
+    me: &UavPose,
+    tick: u64,
+    comm_radius: f64,
+    packet_loss: f64,
+    seed: u64,
+) -> Vec<AgentState> {
+    let p = v2(me.pos[0], me.pos[1]);
+    let mut out: Vec<AgentState> = candidates
+        .into_iter()
+        .filter(|s| {
+            s.version == PROTOCOL_VERSION
+                && s.id != me.id
+                && s.tick.checked_add(1) == Some(tick)
+                && s.flags & state_flags::ACTIVE != 0
+                && finite(v2(s.pos[0], s.pos[1]))
+                && (v2(s.pos[0], s.pos[1]) - p).norm() <= comm_radius
+                && (packet_loss <= 0.0 || hash_unit(&[seed, tick, u64::from(s.id), u64::from(me.id)]) >= packet_loss)
+        })
+        .copied()
+        .collect();
+    out.sort_by_key(|s| s.id);
+    out.dedup_by_key(|s| s.id);
+    out
+}
+
+/// What a UAV's type can do: its capability per task kind.
+#[derive(Clone, Copy, Debug)]
+struct Capability {
+    values: [f64; task_kind::COUNT],
+    /// `false` in the ablation that lets every UAV serve every task.
+    type_matching: bool,
+}
+
+impl Capability {
+    /// `c_i`, the mean of the capability vector (the vortex stage's weight).
+    fn score(&self) -> f64 {
+        self.values.iter().sum::<f64>() / task_kind::COUNT as f64
+    }
+
+    /// How well this type serves tasks of `kind` (0 = not at all).
+    fn can_serve(&self, kind: u8) -> f64 {
+        let c = self.values.get(kind as usize).copied().unwrap_or(0.0);
+        if self.type_matching { c } else { c.max(1.0) }
+    }
+}
+
+/// Buffers of one decision, kept between ticks so that a tick allocates nothing new.
+#[derive(Debug, Default)]
+struct Scratch {
+    attractors: Vec<Attractor>,
+    logs: Vec<f64>,
+}
+
+/// The agent's own memory between ticks (caches and what it published last).
+#[derive(Debug)]
+pub struct Agent {
+    pub id: u32,
+    kind: u8,
+    capability: Capability,
+    sensing: f64,
+    limits: Limits,
+    params: FieldParams,
+    city: Arc<City>,
+    comm_radius: f64,
+    /// Geodesic distances from this UAV and their caches.
+    distances: Distances,
+    /// Scratch buffers reused from tick to tick.
+    scratch: Scratch,
+    last: Option<AgentState>,
+    /// CoordField or the baseline this agent runs, with its own memory.
+    allocation: Allocation,
+}
+
+impl Agent {
+    /// Agent `id` of `scenario`, over the scenario's `city`.
+    pub fn new(id: u32, scenario: &Scenario, city: Arc<City>) -> Option<Self> {
+        let types = scenario.uav_types();
+        let f = types.get(id as usize)?;
+        Some(Self {
+            id,
+            kind: f.kind.code(),
+            capability: Capability { values: f.capability.as_array(), type_matching: scenario.field.type_matching },
+            sensing: f.sensing_radius,
+            limits: Limits { max_speed: f.max_speed, max_accel: f.max_accel, dt: scenario.tick_s },
+            params: scenario.field,
+            distances: Distances::new(id, &scenario.field, Arc::clone(&city)),
+            city,
+            comm_radius: scenario.comm_radius_m,
+            scratch: Scratch::default(),
+            last: None,
+            allocation: Allocation::new(scenario.algorithm, id),
+        })
+    }
+
+    /// The state published last.
+    pub fn last_state(&self) -> Option<&AgentState> {
+        self.last.as_ref()
+    }
+
+    /// Decide tick `obs.tick`: the paper's stages, in order.
+    pub fn decide(&mut self, obs: &Observation<'_>) -> Decision {
+        let p = v2(obs.me.pos[0], obs.me.pos[1]);
+        let v = v2(obs.me.vel[0], obs.me.vel[1]);
+        let mut state = self.unwritten_state(obs);
+        if obs.me.status == uav_status::LOST || !finite(p) || !finite(v) {
+            state.flags = 0;
+            self.last = Some(state);
+            return Decision { state, command: AgentCommand::new(self.id, obs.tick, [0.0; 2]) };
+        }
+        self.distances.refresh(obs.tick, p);
+        self.hear(obs, p);
+        let mut attractors = self.attractors(obs, p);
+        self.workload(obs, p, &mut attractors);
+        let preference = self.potential(obs, p, &attractors, &mut state);
+        self.scratch.attractors = attractors;
+        let v_new = self.fluid(obs, p, v, preference.v_pref);
+        let (v_new, gamma) = self.vortices(obs, p, preference.phi, v_new);
+        let v_new = self.separation(obs, p, v_new);
+        state.gamma = gamma;
+        state.phi = preference.phi;
+        self.execute(obs, p, v, v_new, state, preference.target_is_point)
+    }
+
+    /// This tick's state before any stage has written to it: active, at the UAV's pose,
+    /// with no target.
+    fn unwritten_state(&self, obs: &Observation<'_>) -> AgentState {
+        AgentState {
+            tick: obs.tick,
+            kind: self.kind,
+            flags: state_flags::ACTIVE,
+            pos: obs.me.pos,
+            vel: obs.me.vel,
+            target_pos: obs.me.pos,
+            capability: self.capability.values,
+            capability_score: self.capability.score(),
+            ..AgentState::unwritten(self.id)
+        }
+    }
+}

@@ -1,0 +1,88 @@
+//! Stage 2, workload: the demand a UAV feels is net of the work already claimed.
+
+use citymap::geom::{Vec2, v2};
+use ipc_types::{Claim, state_flags, task_kind};
+
+use super::attractors::Attractor;
+use super::{Agent, Observation};
+
+impl Agent {
+    /// **2. Workload** (with `workload = true`; not under Lloyd).
+    /// * **Point tasks, by the claims relay** (CoordField): if the relayed claim for the task
+    ///   beats this agent's own (serving first, then nearer, then lower id), the attractor's
+    ///   weight becomes 0. The own claim uses the distance published last tick if the agent
+    ///   already held that target, which gives some hysteresis.
+    /// * **Patrol cells.** A cell loses its weight if a patrol-capable neighbour targets the
+    ///   same cell and either serves while this UAV does not, or is nearer (ties to the lower
+    ///   id) with the same serving status. Each patrol-capable neighbour k also multiplies a
+    ///   cell's weight by the Gaussian workload field `1 − exp(−d_k²/2s²)`, `d_k` its distance
+    ///   to the cell and `s` this UAV's sensing radius.
+    ///
+    /// Reads the neighbours, the claim table and the state published last tick; writes the
+    /// attractors' weights.
+    pub(super) fn workload(&self, obs: &Observation<'_>, p: Vec2, attractors: &mut [Attractor]) {
+        if !self.params.workload || !self.allocation.shares_workload() {
+            return;
+        }
+        let my_last = self.last.filter(|s| s.tick.checked_add(1) == Some(obs.tick));
+        let claims = self.allocation.claim_table();
+        for a in attractors.iter_mut() {
+            let mine_before = my_last.is_some_and(|s| {
+                s.target_task == a.task_id && (v2(s.target_pos[0], s.target_pos[1]) - a.pos).norm() < 1.0
+            });
+            let my_dist = match (mine_before, my_last) {
+                (true, Some(s)) => s.target_dist,
+                _ => a.dist,
+            };
+            let i_serve = a.kind != task_kind::PATROL && (p - a.serve_centre).norm() <= a.serve_radius;
+            if a.kind != task_kind::PATROL
+                && let Some(table) = claims
+            {
+                let mine = Claim {
+                    task: a.task_id,
+                    holder: self.id,
+                    tick: obs.tick,
+                    dist: my_dist,
+                    serving: u8::from(i_serve),
+                    _pad: [0; 7],
+                };
+                if table.beaten(&mine) {
+                    a.weight = 0.0;
+                    continue;
+                }
+            }
+            if a.kind == task_kind::PATROL {
+                self.patrol_workload(obs, a, my_dist, i_serve);
+            }
+        }
+    }
+
+    /// The neighbours' share of patrol cell `a` (see [`Agent::workload`]).
+    fn patrol_workload(&self, obs: &Observation<'_>, a: &mut Attractor, my_dist: f64, i_serve: bool) {
+        for k in obs.neighbours {
+            if k.capability.get(a.kind as usize).copied().unwrap_or(0.0) <= 0.0 {
+                continue;
+            }
+            let same = k.target_task == a.task_id
+                && a.kind == task_kind::PATROL
+                && (v2(k.target_pos[0], k.target_pos[1]) - a.pos).norm() < 1.0;
+            if same {
+                let k_serves = k.flags & state_flags::SERVING != 0;
+                let k_closer = k.target_dist < my_dist || (k.target_dist == my_dist && k.id < self.id);
+                if (k_serves && !i_serve) || (k_closer && (k_serves == i_serve)) {
+                    a.weight = 0.0;
+                    break;
+                }
+            }
+            if a.kind == task_kind::PATROL && k.capability[task_kind::PATROL as usize] > 0.0 {
+                let d2 = (v2(k.pos[0], k.pos[1]) - a.pos).norm_squared();
+                let s = self.sensing.max(1.0);
+                let x = d2 / (2.0 * s * s);
+                // Beyond x = 38, exp(−x) < 2⁻⁵⁴ and the factor is exactly 1.
+                if x <= 38.0 {
+                    a.weight *= 1.0 - (-x).exp();
+                }
+            }
+        }
+    }
+}
