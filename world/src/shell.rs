@@ -10,9 +10,11 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use iceoryx2::node::NodeView;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
 use ipc_types::channels::{self, RunConfig};
-use ipc_types::{AgentCommand, ServiceNames, TaskSpecMsg, TickMsg, uav_status};
+use ipc_types::{AgentCommand, AssignmentMsg, ServiceNames, TaskSpecMsg, TickMsg, uav_status};
 use serde::Serialize;
 
 use crate::metrics::{Summary, quantile};
@@ -398,266 +400,386 @@ pub const UNRELIABLE_CHECK_EVERY: u64 = 10;
 /// How long a missed tick makes an agent unreliable (see `Watch::unreliable`).
 pub const UNRELIABLE_TICKS: u64 = 100;
 
-/// Run the world process to the end of its episode.
+/// Run the world process to the end of its episode: start-up, then per tick publish,
+/// collect the commands (lockstep or real time) and step, then finish.
 pub fn run(args: &WorldArgs) -> Result<()> {
     let started = Instant::now();
     let text = std::fs::read_to_string(&args.scenario)
         .with_context(|| format!("cannot read scenario {}", args.scenario.display()))?;
     let scenario = Scenario::parse(&text).with_context(|| format!("scenario {}", args.scenario.display()))?;
-    let n = scenario.n_uavs();
     let env = Env::new(scenario);
-    let mut state = sim::init(&env);
-    let rc = RunConfig::new(&args.run_id, n)?;
-    let node = rc.node(ServiceNames::WORLD_NODE)?;
-    let names = rc.names.clone();
-    let tick_pub = channels::publisher(&rc.tick(&node)?, &names.tick)?;
-    let tick_notifier = channels::notifier(&rc.tick_event(&node)?, &names.tick_event)?;
-    let cmd_sub = channels::subscriber(&rc.agent_command(&node)?, &names.agent_command)?;
-    let cmd_listener = channels::listener(&rc.command_event(&node)?, &names.command_event)?;
-    // Each agent creates its own state board and names it in its hello.
-    let mut boards = Boards::new(n);
-    let spec_sub = channels::subscriber(&rc.task_spec(&node)?, &names.task_spec)?;
-    // Centralized baselines: the world also waits for the planner's plan of each tick.
-    let centralized = env.scenario.algorithm.is_centralized();
-    let assign_sub =
-        if centralized { Some(channels::subscriber(&rc.assignment(&node)?, &names.assignment)?) } else { None };
-    let mut planned_tick: Option<u64> = None;
-
-    let mut watch = Watch::new(n);
-    let deadline = Instant::now() + Duration::from_secs_f64(args.startup_timeout_s);
-    let specs = receive_specs(&spec_sub, env.city.params.size_m, deadline)?;
-    sim::queue_specs(&mut state, specs);
-    wait_for_hellos(&cmd_sub, &cmd_listener, &mut watch, deadline)?;
-    boards.sync(&rc, &node, &watch.board_of, deadline);
-    if let Some(sub) = &assign_sub {
-        // The planner says hello with plan_tick = u64::MAX until the first tick.
-        loop {
-            let mut hello = false;
-            while let Ok(Some(a)) = sub.receive() {
-                hello |= a.plan_tick == u64::MAX;
-            }
-            if hello {
-                break;
-            }
-            if Instant::now() > deadline {
-                bail!("timed out waiting for the planner to connect");
-            }
-            let _ = cmd_listener.timed_wait(|_| {}, Duration::from_millis(10));
-        }
-    }
-
+    let ports = Ports::open(&args.run_id, &env)?;
+    let mut ep = Episode::new(&env);
+    ep.start_up(&ports, Instant::now() + Duration::from_secs_f64(args.startup_timeout_s))?;
     let mut log = TrajectoryLog::new(&args.out, &env)?;
-    let mut cmds: Vec<Option<Vec2>> = vec![None; n];
-    let mut newest: Vec<Option<(u64, Vec2)>> = vec![None; n];
-    // MAVLink vehicle mode: the newest pose each agent forwarded from its vehicle.
-    let mut reports: Vec<Option<crate::external::Report>> = vec![None; n];
-    let mut external = crate::external::ExternalPoses::default();
-    let mut tick_us = Vec::with_capacity(env.scenario.n_ticks() as usize);
-    let mut round_trip = Histogram::new();
-    let mut protocol_overhead = Histogram::new();
-    let mut missed = 0u64;
-    let mut incomplete = 0u64;
     let period = Duration::from_secs_f64(env.scenario.tick_s);
     let lockstep_deadline = Duration::from_secs_f64(env.scenario.lockstep.deadline_ms / 1000.0);
-    let liveness_every = Duration::from_millis(20);
     let mut next_tick_at = Instant::now();
-    let mut before: Vec<u8> = Vec::with_capacity(n);
-    let mut waiting: Vec<u32> = Vec::with_capacity(n);
-    while !sim::finished(&state, &env) {
+    while !sim::finished(&ep.state, &env) {
         let t0 = Instant::now();
-        log.record(&state);
-        boards.sync(&rc, &node, &watch.board_of, Instant::now());
-        publish_tick(&tick_pub, &state, &env, &watch.board_of, false)?;
-        let _ = tick_notifier.notify();
-        let k = state.tick;
-        cmds.iter_mut().for_each(|c| *c = None);
-        watch.tick_max_decision_ns = 0;
-        let answered = |newest: &[Option<(u64, Vec2)>], state: &WorldState| {
-            state
-                .uavs
-                .iter()
-                .all(|u| u.status == uav_status::LOST || newest[u.id as usize].is_some_and(|(t, _)| t == k))
-        };
+        log.record(&ep.state);
+        ep.publish(&ports)?;
         if args.realtime {
             next_tick_at += period;
-            let mut complete = false;
+            ep.collect_realtime(&ports, t0, next_tick_at, period);
+        } else {
+            ep.collect_lockstep(&ports, t0, t0 + lockstep_deadline);
+        }
+        ep.step(t0);
+    }
+    ep.stop_agents(&ports)?;
+    ep.finish(log, &args.out, started)
+}
+
+/// The world's ends of the run's services (fields in the reverse order of opening, so that
+/// they close in the reverse order too).
+struct Ports {
+    /// Centralized baselines only: the planner's plans (the world waits for each tick's).
+    assign_sub: Option<channels::Sub<AssignmentMsg>>,
+    spec_sub: channels::Sub<TaskSpecMsg>,
+    cmd_listener: Listener<channels::Svc>,
+    cmd_sub: channels::Sub<AgentCommand>,
+    tick_notifier: Notifier<channels::Svc>,
+    tick_pub: channels::Pub<TickMsg>,
+    node: Node<channels::Svc>,
+    rc: RunConfig,
+}
+
+impl Ports {
+    /// Open the world's node and ports of run `run_id`.
+    fn open(run_id: &str, env: &Env) -> Result<Self> {
+        let rc = RunConfig::new(run_id, env.scenario.n_uavs())?;
+        let node = rc.node(ServiceNames::WORLD_NODE)?;
+        let names = rc.names.clone();
+        let tick_pub = channels::publisher(&rc.tick(&node)?, &names.tick)?;
+        let tick_notifier = channels::notifier(&rc.tick_event(&node)?, &names.tick_event)?;
+        let cmd_sub = channels::subscriber(&rc.agent_command(&node)?, &names.agent_command)?;
+        let cmd_listener = channels::listener(&rc.command_event(&node)?, &names.command_event)?;
+        let spec_sub = channels::subscriber(&rc.task_spec(&node)?, &names.task_spec)?;
+        let assign_sub = if env.scenario.algorithm.is_centralized() {
+            Some(channels::subscriber(&rc.assignment(&node)?, &names.assignment)?)
+        } else {
+            None
+        };
+        Ok(Self { assign_sub, spec_sub, cmd_listener, cmd_sub, tick_notifier, tick_pub, node, rc })
+    }
+}
+
+/// How the ticks went, for the result.
+#[derive(Debug, Default)]
+struct Timing {
+    /// Wall time per tick (µs).
+    tick_us: Vec<f64>,
+    round_trip: Histogram,
+    protocol_overhead: Histogram,
+    /// Real time: ticks that overran their period by more than half of it.
+    missed: u64,
+    /// Real time: ticks at whose end some live agent had not answered.
+    incomplete: u64,
+}
+
+/// The episode as the world process runs it: the simulation and what it knows of the agents.
+struct Episode<'e> {
+    env: &'e Env,
+    state: WorldState,
+    watch: Watch,
+    /// Each agent creates its own state board and names it in its hello.
+    boards: Boards,
+    /// The commands the next step uses (`None`: the UAV's agent did not answer in time).
+    cmds: Vec<Option<Vec2>>,
+    /// The newest valid command per UAV and its tick.
+    newest: Vec<Option<(u64, Vec2)>>,
+    /// MAVLink vehicle mode: the newest pose each agent forwarded from its vehicle.
+    reports: Vec<Option<crate::external::Report>>,
+    external: crate::external::ExternalPoses,
+    /// Centralized baselines: the newest tick the planner has planned.
+    planned_tick: Option<u64>,
+    timing: Timing,
+    /// Scratch: UAV statuses before the step, and the UAVs still waited for.
+    before: Vec<u8>,
+    waiting: Vec<u32>,
+}
+
+impl<'e> Episode<'e> {
+    fn new(env: &'e Env) -> Self {
+        let n = env.scenario.n_uavs();
+        Self {
+            env,
+            state: sim::init(env),
+            watch: Watch::new(n),
+            boards: Boards::new(n),
+            cmds: vec![None; n],
+            newest: vec![None; n],
+            reports: vec![None; n],
+            external: crate::external::ExternalPoses::default(),
+            planned_tick: None,
+            timing: Timing { tick_us: Vec::with_capacity(env.scenario.n_ticks() as usize), ..Timing::default() },
+            before: Vec::with_capacity(n),
+            waiting: Vec::with_capacity(n),
+        }
+    }
+
+    /// Start-up: the task specs from the coordinator, every agent's hello (and its state
+    /// board), and for a centralized baseline the planner's hello, all by `deadline`.
+    fn start_up(&mut self, ports: &Ports, deadline: Instant) -> Result<()> {
+        let specs = receive_specs(&ports.spec_sub, self.env.city.params.size_m, deadline)?;
+        sim::queue_specs(&mut self.state, specs);
+        wait_for_hellos(&ports.cmd_sub, &ports.cmd_listener, &mut self.watch, deadline)?;
+        self.boards.sync(&ports.rc, &ports.node, &self.watch.board_of, deadline);
+        if let Some(sub) = &ports.assign_sub {
+            // The planner says hello with plan_tick = u64::MAX until the first tick.
             loop {
-                watch.drain_commands(&cmd_sub, &mut state, &mut newest, &mut reports, |_| true);
-                if !complete && answered(&newest, &state) {
-                    complete = true;
-                    round_trip.record(t0.elapsed().as_nanos() as u64);
+                let mut hello = false;
+                while let Ok(Some(a)) = sub.receive() {
+                    hello |= a.plan_tick == u64::MAX;
                 }
-                let now = Instant::now();
-                if now >= next_tick_at {
+                if hello {
                     break;
                 }
-                nap(&cmd_listener, next_tick_at - now);
+                if Instant::now() > deadline {
+                    bail!("timed out waiting for the planner to connect");
+                }
+                let _ = ports.cmd_listener.timed_wait(|_| {}, Duration::from_millis(10));
             }
-            if Instant::now() > next_tick_at + period / 2 {
-                missed += 1;
+        }
+        Ok(())
+    }
+
+    /// Publish the current tick (after following the state boards agents named since), wake
+    /// the agents, and clear what the last tick collected.
+    fn publish(&mut self, ports: &Ports) -> Result<()> {
+        self.boards.sync(&ports.rc, &ports.node, &self.watch.board_of, Instant::now());
+        publish_tick(&ports.tick_pub, &self.state, self.env, &self.watch.board_of, false)?;
+        let _ = ports.tick_notifier.notify();
+        self.cmds.iter_mut().for_each(|c| *c = None);
+        self.watch.tick_max_decision_ns = 0;
+        Ok(())
+    }
+
+    /// Real-time collection: take commands until the tick's period ends (`until`), then use
+    /// each UAV's newest command of the last few ticks. Every tenth tick, agents silent for
+    /// more than a tick are checked for a dead node.
+    fn collect_realtime(&mut self, ports: &Ports, t0: Instant, until: Instant, period: Duration) {
+        let k = self.state.tick;
+        let mut complete = false;
+        loop {
+            self.watch.drain_commands(&ports.cmd_sub, &mut self.state, &mut self.newest, &mut self.reports, |_| true);
+            if !complete && self.all_answered(k) {
+                complete = true;
+                self.timing.round_trip.record(t0.elapsed().as_nanos() as u64);
             }
-            if !complete {
-                incomplete += 1;
+            let now = Instant::now();
+            if now >= until {
+                break;
             }
-            for (c, latest) in cmds.iter_mut().zip(&newest) {
-                // Newest command of the last few ticks; older ones count as missing.
-                *c = latest.filter(|(t, _)| t + 5 >= k).map(|(_, v)| v);
+            nap(&ports.cmd_listener, until - now);
+        }
+        if Instant::now() > until + period / 2 {
+            self.timing.missed += 1;
+        }
+        if !complete {
+            self.timing.incomplete += 1;
+        }
+        for (c, latest) in self.cmds.iter_mut().zip(&self.newest) {
+            // Newest command of the last few ticks; older ones count as missing.
+            *c = latest.filter(|(t, _)| t + 5 >= k).map(|(_, v)| v);
+        }
+        if k.is_multiple_of(10) {
+            let silent: Vec<u32> = self
+                .state
+                .uavs
+                .iter()
+                .filter(|u| u.status != uav_status::LOST && self.newest[u.id as usize].is_none_or(|(t, _)| t + 1 < k))
+                .map(|u| u.id)
+                .collect();
+            self.mark_dead(dead_agents(&ports.rc, &silent));
+        }
+    }
+
+    /// Has every UAV not lost sent its command for tick `k`?
+    fn all_answered(&self, k: u64) -> bool {
+        self.state
+            .uavs
+            .iter()
+            .all(|u| u.status == uav_status::LOST || self.newest[u.id as usize].is_some_and(|(t, _)| t == k))
+    }
+
+    /// Lockstep collection: take the commands of this tick (and, for a centralized baseline,
+    /// wait for its plan) until every live agent has answered or `until`. Agents that missed
+    /// a tick lately (hung, misbehaving, just restarted) are not worth the full deadline:
+    /// once only they are missing, wait briefly, check liveness and step without them.
+    fn collect_lockstep(&mut self, ports: &Ports, t0: Instant, until: Instant) {
+        let k = self.state.tick;
+        let liveness_every = Duration::from_millis(20);
+        let mut next_liveness = t0 + liveness_every;
+        let mut recorded = false;
+        loop {
+            self.watch.drain_commands(&ports.cmd_sub, &mut self.state, &mut self.newest, &mut self.reports, |t| t == k);
+            for (c, latest) in self.cmds.iter_mut().zip(&self.newest) {
+                if let Some((t, v)) = latest
+                    && *t == k
+                {
+                    *c = Some(*v);
+                }
             }
-            if k.is_multiple_of(10) {
-                let silent: Vec<u32> = state
+            let plan_ready = self.plan_ready(ports, k);
+            self.waiting.clear();
+            self.waiting.extend(
+                self.state
                     .uavs
                     .iter()
-                    .filter(|u| u.status != uav_status::LOST && newest[u.id as usize].is_none_or(|(t, _)| t + 1 < k))
-                    .map(|u| u.id)
-                    .collect();
-                for id in dead_agents(&rc, &silent) {
-                    sim::mark_lost(&mut state, id);
-                    watch.detected_dead += 1;
-                    watch.on_lost(&state, id, "dead");
-                }
+                    .filter(|u| u.status != uav_status::LOST && self.cmds[u.id as usize].is_none())
+                    .map(|u| u.id),
+            );
+            if self.waiting.is_empty() && !recorded {
+                recorded = true;
+                let rt = t0.elapsed().as_nanos() as u64;
+                self.timing.round_trip.record(rt);
+                self.timing.protocol_overhead.record(rt.saturating_sub(self.watch.tick_max_decision_ns));
             }
-        } else {
-            let until = t0 + lockstep_deadline;
-            let mut next_liveness = t0 + liveness_every;
-            let mut recorded = false;
-            loop {
-                watch.drain_commands(&cmd_sub, &mut state, &mut newest, &mut reports, |t| t == k);
-                for (c, latest) in cmds.iter_mut().zip(&newest) {
-                    if let Some((t, v)) = latest
-                        && *t == k
-                    {
-                        *c = Some(*v);
-                    }
+            if self.waiting.is_empty() && plan_ready {
+                break;
+            }
+            let now = Instant::now();
+            if now >= until {
+                break;
+            }
+            let only_unreliable = plan_ready && self.waiting.iter().all(|id| self.watch.unreliable(*id, k));
+            let give_up = only_unreliable && now >= t0 + UNRELIABLE_WAIT;
+            if now >= next_liveness || give_up {
+                next_liveness = now + liveness_every;
+                // Listing nodes costs milliseconds: for agents that are only unreliable,
+                // look every UNRELIABLE_CHECK_EVERY ticks.
+                if !give_up || k.is_multiple_of(UNRELIABLE_CHECK_EVERY) {
+                    self.mark_dead(dead_agents(&ports.rc, &self.waiting));
                 }
-                if let Some(sub) = &assign_sub {
-                    while let Ok(Some(a)) = sub.receive() {
-                        if a.version == ipc_types::PROTOCOL_VERSION && a.plan_tick != u64::MAX {
-                            planned_tick = planned_tick.max(Some(a.plan_tick));
-                        }
-                    }
-                }
-                let plan_ready = !centralized || planned_tick.is_some_and(|t| t >= k);
-                waiting.clear();
-                waiting.extend(
-                    state
-                        .uavs
-                        .iter()
-                        .filter(|u| u.status != uav_status::LOST && cmds[u.id as usize].is_none())
-                        .map(|u| u.id),
-                );
-                if waiting.is_empty() && !recorded {
-                    recorded = true;
-                    let rt = t0.elapsed().as_nanos() as u64;
-                    round_trip.record(rt);
-                    protocol_overhead.record(rt.saturating_sub(watch.tick_max_decision_ns));
-                }
-                if waiting.is_empty() && plan_ready {
+                if give_up {
                     break;
                 }
-                let now = Instant::now();
-                if now >= until {
-                    break;
-                }
-                // Agents that missed a tick lately (hung, misbehaving, just restarted) are not
-                // worth the full deadline: once only they are missing, wait briefly, check
-                // liveness and step without them.
-                let only_unreliable = plan_ready && waiting.iter().all(|id| watch.unreliable(*id, k));
-                let unreliable_until = t0 + UNRELIABLE_WAIT;
-                let give_up = only_unreliable && now >= unreliable_until;
-                if now >= next_liveness || give_up {
-                    next_liveness = now + liveness_every;
-                    // Listing nodes costs milliseconds: for agents that are only unreliable,
-                    // look every UNRELIABLE_CHECK_EVERY ticks.
-                    let check = !give_up || k.is_multiple_of(UNRELIABLE_CHECK_EVERY);
-                    for id in if check { dead_agents(&rc, &waiting) } else { Vec::new() } {
-                        sim::mark_lost(&mut state, id);
-                        watch.detected_dead += 1;
-                        watch.on_lost(&state, id, "dead");
-                    }
-                    if give_up {
-                        break;
-                    }
-                    continue;
-                }
-                if only_unreliable {
-                    // iceoryx2's timed wait oversleeps short timeouts by milliseconds: poll.
-                    std::thread::sleep(Duration::from_micros(100));
-                } else {
-                    nap(&cmd_listener, (next_liveness.min(until) - now).min(Duration::from_millis(5)));
+                continue;
+            }
+            if only_unreliable {
+                // iceoryx2's timed wait oversleeps short timeouts by milliseconds: poll.
+                std::thread::sleep(Duration::from_micros(100));
+            } else {
+                nap(&ports.cmd_listener, (next_liveness.min(until) - now).min(Duration::from_millis(5)));
+            }
+        }
+    }
+
+    /// Is the plan for tick `k` in (always, for a decentralized algorithm)? Takes in the
+    /// planner's new plans.
+    fn plan_ready(&mut self, ports: &Ports, k: u64) -> bool {
+        if let Some(sub) = &ports.assign_sub {
+            while let Ok(Some(a)) = sub.receive() {
+                if a.version == ipc_types::PROTOCOL_VERSION && a.plan_tick != u64::MAX {
+                    self.planned_tick = self.planned_tick.max(Some(a.plan_tick));
                 }
             }
         }
-        watch.read_states(&boards, k);
-        for (i, c) in cmds.iter().enumerate() {
+        ports.assign_sub.is_none() || self.planned_tick.is_some_and(|t| t >= k)
+    }
+
+    /// UAVs whose agent's node is gone: lost at once.
+    fn mark_dead(&mut self, ids: Vec<u32>) {
+        for id in ids {
+            sim::mark_lost(&mut self.state, id);
+            self.watch.detected_dead += 1;
+            self.watch.on_lost(&self.state, id, "dead");
+        }
+    }
+
+    /// Step: read the states of the tick, note who answered, apply the vehicles' external
+    /// poses, step the simulation with the collected commands and note who was lost.
+    fn step(&mut self, t0: Instant) {
+        let k = self.state.tick;
+        self.watch.read_states(&self.boards, k);
+        for (i, c) in self.cmds.iter().enumerate() {
             if c.is_some() {
-                watch.last_answer[i] = Some(k);
-                watch.fresh[i] = false;
-            } else if state.uavs[i].status != uav_status::LOST {
-                watch.last_miss[i] = Some(k);
+                self.watch.last_answer[i] = Some(k);
+                self.watch.fresh[i] = false;
+            } else if self.state.uavs[i].status != uav_status::LOST {
+                self.watch.last_miss[i] = Some(k);
             }
         }
-        before.clear();
-        before.extend(state.uavs.iter().map(|u| u.status));
-        external.apply(&mut state, env.city.params.size_m, &mut reports);
-        sim::step(&mut state, &env, &cmds);
-        watch.after_step(&before, &state);
-        tick_us.push(t0.elapsed().as_secs_f64() * 1e6);
+        self.before.clear();
+        self.before.extend(self.state.uavs.iter().map(|u| u.status));
+        self.external.apply(&mut self.state, self.env.city.params.size_m, &mut self.reports);
+        sim::step(&mut self.state, self.env, &self.cmds);
+        self.watch.after_step(&self.before, &self.state);
+        self.timing.tick_us.push(t0.elapsed().as_secs_f64() * 1e6);
     }
-    // Tell the agents to stop (twice: a slow one may miss the first wake-up).
-    for _ in 0..2 {
-        publish_tick(&tick_pub, &state, &env, &watch.board_of, true)?;
-        let _ = tick_notifier.notify();
-        std::thread::sleep(Duration::from_millis(20));
+
+    /// Tell the agents to stop (twice: a slow one may miss the first wake-up).
+    fn stop_agents(&self, ports: &Ports) -> Result<()> {
+        for _ in 0..2 {
+            publish_tick(&ports.tick_pub, &self.state, self.env, &self.watch.board_of, true)?;
+            let _ = ports.tick_notifier.notify();
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        Ok(())
     }
-    log.record(&state);
-    log.finish()?;
-    let tasks_path = args.out.join("tasks.csv");
-    std::fs::write(&tasks_path, sim::task_csv(&sim::task_table(&state)))
-        .with_context(|| format!("cannot write {}", tasks_path.display()))?;
-    for a in &mut watch.abandoned {
-        a.completed = state.tasks.get(a.task as usize).is_some_and(|t| t.status == crate::task::Status::Completed);
+
+    /// Finish: the last trajectory record and the trace, `tasks.csv` and
+    /// `world-result.json` in `out`.
+    fn finish(mut self, mut log: TrajectoryLog, out: &Path, started: Instant) -> Result<()> {
+        log.record(&self.state);
+        log.finish()?;
+        let tasks_path = out.join("tasks.csv");
+        std::fs::write(&tasks_path, sim::task_csv(&sim::task_table(&self.state)))
+            .with_context(|| format!("cannot write {}", tasks_path.display()))?;
+        let state = &self.state;
+        for a in &mut self.watch.abandoned {
+            a.completed = state.tasks.get(a.task as usize).is_some_and(|t| t.status == crate::task::Status::Completed);
+        }
+        for &(event, service_then) in &self.watch.rejoined_at_service {
+            let id = self.watch.events[event].id as usize;
+            self.watch.events[event].service_s_after = state.metrics.service_s[id] - service_then;
+        }
+        let result = self.result(started);
+        let path = out.join("world-result.json");
+        std::fs::write(&path, serde_json::to_string_pretty(&result)?)
+            .with_context(|| format!("cannot write {}", path.display()))?;
+        Ok(())
     }
-    for &(event, service_then) in &watch.rejoined_at_service {
-        let id = watch.events[event].id as usize;
-        watch.events[event].service_s_after = state.metrics.service_s[id] - service_then;
+
+    /// What the episode comes to (`world-result.json`).
+    fn result(self, started: Instant) -> WorldResult {
+        let (state, env, watch, timing) = (&self.state, self.env, self.watch, self.timing);
+        let mut completed_at_s: Vec<f64> =
+            state.tasks.iter().filter(|t| t.status == crate::task::Status::Completed).map(|t| t.end_t).collect();
+        completed_at_s.sort_by(f64::total_cmp);
+        WorldResult {
+            summary: sim::summary(state, env),
+            tick_wall_us_p50: quantile(&timing.tick_us, 0.5),
+            tick_wall_us_p99: quantile(&timing.tick_us, 0.99),
+            decision_us_p50: quantile(&watch.decision_us, 0.5),
+            decision_us_p99: quantile(&watch.decision_us, 0.99),
+            decision_us_mean: crate::metrics::mean(&watch.decision_us),
+            rejected_messages: watch.ipc.total(),
+            missed_deadlines: timing.missed,
+            agents_detected_dead: watch.detected_dead,
+            wall_time_s: started.elapsed().as_secs_f64(),
+            external_poses_applied: self.external.applied,
+            external_poses_rejected: self.external.rejected,
+            vehicles_lost: self.external.vehicles_lost,
+            ipc: watch.ipc,
+            uav_events: watch.events,
+            abandoned: watch.abandoned,
+            completed_at_s,
+            agents_rejoined: watch.rejoined,
+            round_trip: timing.round_trip,
+            agent_to_world: watch.agent_to_world,
+            protocol_overhead: timing.protocol_overhead,
+            incomplete_ticks: timing.incomplete,
+            tick_s: env.scenario.tick_s,
+        }
     }
-    let mut completed_at_s: Vec<f64> =
-        state.tasks.iter().filter(|t| t.status == crate::task::Status::Completed).map(|t| t.end_t).collect();
-    completed_at_s.sort_by(f64::total_cmp);
-    let result = WorldResult {
-        summary: sim::summary(&state, &env),
-        tick_wall_us_p50: quantile(&tick_us, 0.5),
-        tick_wall_us_p99: quantile(&tick_us, 0.99),
-        decision_us_p50: quantile(&watch.decision_us, 0.5),
-        decision_us_p99: quantile(&watch.decision_us, 0.99),
-        decision_us_mean: crate::metrics::mean(&watch.decision_us),
-        rejected_messages: watch.ipc.total(),
-        missed_deadlines: missed,
-        agents_detected_dead: watch.detected_dead,
-        wall_time_s: started.elapsed().as_secs_f64(),
-        external_poses_applied: external.applied,
-        external_poses_rejected: external.rejected,
-        vehicles_lost: external.vehicles_lost,
-        ipc: watch.ipc,
-        uav_events: watch.events,
-        abandoned: watch.abandoned,
-        completed_at_s,
-        agents_rejoined: watch.rejoined,
-        round_trip,
-        agent_to_world: watch.agent_to_world,
-        protocol_overhead,
-        incomplete_ticks: incomplete,
-        tick_s: env.scenario.tick_s,
-    };
-    let path = args.out.join("world-result.json");
-    std::fs::write(&path, serde_json::to_string_pretty(&result)?)
-        .with_context(|| format!("cannot write {}", path.display()))?;
-    Ok(())
 }
 
 /// Sleep on `listener` for at most `d`. iceoryx2 turns the timeout into a socket timeout of
 /// whole microseconds, and 0 means *forever*: never pass less than 20 µs.
-fn nap(listener: &iceoryx2::port::listener::Listener<channels::Svc>, d: Duration) {
+fn nap(listener: &Listener<channels::Svc>, d: Duration) {
     let _ = listener.timed_wait(|_| {}, d.max(Duration::from_micros(20)));
 }
 
@@ -718,7 +840,7 @@ fn receive_specs(sub: &channels::Sub<TaskSpecMsg>, map_size: f64, deadline: Inst
 /// each first hello owns that UAV id from then on.
 fn wait_for_hellos(
     sub: &channels::Sub<AgentCommand>,
-    listener: &iceoryx2::port::listener::Listener<channels::Svc>,
+    listener: &Listener<channels::Svc>,
     watch: &mut Watch,
     deadline: Instant,
 ) -> Result<()> {
