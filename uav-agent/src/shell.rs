@@ -12,12 +12,14 @@ use anyhow::{Context, Result, bail};
 use citymap::city::City;
 use citymap::hist::Histogram;
 use citymap::scenario::Scenario;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::Node;
 use ipc_types::channels::{self, BoardReader, BoardWriter, RunConfig, Svc};
 use ipc_types::check::check_board_state;
 use ipc_types::{
-    AgentCommand, AgentState, MAX_TASKS, MAX_UAVS, PROTOCOL_VERSION, ServiceNames, TaskWire, TickMsg, tick_flags,
-    uav_status,
+    AgentCommand, AgentState, MAX_TASKS, MAX_UAVS, PROTOCOL_VERSION, ServiceNames, TaskWire, TickMsg, UavPose,
+    tick_flags, uav_status,
 };
 
 use crate::decide::{Agent, Observation, select_neighbours};
@@ -193,71 +195,186 @@ impl Neighbours {
     }
 }
 
-/// Run agent `args.id` until the world says stop or goes quiet.
+/// Run agent `args.id` until the world says stop or goes quiet: start-up, then per tick
+/// take the newest tick, decide and send.
 pub fn run(args: &AgentArgs) -> Result<()> {
-    let text = std::fs::read_to_string(&args.scenario)
-        .with_context(|| format!("cannot read scenario {}", args.scenario.display()))?;
-    let scenario = Scenario::parse(&text).with_context(|| format!("scenario {}", args.scenario.display()))?;
-    let n = scenario.n_uavs();
-    if args.id as usize >= n {
-        bail!("agent id {} is outside the fleet of {n}", args.id);
-    }
-    let city = Arc::new(City::generate(&scenario.city, scenario.seed));
-    let Some(mut agent) = Agent::new(args.id, &scenario, city) else {
-        bail!("agent id {} has no fleet entry", args.id);
-    };
-    let rc = RunConfig::new(&args.run_id, n)?;
-    let node = rc.node(&ServiceNames::agent_node(args.id))?;
-    let names = rc.names.clone();
-    let tick_sub = channels::subscriber(&rc.tick(&node)?, &names.tick)?;
-    let tick_listener = channels::listener(&rc.tick_event(&node)?, &names.tick_event)?;
-    // A board of its own (a restarted agent gets a fresh one), then the others' boards.
-    let (board_no, my_board) = rc.create_state_board(&node, args.id)?;
-    let board_writer = BoardWriter::new(&my_board, args.id)?;
-    let mut neighbours = Neighbours::new(n, args.id);
-    let startup_deadline = Instant::now() + Duration::from_secs_f64(args.idle_timeout_s);
-    neighbours
-        .open_first_boards(&rc, &node, || Instant::now() > startup_deadline || tick_sub.has_samples().unwrap_or(false));
-    let mut board_nos: Vec<u16> = Vec::with_capacity(n);
-    let cmd_pub = channels::publisher(&rc.agent_command(&node)?, &names.agent_command)?;
-    let cmd_notifier = channels::notifier(&rc.command_event(&node)?, &names.command_event)?;
-    // Centralized baselines: the planner's assignments.
-    let assign_sub = if scenario.algorithm.is_centralized() {
-        Some(channels::subscriber(&rc.assignment(&node)?, &names.assignment)?)
-    } else {
-        None
-    };
-    let mut plans: Vec<ipc_types::AssignmentMsg> = Vec::new();
-
-    let hello = AgentCommand { board: u32::from(board_no), ..AgentCommand::new(args.id, u64::MAX, [0.0; 2]) };
-    // MAVLink execution (`--mavlink`): setpoints out, the vehicle's telemetry in.
-    let mut link = match args.mavlink.mavlink {
-        Some(_) => Some(crate::mavlink_link::Link::open(&args.mavlink, args.id, args.mavlink_out.as_deref())?),
-        None => None,
-    };
-    let mut last_cmd: Option<(u64, [f64; 2])> = None;
-    let mut stats = AgentStats { id: args.id, ..Default::default() };
-    let mut decided = 0u64;
-    // The other UAVs flying at the current tick (their agents are expected to answer it).
-    let mut flying: Vec<u32> = Vec::with_capacity(n);
-    let mut tasks: Vec<TaskWire> = Vec::with_capacity(MAX_TASKS);
-    let mut last_tick: Option<u64> = None;
-    let mut last_heard = Instant::now();
-    let mut last_hello = Instant::now() - Duration::from_secs(1);
-    let idle = Duration::from_secs_f64(args.idle_timeout_s);
+    let mut shell = Shell::start(args)?;
     loop {
-        if let Some(l) = link.as_mut() {
-            l.service(Instant::now(), last_cmd);
+        shell.service_link_and_hello()?;
+        match shell.receive_tick()? {
+            Received::Stop => return write_stats(args, &shell.stats),
+            Received::Nothing => shell.wait_for_tick()?,
+            Received::Tick(tick) => {
+                if let Some(me) = shell.take_tick(&tick)? {
+                    shell.decide_and_send(&tick, me)?;
+                }
+            }
         }
-        if last_tick.is_none() && last_hello.elapsed() > Duration::from_millis(100) {
-            channels::send_copy(&cmd_pub, hello).map_err(|e| anyhow::anyhow!("hello: {e}"))?;
-            let _ = cmd_notifier.notify();
-            last_hello = Instant::now();
+    }
+}
+
+/// The agent's ends of the run's services (fields in the reverse order of opening, so that
+/// they close in the reverse order too).
+struct Ports {
+    /// Centralized baselines only: the planner's assignments.
+    assign_sub: Option<channels::Sub<ipc_types::AssignmentMsg>>,
+    cmd_notifier: Notifier<Svc>,
+    cmd_pub: channels::Pub<AgentCommand>,
+    board_writer: BoardWriter,
+    /// This agent's own state board (a restarted agent gets a fresh one) and its number.
+    _my_board: channels::Board,
+    board_no: u16,
+    tick_listener: Listener<Svc>,
+    tick_sub: channels::Sub<TickMsg>,
+    node: Node<Svc>,
+    rc: RunConfig,
+}
+
+/// The newest tick, copied out of shared memory field by field (only what the agent uses).
+#[derive(Clone, Copy, Debug)]
+struct FreshTick {
+    tick: u64,
+    sim_time: f64,
+    dt: f64,
+    me: UavPose,
+}
+
+/// What [`Shell::receive_tick`] found.
+#[derive(Debug)]
+enum Received {
+    /// The world says stop.
+    Stop,
+    /// No new tick.
+    Nothing,
+    Tick(FreshTick),
+}
+
+/// One agent process: its decision, its ports and what it remembers between ticks.
+struct Shell<'a> {
+    args: &'a AgentArgs,
+    scenario: Scenario,
+    n: usize,
+    agent: Agent,
+    ports: Ports,
+    neighbours: Neighbours,
+    /// MAVLink execution (`--mavlink`): setpoints out, the vehicle's telemetry in.
+    link: Option<crate::mavlink_link::Link>,
+    plans: Vec<ipc_types::AssignmentMsg>,
+    last_cmd: Option<(u64, [f64; 2])>,
+    stats: AgentStats,
+    decided: u64,
+    /// The state board number of each UAV, as the newest tick names them.
+    board_nos: Vec<u16>,
+    /// The other UAVs flying at the current tick (their agents are expected to answer it).
+    flying: Vec<u32>,
+    tasks: Vec<TaskWire>,
+    last_tick: Option<u64>,
+    last_heard: Instant,
+    last_hello: Instant,
+}
+
+impl<'a> Shell<'a> {
+    /// Start-up: the scenario and the agent, the ports, this agent's own state board and
+    /// (until the first tick) the other UAVs' first boards, the MAVLink link.
+    fn start(args: &'a AgentArgs) -> Result<Self> {
+        let text = std::fs::read_to_string(&args.scenario)
+            .with_context(|| format!("cannot read scenario {}", args.scenario.display()))?;
+        let scenario = Scenario::parse(&text).with_context(|| format!("scenario {}", args.scenario.display()))?;
+        let n = scenario.n_uavs();
+        if args.id as usize >= n {
+            bail!("agent id {} is outside the fleet of {n}", args.id);
         }
-        // Newest tick, copied out of shared memory field by field (only what we use).
-        let mut fresh: Option<(u64, f64, f64, u32, ipc_types::UavPose)> = None;
+        let city = Arc::new(City::generate(&scenario.city, scenario.seed));
+        let Some(agent) = Agent::new(args.id, &scenario, city) else {
+            bail!("agent id {} has no fleet entry", args.id);
+        };
+        let rc = RunConfig::new(&args.run_id, n)?;
+        let node = rc.node(&ServiceNames::agent_node(args.id))?;
+        let names = rc.names.clone();
+        let tick_sub = channels::subscriber(&rc.tick(&node)?, &names.tick)?;
+        let tick_listener = channels::listener(&rc.tick_event(&node)?, &names.tick_event)?;
+        // A board of its own (a restarted agent gets a fresh one), then the others' boards.
+        let (board_no, my_board) = rc.create_state_board(&node, args.id)?;
+        let board_writer = BoardWriter::new(&my_board, args.id)?;
+        let mut neighbours = Neighbours::new(n, args.id);
+        let startup_deadline = Instant::now() + Duration::from_secs_f64(args.idle_timeout_s);
+        neighbours.open_first_boards(&rc, &node, || {
+            Instant::now() > startup_deadline || tick_sub.has_samples().unwrap_or(false)
+        });
+        let cmd_pub = channels::publisher(&rc.agent_command(&node)?, &names.agent_command)?;
+        let cmd_notifier = channels::notifier(&rc.command_event(&node)?, &names.command_event)?;
+        let assign_sub = if scenario.algorithm.is_centralized() {
+            Some(channels::subscriber(&rc.assignment(&node)?, &names.assignment)?)
+        } else {
+            None
+        };
+        let link = match args.mavlink.mavlink {
+            Some(_) => Some(crate::mavlink_link::Link::open(&args.mavlink, args.id, args.mavlink_out.as_deref())?),
+            None => None,
+        };
+        let ports = Ports {
+            assign_sub,
+            cmd_notifier,
+            cmd_pub,
+            board_writer,
+            _my_board: my_board,
+            board_no,
+            tick_listener,
+            tick_sub,
+            node,
+            rc,
+        };
+        Ok(Self {
+            args,
+            scenario,
+            n,
+            agent,
+            ports,
+            neighbours,
+            link,
+            plans: Vec::new(),
+            last_cmd: None,
+            stats: AgentStats { id: args.id, ..Default::default() },
+            decided: 0,
+            board_nos: Vec::with_capacity(n),
+            flying: Vec::with_capacity(n),
+            tasks: Vec::with_capacity(MAX_TASKS),
+            last_tick: None,
+            last_heard: Instant::now(),
+            last_hello: Instant::now() - Duration::from_secs(1),
+        })
+    }
+
+    /// Ask the world for this UAV (a command with tick `u64::MAX` naming this agent's board).
+    fn say_hello(&self) -> Result<()> {
+        let hello = AgentCommand {
+            board: u32::from(self.ports.board_no),
+            ..AgentCommand::new(self.args.id, u64::MAX, [0.0; 2])
+        };
+        channels::send_copy(&self.ports.cmd_pub, hello).map_err(|e| anyhow::anyhow!("hello: {e}"))?;
+        let _ = self.ports.cmd_notifier.notify();
+        Ok(())
+    }
+
+    /// Keep the MAVLink link going, and until the first tick say hello every 100 ms.
+    fn service_link_and_hello(&mut self) -> Result<()> {
+        if let Some(l) = self.link.as_mut() {
+            l.service(Instant::now(), self.last_cmd);
+        }
+        if self.last_tick.is_none() && self.last_hello.elapsed() > Duration::from_millis(100) {
+            self.say_hello()?;
+            self.last_hello = Instant::now();
+        }
+        Ok(())
+    }
+
+    /// Drain the tick channel: the newest tick after the last one taken that names this UAV
+    /// (its tasks, the UAVs flying and the boards are kept), or the world's stop.
+    fn receive_tick(&mut self) -> Result<Received> {
+        let (id, n) = (self.args.id, self.n);
+        let mut fresh = Received::Nothing;
         loop {
-            let sample = match tick_sub.receive() {
+            let sample = match self.ports.tick_sub.receive() {
                 Ok(Some(s)) => s,
                 Ok(None) => break,
                 Err(e) => bail!("tick receive: {e:?}"),
@@ -267,54 +384,62 @@ pub fn run(args: &AgentArgs) -> Result<()> {
                 continue;
             }
             if msg.flags & tick_flags::STOP != 0 {
-                return write_stats(args, &stats);
+                return Ok(Received::Stop);
             }
-            if last_tick.is_some_and(|t| msg.tick <= t) {
+            if self.last_tick.is_some_and(|t| msg.tick <= t) {
                 continue;
             }
-            let me = msg.uavs.get(args.id as usize).copied();
-            let Some(me) = me.filter(|m| m.id == args.id) else { continue };
-            tasks.clear();
-            tasks.extend_from_slice(&msg.tasks[..(msg.n_tasks as usize).min(MAX_TASKS)]);
-            stats.world_to_agent.record(channels::wall_ns().saturating_sub(msg.sent_ns));
-            board_nos.clear();
-            board_nos.extend(msg.uavs[..n.min(MAX_UAVS)].iter().map(|u| u.board));
-            flying.clear();
-            flying.extend(
-                msg.uavs[..n.min(MAX_UAVS)]
-                    .iter()
-                    .filter(|u| u.status == uav_status::ALIVE && u.id != args.id)
-                    .map(|u| u.id),
-            );
-            fresh = Some((msg.tick, msg.sim_time, msg.dt, msg.n_uavs, me));
+            let me = msg.uavs.get(id as usize).copied();
+            let Some(me) = me.filter(|m| m.id == id) else { continue };
+            self.tasks.clear();
+            self.tasks.extend_from_slice(&msg.tasks[..(msg.n_tasks as usize).min(MAX_TASKS)]);
+            self.stats.world_to_agent.record(channels::wall_ns().saturating_sub(msg.sent_ns));
+            let uavs = &msg.uavs[..n.min(MAX_UAVS)];
+            self.board_nos.clear();
+            self.board_nos.extend(uavs.iter().map(|u| u.board));
+            self.flying.clear();
+            self.flying.extend(uavs.iter().filter(|u| u.status == uav_status::ALIVE && u.id != id).map(|u| u.id));
+            fresh = Received::Tick(FreshTick { tick: msg.tick, sim_time: msg.sim_time, dt: msg.dt, me });
         }
-        let Some((tick, sim_time, dt, _n_uavs, mut me)) = fresh else {
-            if last_heard.elapsed() > idle {
-                bail!("no tick from the world for {:.0} s", idle.as_secs_f64());
-            }
-            let wait = link.as_ref().map_or(Duration::from_millis(50), |l| l.wait_bound(Instant::now()));
-            let _ = tick_listener.timed_wait(|_| {}, wait);
-            continue;
-        };
-        if let Some(l) = link.as_mut() {
+        Ok(fresh)
+    }
+
+    /// No new tick: give up when the world has been quiet too long, else sleep on the tick
+    /// event (shorter when the MAVLink link needs servicing).
+    fn wait_for_tick(&self) -> Result<()> {
+        let idle = Duration::from_secs_f64(self.args.idle_timeout_s);
+        if self.last_heard.elapsed() > idle {
+            bail!("no tick from the world for {:.0} s", idle.as_secs_f64());
+        }
+        let wait = self.link.as_ref().map_or(Duration::from_millis(50), |l| l.wait_bound(Instant::now()));
+        let _ = self.ports.tick_listener.timed_wait(|_| {}, wait);
+        Ok(())
+    }
+
+    /// Take in a new tick: the vehicle's own pose (MAVLink), the boards it names. Returns the
+    /// UAV's pose when there is something to decide: not for a lost UAV (which asks to be
+    /// taken over again, unless its vehicle is gone), and never again for a crashing or
+    /// hanging fault.
+    fn take_tick(&mut self, fresh: &FreshTick) -> Result<Option<UavPose>> {
+        let mut me = fresh.me;
+        if let Some(l) = self.link.as_mut() {
             l.observe(&mut me, Instant::now());
         }
-        last_heard = Instant::now();
-        last_tick = Some(tick);
-        neighbours.sync(&rc, &node, &board_nos);
+        self.last_heard = Instant::now();
+        self.last_tick = Some(fresh.tick);
+        self.neighbours.sync(&self.ports.rc, &self.ports.node, &self.board_nos);
         if me.status == ipc_types::uav_status::LOST {
-            if link.as_ref().is_some_and(|l| l.vehicle_reported_lost()) {
+            if self.link.as_ref().is_some_and(|l| l.vehicle_reported_lost()) {
                 // Its MAVLink vehicle went silent: the loss is final, no rejoin.
-                continue;
+                return Ok(None);
             }
             // The world gave this UAV up (this process is a restart, or was stalled): ask to
             // take it over again, and decide nothing until the world agrees.
-            channels::send_copy(&cmd_pub, hello).map_err(|e| anyhow::anyhow!("hello: {e}"))?;
-            let _ = cmd_notifier.notify();
-            continue;
+            self.say_hello()?;
+            return Ok(None);
         }
-        if let Some(f) = args.fault
-            && decided >= f.after
+        if let Some(f) = self.args.fault
+            && self.decided >= f.after
         {
             match f.kind {
                 FaultKind::Crash => std::process::abort(),
@@ -324,53 +449,60 @@ pub fn run(args: &AgentArgs) -> Result<()> {
                 FaultKind::Nan | FaultKind::Garbage => {}
             }
         }
-        decided += 1;
-        let t0 = Instant::now();
-        let heard = neighbours.read(tick, &mut stats);
-        let neighbours_heard =
-            select_neighbours(heard, &me, tick, scenario.comm_radius_m, scenario.packet_loss, scenario.seed);
-        let assignment = match &assign_sub {
-            Some(sub) => {
-                while let Ok(Some(a)) = sub.receive() {
-                    if a.version == PROTOCOL_VERSION {
-                        plans.push(*a);
-                    }
-                }
-                // The newest plan made from an earlier tick (the one the world waited for).
-                plans.retain(|p| p.plan_tick + 2 >= tick || p.plan_tick < tick);
-                let best = plans.iter().filter(|p| p.plan_tick < tick).max_by_key(|p| p.plan_tick).copied();
-                plans.retain(|p| best.is_none_or(|b| p.plan_tick >= b.plan_tick));
-                Some(best.map_or(ipc_types::NONE_ID, |p| {
-                    p.task_of.get(args.id as usize).copied().unwrap_or(ipc_types::NONE_ID)
-                }))
+        Ok(Some(me))
+    }
+
+    /// The task the planner assigned this UAV for `tick` (centralized baselines; `None`
+    /// otherwise): from the newest plan made from an earlier tick, the one the world waited
+    /// for.
+    fn assignment(&mut self, tick: u64) -> Option<u32> {
+        let sub = self.ports.assign_sub.as_ref()?;
+        while let Ok(Some(a)) = sub.receive() {
+            if a.version == PROTOCOL_VERSION {
+                self.plans.push(*a);
             }
-            None => None,
+        }
+        self.plans.retain(|p| p.plan_tick + 2 >= tick || p.plan_tick < tick);
+        let best = self.plans.iter().filter(|p| p.plan_tick < tick).max_by_key(|p| p.plan_tick).copied();
+        self.plans.retain(|p| best.is_none_or(|b| p.plan_tick >= b.plan_tick));
+        Some(best.map_or(ipc_types::NONE_ID, |p| {
+            p.task_of.get(self.args.id as usize).copied().unwrap_or(ipc_types::NONE_ID)
+        }))
+    }
+
+    /// Decide the tick from the neighbours' states of the tick before, then send: the state
+    /// to this UAV's board first, then the command (or a fault's misbehaviour); wake the world
+    /// when this agent is, as far as it can see, the last of the tick.
+    fn decide_and_send(&mut self, fresh: &FreshTick, me: UavPose) -> Result<()> {
+        let tick = fresh.tick;
+        self.decided += 1;
+        let t0 = Instant::now();
+        let heard = self.neighbours.read(tick, &mut self.stats);
+        let sc = &self.scenario;
+        let neighbours_heard = select_neighbours(heard, &me, tick, sc.comm_radius_m, sc.packet_loss, sc.seed);
+        let assignment = self.assignment(tick);
+        let obs = Observation {
+            tick,
+            sim_time: fresh.sim_time,
+            dt: fresh.dt,
+            me,
+            tasks: &self.tasks,
+            neighbours: &neighbours_heard,
+            assignment,
         };
-        let obs = Observation { tick, sim_time, dt, me, tasks: &tasks, neighbours: &neighbours_heard, assignment };
-        let mut decision = agent.decide(&obs);
+        let mut decision = self.agent.decide(&obs);
         let took = t0.elapsed().as_nanos() as u64;
-        if let Some(l) = link.as_mut() {
+        if let Some(l) = self.link.as_mut() {
             l.annotate(&mut decision.command, Instant::now());
         }
-        last_cmd = Some((tick, decision.command.vel));
+        self.last_cmd = Some((tick, decision.command.vel));
         decision.command.decision_ns = took;
-        let send_state = |mut st: AgentState| -> Result<()> {
-            st.sent_ns = channels::wall_ns();
-            board_writer.write(&st);
-            Ok(())
-        };
-        let send_command = |mut c: AgentCommand| {
-            c.sent_ns = channels::wall_ns();
-            channels::send_copy(&cmd_pub, c).map_err(|e| anyhow::anyhow!("command: {e}"))
-        };
-        let honest = match args.fault {
-            Some(f) if decided > f.after => {
-                for m in misbehave(f.kind, &decision, n, tick) {
+        let honest = match self.args.fault {
+            Some(f) if self.decided > f.after => {
+                for m in misbehave(f.kind, &decision, self.n, tick) {
                     match m {
-                        Outgoing::State(st) => send_state(*st)?,
-                        Outgoing::Command(c) => {
-                            send_command(c)?;
-                        }
+                        Outgoing::State(st) => self.send_state(*st),
+                        Outgoing::Command(c) => self.send_command(c)?,
                     };
                 }
                 false
@@ -378,8 +510,8 @@ pub fn run(args: &AgentArgs) -> Result<()> {
             _ => {
                 // State first, then command: once the world holds every command of tick k,
                 // every state of tick k is published.
-                send_state(decision.state)?;
-                send_command(decision.command)?;
+                self.send_state(decision.state);
+                self.send_command(decision.command)?;
                 true
             }
         };
@@ -387,9 +519,21 @@ pub fn run(args: &AgentArgs) -> Result<()> {
         // every other flying UAV's state for this tick is already written. States are written
         // before commands are sent, so the last agent to look always sees them all; a
         // spurious extra wake-up is harmless, and the world also wakes on its own every few ms.
-        if !honest || neighbours.all_wrote(&flying, tick) {
-            let _ = cmd_notifier.notify();
+        if !honest || self.neighbours.all_wrote(&self.flying, tick) {
+            let _ = self.ports.cmd_notifier.notify();
         }
+        Ok(())
+    }
+
+    fn send_state(&self, mut st: AgentState) {
+        st.sent_ns = channels::wall_ns();
+        self.ports.board_writer.write(&st);
+    }
+
+    fn send_command(&self, mut c: AgentCommand) -> Result<()> {
+        c.sent_ns = channels::wall_ns();
+        channels::send_copy(&self.ports.cmd_pub, c).map_err(|e| anyhow::anyhow!("command: {e}"))?;
+        Ok(())
     }
 }
 
