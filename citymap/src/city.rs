@@ -229,23 +229,52 @@ fn segment_rect_entry(a: Vec2, d: Vec2, r: &Rect) -> Option<f64> {
     Some(t0)
 }
 
-impl City {
-    /// Generates the city for `params` (sanitized first) and `seed`. Deterministic in both;
-    /// never panics.
-    pub fn generate(params: &CityParams, seed: u64) -> City {
-        let params = params.sanitized();
-        let size = params.size_m;
-        let sp = params.street_spacing_m;
-        let w = params.road_width_m;
-        let n = (((size - sp / 2.0) / sp).floor() as usize + 1).clamp(2, 500);
-        let coord = |i: usize| sp / 2.0 + i as f64 * sp;
+/// The road lattice of a generated city: `n` avenues and `n` streets, centrelines at
+/// `spacing/2 + i·spacing`, and the blocks between them.
+#[derive(Clone, Copy, Debug)]
+struct Lattice {
+    n: usize,
+    spacing: f64,
+    road_width: f64,
+}
 
+impl Lattice {
+    fn new(params: &CityParams) -> Self {
+        let (size, sp) = (params.size_m, params.street_spacing_m);
+        let n = (((size - sp / 2.0) / sp).floor() as usize + 1).clamp(2, 500);
+        Self { n, spacing: sp, road_width: params.road_width_m }
+    }
+
+    /// Centreline of road `i` of either axis.
+    fn coord(&self, i: usize) -> f64 {
+        self.spacing / 2.0 + i as f64 * self.spacing
+    }
+
+    /// Blocks per axis.
+    fn blocks(&self) -> usize {
+        self.n - 1
+    }
+
+    /// The block between avenues `bi`, `bi + 1` and streets `bj`, `bj + 1`.
+    fn block(&self, bi: usize, bj: usize) -> Rect {
+        let w = self.road_width;
+        Rect {
+            x0: self.coord(bi) + w / 2.0,
+            x1: self.coord(bi + 1) - w / 2.0,
+            y0: self.coord(bj) + w / 2.0,
+            y1: self.coord(bj + 1) - w / 2.0,
+        }
+    }
+
+    /// The named avenues (west to east), then streets (south to north), and their crossings.
+    fn roads(&self) -> (Vec<Road>, Vec<Intersection>) {
+        let (n, w) = (self.n, self.road_width);
         let mut roads = Vec::with_capacity(2 * n);
         for i in 0..n {
-            roads.push(Road { id: i, name: avenue_name(i), axis: Axis::NorthSouth, coord: coord(i), width: w });
+            roads.push(Road { id: i, name: avenue_name(i), axis: Axis::NorthSouth, coord: self.coord(i), width: w });
         }
         for j in 0..n {
-            roads.push(Road { id: n + j, name: street_name(j), axis: Axis::EastWest, coord: coord(j), width: w });
+            roads.push(Road { id: n + j, name: street_name(j), axis: Axis::EastWest, coord: self.coord(j), width: w });
         }
         let mut intersections = Vec::with_capacity(n * n);
         for j in 0..n {
@@ -253,58 +282,62 @@ impl City {
                 intersections.push(Intersection {
                     id: j * n + i,
                     name: format!("{} & {}", roads[i].name, roads[n + j].name),
-                    pos: v2(coord(i), coord(j)),
+                    pos: v2(self.coord(i), self.coord(j)),
                     ns_road: i,
                     ew_road: n + j,
                 });
             }
         }
+        (roads, intersections)
+    }
 
-        // Blocks between consecutive roads.
-        let nb = n - 1;
-        let block = |bi: usize, bj: usize| Rect {
-            x0: coord(bi) + w / 2.0,
-            x1: coord(bi + 1) - w / 2.0,
-            y0: coord(bj) + w / 2.0,
-            y1: coord(bj + 1) - w / 2.0,
-        };
-        let mut rng = Rng::stream(seed, 0xC17E);
+    /// Which blocks are parks (`park_fraction` of them): one near the centre (the centre
+    /// block or, on a coin flip, one of its eight neighbours) becomes Central Park, the
+    /// rest are drawn at random. Returns the park flags and Central Park's block.
+    fn parks(&self, park_fraction: f64, rng: &mut Rng) -> (Vec<bool>, Option<usize>) {
+        let nb = self.blocks();
         let total_blocks = nb * nb;
-        let n_parks = ((params.park_fraction * total_blocks as f64).round() as usize).min(total_blocks);
+        let n_parks = ((park_fraction * total_blocks as f64).round() as usize).min(total_blocks);
         let mut is_park = vec![false; total_blocks];
-        let mut central_park: Option<usize> = None;
-        if n_parks > 0 {
-            let c = (nb - 1) / 2;
-            let mut cands = vec![(c, c)];
-            if !rng.chance(0.5) {
-                cands.clear();
-                for dj in -1i64..=1 {
-                    for di in -1i64..=1 {
-                        let (bi, bj) = (c as i64 + di, c as i64 + dj);
-                        if (di, dj) != (0, 0) && bi >= 0 && bj >= 0 && (bi as usize) < nb && (bj as usize) < nb {
-                            cands.push((bi as usize, bj as usize));
-                        }
+        if n_parks == 0 {
+            return (is_park, None);
+        }
+        let c = (nb - 1) / 2;
+        let mut cands = vec![(c, c)];
+        if !rng.chance(0.5) {
+            cands.clear();
+            for dj in -1i64..=1 {
+                for di in -1i64..=1 {
+                    let (bi, bj) = (c as i64 + di, c as i64 + dj);
+                    if (di, dj) != (0, 0) && bi >= 0 && bj >= 0 && (bi as usize) < nb && (bj as usize) < nb {
+                        cands.push((bi as usize, bj as usize));
                     }
                 }
-                if cands.is_empty() {
-                    cands.push((c, c));
-                }
             }
-            let (bi, bj) = cands[rng.below(cands.len())];
-            let k = bj * nb + bi;
-            is_park[k] = true;
-            central_park = Some(k);
-            let mut rest: Vec<usize> = (0..total_blocks).filter(|&b| b != k).collect();
-            shuffle(&mut rest, &mut rng);
-            for &b in rest.iter().take(n_parks - 1) {
-                is_park[b] = true;
+            if cands.is_empty() {
+                cands.push((c, c));
             }
         }
+        let (bi, bj) = cands[rng.below(cands.len())];
+        let k = bj * nb + bi;
+        is_park[k] = true;
+        let mut rest: Vec<usize> = (0..total_blocks).filter(|&b| b != k).collect();
+        shuffle(&mut rest, rng);
+        for &b in rest.iter().take(n_parks - 1) {
+            is_park[b] = true;
+        }
+        (is_park, Some(k))
+    }
+
+    /// The buildings (one per non-park block, inset from the road edges) and the parks, in
+    /// block order, with the block of each building: `(block index, building index)`.
+    fn buildings(&self, is_park: &[bool]) -> (Vec<Rect>, Vec<Rect>, Vec<(usize, usize)>) {
+        let nb = self.blocks();
         let mut buildings = Vec::new();
         let mut parks = Vec::new();
-        let mut building_blocks = Vec::new(); // (block index, building index)
+        let mut building_blocks = Vec::new();
         for (b, &park) in is_park.iter().enumerate() {
-            let r = block(b % nb, b / nb);
+            let r = self.block(b % nb, b / nb);
             if park {
                 parks.push(r);
             } else {
@@ -317,47 +350,66 @@ impl City {
                 });
             }
         }
+        (buildings, parks, building_blocks)
+    }
+}
 
-        // Occupancy grid and per-cell building index.
-        let mut grid = Grid::new(size, size, params.grid_cell_m);
-        let ncell = grid.nx * grid.ny;
-        let cell = grid.cell;
-        let span = |lo: f64, hi: f64, nmax: usize| {
-            let a = ((lo / cell).floor().max(0.0) as usize).min(nmax - 1);
-            let b = ((hi / cell).floor().max(0.0) as usize).min(nmax - 1);
-            (a, b)
-        };
-        let mut counts = vec![0u32; ncell + 1];
-        for r in &buildings {
-            let (x0, x1) = span(r.x0, r.x1, grid.nx);
-            let (y0, y1) = span(r.y0, r.y1, grid.ny);
-            for iy in y0..=y1 {
-                for ix in x0..=x1 {
-                    counts[iy * grid.nx + ix + 1] += 1;
-                    if r.contains(grid.centre(ix, iy)) {
-                        grid.blocked[iy * grid.nx + ix] = true;
-                    }
+/// Mark the grid cells whose centre lies in a building as blocked, and index the buildings
+/// by the cells they overlap: `(cell_start, cell_items)`, the buildings of cell `k` being
+/// `cell_items[cell_start[k]..cell_start[k + 1]]`.
+fn index_buildings(grid: &mut Grid, buildings: &[Rect]) -> (Vec<u32>, Vec<u32>) {
+    let ncell = grid.nx * grid.ny;
+    let cell = grid.cell;
+    let span = |lo: f64, hi: f64, nmax: usize| {
+        let a = ((lo / cell).floor().max(0.0) as usize).min(nmax - 1);
+        let b = ((hi / cell).floor().max(0.0) as usize).min(nmax - 1);
+        (a, b)
+    };
+    let mut counts = vec![0u32; ncell + 1];
+    for r in buildings {
+        let (x0, x1) = span(r.x0, r.x1, grid.nx);
+        let (y0, y1) = span(r.y0, r.y1, grid.ny);
+        for iy in y0..=y1 {
+            for ix in x0..=x1 {
+                counts[iy * grid.nx + ix + 1] += 1;
+                if r.contains(grid.centre(ix, iy)) {
+                    grid.blocked[iy * grid.nx + ix] = true;
                 }
             }
         }
-        for k in 0..ncell {
-            counts[k + 1] += counts[k];
-        }
-        let cell_start = counts;
-        let mut fill = cell_start.clone();
-        let mut cell_items = vec![0u32; cell_start[ncell] as usize];
-        for (bi, r) in buildings.iter().enumerate() {
-            let (x0, x1) = span(r.x0, r.x1, grid.nx);
-            let (y0, y1) = span(r.y0, r.y1, grid.ny);
-            for iy in y0..=y1 {
-                for ix in x0..=x1 {
-                    let k = iy * grid.nx + ix;
-                    cell_items[fill[k] as usize] = bi as u32;
-                    fill[k] += 1;
-                }
+    }
+    for k in 0..ncell {
+        counts[k + 1] += counts[k];
+    }
+    let cell_start = counts;
+    let mut fill = cell_start.clone();
+    let mut cell_items = vec![0u32; cell_start[ncell] as usize];
+    for (bi, r) in buildings.iter().enumerate() {
+        let (x0, x1) = span(r.x0, r.x1, grid.nx);
+        let (y0, y1) = span(r.y0, r.y1, grid.ny);
+        for iy in y0..=y1 {
+            for ix in x0..=x1 {
+                let k = iy * grid.nx + ix;
+                cell_items[fill[k] as usize] = bi as u32;
+                fill[k] += 1;
             }
         }
+    }
+    (cell_start, cell_items)
+}
 
+impl City {
+    /// Generates the city for `params` (sanitized first) and `seed`. Deterministic in both;
+    /// never panics.
+    pub fn generate(params: &CityParams, seed: u64) -> City {
+        let params = params.sanitized();
+        let lattice = Lattice::new(&params);
+        let (roads, intersections) = lattice.roads();
+        let mut rng = Rng::stream(seed, 0xC17E);
+        let (is_park, central_park) = lattice.parks(params.park_fraction, &mut rng);
+        let (buildings, parks, building_blocks) = lattice.buildings(&is_park);
+        let mut grid = Grid::new(params.size_m, params.size_m, params.grid_cell_m);
+        let (cell_start, cell_items) = index_buildings(&mut grid, &buildings);
         let mut city = City {
             params,
             seed,
@@ -369,16 +421,28 @@ impl City {
             grid,
             cell_start,
             cell_items,
-            n_roads: n,
+            n_roads: lattice.n,
         };
+        city.places = city.gazetteer(&lattice, &building_blocks, central_park, &mut rng);
+        city
+    }
 
-        // Landmarks.
+    /// The named places, in lookup order: the landmarks (each on a building drawn at random,
+    /// at one of its four wall mid-points), Central Park, every intersection, every road.
+    fn gazetteer(
+        &self,
+        lattice: &Lattice,
+        building_blocks: &[(usize, usize)],
+        central_park: Option<usize>,
+        rng: &mut Rng,
+    ) -> Vec<Place> {
+        let size = self.params.size_m;
         let mut places = Vec::new();
         let mut order: Vec<usize> = (0..building_blocks.len()).collect();
-        shuffle(&mut order, &mut rng);
+        shuffle(&mut order, rng);
         for (name, &o) in BUILDING_LANDMARKS.iter().zip(order.iter()) {
             let (_, bidx) = building_blocks[o];
-            let r = city.buildings[bidx];
+            let r = self.buildings[bidx];
             let c = r.centre();
             // The four wall mid-points are equally near the centre; pick one by seed.
             let pos = match rng.below(4) {
@@ -387,25 +451,25 @@ impl City {
                 2 => v2(c.x, r.y0 - WALL_EPS),
                 _ => v2(c.x, r.y1 + WALL_EPS),
             };
-            let pos = if city.is_free(pos) { pos } else { city.nearest_free(c) };
+            let pos = if self.is_free(pos) { pos } else { self.nearest_free(c) };
             places.push(Place { name: name.to_string(), kind: PlaceKind::Landmark, pos, radius: 60.0 });
         }
         if let Some(k) = central_park {
-            let r = block(k % nb, k / nb);
+            let nb = lattice.blocks();
+            let r = lattice.block(k % nb, k / nb);
             places.push(Place { name: "Central Park".into(), kind: PlaceKind::Park, pos: r.centre(), radius: 60.0 });
         }
-        for it in &city.intersections {
+        for it in &self.intersections {
             places.push(Place { name: it.name.clone(), kind: PlaceKind::Intersection, pos: it.pos, radius: 20.0 });
         }
-        for r in &city.roads {
+        for r in &self.roads {
             let pos = match r.axis {
                 Axis::NorthSouth => v2(r.coord, size / 2.0),
                 Axis::EastWest => v2(size / 2.0, r.coord),
             };
             places.push(Place { name: r.name.clone(), kind: PlaceKind::Road, pos, radius: size / 2.0 });
         }
-        city.places = places;
-        city
+        places
     }
 
     /// Number of avenues (equal to the number of streets).

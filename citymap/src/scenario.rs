@@ -473,6 +473,41 @@ pub enum ScenarioError {
     Invalid { key: String, line: String, reason: String },
 }
 
+/// Range checks of [`Scenario::validate`]: each names the key of a bad value and, when the
+/// source text is known, its line.
+struct Checker<'s> {
+    source: Option<&'s str>,
+}
+
+impl Checker<'_> {
+    /// The error for `key`.
+    fn bad(&self, key: &str, reason: String) -> Result<(), ScenarioError> {
+        let line = self.source.and_then(|s| line_of_key(s, key)).map(|l| format!(" (line {l})")).unwrap_or_default();
+        Err(ScenarioError::Invalid { key: key.to_owned(), line, reason })
+    }
+
+    fn positive(&self, key: &str, v: f64) -> Result<(), ScenarioError> {
+        if v.is_finite() && v > 0.0 { Ok(()) } else { self.bad(key, format!("must be a positive number, got {v}")) }
+    }
+
+    fn non_negative(&self, key: &str, v: f64) -> Result<(), ScenarioError> {
+        if v.is_finite() && v >= 0.0 {
+            Ok(())
+        } else {
+            self.bad(key, format!("must be a non-negative number, got {v}"))
+        }
+    }
+
+    fn unit(&self, key: &str, v: f64) -> Result<(), ScenarioError> {
+        if (0.0..=1.0).contains(&v) { Ok(()) } else { self.bad(key, format!("must be within [0, 1], got {v}")) }
+    }
+
+    /// A weight in (0, 1].
+    fn weight(&self, key: &str, v: f64) -> Result<(), ScenarioError> {
+        if v > 0.0 && v <= 1.0 { Ok(()) } else { self.bad(key, format!("must be within (0, 1], got {v}")) }
+    }
+}
+
 impl Scenario {
     /// The built-in default.
     pub fn builtin() -> Self {
@@ -526,50 +561,59 @@ impl Scenario {
 
     /// Check ranges. `source` (the text) is used to name the line of a bad key.
     pub fn validate(&self, source: Option<&str>) -> Result<(), ScenarioError> {
-        let bad = |key: &str, reason: String| {
-            let line = source.and_then(|s| line_of_key(s, key)).map(|l| format!(" (line {l})")).unwrap_or_default();
-            Err(ScenarioError::Invalid { key: key.to_owned(), line, reason })
-        };
-        let pos = |key: &str, v: f64| -> Result<(), ScenarioError> {
-            if v.is_finite() && v > 0.0 { Ok(()) } else { bad(key, format!("must be a positive number, got {v}")) }
-        };
-        let unit = |key: &str, v: f64| -> Result<(), ScenarioError> {
-            if (0.0..=1.0).contains(&v) { Ok(()) } else { bad(key, format!("must be within [0, 1], got {v}")) }
-        };
-        pos("duration_s", self.duration_s)?;
-        pos("tick_s", self.tick_s)?;
+        let check = Checker { source };
+        self.validate_run(&check)?;
+        self.validate_fleet(&check)?;
+        self.validate_field(&check)?;
+        self.validate_tasks_and_events(&check)?;
+        self.validate_instructions(&check)
+    }
+
+    /// The episode, the radio and the map.
+    fn validate_run(&self, check: &Checker<'_>) -> Result<(), ScenarioError> {
+        check.positive("duration_s", self.duration_s)?;
+        check.positive("tick_s", self.tick_s)?;
         if self.tick_s > 1.0 {
-            return bad("tick_s", format!("must be at most 1 s, got {}", self.tick_s));
+            return check.bad("tick_s", format!("must be at most 1 s, got {}", self.tick_s));
         }
         if self.duration_s / self.tick_s > 10_000_000.0 {
-            return bad("duration_s", "more than ten million ticks".into());
+            return check.bad("duration_s", "more than ten million ticks".into());
         }
-        pos("comm_radius_m", self.comm_radius_m)?;
-        unit("packet_loss", self.packet_loss)?;
-        pos("size_m", self.city.size_m)?;
+        check.positive("comm_radius_m", self.comm_radius_m)?;
+        check.unit("packet_loss", self.packet_loss)?;
+        check.positive("size_m", self.city.size_m)?;
         if self.city.size_m > 20_000.0 {
-            return bad("size_m", format!("at most 20000 m, got {}", self.city.size_m));
+            return check.bad("size_m", format!("at most 20000 m, got {}", self.city.size_m));
         }
-        pos("grid_cell_m", self.city.grid_cell_m)?;
+        check.positive("grid_cell_m", self.city.grid_cell_m)
+    }
+
+    /// The fleet's size and every type's limits and capabilities.
+    fn validate_fleet(&self, check: &Checker<'_>) -> Result<(), ScenarioError> {
         if self.fleet.is_empty() {
-            return bad("fleet", "the fleet has no entries".into());
+            return check.bad("fleet", "the fleet has no entries".into());
         }
         let n = self.n_uavs();
         if n == 0 || n > ipc_types::MAX_UAVS {
-            return bad("count", format!("the fleet must have 1 to {} UAVs, has {n}", ipc_types::MAX_UAVS));
+            return check.bad("count", format!("the fleet must have 1 to {} UAVs, has {n}", ipc_types::MAX_UAVS));
         }
         for f in &self.fleet {
-            pos("max_speed", f.max_speed)?;
-            pos("max_accel", f.max_accel)?;
-            pos("sensing_radius", f.sensing_radius)?;
+            check.positive("max_speed", f.max_speed)?;
+            check.positive("max_accel", f.max_accel)?;
+            check.positive("sensing_radius", f.sensing_radius)?;
             for (k, v) in [
                 ("patrol", f.capability.patrol),
                 ("tracking", f.capability.tracking),
                 ("inspection", f.capability.inspection),
             ] {
-                unit(k, v)?;
+                check.unit(k, v)?;
             }
         }
+        Ok(())
+    }
+
+    /// The coordination field's parameters.
+    fn validate_field(&self, check: &Checker<'_>) -> Result<(), ScenarioError> {
         let fp = &self.field;
         for (k, v) in [
             ("sigma", fp.sigma),
@@ -579,11 +623,9 @@ impl Scenario {
             ("idle_spread_m", fp.idle_spread_m),
             ("patrol_cell_weight", fp.patrol_cell_weight),
         ] {
-            pos(k, v)?;
+            check.positive(k, v)?;
         }
-        if !(fp.separation_m.is_finite() && fp.separation_m >= 0.0) {
-            return bad("separation_m", format!("must be a non-negative number, got {}", fp.separation_m));
-        }
+        check.non_negative("separation_m", fp.separation_m)?;
         for (k, v) in [
             ("k", fp.k),
             ("nu", fp.nu),
@@ -591,13 +633,16 @@ impl Scenario {
             ("gamma_gain", fp.gamma_gain),
             ("sigma_diffusion", fp.sigma_diffusion),
         ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return bad(k, format!("must be a non-negative number, got {v}"));
-            }
+            check.non_negative(k, v)?;
         }
         if fp.replan_ticks == 0 {
-            return bad("replan_ticks", "must be at least 1".into());
+            return check.bad("replan_ticks", "must be at least 1".into());
         }
+        Ok(())
+    }
+
+    /// The task parameters, the emergent events, the lockstep deadline and the planner.
+    fn validate_tasks_and_events(&self, check: &Checker<'_>) -> Result<(), ScenarioError> {
         let tp = &self.tasks;
         for (k, v) in [
             ("deadline_s", tp.deadline_s),
@@ -607,13 +652,11 @@ impl Scenario {
             ("max_urgency_factor", tp.max_urgency_factor),
             ("hover_speed", tp.hover_speed),
         ] {
-            pos(k, v)?;
+            check.positive(k, v)?;
         }
-        unit("patrol_coverage", tp.patrol_coverage)?;
-        unit("consumed_share", tp.consumed_share)?;
-        if !(tp.aging_per_s.is_finite() && tp.aging_per_s >= 0.0) {
-            return bad("aging_per_s", format!("must be a non-negative number, got {}", tp.aging_per_s));
-        }
+        check.unit("patrol_coverage", tp.patrol_coverage)?;
+        check.unit("consumed_share", tp.consumed_share)?;
+        check.non_negative("aging_per_s", tp.aging_per_s)?;
         let ev = &self.events;
         for (k, v) in [
             ("crowd_per_min", ev.crowd_per_min),
@@ -622,51 +665,53 @@ impl Scenario {
             ("suspect_per_min", ev.suspect_per_min),
         ] {
             if !(v.is_finite() && (0.0..=600.0).contains(&v)) {
-                return bad(k, format!("must be within [0, 600] per minute, got {v}"));
+                return check.bad(k, format!("must be within [0, 600] per minute, got {v}"));
             }
         }
-        if !(ev.weight > 0.0 && ev.weight <= 1.0) {
-            return bad("weight", format!("must be within (0, 1], got {}", ev.weight));
-        }
-        pos("deadline_ms", self.lockstep.deadline_ms)?;
-        pos("replan_s", self.planner.replan_s)?;
-        pos("horizon_s", self.planner.horizon_s)?;
+        check.weight("weight", ev.weight)?;
+        check.positive("deadline_ms", self.lockstep.deadline_ms)?;
+        check.positive("replan_s", self.planner.replan_s)?;
+        check.positive("horizon_s", self.planner.horizon_s)?;
         if self.planner.patrol_cells_per_uav == 0 || self.planner.patrol_max_uavs == 0 {
-            return bad("patrol_cells_per_uav", "planner capacities must be at least 1".into());
+            return check.bad("patrol_cells_per_uav", "planner capacities must be at least 1".into());
         }
+        Ok(())
+    }
+
+    /// The timed instructions and the tasks pinned to them (on the map, at most
+    /// `MAX_SPECS` in all).
+    fn validate_instructions(&self, check: &Checker<'_>) -> Result<(), ScenarioError> {
         let size = self.city.size_m;
         let mut specs = 0usize;
         for ins in &self.instructions {
             if !(ins.at_s.is_finite() && ins.at_s >= 0.0) {
-                return bad("at_s", format!("must be a non-negative time, got {}", ins.at_s));
+                return check.bad("at_s", format!("must be a non-negative time, got {}", ins.at_s));
             }
             if let Some(r) = ins.repeat_every_s
                 && !(r.is_finite() && r >= 1.0)
             {
-                return bad("repeat_every_s", format!("must be at least 1 s, got {r}"));
+                return check.bad("repeat_every_s", format!("must be at least 1 s, got {r}"));
             }
             for t in &ins.tasks {
                 specs += 1;
                 if !(t.x.is_finite() && t.y.is_finite() && (0.0..=size).contains(&t.x) && (0.0..=size).contains(&t.y)) {
-                    return bad(
+                    return check.bad(
                         "x",
                         format!("task ({}, {}) of \"{}\" lies outside the {size} m map", t.x, t.y, ins.text),
                     );
                 }
-                pos("radius", t.radius)?;
-                if !(t.weight > 0.0 && t.weight <= 1.0) {
-                    return bad("weight", format!("must be within (0, 1], got {}", t.weight));
-                }
+                check.positive("radius", t.radius)?;
+                check.weight("weight", t.weight)?;
                 if let Some(d) = t.deadline_s {
-                    pos("deadline_s", d)?;
+                    check.positive("deadline_s", d)?;
                 }
                 if let Some(d) = t.service_s {
-                    pos("service_s", d)?;
+                    check.positive("service_s", d)?;
                 }
             }
         }
         if specs > ipc_types::MAX_SPECS {
-            return bad("instruction", format!("at most {} tasks in all, got {specs}", ipc_types::MAX_SPECS));
+            return check.bad("instruction", format!("at most {} tasks in all, got {specs}", ipc_types::MAX_SPECS));
         }
         Ok(())
     }
