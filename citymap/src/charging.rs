@@ -60,6 +60,7 @@ mod tests {
             battery_kj,
             drain_j_per_m: 5.0,
             hover_w: 150.0,
+            start_charge_min: 1.0,
         }
     }
 

@@ -126,11 +126,15 @@ pub struct PlannerParams {
     pub patrol_cells_per_uav: u32,
     /// Most UAVs one patrol area may take.
     pub patrol_max_uavs: u32,
+    /// Fault injection: the planner dies at this sim time (s) without a word; the UAVs keep
+    /// their last assignment (`coordfield chaos --kill-planner-at`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub kill_at_s: Option<f64>,
 }
 
 impl Default for PlannerParams {
     fn default() -> Self {
-        Self { replan_s: 5.0, horizon_s: 300.0, patrol_cells_per_uav: 12, patrol_max_uavs: 3 }
+        Self { replan_s: 5.0, horizon_s: 300.0, patrol_cells_per_uav: 12, patrol_max_uavs: 3, kill_at_s: None }
     }
 }
 
@@ -173,6 +177,14 @@ pub struct FleetEntry {
     /// Power drawn while aloft, hovering or not (W).
     #[serde(default)]
     pub hover_w: f64,
+    /// Each UAV of this type starts with a charge drawn (seeded) from `[start_charge_min, 1]`
+    /// of its capacity, so that a fleet does not all need charging at once.
+    #[serde(default = "full")]
+    pub start_charge_min: f64,
+}
+
+fn full() -> f64 {
+    1.0
 }
 
 impl FleetEntry {
@@ -674,6 +686,9 @@ impl Scenario {
             check.non_negative("battery_kj", f.battery_kj)?;
             check.non_negative("drain_j_per_m", f.drain_j_per_m)?;
             check.non_negative("hover_w", f.hover_w)?;
+            if !(0.05..=1.0).contains(&f.start_charge_min) {
+                return check.bad("start_charge_min", format!("must be within [0.05, 1], got {}", f.start_charge_min));
+            }
             if f.has_battery() && f.energy_j(1.0, 1.0) <= 0.0 {
                 return check.bad("battery_kj", "a battery needs drain_j_per_m or hover_w above 0".into());
             }

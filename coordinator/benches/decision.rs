@@ -14,7 +14,9 @@ use uav_agent::decide::{Agent, Observation, select_neighbours};
 use world::sim::{self, Env};
 
 /// The default scenario, its instructions parsed, run with CoordField agents to `until_s`.
-fn episode_at(until_s: f64) -> (Scenario, Env, Box<TickMsg>, Vec<AgentState>, Vec<Agent>) {
+/// The default episode run in process up to `until_s`: the scenario, the world, the tick then,
+/// the agents' last states, the agents, and the ground station's view.
+fn episode_at(until_s: f64) -> (Scenario, Env, Box<TickMsg>, Vec<AgentState>, Vec<Agent>, Box<ipc_types::StationMsg>) {
     let mut sc = Scenario::builtin();
     let specs = resolve_instructions(&mut sc, &[], BackendName::Embedded).expect("the built-in instructions parse");
     let env = Env::new(sc.clone());
@@ -32,13 +34,14 @@ fn episode_at(until_s: f64) -> (Scenario, Env, Box<TickMsg>, Vec<AgentState>, Ve
         let mut next = Vec::with_capacity(n);
         for (i, a) in agents.iter_mut().enumerate() {
             let me = msg.uavs[i];
-            let nb = select_neighbours(prev.iter(), &me, msg.tick, sc.comm_radius_m, sc.packet_loss, sc.seed);
+            let nb = select_neighbours(prev.iter(), &me, msg.tick, &sc.radio, sc.seed);
             let obs = Observation {
                 tick: msg.tick,
                 sim_time: msg.sim_time,
                 dt: msg.dt,
                 me,
                 tasks,
+                sightings: msg.sightings_of(me.id),
                 neighbours: &nb,
                 assignment: None,
             };
@@ -50,7 +53,9 @@ fn episode_at(until_s: f64) -> (Scenario, Env, Box<TickMsg>, Vec<AgentState>, Ve
         sim::step(&mut state, &env, &cmds);
     }
     sim::fill_tick(&state, &env, false, &mut msg);
-    (sc, env, msg, prev, agents)
+    let mut station = Box::new(ipc_types::StationMsg::EMPTY);
+    sim::fill_station(&state, &mut station);
+    (sc, env, msg, prev, agents, station)
 }
 
 fn main() {
@@ -59,10 +64,11 @@ fn main() {
 
 #[divan::bench(sample_count = 200)]
 fn coordfield_agent_decision(bencher: divan::Bencher) {
-    let (sc, _env, msg, prev, mut agents) = episode_at(200.0);
+    let (sc, _env, msg, prev, mut agents, _station) = episode_at(200.0);
     let tasks = msg.tasks[..(msg.n_tasks as usize).min(MAX_TASKS)].to_vec();
     let me = msg.uavs[0];
-    let nb = select_neighbours(prev.iter(), &me, msg.tick, sc.comm_radius_m, sc.packet_loss, sc.seed);
+    let nb = select_neighbours(prev.iter(), &me, msg.tick, &sc.radio, sc.seed);
+    let sightings = msg.sightings_of(me.id).to_vec();
     let agent = &mut agents[0];
     bencher.bench_local(|| {
         let obs = Observation {
@@ -71,6 +77,7 @@ fn coordfield_agent_decision(bencher: divan::Bencher) {
             dt: msg.dt,
             me,
             tasks: &tasks,
+            sightings: &sightings,
             neighbours: &nb,
             assignment: None,
         };
@@ -80,17 +87,17 @@ fn coordfield_agent_decision(bencher: divan::Bencher) {
 
 #[divan::bench(sample_count = 100)]
 fn geodesic_distance_field(bencher: divan::Bencher) {
-    let (_sc, env, msg, _prev, _agents) = episode_at(1.0);
+    let (_sc, env, msg, _prev, _agents, _station) = episode_at(1.0);
     let p = v2(msg.uavs[0].pos[0], msg.uavs[0].pos[1]);
     bencher.bench_local(|| divan::black_box(DistanceField::compute(&env.city.grid, p)));
 }
 
 #[divan::bench(args = ["astar", "hungarian", "aco", "gwo", "woa"], sample_count = 30)]
 fn centralized_replan(bencher: divan::Bencher, name: &str) {
-    let (sc, env, msg, _prev, _agents) = episode_at(200.0);
+    let (sc, env, msg, _prev, _agents, station) = episode_at(200.0);
     let algorithm = Algorithm::from_name(name).expect("algorithm");
     let Some(mut alloc) = allocator_for(algorithm) else { return };
     let mut planner = Planner::new(&sc, Arc::clone(&env.city), allocator_for(algorithm).expect("alloc"));
-    let problem = planner.problem(&msg);
+    let problem = planner.problem(&msg, &station);
     bencher.bench_local(|| divan::black_box(alloc.assign(&problem)));
 }

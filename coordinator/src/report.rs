@@ -158,6 +158,16 @@ metrics! {
         label: "building incursions", short: None,
         better: Better::Lower, kind: Kind::Quantity, decimals: 2, results_page: true,
     }
+    /// Batteries swapped on a charging pad.
+    battery_swaps: u64 {
+        label: "battery swaps", short: None,
+        better: Better::Lower, kind: Kind::Quantity, decimals: 1, results_page: true,
+    }
+    /// UAVs whose battery ran flat (0 for a sane allocator).
+    uavs_ran_flat: u64 {
+        label: "UAVs run flat", short: None,
+        better: Better::Lower, kind: Kind::Quantity, decimals: 2, results_page: true,
+    }
     /// Wall time of the episode (s).
     wall_time_s: f64 {
         label: "episode wall time (s)", short: Some("episode wall (s)"),
@@ -191,6 +201,8 @@ impl Metrics {
             distance_per_completed_task_m: s.distance_per_completed_task_m,
             min_separation_m: s.min_separation_m,
             building_incursions: s.building_incursions,
+            battery_swaps: s.battery_swaps,
+            uavs_ran_flat: s.uavs_ran_flat,
             wall_time_s: o.wall_time_s,
             plan_ms_mean: world::metrics::mean(&o.plan_ms),
             decision_us_mean: o.decision_us_mean,

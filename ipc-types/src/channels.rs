@@ -19,7 +19,8 @@ use iceoryx2::service::port_factory::{
 };
 
 use crate::{
-    AgentCommand, AgentState, AssignmentMsg, NO_TICK, ServiceLimits, ServiceNames, TaskSpecMsg, TickMsg, board_key,
+    AgentCommand, AgentState, AssignmentMsg, NO_TICK, ServiceLimits, ServiceNames, StationMsg, TaskSpecMsg, TickMsg,
+    board_key,
 };
 
 /// The iceoryx2 service flavour every process uses (inter-process, single-threaded ports).
@@ -77,6 +78,13 @@ pub struct RunConfig {
 }
 
 impl RunConfig {
+    /// The same configuration for a radio latency of `latency_ticks` (every process of a run
+    /// that creates state boards must use the scenario's latency).
+    pub fn with_latency(mut self, latency_ticks: u32) -> Self {
+        self.limits = self.limits.with_latency(latency_ticks);
+        self
+    }
+
     /// The configuration of run `run_id` for a swarm of `n_uavs`.
     pub fn new(run_id: &str, n_uavs: usize) -> Result<Self, ChannelError> {
         let ok = !run_id.is_empty()
@@ -178,15 +186,18 @@ impl RunConfig {
             let name = self.names.state_board_of(id, board);
             let err = |e: &dyn Debug| ChannelError::Service { name: name.clone(), reason: format!("{e:?}") };
             let service_name = ServiceName::new(&name).map_err(|e| err(&e))?;
-            match node
+            let slots = self.limits.state_slots.clamp(board_key::MIN_SLOTS, board_key::MAX_SLOTS);
+            let mut creator = node
                 .service_builder(&service_name)
                 .blackboard_creator::<u32>()
                 .max_readers(self.limits.board_readers)
                 .max_nodes(self.limits.max_nodes)
-                .add::<AgentState>(board_key::EVEN, AgentState::unwritten(id))
-                .add::<AgentState>(board_key::ODD, AgentState::unwritten(id))
                 .add::<u64>(board_key::NEWEST_TICK, NO_TICK)
-                .create()
+                .add::<u32>(board_key::SLOTS, slots);
+            for i in 0..slots {
+                creator = creator.add::<AgentState>(board_key::slot_key(i), AgentState::unwritten(id));
+            }
+            match creator.create()
             {
                 Ok(b) => return Ok((board, b)),
                 Err(BlackboardCreateError::AlreadyExists | BlackboardCreateError::IsBeingCreatedByAnotherInstance) => {}
@@ -243,6 +254,12 @@ impl RunConfig {
         self.pubsub(node, &self.names.assignment, 2, l.tick_subscribers, l.tick_buffer + 2, 0)
     }
 
+    /// The ground station's view of the tasks' service (world → the centralized planner only).
+    pub fn station(&self, node: &Node<Svc>) -> Result<ps_factory::PortFactory<Svc, StationMsg, ()>, ChannelError> {
+        let l = &self.limits;
+        self.pubsub(node, &self.names.station, 2, 4, l.tick_buffer + 2, 0)
+    }
+
     /// The event that wakes agents when a tick is published.
     pub fn tick_event(&self, node: &Node<Svc>) -> Result<event_factory::PortFactory<Svc>, ChannelError> {
         self.event(node, &self.names.tick_event)
@@ -259,7 +276,7 @@ pub type Board = board_factory::PortFactory<Svc, u32>;
 
 /// The one writer of a UAV's state blackboard: its agent.
 pub struct BoardWriter {
-    slots: [EntryHandleMut<Svc, u32, AgentState>; 2],
+    slots: Vec<EntryHandleMut<Svc, u32, AgentState>>,
     newest: EntryHandleMut<Svc, u32, u64>,
 }
 
@@ -275,15 +292,17 @@ impl BoardWriter {
             Err(WriterCreateError::ExceedsMaxSupportedWriters) => return Err(ChannelError::BoardTaken { id }),
             Err(e) => return Err(port(&e)),
         };
-        let even = writer.entry::<AgentState>(&board_key::EVEN).map_err(|e| port(&e))?;
-        let odd = writer.entry::<AgentState>(&board_key::ODD).map_err(|e| port(&e))?;
+        let n = board_slots(board).map_err(|e| port(&e))?;
+        let slots = (0..n)
+            .map(|i| writer.entry::<AgentState>(&board_key::slot_key(i)).map_err(|e| port(&e)))
+            .collect::<Result<Vec<_>, _>>()?;
         let newest = writer.entry::<u64>(&board_key::NEWEST_TICK).map_err(|e| port(&e))?;
-        Ok(Self { slots: [even, odd], newest })
+        Ok(Self { slots, newest })
     }
 
     /// Write `state` into the slot of its tick, then mark its tick the newest.
     pub fn write(&self, state: &AgentState) {
-        self.slots[board_key::slot(state.tick) as usize].update_with_copy(*state);
+        self.slots[board_key::slot(state.tick, self.slots.len() as u32) as usize].update_with_copy(*state);
         self.newest.update_with_copy(state.tick);
     }
 }
@@ -292,8 +311,25 @@ impl BoardWriter {
 pub struct BoardReader {
     /// The UAV whose board this is.
     pub id: u32,
-    slots: [EntryHandle<Svc, u32, AgentState>; 2],
+    slots: Vec<EntryHandle<Svc, u32, AgentState>>,
     newest: EntryHandle<Svc, u32, u64>,
+}
+
+/// The number of state slots `board` was created with (its [`board_key::SLOTS`] entry,
+/// within [`board_key::MIN_SLOTS`]..=[`board_key::MAX_SLOTS`]).
+fn board_slots(board: &Board) -> Result<u32, String> {
+    let reader = board.reader_builder().create().map_err(|e| format!("{e:?}"))?;
+    slots_of(&reader)
+}
+
+/// The [`board_key::SLOTS`] entry read through `reader`.
+fn slots_of(reader: &iceoryx2::port::reader::Reader<Svc, u32>) -> Result<u32, String> {
+    let n = *reader.entry::<u32>(&board_key::SLOTS).map_err(|e| format!("{e:?}"))?.get();
+    if (board_key::MIN_SLOTS..=board_key::MAX_SLOTS).contains(&n) {
+        Ok(n)
+    } else {
+        Err(format!("the board says it has {n} slots"))
+    }
 }
 
 impl BoardReader {
@@ -305,10 +341,12 @@ impl BoardReader {
             reason: format!("{e:?}"),
         };
         let reader = board.reader_builder().create().map_err(|e| port(&e))?;
-        let even = reader.entry::<AgentState>(&board_key::EVEN).map_err(|e| port(&e))?;
-        let odd = reader.entry::<AgentState>(&board_key::ODD).map_err(|e| port(&e))?;
+        let n = slots_of(&reader).map_err(|e| port(&e))?;
+        let slots = (0..n)
+            .map(|i| reader.entry::<AgentState>(&board_key::slot_key(i)).map_err(|e| port(&e)))
+            .collect::<Result<Vec<_>, _>>()?;
         let newest = reader.entry::<u64>(&board_key::NEWEST_TICK).map_err(|e| port(&e))?;
-        Ok(Self { id, slots: [even, odd], newest })
+        Ok(Self { id, slots, newest })
     }
 
     /// The newest tick whose state was written ([`NO_TICK`] before the first).
@@ -319,7 +357,7 @@ impl BoardReader {
     /// The state in the slot of `tick`: the state of `tick` if it was written, else an older
     /// one (check its `tick`). Whatever the writer put there: validate before use.
     pub fn slot_of(&self, tick: u64) -> AgentState {
-        *self.slots[board_key::slot(tick) as usize].get()
+        *self.slots[board_key::slot(tick, self.slots.len() as u32) as usize].get()
     }
 }
 

@@ -25,25 +25,40 @@ pub mod check;
 /// station's view goes to the planner alone ([`StationMsg`]).
 pub const PROTOCOL_VERSION: u32 = 5;
 
-/// The keys of a UAV's state blackboard (`state/<id>/<board>`): two [`AgentState`] slots written in
-/// turn by tick parity, so that the state of tick k − 1 is still readable while its agent
-/// already wrote tick k, and the newest tick written.
+/// The keys of a UAV's state blackboard (`state/<id>/<board>`): a ring of state slots written
+/// in turn by tick (`tick mod slots`), the ring's size, and the newest tick written. With a
+/// radio latency of L ticks, readers at tick k read the state of tick k − 1 − L while a fast
+/// writer may already have written tick k, so a board has L + 2 slots.
 ///
 /// Why a blackboard: every agent needs the newest state of every other agent each tick. On
 /// publish-subscribe that is N² deliveries and N² queue scans per tick (at N = 200 they took
 /// 80 % of two cores); a blackboard entry is one copy out of shared memory, and writing it
 /// costs the same however many readers there are.
 pub mod board_key {
-    /// The [`crate::AgentState`] of even ticks.
-    pub const EVEN: u32 = 0;
-    /// The [`crate::AgentState`] of odd ticks.
-    pub const ODD: u32 = 1;
     /// `u64`: the newest tick whose state was written ([`crate::NO_TICK`] before the first).
-    pub const NEWEST_TICK: u32 = 2;
+    pub const NEWEST_TICK: u32 = 0;
+    /// `u32`: the number of state slots on this board.
+    pub const SLOTS: u32 = 1;
+    /// Fewest slots a board has (no latency).
+    pub const MIN_SLOTS: u32 = 2;
+    /// Most slots a board may have.
+    pub const MAX_SLOTS: u32 = 128;
 
-    /// The slot the state of `tick` is written to.
-    pub const fn slot(tick: u64) -> u32 {
-        if tick.is_multiple_of(2) { EVEN } else { ODD }
+    /// The key of state slot `i`.
+    pub const fn slot_key(i: u32) -> u32 {
+        2 + i
+    }
+
+    /// The slot the state of `tick` is written to, on a board of `slots` slots.
+    pub const fn slot(tick: u64, slots: u32) -> u32 {
+        let n = if slots < MIN_SLOTS { MIN_SLOTS } else { slots };
+        (tick % n as u64) as u32
+    }
+
+    /// The slots a board needs for a radio latency of `latency_ticks`.
+    pub const fn slots_for_latency(latency_ticks: u32) -> u32 {
+        let n = latency_ticks.saturating_add(MIN_SLOTS);
+        if n > MAX_SLOTS { MAX_SLOTS } else { n }
     }
 }
 
@@ -380,6 +395,8 @@ pub mod state_flags {
     pub const ACTIVE: u8 = 1;
     /// The UAV is within the service radius of its target task.
     pub const SERVING: u8 = 2;
+    /// The UAV rests on a charging pad, its battery being swapped (the pad is taken).
+    pub const DOCKED: u8 = 4;
 }
 
 /// What each agent tells its neighbours (and the world) about itself after deciding tick
@@ -651,6 +668,8 @@ impl ServiceNames {
     pub const WORLD_NODE: &'static str = "cf-world";
     /// The iceoryx2 node name of the coordinator.
     pub const COORDINATOR_NODE: &'static str = "cf-coordinator";
+    /// The iceoryx2 node name of the centralized baselines' planner.
+    pub const PLANNER_NODE: &'static str = "cf-planner";
 }
 
 /// The limits every service of a run is created with. Decided here only.
@@ -675,6 +694,8 @@ pub struct ServiceLimits {
     /// History (and buffer) of the task-spec service, so a world that connects late still
     /// receives every spec.
     pub spec_history: usize,
+    /// State slots per UAV board ([`board_key::slots_for_latency`] of the radio latency).
+    pub state_slots: u32,
 }
 
 impl ServiceLimits {
@@ -691,7 +712,13 @@ impl ServiceLimits {
             tick_subscribers: n + spares + 3,
             event_peers: n + spares + 3,
             spec_history: MAX_SPECS,
+            state_slots: board_key::MIN_SLOTS,
         }
+    }
+
+    /// The same limits for a radio latency of `latency_ticks` (the boards' ring of slots).
+    pub fn with_latency(self, latency_ticks: u32) -> Self {
+        Self { state_slots: board_key::slots_for_latency(latency_ticks), ..self }
     }
 }
 

@@ -7,7 +7,7 @@ use std::sync::Arc;
 use citymap::city::City;
 use citymap::geom::{Vec2, finite, v2};
 use citymap::rng::Rng;
-use citymap::scenario::{EventRates, Scenario, Target, TaskSpec, TaskType};
+use citymap::scenario::{EventRates, RadioParams, Scenario, Target, TaskSpec, TaskType};
 use ipc_types::{
     AgentState, MAX_TASKS, NONE_ID, PROTOCOL_VERSION, TickMsg, UavPose, state_flags, task_kind, uav_status,
 };
@@ -81,14 +81,14 @@ impl Harness {
         let mut decisions = Vec::with_capacity(self.agents.len());
         for (i, agent) in self.agents.iter_mut().enumerate() {
             let me = msg.uavs[i];
-            let neighbours =
-                select_neighbours(self.prev.iter(), &me, msg.tick, sc.comm_radius_m, sc.packet_loss, sc.seed);
+            let neighbours = select_neighbours(self.prev.iter(), &me, msg.tick, &sc.radio, sc.seed);
             let obs = Observation {
                 tick: msg.tick,
                 sim_time: msg.sim_time,
                 dt: msg.dt,
                 me,
                 tasks,
+                sightings: msg.sightings_of(me.id),
                 neighbours: &neighbours,
                 assignment: None,
             };
@@ -273,7 +273,7 @@ fn an_agent_far_from_every_task_still_moves_toward_the_task() {
 
 fn claim_race(workload: bool) -> (u32, Vec<[u32; 2]>) {
     let mut sc = quiet_scenario(2);
-    sc.comm_radius_m = 5000.0;
+    sc.radio.comm_radius_m = 5000.0;
     sc.field.workload = workload;
     let mut h = Harness::new(sc);
     assert_eq!(h.agents.len(), 2);
@@ -349,7 +349,7 @@ fn a_lost_or_non_finite_uav_gets_a_zero_command_and_an_inactive_state() {
         urgency: 0.5,
         ..ipc_types::TaskWire::EMPTY
     };
-    let pose = |status: u8, pos: [f64; 2], vel: [f64; 2]| UavPose { id: 0, kind: 0, status, board: 0, pos, vel };
+    let pose = |status: u8, pos: [f64; 2], vel: [f64; 2]| UavPose { id: 0, kind: 0, status, board: 0, flags: 0, _pad: 0, pos, vel, charge: 1.0 };
     let cases = [
         pose(uav_status::LOST, [p.x, p.y], [0.0, 0.0]),
         pose(uav_status::ALIVE, [f64::NAN, p.y], [0.0, 0.0]),
@@ -362,6 +362,7 @@ fn a_lost_or_non_finite_uav_gets_a_zero_command_and_an_inactive_state() {
             dt: 0.1,
             me,
             tasks: &[task],
+            sightings: &[],
             neighbours: &[],
             assignment: None,
         };
@@ -376,6 +377,7 @@ fn a_lost_or_non_finite_uav_gets_a_zero_command_and_an_inactive_state() {
         dt: 0.1,
         me: pose(uav_status::ALIVE, [p.x, p.y], [0.0, 0.0]),
         tasks: &[task],
+        sightings: &[],
         neighbours: &[],
         assignment: None,
     };
@@ -399,7 +401,12 @@ fn neighbour(id: u32, tick: u64, pos: [f64; 2]) -> AgentState {
 }
 
 fn me_at(id: u32, pos: [f64; 2]) -> UavPose {
-    UavPose { id, kind: 0, status: uav_status::ALIVE, board: 0, pos, vel: [0.0; 2] }
+    UavPose { id, kind: 0, status: uav_status::ALIVE, board: 0, flags: 0, _pad: 0, pos, vel: [0.0; 2], charge: 1.0 }
+}
+
+/// The default radio with range 400 m and packet loss `loss`.
+fn radio(loss: f64) -> RadioParams {
+    RadioParams { comm_radius_m: 400.0, packet_loss: loss, ..RadioParams::default() }
 }
 
 fn ids(states: &[AgentState]) -> Vec<u32> {
@@ -427,10 +434,10 @@ fn select_neighbours_keeps_only_the_previous_ticks_active_states_of_others_withi
         neighbour(1, 9, [500.0, 100.5]),    // 399.5 m away: kept
         neighbour(3, 9, [610.0, 500.0]),    // a duplicate of 3
     ];
-    let sut = select_neighbours(candidates.iter(), &me, tick, 400.0, 0.0, 1);
+    let sut = select_neighbours(candidates.iter(), &me, tick, &radio(0.0), 1);
     assert_eq!(ids(&sut), vec![1, 3]);
     // Nothing is heard at tick 0.
-    assert!(select_neighbours(candidates.iter(), &me, 0, 400.0, 0.0, 1).is_empty());
+    assert!(select_neighbours(candidates.iter(), &me, 0, &radio(0.0), 1).is_empty());
 }
 
 #[test]
@@ -446,22 +453,22 @@ fn select_neighbours_under_packet_loss_is_deterministic_and_drops_about_the_loss
             .collect()
     };
     let candidates = around(tick);
-    let sut = select_neighbours(candidates.iter(), &me, tick, 400.0, 0.3, 11);
-    let again = select_neighbours(candidates.iter(), &me, tick, 400.0, 0.3, 11);
-    let reversed = select_neighbours(candidates.iter().rev(), &me, tick, 400.0, 0.3, 11);
+    let sut = select_neighbours(candidates.iter(), &me, tick, &radio(0.3), 11);
+    let again = select_neighbours(candidates.iter(), &me, tick, &radio(0.3), 11);
+    let reversed = select_neighbours(candidates.iter().rev(), &me, tick, &radio(0.3), 11);
     assert_eq!(ids(&sut), ids(&again));
     assert_eq!(ids(&sut), ids(&reversed));
     assert!(sut.windows(2).all(|w| w[0].id < w[1].id));
     assert!((165..=255).contains(&sut.len()), "kept {} of 300 at 30% loss", sut.len());
     // Another seed or another tick loses other packets.
-    let other_seed = select_neighbours(candidates.iter(), &me, tick, 400.0, 0.3, 12);
+    let other_seed = select_neighbours(candidates.iter(), &me, tick, &radio(0.3), 12);
     assert_ne!(ids(&sut), ids(&other_seed));
     let next = around(tick + 1);
-    let other_tick = select_neighbours(next.iter(), &me, tick + 1, 400.0, 0.3, 11);
+    let other_tick = select_neighbours(next.iter(), &me, tick + 1, &radio(0.3), 11);
     assert_ne!(ids(&sut), ids(&other_tick));
     // The extremes.
-    assert_eq!(select_neighbours(candidates.iter(), &me, tick, 400.0, 0.0, 11).len(), 300);
-    assert!(select_neighbours(candidates.iter(), &me, tick, 400.0, 1.0, 11).is_empty());
+    assert_eq!(select_neighbours(candidates.iter(), &me, tick, &radio(0.0), 11).len(), 300);
+    assert!(select_neighbours(candidates.iter(), &me, tick, &radio(1.0), 11).is_empty());
 }
 
 // ---- purity -----------------------------------------------------------------------------

@@ -160,11 +160,12 @@ impl Neighbours {
         }
     }
 
-    /// The neighbours' states of tick `tick − 1` that are well-formed and speak for their own
-    /// board, timing each one's age and the whole read for `stats`.
-    pub fn read(&mut self, tick: u64, stats: &mut AgentStats) -> &[AgentState] {
+    /// The neighbours' states of tick `heard` (the tick the radio delivers now, see
+    /// [`crate::radio::heard_tick`]) that are well-formed and speak for their own board,
+    /// timing each one's age and the whole read for `stats`.
+    pub fn read(&mut self, heard: Option<u64>, stats: &mut AgentStats) -> &[AgentState] {
         self.heard.clear();
-        let Some(prev) = tick.checked_sub(1) else { return &self.heard };
+        let Some(prev) = heard else { return &self.heard };
         let t0 = Instant::now();
         let now = channels::wall_ns();
         for board in self.readers.iter().flatten().map(|(_, r)| r) {
@@ -259,7 +260,8 @@ struct Shell<'a> {
     neighbours: Neighbours,
     /// MAVLink execution (`--mavlink`): setpoints out, the vehicle's telemetry in.
     link: Option<crate::mavlink_link::Link>,
-    plans: Vec<ipc_types::AssignmentMsg>,
+    /// Centralized baselines: the ground station's assignments as the radio delivers them.
+    downlink: crate::radio::Downlink,
     last_cmd: Option<(u64, [f64; 2])>,
     stats: AgentStats,
     decided: u64,
@@ -268,6 +270,8 @@ struct Shell<'a> {
     /// The other UAVs flying at the current tick (their agents are expected to answer it).
     flying: Vec<u32>,
     tasks: Vec<TaskWire>,
+    /// This UAV's own sightings in the newest tick.
+    sightings: Vec<ipc_types::Sighting>,
     last_tick: Option<u64>,
     last_heard: Instant,
     last_hello: Instant,
@@ -288,7 +292,7 @@ impl<'a> Shell<'a> {
         let Some(agent) = Agent::new(args.id, &scenario, city) else {
             bail!("agent id {} has no fleet entry", args.id);
         };
-        let rc = RunConfig::new(&args.run_id, n)?;
+        let rc = RunConfig::new(&args.run_id, n)?.with_latency(scenario.radio.latency_ticks);
         let node = rc.node(&ServiceNames::agent_node(args.id))?;
         let names = rc.names.clone();
         let tick_sub = channels::subscriber(&rc.tick(&node)?, &names.tick)?;
@@ -332,13 +336,14 @@ impl<'a> Shell<'a> {
             ports,
             neighbours,
             link,
-            plans: Vec::new(),
+            downlink: crate::radio::Downlink::default(),
             last_cmd: None,
             stats: AgentStats { id: args.id, ..Default::default() },
             decided: 0,
             board_nos: Vec::with_capacity(n),
             flying: Vec::with_capacity(n),
             tasks: Vec::with_capacity(MAX_TASKS),
+            sightings: Vec::with_capacity(ipc_types::MAX_SIGHTINGS_PER_UAV),
             last_tick: None,
             last_heard: Instant::now(),
             last_hello: Instant::now() - Duration::from_secs(1),
@@ -393,6 +398,8 @@ impl<'a> Shell<'a> {
             let Some(me) = me.filter(|m| m.id == id) else { continue };
             self.tasks.clear();
             self.tasks.extend_from_slice(&msg.tasks[..(msg.n_tasks as usize).min(MAX_TASKS)]);
+            self.sightings.clear();
+            self.sightings.extend_from_slice(msg.sightings_of(id));
             self.stats.world_to_agent.record(channels::wall_ns().saturating_sub(msg.sent_ns));
             let uavs = &msg.uavs[..n.min(MAX_UAVS)];
             self.board_nos.clear();
@@ -428,6 +435,10 @@ impl<'a> Shell<'a> {
         self.last_heard = Instant::now();
         self.last_tick = Some(fresh.tick);
         self.neighbours.sync(&self.ports.rc, &self.ports.node, &self.board_nos);
+        if me.status == ipc_types::uav_status::FLAT {
+            // Its battery ran flat: it has landed for good; nothing to decide or send.
+            return Ok(None);
+        }
         if me.status == ipc_types::uav_status::LOST {
             if self.link.as_ref().is_some_and(|l| l.vehicle_reported_lost()) {
                 // Its MAVLink vehicle went silent: the loss is final, no rejoin.
@@ -453,21 +464,19 @@ impl<'a> Shell<'a> {
     }
 
     /// The task the planner assigned this UAV for `tick` (centralized baselines; `None`
-    /// otherwise): from the newest plan made from an earlier tick, the one the world waited
-    /// for.
-    fn assignment(&mut self, tick: u64) -> Option<u32> {
+    /// otherwise): every plan received goes into the downlink, which applies the radio (the
+    /// station's range and latency, packet loss) and otherwise keeps the last assignment.
+    fn assignment(&mut self, tick: u64, me: &UavPose) -> Option<u32> {
         let sub = self.ports.assign_sub.as_ref()?;
+        let id = self.args.id as usize;
         while let Ok(Some(a)) = sub.receive() {
-            if a.version == PROTOCOL_VERSION {
-                self.plans.push(*a);
+            // plan_tick = u64::MAX is the planner's hello.
+            if a.version == PROTOCOL_VERSION && a.plan_tick != u64::MAX {
+                self.downlink.offer(a.plan_tick, a.task_of.get(id).copied().unwrap_or(ipc_types::NONE_ID));
             }
         }
-        self.plans.retain(|p| p.plan_tick + 2 >= tick || p.plan_tick < tick);
-        let best = self.plans.iter().filter(|p| p.plan_tick < tick).max_by_key(|p| p.plan_tick).copied();
-        self.plans.retain(|p| best.is_none_or(|b| p.plan_tick >= b.plan_tick));
-        Some(best.map_or(ipc_types::NONE_ID, |p| {
-            p.task_of.get(self.args.id as usize).copied().unwrap_or(ipc_types::NONE_ID)
-        }))
+        let sc = &self.scenario;
+        Some(self.downlink.receive(tick, self.args.id, me.pos, &sc.radio, sc.seed))
     }
 
     /// Decide the tick from the neighbours' states of the tick before, then send: the state
@@ -477,16 +486,17 @@ impl<'a> Shell<'a> {
         let tick = fresh.tick;
         self.decided += 1;
         let t0 = Instant::now();
-        let heard = self.neighbours.read(tick, &mut self.stats);
+        let assignment = self.assignment(tick, &me);
         let sc = &self.scenario;
-        let neighbours_heard = select_neighbours(heard, &me, tick, sc.comm_radius_m, sc.packet_loss, sc.seed);
-        let assignment = self.assignment(tick);
+        let heard = self.neighbours.read(crate::radio::heard_tick(tick, &sc.radio), &mut self.stats);
+        let neighbours_heard = select_neighbours(heard, &me, tick, &sc.radio, sc.seed);
         let obs = Observation {
             tick,
             sim_time: fresh.sim_time,
             dt: fresh.dt,
             me,
             tasks: &self.tasks,
+            sightings: &self.sightings,
             neighbours: &neighbours_heard,
             assignment,
         };
@@ -627,16 +637,16 @@ mod tests {
         let mut nan = state(3, 6);
         nan.pos[0] = f64::NAN;
         writers[2].write(&nan);
-        let heard: Vec<u32> = sut.read(7, &mut stats).iter().map(|s| s.id).collect();
+        let heard: Vec<u32> = sut.read(Some(6), &mut stats).iter().map(|s| s.id).collect();
         assert_eq!(heard, vec![1]);
         assert_eq!(stats.rejected_states, 2);
 
         // UAV 1 already wrote tick 7: its tick-6 state is still what tick 7 decides from.
         writers[0].write(&state(1, 7));
-        assert_eq!(sut.read(7, &mut stats).iter().map(|s| (s.id, s.tick)).collect::<Vec<_>>(), vec![(1, 6)]);
+        assert_eq!(sut.read(Some(6), &mut stats).iter().map(|s| (s.id, s.tick)).collect::<Vec<_>>(), vec![(1, 6)]);
         assert!(sut.all_wrote(&[1], 7));
         assert!(!sut.all_wrote(&[1, 2], 7), "UAV 2 has not written tick 7");
-        assert!(sut.read(9, &mut stats).is_empty(), "nobody wrote tick 8");
+        assert!(sut.read(Some(8), &mut stats).is_empty(), "nobody wrote tick 8");
     }
 
     #[test]
@@ -648,7 +658,7 @@ mod tests {
         sut.open_first_boards(&rc, &node, || panic!("every board exists"));
         let mut stats = AgentStats::default();
         writers[0].write(&state(1, 4));
-        assert_eq!(sut.read(5, &mut stats).len(), 1);
+        assert_eq!(sut.read(Some(4), &mut stats).len(), 1);
 
         // UAV 1's agent dies; its replacement cannot reuse board 0 and makes board 1.
         drop(writers);
@@ -656,9 +666,9 @@ mod tests {
         assert_eq!(no, 1);
         let replacement = BoardWriter::new(&board, 1).expect("writer");
         replacement.write(&state(1, 5));
-        assert!(sut.read(6, &mut stats).is_empty(), "still reading the dead board");
+        assert!(sut.read(Some(5), &mut stats).is_empty(), "still reading the dead board");
         sut.sync(&rc, &node, &[ipc_types::NO_BOARD, 1, 0]);
-        assert_eq!(sut.read(6, &mut stats).iter().map(|s| (s.id, s.tick)).collect::<Vec<_>>(), vec![(1, 5)]);
+        assert_eq!(sut.read(Some(5), &mut stats).iter().map(|s| (s.id, s.tick)).collect::<Vec<_>>(), vec![(1, 5)]);
     }
 
     #[test]

@@ -14,7 +14,7 @@ use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
 use ipc_types::channels::{self, RunConfig};
-use ipc_types::{AgentCommand, AssignmentMsg, ServiceNames, TaskSpecMsg, TickMsg, uav_status};
+use ipc_types::{AgentCommand, AssignmentMsg, ServiceNames, StationMsg, TaskSpecMsg, TickMsg, command_flags, uav_status};
 use serde::Serialize;
 
 use crate::metrics::{Summary, quantile};
@@ -86,6 +86,10 @@ pub struct WorldResult {
     /// Lost UAVs brought back by a new agent process.
     #[serde(default)]
     pub agents_rejoined: u64,
+    /// Centralized baselines: the tick at which the planner was found gone (`None`: it
+    /// planned to the end).
+    #[serde(default)]
+    pub planner_died_tick: Option<u64>,
     /// Lockstep: publish of tick k → every live agent's command for k received (ns).
     /// Real-time: the same, for ticks at which every command arrived within the period.
     #[serde(default)]
@@ -217,6 +221,7 @@ impl Watch {
         sub: &channels::Sub<AgentCommand>,
         state: &mut WorldState,
         newest: &mut [Option<(u64, Vec2)>],
+        flags: &mut [u32],
         reports: &mut [Option<crate::external::Report>],
         keep: impl Fn(u64) -> bool,
     ) {
@@ -256,7 +261,8 @@ impl Watch {
             self.last_cmd_tick[id] = Some(c.tick);
             if keep(c.tick) || newest[id].is_none_or(|(t, _)| c.tick > t) {
                 newest[id] = Some((c.tick, v));
-                if c.flags != 0 {
+                flags[id] = c.flags;
+                if c.flags & (command_flags::EXTERNAL_POSE | command_flags::VEHICLE_LOST) != 0 {
                     let (pos, vel) = (Vec2::new(c.ext_pos[0], c.ext_pos[1]), Vec2::new(c.ext_vel[0], c.ext_vel[1]));
                     reports[id] = Some(crate::external::Report { flags: c.flags, pos, vel });
                 }
@@ -434,8 +440,10 @@ pub fn run(args: &WorldArgs) -> Result<()> {
 /// The world's ends of the run's services (fields in the reverse order of opening, so that
 /// they close in the reverse order too).
 struct Ports {
-    /// Centralized baselines only: the planner's plans (the world waits for each tick's).
+    /// Centralized baselines only: the planner's plans (the world waits for each tick's),
+    /// and the ground station's view of the tasks' service, for the planner alone.
     assign_sub: Option<channels::Sub<AssignmentMsg>>,
+    station_pub: Option<channels::Pub<StationMsg>>,
     spec_sub: channels::Sub<TaskSpecMsg>,
     cmd_listener: Listener<channels::Svc>,
     cmd_sub: channels::Sub<AgentCommand>,
@@ -448,7 +456,7 @@ struct Ports {
 impl Ports {
     /// Open the world's node and ports of run `run_id`.
     fn open(run_id: &str, env: &Env) -> Result<Self> {
-        let rc = RunConfig::new(run_id, env.scenario.n_uavs())?;
+        let rc = RunConfig::new(run_id, env.scenario.n_uavs())?.with_latency(env.scenario.radio.latency_ticks);
         let node = rc.node(ServiceNames::WORLD_NODE)?;
         let names = rc.names.clone();
         let tick_pub = channels::publisher(&rc.tick(&node)?, &names.tick)?;
@@ -456,12 +464,15 @@ impl Ports {
         let cmd_sub = channels::subscriber(&rc.agent_command(&node)?, &names.agent_command)?;
         let cmd_listener = channels::listener(&rc.command_event(&node)?, &names.command_event)?;
         let spec_sub = channels::subscriber(&rc.task_spec(&node)?, &names.task_spec)?;
-        let assign_sub = if env.scenario.algorithm.is_centralized() {
-            Some(channels::subscriber(&rc.assignment(&node)?, &names.assignment)?)
+        let (assign_sub, station_pub) = if env.scenario.algorithm.is_centralized() {
+            (
+                Some(channels::subscriber(&rc.assignment(&node)?, &names.assignment)?),
+                Some(channels::publisher(&rc.station(&node)?, &names.station)?),
+            )
         } else {
-            None
+            (None, None)
         };
-        Ok(Self { assign_sub, spec_sub, cmd_listener, cmd_sub, tick_notifier, tick_pub, node, rc })
+        Ok(Self { assign_sub, station_pub, spec_sub, cmd_listener, cmd_sub, tick_notifier, tick_pub, node, rc })
     }
 }
 
@@ -487,13 +498,16 @@ struct Episode<'e> {
     boards: Boards,
     /// The commands the next step uses (`None`: the UAV's agent did not answer in time).
     cmds: Vec<Option<Vec2>>,
-    /// The newest valid command per UAV and its tick.
+    /// The newest valid command per UAV and its tick, and that command's flags.
     newest: Vec<Option<(u64, Vec2)>>,
+    flags: Vec<u32>,
     /// MAVLink vehicle mode: the newest pose each agent forwarded from its vehicle.
     reports: Vec<Option<crate::external::Report>>,
     external: crate::external::ExternalPoses,
-    /// Centralized baselines: the newest tick the planner has planned.
+    /// Centralized baselines: the newest tick the planner has planned, and the tick at which
+    /// its node was found gone (no plan is waited for after that).
     planned_tick: Option<u64>,
+    planner_died: Option<u64>,
     timing: Timing,
     /// Scratch: UAV statuses before the step, and the UAVs still waited for.
     before: Vec<u8>,
@@ -510,9 +524,11 @@ impl<'e> Episode<'e> {
             boards: Boards::new(n),
             cmds: vec![None; n],
             newest: vec![None; n],
+            flags: vec![0; n],
             reports: vec![None; n],
             external: crate::external::ExternalPoses::default(),
             planned_tick: None,
+            planner_died: None,
             timing: Timing { tick_us: Vec::with_capacity(env.scenario.n_ticks() as usize), ..Timing::default() },
             before: Vec::with_capacity(n),
             waiting: Vec::with_capacity(n),
@@ -549,6 +565,11 @@ impl<'e> Episode<'e> {
     /// the agents, and clear what the last tick collected.
     fn publish(&mut self, ports: &Ports) -> Result<()> {
         self.boards.sync(&ports.rc, &ports.node, &self.watch.board_of, Instant::now());
+        if let Some(p) = &ports.station_pub {
+            // Before the tick, so that the planner has it when the tick arrives.
+            channels::send_with(p, |slot| sim::fill_station(&self.state, slot.write(StationMsg::EMPTY)))
+                .map_err(|e| anyhow::anyhow!("cannot publish the station view: {e}"))?;
+        }
         publish_tick(&ports.tick_pub, &self.state, self.env, &self.watch.board_of, false)?;
         let _ = ports.tick_notifier.notify();
         self.cmds.iter_mut().for_each(|c| *c = None);
@@ -563,7 +584,14 @@ impl<'e> Episode<'e> {
         let k = self.state.tick;
         let mut complete = false;
         loop {
-            self.watch.drain_commands(&ports.cmd_sub, &mut self.state, &mut self.newest, &mut self.reports, |_| true);
+            self.watch.drain_commands(
+                &ports.cmd_sub,
+                &mut self.state,
+                &mut self.newest,
+                &mut self.flags,
+                &mut self.reports,
+                |_| true,
+            );
             if !complete && self.all_answered(k) {
                 complete = true;
                 self.timing.round_trip.record(t0.elapsed().as_nanos() as u64);
@@ -589,7 +617,7 @@ impl<'e> Episode<'e> {
                 .state
                 .uavs
                 .iter()
-                .filter(|u| u.status != uav_status::LOST && self.newest[u.id as usize].is_none_or(|(t, _)| t + 1 < k))
+                .filter(|u| u.in_service() && self.newest[u.id as usize].is_none_or(|(t, _)| t + 1 < k))
                 .map(|u| u.id)
                 .collect();
             self.mark_dead(dead_agents(&ports.rc, &silent));
@@ -601,7 +629,7 @@ impl<'e> Episode<'e> {
         self.state
             .uavs
             .iter()
-            .all(|u| u.status == uav_status::LOST || self.newest[u.id as usize].is_some_and(|(t, _)| t == k))
+            .all(|u| !u.in_service() || self.newest[u.id as usize].is_some_and(|(t, _)| t == k))
     }
 
     /// Lockstep collection: take the commands of this tick (and, for a centralized baseline,
@@ -614,7 +642,14 @@ impl<'e> Episode<'e> {
         let mut next_liveness = t0 + liveness_every;
         let mut recorded = false;
         loop {
-            self.watch.drain_commands(&ports.cmd_sub, &mut self.state, &mut self.newest, &mut self.reports, |t| t == k);
+            self.watch.drain_commands(
+                &ports.cmd_sub,
+                &mut self.state,
+                &mut self.newest,
+                &mut self.flags,
+                &mut self.reports,
+                |t| t == k,
+            );
             for (c, latest) in self.cmds.iter_mut().zip(&self.newest) {
                 if let Some((t, v)) = latest
                     && *t == k
@@ -628,7 +663,7 @@ impl<'e> Episode<'e> {
                 self.state
                     .uavs
                     .iter()
-                    .filter(|u| u.status != uav_status::LOST && self.cmds[u.id as usize].is_none())
+                    .filter(|u| u.in_service() && self.cmds[u.id as usize].is_none())
                     .map(|u| u.id),
             );
             if self.waiting.is_empty() && !recorded {
@@ -648,6 +683,10 @@ impl<'e> Episode<'e> {
             let give_up = only_unreliable && now >= t0 + UNRELIABLE_WAIT;
             if now >= next_liveness || give_up {
                 next_liveness = now + liveness_every;
+                if !plan_ready && planner_gone(&ports.rc) {
+                    self.planner_died = Some(k);
+                    continue;
+                }
                 // Listing nodes costs milliseconds: for agents that are only unreliable,
                 // look every UNRELIABLE_CHECK_EVERY ticks.
                 if !give_up || k.is_multiple_of(UNRELIABLE_CHECK_EVERY) {
@@ -677,7 +716,7 @@ impl<'e> Episode<'e> {
                 }
             }
         }
-        ports.assign_sub.is_none() || self.planned_tick.is_some_and(|t| t >= k)
+        ports.assign_sub.is_none() || self.planner_died.is_some() || self.planned_tick.is_some_and(|t| t >= k)
     }
 
     /// UAVs whose agent's node is gone: lost at once.
@@ -698,8 +737,11 @@ impl<'e> Episode<'e> {
             if c.is_some() {
                 self.watch.last_answer[i] = Some(k);
                 self.watch.fresh[i] = false;
-            } else if self.state.uavs[i].status != uav_status::LOST {
+            } else if self.state.uavs[i].in_service() {
                 self.watch.last_miss[i] = Some(k);
+            }
+            if c.is_some() {
+                sim::report_returning(&mut self.state, i as u32, self.flags[i] & command_flags::RETURNING != 0);
             }
         }
         self.before.clear();
@@ -745,6 +787,7 @@ impl<'e> Episode<'e> {
 
     /// What the episode comes to (`world-result.json`).
     fn result(self, started: Instant) -> WorldResult {
+        let planner_died = self.planner_died;
         let (state, env, watch, timing) = (&self.state, self.env, self.watch, self.timing);
         let mut completed_at_s: Vec<f64> =
             state.tasks.iter().filter(|t| t.status == crate::task::Status::Completed).map(|t| t.end_t).collect();
@@ -768,6 +811,7 @@ impl<'e> Episode<'e> {
             abandoned: watch.abandoned,
             completed_at_s,
             agents_rejoined: watch.rejoined,
+            planner_died_tick: planner_died,
             round_trip: timing.round_trip,
             agent_to_world: watch.agent_to_world,
             protocol_overhead: timing.protocol_overhead,
@@ -903,6 +947,25 @@ fn dead_agents(rc: &RunConfig, waiting: &[u32]) -> Vec<u32> {
     out.sort_unstable();
     out.dedup();
     out
+}
+
+/// Is the centralized planner's node gone (listed dead, or no longer listed)? False while any
+/// node of the run is undecided, or the listing fails.
+fn planner_gone(rc: &RunConfig) -> bool {
+    let (mut alive, mut dead, mut undecided) = (false, false, false);
+    let listed = Node::<channels::Svc>::list(&rc.config, |node_state| {
+        let is_planner = |d: &iceoryx2::node::NodeDetails| d.name().as_str() == ServiceNames::PLANNER_NODE;
+        match &node_state {
+            NodeState::Alive(view) => match view.details() {
+                Some(d) => alive |= is_planner(d),
+                None => undecided = true,
+            },
+            NodeState::Dead(view) => dead |= view.details().as_ref().is_some_and(is_planner),
+            NodeState::Inaccessible(_) | NodeState::Undefined(_) => undecided = true,
+        }
+        CallbackProgression::Continue
+    });
+    listed.is_ok() && !alive && (dead || !undecided)
 }
 
 /// The file name of a run's trace in its output folder.

@@ -120,6 +120,7 @@ mod stream {
     pub const EVENTS: u64 = 2;
     pub const BIND: u64 = 3;
     pub const SPAWN: u64 = 4;
+    pub const BATTERY: u64 = 5;
 }
 
 /// The initial state of an episode of `env`.
@@ -130,6 +131,7 @@ pub fn init(env: &Env) -> WorldState {
     let traffic = Traffic::spawn(&env.city, &sc.traffic, &mut rng_traffic);
     let types = sc.uav_types();
     let starts = spawn_points(&env.city, types.len(), &mut rng_spawn);
+    let mut rng_battery = Rng::stream(sc.seed, stream::BATTERY);
     let uavs = types
         .iter()
         .zip(starts)
@@ -147,7 +149,7 @@ pub fn init(env: &Env) -> WorldState {
             sensing: f.sensing_radius,
             capability: f.capability.as_array(),
             battery_j: f.battery_kj * 1000.0,
-            charge_j: f.battery_kj * 1000.0,
+            charge_j: f.battery_kj * 1000.0 * rng_battery.range(f.start_charge_min, 1.0),
             drain_j_per_m: f.drain_j_per_m,
             hover_w: f.hover_w,
             swap_s: None,
@@ -368,14 +370,15 @@ fn stage_kinematics(state: &mut WorldState, env: &Env, desired: &[Vec2], dt: f64
     }
 }
 
-/// Stage 2b: batteries. A UAV at rest on a pad has its battery swapped after `swap_s` (and
-/// draws nothing meanwhile); one whose charge is gone lands where it is, flat, for good.
+/// Stage 2b: batteries. A UAV that reported it is heading to charge and rests on a pad has
+/// its battery swapped after `swap_s` (and draws nothing meanwhile); one whose charge is gone
+/// lands where it is, flat, for good.
 fn stage_battery(state: &mut WorldState, env: &Env, dt: f64) {
     let c = &env.scenario.charging;
     let hover = env.scenario.tasks.hover_speed;
     for u in state.uavs.iter_mut().filter(|u| u.battery_j > 0.0 && u.in_service()) {
         let on_pad = u.vel.norm() <= hover && env.pads.iter().any(|p| (p - u.pos).norm() <= c.pad_radius_m);
-        if on_pad && (u.swap_s.is_some() || u.charge() < 0.99) {
+        if on_pad && u.returning {
             // Landed on the pad: the tick's hover draw is given back, the swap runs.
             u.charge_j += u.hover_w * dt;
             let s = u.swap_s.unwrap_or(0.0) + dt;

@@ -1,6 +1,7 @@
 //! One episode, in one process (`inproc`) or as a world process plus one process per UAV
 //! (`process`). Both run the very same world and agent code.
 
+use std::collections::VecDeque;
 use std::path::Path;
 use std::sync::Arc;
 use std::time::Instant;
@@ -8,11 +9,12 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use citymap::geom::{Vec2, v2};
 use citymap::scenario::Scenario;
-use ipc_types::{AgentState, MAX_TASKS, TickMsg};
+use ipc_types::{AgentState, MAX_TASKS, StationMsg, TickMsg};
 use uav_agent::decide::{Agent, Observation, select_neighbours};
+use uav_agent::radio::Downlink;
 use world::metrics::{Summary, quantile};
 use world::shell::WorldResult;
-use world::sim::{self, Env, Pending};
+use world::sim::{self, Env, Pending, WorldState};
 
 use crate::supervisor::{RestartPolicy, SupervisionReport};
 
@@ -55,101 +57,172 @@ pub struct Outcome {
 pub fn run_inproc(scenario: &Scenario, specs: Vec<Pending>, out: Option<&Path>) -> Result<Outcome> {
     let started = Instant::now();
     let env = Env::new(scenario.clone());
-    let mut state = sim::init(&env);
-    sim::queue_specs(&mut state, specs);
-    let n = state.uavs.len();
-    let mut agents: Vec<Agent> = (0..n as u32)
-        .map(|i| Agent::new(i, scenario, Arc::clone(&env.city)).context("fleet entry"))
-        .collect::<Result<_>>()?;
+    let mut ep = Inproc::new(&env, specs)?;
     let mut log = match out {
         Some(dir) => Some(world::shell::TrajectoryLog::new(dir, &env)?),
         None => None,
     };
-    let mut msg = Box::new(TickMsg::EMPTY);
-    let mut prev: Vec<AgentState> = Vec::new();
-    let mut next: Vec<AgentState> = Vec::with_capacity(n);
-    let mut cmds: Vec<Option<Vec2>> = vec![None; n];
-    let mut tick_us = Vec::new();
-    let mut decision_us = Vec::new();
-    let mut planner = allocator_of(scenario)?.map(|a| crate::planner::Planner::new(scenario, Arc::clone(&env.city), a));
-    let mut current_plan: Vec<u32> = vec![ipc_types::NONE_ID; n];
-    let mut plan_ms: Vec<f64> = Vec::new();
-    while !sim::finished(&state, &env) {
+    while !sim::finished(&ep.state, &env) {
         let t0 = Instant::now();
         if let Some(l) = log.as_mut() {
-            l.record(&state);
+            l.record(&ep.state);
         }
-        sim::fill_tick(&state, &env, false, &mut msg);
-        let tasks = &msg.tasks[..(msg.n_tasks as usize).min(MAX_TASKS)];
-        next.clear();
-        for (i, agent) in agents.iter_mut().enumerate() {
-            let me = msg.uavs[i];
-            let neighbours = select_neighbours(
-                prev.iter(),
-                &me,
-                msg.tick,
-                scenario.comm_radius_m,
-                scenario.packet_loss,
-                scenario.seed,
-            );
-            let assignment = planner.as_ref().map(|_| current_plan.get(i).copied().unwrap_or(ipc_types::NONE_ID));
-            let obs = Observation {
-                tick: msg.tick,
-                sim_time: msg.sim_time,
-                dt: msg.dt,
-                me,
-                tasks,
-                neighbours: &neighbours,
-                assignment,
-            };
-            let d0 = Instant::now();
-            let decision = agent.decide(&obs);
-            decision_us.push(d0.elapsed().as_secs_f64() * 1e6);
-            next.push(decision.state);
-            cmds[i] = Some(v2(decision.command.vel[0], decision.command.vel[1]));
-        }
-        std::mem::swap(&mut prev, &mut next);
-        if let Some(p) = planner.as_mut() {
-            // Planned from this tick, used from the next (as in process mode).
-            let p0 = Instant::now();
-            let outcome = p.on_tick(&msg);
-            if outcome.replanned {
-                plan_ms.push(p0.elapsed().as_secs_f64() * 1e3);
-            }
-            current_plan = outcome.task_of;
-        }
-        sim::step(&mut state, &env, &cmds);
-        tick_us.push(t0.elapsed().as_secs_f64() * 1e6);
+        ep.decide();
+        ep.plan();
+        ep.step();
+        ep.tick_us.push(t0.elapsed().as_secs_f64() * 1e6);
     }
     let trace = match log {
         Some(mut l) => {
-            l.record(&state);
+            l.record(&ep.state);
             Some(Box::new(l.finish()?))
         }
         None => None,
     };
     if let Some(dir) = out {
         let path = dir.join("tasks.csv");
-        std::fs::write(&path, sim::task_csv(&sim::task_table(&state)))
+        std::fs::write(&path, sim::task_csv(&sim::task_table(&ep.state)))
             .with_context(|| format!("cannot write {}", path.display()))?;
     }
-    Ok(Outcome {
-        summary: sim::summary(&state, &env),
-        wall_time_s: started.elapsed().as_secs_f64(),
-        tick_wall_us_p50: quantile(&tick_us, 0.5),
-        tick_wall_us_p99: quantile(&tick_us, 0.99),
-        decision_us_p50: quantile(&decision_us, 0.5),
-        decision_us_p99: quantile(&decision_us, 0.99),
-        decision_us_mean: world::metrics::mean(&decision_us),
-        shm_leftovers: 0,
-        orphan_processes: 0,
-        run_id: None,
-        plan_ms,
-        trace,
-        supervision: SupervisionReport::default(),
-        world: None,
-        chaos_fired: Vec::new(),
-    })
+    Ok(ep.outcome(started, trace))
+}
+
+/// An in-process episode: the world, every agent and, for a centralized baseline, the
+/// planner in one loop, in the order the processes keep in lockstep (agents decide tick k
+/// from the states the radio delivers, the planner plans from tick k, the world steps).
+struct Inproc<'e> {
+    env: &'e Env,
+    state: WorldState,
+    agents: Vec<Agent>,
+    msg: Box<TickMsg>,
+    /// The agents' states of the last `latency_ticks + 1` ticks, oldest first.
+    history: VecDeque<(u64, Vec<AgentState>)>,
+    cmds: Vec<Option<Vec2>>,
+    /// Centralized baselines: the planner (until it dies), the ground station's view, and
+    /// each UAV's receiver of its assignments.
+    planner: Option<crate::planner::Planner>,
+    station: Box<StationMsg>,
+    downlinks: Vec<Downlink>,
+    tick_us: Vec<f64>,
+    decision_us: Vec<f64>,
+    plan_ms: Vec<f64>,
+}
+
+impl<'e> Inproc<'e> {
+    fn new(env: &'e Env, specs: Vec<Pending>) -> Result<Self> {
+        let scenario = &env.scenario;
+        let mut state = sim::init(env);
+        sim::queue_specs(&mut state, specs);
+        let n = state.uavs.len();
+        let agents = (0..n as u32)
+            .map(|i| Agent::new(i, scenario, Arc::clone(&env.city)).context("fleet entry"))
+            .collect::<Result<_>>()?;
+        let planner = allocator_of(scenario)?.map(|a| crate::planner::Planner::new(scenario, Arc::clone(&env.city), a));
+        Ok(Self {
+            env,
+            state,
+            agents,
+            msg: Box::new(TickMsg::EMPTY),
+            history: VecDeque::new(),
+            cmds: vec![None; n],
+            planner,
+            station: Box::new(StationMsg::EMPTY),
+            downlinks: vec![Downlink::default(); n],
+            tick_us: Vec::new(),
+            decision_us: Vec::new(),
+            plan_ms: Vec::new(),
+        })
+    }
+
+    /// Every agent decides the current tick from the neighbour states the radio delivers
+    /// (those of tick k − 1 − latency) and, for a centralized baseline, the assignment its
+    /// downlink holds.
+    fn decide(&mut self) {
+        let sc = &self.env.scenario;
+        sim::fill_tick(&self.state, self.env, false, &mut self.msg);
+        let msg = &*self.msg;
+        let tasks = &msg.tasks[..(msg.n_tasks as usize).min(MAX_TASKS)];
+        let heard_tick = uav_agent::radio::heard_tick(msg.tick, &sc.radio);
+        let heard: &[AgentState] =
+            self.history.iter().find(|(t, _)| Some(*t) == heard_tick).map_or(&[], |(_, states)| states.as_slice());
+        let mut next = Vec::with_capacity(self.agents.len());
+        let centralized = self.planner_ran();
+        for (i, agent) in self.agents.iter_mut().enumerate() {
+            let me = msg.uavs[i];
+            let neighbours = select_neighbours(heard.iter(), &me, msg.tick, &sc.radio, sc.seed);
+            let assignment =
+                centralized.then(|| self.downlinks[i].receive(msg.tick, me.id, me.pos, &sc.radio, sc.seed));
+            let obs = Observation {
+                tick: msg.tick,
+                sim_time: msg.sim_time,
+                dt: msg.dt,
+                me,
+                tasks,
+                sightings: msg.sightings_of(me.id),
+                neighbours: &neighbours,
+                assignment,
+            };
+            let d0 = Instant::now();
+            let decision = agent.decide(&obs);
+            self.decision_us.push(d0.elapsed().as_secs_f64() * 1e6);
+            next.push(decision.state);
+            self.cmds[i] = Some(v2(decision.command.vel[0], decision.command.vel[1]));
+            let returning = decision.command.flags & ipc_types::command_flags::RETURNING != 0;
+            sim::report_returning(&mut self.state, i as u32, returning);
+        }
+        self.history.push_back((msg.tick, next));
+        while self.history.len() > sc.radio.latency_ticks as usize + 1 {
+            self.history.pop_front();
+        }
+    }
+
+    /// Does this episode have a centralized planner (alive or dead)?
+    fn planner_ran(&self) -> bool {
+        self.env.scenario.algorithm.is_centralized()
+    }
+
+    /// The planner plans from this tick and the ground station's view of it; the plan is used
+    /// from the next tick on, as the radio delivers it. It dies at `[planner] kill_at_s`.
+    fn plan(&mut self) {
+        let kill = self.env.scenario.planner.kill_at_s.is_some_and(|s| self.msg.sim_time >= s - 1e-9);
+        if kill {
+            self.planner = None;
+        }
+        let Some(p) = self.planner.as_mut() else { return };
+        sim::fill_station(&self.state, &mut self.station);
+        let p0 = Instant::now();
+        let outcome = p.on_tick(&self.msg, &self.station);
+        if outcome.replanned {
+            self.plan_ms.push(p0.elapsed().as_secs_f64() * 1e3);
+        }
+        for (d, task) in self.downlinks.iter_mut().zip(&outcome.task_of) {
+            d.offer(self.msg.tick, *task);
+        }
+    }
+
+    fn step(&mut self) {
+        sim::step(&mut self.state, self.env, &self.cmds);
+    }
+
+    fn outcome(self, started: Instant, trace: Option<Box<world::trace::Trace>>) -> Outcome {
+        Outcome {
+            summary: sim::summary(&self.state, self.env),
+            wall_time_s: started.elapsed().as_secs_f64(),
+            tick_wall_us_p50: quantile(&self.tick_us, 0.5),
+            tick_wall_us_p99: quantile(&self.tick_us, 0.99),
+            decision_us_p50: quantile(&self.decision_us, 0.5),
+            decision_us_p99: quantile(&self.decision_us, 0.99),
+            decision_us_mean: world::metrics::mean(&self.decision_us),
+            shm_leftovers: 0,
+            orphan_processes: 0,
+            run_id: None,
+            plan_ms: self.plan_ms,
+            trace,
+            supervision: SupervisionReport::default(),
+            world: None,
+            chaos_fired: Vec::new(),
+        }
+    }
 }
 
 /// The allocator of `scenario`'s algorithm when it is centralized (`None` for the

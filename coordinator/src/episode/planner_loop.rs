@@ -9,18 +9,23 @@ use citymap::scenario::Scenario;
 use ipc_types::TickMsg;
 use ipc_types::channels::{self, RunConfig};
 
-/// The planning agent of a centralized baseline, in process mode: plans from each tick,
-/// publishes the assignment, wakes the world. Returns the re-plan compute times (ms).
+/// The planning agent of a centralized baseline, in process mode: plans from each tick and
+/// the ground station's view of that tick, publishes the assignment, wakes the world. With
+/// `kill_at_s` it dies at the first tick at or after that sim time, without a word (its node
+/// goes away; the world stops waiting for plans, the UAVs keep their last assignment).
+/// Returns the re-plan compute times (ms).
 pub(super) fn run(
     scenario: &Scenario,
     run_id: &str,
     alloc: Box<dyn crate::planner::Allocator>,
     stop: &std::sync::atomic::AtomicBool,
+    kill_at_s: Option<f64>,
 ) -> Result<Vec<f64>> {
     let n = scenario.n_uavs();
     let rc = RunConfig::new(run_id, n)?;
-    let node = rc.node("cf-planner")?;
+    let node = rc.node(ipc_types::ServiceNames::PLANNER_NODE)?;
     let names = rc.names.clone();
+    let station_sub = channels::subscriber(&rc.station(&node)?, &names.station)?;
     let tick_sub = channels::subscriber(&rc.tick(&node)?, &names.tick)?;
     let tick_listener = channels::listener(&rc.tick_event(&node)?, &names.tick_event)?;
     let assign_pub = channels::publisher(&rc.assignment(&node)?, &names.assignment)?;
@@ -28,6 +33,7 @@ pub(super) fn run(
     let city = Arc::new(citymap::city::City::generate(&scenario.city, scenario.seed));
     let mut planner = crate::planner::Planner::new(scenario, city, alloc);
     let mut plan_ms = Vec::new();
+    let mut station = Box::new(ipc_types::StationMsg::EMPTY);
     let mut last: Option<u64> = None;
     let mut last_hello = Instant::now() - Duration::from_secs(1);
     while !stop.load(std::sync::atomic::Ordering::SeqCst) {
@@ -49,8 +55,17 @@ pub(super) fn run(
             if msg.flags & ipc_types::tick_flags::STOP != 0 {
                 return Ok(plan_ms);
             }
+            if kill_at_s.is_some_and(|s| msg.sim_time >= s - 1e-9) {
+                return Ok(plan_ms);
+            }
+            // The world publishes the station view of a tick before the tick itself.
+            while let Some(s) = station_sub.receive().map_err(|e| anyhow::anyhow!("station receive: {e:?}"))? {
+                if s.version == ipc_types::PROTOCOL_VERSION && s.tick <= msg.tick {
+                    *station = *s;
+                }
+            }
             let t0 = Instant::now();
-            let outcome = planner.on_tick(msg);
+            let outcome = planner.on_tick(msg, &station);
             let took = t0.elapsed();
             if outcome.replanned {
                 plan_ms.push(took.as_secs_f64() * 1e3);

@@ -30,18 +30,34 @@ impl Agent {
     /// * a **point task** (inspection, tracking) is one attractor at its anchor with weight
     ///   `w' = urgency · capability`; its service radius is the task radius (for tracking,
     ///   `min(own sensing radius, task radius)`);
-    /// * a **patrol area** decomposes into its unswept sweep cells (`cells & !swept` of the
-    ///   8 × 8 grid), each an attractor at the free point nearest its centre with weight
-    ///   `urgency · capability · patrol_cell_weight`;
-    /// * σ_j comes from the tick (the world grows it as `σ_j² = σ² + 2·D·t_unserved`);
+    /// * a **patrol area** decomposes into the sweep cells this agent believes unswept (the
+    ///   believed view's `cells` of the 8 × 8 grid), each an attractor at the free point
+    ///   nearest its centre with weight `urgency · capability · patrol_cell_weight`;
+    /// * σ_j comes from the broadcast (`σ_j² = σ² + 2·D·age`);
     /// * a **moving target is led** (see [`Agent::measure_and_lead`]).
     ///
-    /// Under Lloyd the one attractor is the centroid of the UAV's Voronoi cell instead.
+    /// Under Lloyd the one attractor is the centroid of the UAV's Voronoi cell instead; a UAV
+    /// heading to charge has its pad as the one attractor, whatever the algorithm.
     /// Reads the tasks, the capability and the distances; returns the attractors (in the
     /// buffer kept in the scratch space).
     pub(super) fn attractors(&mut self, obs: &Observation<'_>, p: Vec2) -> Vec<Attractor> {
         let mut attractors = std::mem::take(&mut self.scratch.attractors);
         attractors.clear();
+        if let Some(pad) = self.energy.pad() {
+            attractors.push(Attractor {
+                task_id: NONE_ID,
+                kind: task_kind::INSPECTION,
+                pos: pad,
+                aim: pad,
+                vel: Vec2::zeros(),
+                weight: 1.0,
+                sigma: self.params.sigma,
+                dist: self.distances.distance(p, pad),
+                serve_radius: 0.0,
+                serve_centre: pad,
+            });
+            return attractors;
+        }
         match self.allocation.focus(obs) {
             Focus::Centroid => {
                 if let Some(c) = self.centroid(obs, p) {
@@ -83,7 +99,7 @@ impl Agent {
         }
         if task.kind == task_kind::PATROL {
             let weight = task.urgency * cap * self.params.patrol_cell_weight;
-            self.distances.patrol_cells(task, task.cells & !task.swept, p, |q, dist| {
+            self.distances.patrol_cells(task, task.cells, p, |q, dist| {
                 attractors.push(Attractor {
                     task_id: task.id,
                     kind: task.kind,

@@ -11,8 +11,9 @@ impl Agent {
     /// 0.15, then its x-only and y-only components, then 0, and keeps the first candidate
     /// that is safe under the world's own kinematics: the next step's segment is free *and*
     /// from there a straight full brake (`s²/2a + s·dt + 1 m`) is free, so the agent never
-    /// commands a UAV into a building. Then the allocation's claims go into `state`, which is
-    /// remembered for the next tick. Reads the city; returns the command and the state.
+    /// commands a UAV into a building. Then the allocation's claims and the agent's belief
+    /// summaries go into `state`, which is remembered for the next tick. Reads the city;
+    /// returns the command and the state.
     pub(super) fn execute(
         &mut self,
         obs: &Observation<'_>,
@@ -25,6 +26,8 @@ impl Agent {
         let cmd = safe_setpoint(&self.city, &self.limits, p, v, v_new);
         let command = AgentCommand::new(self.id, obs.tick, [cmd.x, cmd.y]);
         self.allocation.publish(&mut state, obs.tick, target_is_point);
+        let own = state.target_task;
+        self.beliefs.publish(&mut state, obs.tick, own);
         self.last = Some(state);
         Decision { state, command }
     }

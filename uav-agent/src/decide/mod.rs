@@ -5,7 +5,10 @@
 //! inproc`. No input tells the agent where to go: it samples its own field.
 //!
 //! [`Agent::decide`] is the list of the paper's stages, one file each, for UAV i at position
-//! `x_i` with velocity `v_i`:
+//! `x_i` with velocity `v_i`. Before them, the agent updates its own beliefs of the tasks'
+//! service ([`crate::beliefs`]: own sensing and the neighbours' summaries; the broadcast
+//! carries no service state) and reads the broadcast through them, and [`energy`] decides
+//! from its own charge whether it must go and charge (`c_i(t)`, shared by every algorithm):
 //! 1. [`attractors`] (perception mapping): every live task its type can serve becomes one or
 //!    more attractors (a patrol area decomposes into its unswept sweep cells).
 //! 2. [`workload`]: an attractor that a neighbour already holds (it targets it and is closer,
@@ -16,7 +19,9 @@
 //!    the dominant attractor (not from |∇φ|, whose tails vanish).
 //! 4. [`fluid`]: `dv/dt = k (v_pref − v) − (1/ρ)∇p + ν∇²v` with `p = κ ρ_uav`, density and
 //!    viscosity estimated from neighbour states (SPH; each UAV is one parcel).
-//! 5. [`vortices`]: `v_new = v + Σ_{k≠i} v_θ,k(x_i)` from the neighbours' published Γ_k.
+//! 5. [`vortices`]: `v_new = v + Σ_{k≠i} v_θ,k(x_i)` from the neighbours' published Γ_k,
+//!    an offset applied once: it is never fed back into the velocity the next fluid step
+//!    starts from.
 //! 6. [`separation`]: neighbours closer than `separation_m` push apart directly.
 //! 7. [`execution`]: [`crate::execute::safe_setpoint`] turns `v_new` into a setpoint that
 //!    never enters a building; the state and claims are published.
@@ -32,6 +37,7 @@ mod allocation;
 mod attractors;
 mod claims;
 mod distances;
+mod energy;
 mod execution;
 mod fluid;
 mod potential;
@@ -42,15 +48,20 @@ mod workload;
 use std::sync::Arc;
 
 use citymap::city::City;
-use citymap::geom::{finite, v2};
+use citymap::geom::{Vec2, finite, v2};
 use citymap::rng::hash_unit;
-use citymap::scenario::{FieldParams, Scenario};
-use ipc_types::{AgentCommand, AgentState, PROTOCOL_VERSION, TaskWire, UavPose, state_flags, task_kind, uav_status};
+use citymap::scenario::{FieldParams, RadioParams, Scenario};
+use ipc_types::{
+    AgentCommand, AgentState, PROTOCOL_VERSION, Sighting, TaskWire, UavPose, command_flags, state_flags, task_kind,
+    uav_status,
+};
 
+use crate::beliefs::{Beliefs, Senses};
 use crate::execute::Limits;
 use allocation::Allocation;
 use attractors::Attractor;
 use distances::Distances;
+use energy::Energy;
 
 /// Everything the agent perceives at one tick.
 #[derive(Clone, Copy, Debug)]
@@ -60,9 +71,11 @@ pub struct Observation<'a> {
     pub dt: f64,
     /// Its own true pose (from the world's sensors).
     pub me: UavPose,
-    /// The live tasks.
+    /// The live tasks, as the operator's broadcast gives them (no service state).
     pub tasks: &'a [TaskWire],
-    /// Neighbour states of tick − 1 it heard (see [`select_neighbours`]).
+    /// What its own sensors see this tick (tracking targets within its sensing radius).
+    pub sightings: &'a [Sighting],
+    /// Neighbour states it heard (of tick − 1 − the radio latency; see [`select_neighbours`]).
     pub neighbours: &'a [AgentState],
     /// Centralized baselines only: the task the planner assigned to this UAV (`NONE_ID` for
     /// none), from the newest plan of an earlier tick. `None` in decentralized modes.
@@ -76,27 +89,29 @@ pub struct Decision {
     pub command: AgentCommand,
 }
 
-/// The states of tick `tick − 1` that agent `me` hears: others, active, within the
-/// communication radius, minus the seeded packet loss. Deterministic.
+/// The states agent `me` hears at tick `tick`: others', active, written at tick
+/// `tick − 1 − radio.latency_ticks`, within the radio's range, minus its seeded packet loss
+/// (a stateless hash of seed, tick, sender and receiver). Deterministic.
 pub fn select_neighbours<'a>(
     candidates: impl IntoIterator<Item = &'a AgentState>,
     me: &UavPose,
     tick: u64,
-    comm_radius: f64,
-    packet_loss: f64,
+    radio: &RadioParams,
     seed: u64,
 ) -> Vec<AgentState> {
     let p = v2(me.pos[0], me.pos[1]);
+    let heard = crate::radio::heard_tick(tick, radio);
+    let loss = radio.packet_loss;
     let mut out: Vec<AgentState> = candidates
         .into_iter()
         .filter(|s| {
             s.version == PROTOCOL_VERSION
                 && s.id != me.id
-                && s.tick.checked_add(1) == Some(tick)
+                && Some(s.tick) == heard
                 && s.flags & state_flags::ACTIVE != 0
                 && finite(v2(s.pos[0], s.pos[1]))
-                && (v2(s.pos[0], s.pos[1]) - p).norm() <= comm_radius
-                && (packet_loss <= 0.0 || hash_unit(&[seed, tick, u64::from(s.id), u64::from(me.id)]) >= packet_loss)
+                && (v2(s.pos[0], s.pos[1]) - p).norm() <= radio.comm_radius_m
+                && (loss <= 0.0 || hash_unit(&[seed, tick, u64::from(s.id), u64::from(me.id)]) >= loss)
         })
         .copied()
         .collect();
@@ -131,6 +146,8 @@ impl Capability {
 struct Scratch {
     attractors: Vec<Attractor>,
     logs: Vec<f64>,
+    /// The broadcast as this agent believes it ([`Agent::believe`]).
+    believed: Vec<TaskWire>,
 }
 
 /// The agent's own memory between ticks (caches and what it published last).
@@ -151,6 +168,17 @@ pub struct Agent {
     last: Option<AgentState>,
     /// CoordField or the baseline this agent runs, with its own memory.
     allocation: Allocation,
+    /// Its type's capability when fully charged (its sensors' abilities).
+    capability0: [f64; task_kind::COUNT],
+    /// What it believes of the tasks' service.
+    beliefs: Beliefs,
+    /// Its battery logic and the pads.
+    energy: Energy,
+    /// The vortex offset it added last, and at which tick (removed from the measured velocity
+    /// before the next fluid step).
+    vortex_offset: (u64, Vec2),
+    hover_speed: f64,
+    consumed_share: f64,
 }
 
 impl Agent {
@@ -158,6 +186,7 @@ impl Agent {
     pub fn new(id: u32, scenario: &Scenario, city: Arc<City>) -> Option<Self> {
         let types = scenario.uav_types();
         let f = types.get(id as usize)?;
+        let pads = citymap::charging::pad_positions(&scenario.charging, &city);
         Some(Self {
             id,
             kind: f.kind.code(),
@@ -167,11 +196,22 @@ impl Agent {
             params: scenario.field,
             distances: Distances::new(id, &scenario.field, Arc::clone(&city)),
             city,
-            comm_radius: scenario.comm_radius_m,
+            comm_radius: scenario.radio.comm_radius_m,
             scratch: Scratch::default(),
             last: None,
             allocation: Allocation::new(scenario.algorithm, id),
+            capability0: f.capability.as_array(),
+            beliefs: Beliefs::default(),
+            energy: Energy::new(f, scenario, pads),
+            vortex_offset: (u64::MAX, Vec2::zeros()),
+            hover_speed: scenario.tasks.hover_speed,
+            consumed_share: scenario.tasks.consumed_share,
         })
+    }
+
+    /// What this agent believes of the tasks' service.
+    pub fn beliefs(&self) -> &Beliefs {
+        &self.beliefs
     }
 
     /// The state published last.
@@ -179,28 +219,94 @@ impl Agent {
         self.last.as_ref()
     }
 
-    /// Decide tick `obs.tick`: the paper's stages, in order.
+    /// Decide tick `obs.tick`: beliefs and energy, then the paper's stages, in order.
     pub fn decide(&mut self, obs: &Observation<'_>) -> Decision {
         let p = v2(obs.me.pos[0], obs.me.pos[1]);
         let v = v2(obs.me.vel[0], obs.me.vel[1]);
-        let mut state = self.unwritten_state(obs);
-        if obs.me.status == uav_status::LOST || !finite(p) || !finite(v) {
+        let down = obs.me.status == uav_status::LOST || obs.me.status == uav_status::FLAT;
+        if down || !finite(p) || !finite(v) {
+            let mut state = self.unwritten_state(obs);
             state.flags = 0;
             self.last = Some(state);
             return Decision { state, command: AgentCommand::new(self.id, obs.tick, [0.0; 2]) };
         }
         self.distances.refresh(obs.tick, p);
+        let senses = self.senses(obs, p, v);
+        self.beliefs.update(obs.tasks, obs.neighbours, &senses, obs.sightings);
+        let believed = self.believe(obs);
+        let obs = &Observation { tasks: &believed, ..*obs };
+        let returning = self.energy(&obs.me, p, self.remaining_service(obs), obs.neighbours);
+        self.capability.values = self.energy.capability(self.capability0, obs.me.charge);
+        let mut state = self.unwritten_state(obs);
         self.hear(obs, p);
         let mut attractors = self.attractors(obs, p);
         self.workload(obs, p, &mut attractors);
         let preference = self.potential(obs, p, &attractors, &mut state);
         self.scratch.attractors = attractors;
-        let v_new = self.fluid(obs, p, v, preference.v_pref);
-        let (v_new, gamma) = self.vortices(obs, p, preference.phi, v_new);
-        let v_new = self.separation(obs, p, v_new);
+        // The fluid starts from the measured velocity less the vortex offset added last tick.
+        let u = if self.vortex_offset.0.checked_add(1) == Some(obs.tick) { v - self.vortex_offset.1 } else { v };
+        let v_fluid = self.fluid(obs, p, u, preference.v_pref);
+        let (offset, gamma) = self.vortices(obs, p, preference.phi);
+        self.vortex_offset = (obs.tick, offset);
+        let docked = self.energy.docked(&obs.me, obs.neighbours);
+        let v_new = if docked { Vec2::zeros() } else { self.separation(obs, p, v_fluid + offset) };
         state.gamma = gamma;
         state.phi = preference.phi;
-        self.execute(obs, p, v, v_new, state, preference.target_is_point)
+        if docked {
+            state.flags |= state_flags::DOCKED;
+        }
+        let mut decision = self.execute(obs, p, v, v_new, state, preference.target_is_point);
+        if returning {
+            decision.command.flags |= command_flags::RETURNING;
+        }
+        self.scratch.believed = believed;
+        decision
+    }
+
+    /// What its own sensors tell this tick (for the beliefs).
+    fn senses(&self, obs: &Observation<'_>, p: Vec2, v: Vec2) -> Senses {
+        Senses {
+            pos: p,
+            vel: v,
+            sensing: self.sensing,
+            capability: self.capability0,
+            hover_speed: self.hover_speed,
+            dt: obs.dt,
+            t: obs.sim_time,
+        }
+    }
+
+    /// The broadcast as this agent believes it now: a tracking task's anchor where it believes
+    /// the target is; the urgency less the share it believes service consumed
+    /// (`w · (1 − consumed_share · progress)`); a patrol area's `cells` less the cells it
+    /// believes swept. The stages read only this view.
+    fn believe(&mut self, obs: &Observation<'_>) -> Vec<TaskWire> {
+        let mut out = std::mem::take(&mut self.scratch.believed);
+        out.clear();
+        for task in obs.tasks {
+            let mut t = *task;
+            let progress = self.beliefs.progress(task);
+            t.urgency = task.urgency * (1.0 - self.consumed_share * progress);
+            if task.kind == task_kind::PATROL {
+                t.cells = task.cells & !self.beliefs.get(task.id).swept;
+            } else if task.kind == task_kind::TRACKING {
+                let (pos, vel) = self.beliefs.target_at(task, obs.sim_time);
+                t.pos = [pos.x, pos.y];
+                t.vel = [vel.x, vel.y];
+            }
+            out.push(t);
+        }
+        out
+    }
+
+    /// The service left (s) on the target it published last tick, as it believes it (0 for
+    /// patrol cells and for no target).
+    fn remaining_service(&self, obs: &Observation<'_>) -> f64 {
+        let Some(last) = self.last else { return 0.0 };
+        obs.tasks
+            .iter()
+            .find(|t| t.id == last.target_task && t.kind != task_kind::PATROL)
+            .map_or(0.0, |t| (t.service_s * (1.0 - self.beliefs.progress(t))).max(0.0))
     }
 
     /// This tick's state before any stage has written to it: active, at the UAV's pose,

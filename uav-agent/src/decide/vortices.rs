@@ -11,9 +11,13 @@ impl Agent {
     /// heard (those with a finite position, velocity and positive score); `gamma_gain` gives
     /// Γ units of m²/s. With `vortex = true` it adds the Lamb–Oseen velocity
     /// `v_θ,k = Γ_k/(2πr)·(1 − exp(−(r/r0)²))` of every neighbour within `5·r0`: tangential,
-    /// counter-clockwise for Γ > 0. Reads the neighbours' positions and published Γ_k;
-    /// returns the new velocity and Γ_i (to publish).
-    pub(super) fn vortices(&self, obs: &Observation<'_>, p: Vec2, phi: f64, mut v_new: Vec2) -> (Vec2, f64) {
+    /// counter-clockwise for Γ > 0. The paper's control is `v_new = v + Σ v_θ,k`: the sum is
+    /// an offset added once to the fluid velocity of this tick, never fed back into the
+    /// velocity the next fluid step starts from ([`Agent::decide`] removes it from the
+    /// measured velocity). Reads the neighbours' positions and published Γ_k; returns the
+    /// offset `Σ v_θ,k` and Γ_i (to publish).
+    pub(super) fn vortices(&self, obs: &Observation<'_>, p: Vec2, phi: f64) -> (Vec2, f64) {
+        let mut offset = Vec2::zeros();
         let fp = &self.params;
         let mut sum_c = self.capability.score();
         for k in obs.neighbours {
@@ -29,10 +33,10 @@ impl Agent {
             for k in obs.neighbours {
                 let xk = v2(k.pos[0], k.pos[1]);
                 if finite(xk) && k.gamma.is_finite() && (p - xk).norm() < 5.0 * fp.r0 {
-                    v_new += field::vortex_velocity(p, xk, k.gamma, fp.r0);
+                    offset += field::vortex_velocity(p, xk, k.gamma, fp.r0);
                 }
             }
         }
-        (v_new, gamma)
+        (offset, gamma)
     }
 }
