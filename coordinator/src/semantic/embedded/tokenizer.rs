@@ -1,0 +1,230 @@
+//! Tokens: lower-cased words, numbers, punctuation, and explicit coordinate pairs.
+
+/// A token of the instruction.
+#[derive(Clone, Debug, PartialEq)]
+pub(super) enum Tok {
+    /// A lower-case word (letters, digits, inner apostrophes; `5th` is a word).
+    W(String),
+    /// A number.
+    N(f64),
+    /// One punctuation character.
+    P(char),
+    /// An explicit coordinate pair.
+    C(f64, f64),
+}
+
+/// Ordinal words to their numeric form ("fifth" → "5th").
+pub(super) fn ordinal_word(w: &str) -> Option<&'static str> {
+    const WORDS: [&str; 20] = [
+        "first",
+        "second",
+        "third",
+        "fourth",
+        "fifth",
+        "sixth",
+        "seventh",
+        "eighth",
+        "ninth",
+        "tenth",
+        "eleventh",
+        "twelfth",
+        "thirteenth",
+        "fourteenth",
+        "fifteenth",
+        "sixteenth",
+        "seventeenth",
+        "eighteenth",
+        "nineteenth",
+        "twentieth",
+    ];
+    const NUMS: [&str; 20] = [
+        "1st", "2nd", "3rd", "4th", "5th", "6th", "7th", "8th", "9th", "10th", "11th", "12th", "13th", "14th", "15th",
+        "16th", "17th", "18th", "19th", "20th",
+    ];
+    WORDS.iter().position(|x| *x == w).and_then(|i| NUMS.get(i).copied())
+}
+
+pub(super) fn normalize_word(w: String) -> String {
+    if let Some(o) = ordinal_word(&w) {
+        return o.to_owned();
+    }
+    match w.as_str() {
+        "harbour" => "harbor".to_owned(),
+        "dont" | "do'nt" => "don't".to_owned(),
+        "pls" => "please".to_owned(),
+        _ => w,
+    }
+}
+
+/// Words after which a full stop is an abbreviation, not the end of a sentence.
+pub(super) fn is_abbreviation(w: &str) -> bool {
+    matches!(w, "st" | "ave" | "av" | "str" | "rd" | "blvd" | "approx" | "dr" | "mr" | "mrs" | "ms" | "no")
+}
+
+/// Lower-cased tokens of `text`; never panics.
+pub(super) fn tokenize(text: &str) -> Vec<Tok> {
+    let mut chars: Vec<char> = Vec::with_capacity(text.len());
+    for c in text.chars() {
+        let c = match c {
+            '\u{2018}' | '\u{2019}' | '`' | '\u{b4}' => '\'',
+            '\u{2010}'..='\u{2015}' | '\u{2212}' => '-',
+            '\u{201c}' | '\u{201d}' => '"',
+            _ => c,
+        };
+        chars.extend(c.to_lowercase());
+    }
+    let at = |i: usize| chars.get(i).copied().unwrap_or(' ');
+    let mut out = Vec::new();
+    let n = chars.len();
+    let mut i = 0;
+    while i < n {
+        let c = at(i);
+        let minus = c == '-' && at(i + 1).is_ascii_digit() && (i == 0 || !at(i - 1).is_alphanumeric());
+        if c.is_ascii_digit() || minus {
+            let start = i;
+            if minus {
+                i += 1;
+            }
+            while i < n && at(i).is_ascii_digit() {
+                i += 1;
+            }
+            if at(i) == '.' && at(i + 1).is_ascii_digit() {
+                i += 1;
+                while i < n && at(i).is_ascii_digit() {
+                    i += 1;
+                }
+            }
+            let num: String = chars.get(start..i).unwrap_or_default().iter().collect();
+            let ls = i;
+            while i < n && at(i).is_alphabetic() {
+                i += 1;
+            }
+            let letters: String = chars.get(ls..i).unwrap_or_default().iter().collect();
+            let ordinal = matches!(letters.as_str(), "st" | "nd" | "rd" | "th");
+            if ordinal && !minus && !num.contains('.') {
+                out.push(Tok::W(num + &letters));
+            } else {
+                if let Ok(v) = num.parse::<f64>() {
+                    out.push(Tok::N(v));
+                }
+                if !letters.is_empty() {
+                    out.push(Tok::W(normalize_word(letters)));
+                }
+            }
+            continue;
+        }
+        if c.is_alphanumeric() {
+            let start = i;
+            while i < n && (at(i).is_alphanumeric() || (at(i) == '\'' && at(i + 1).is_alphabetic())) {
+                i += 1;
+            }
+            let w: String = chars.get(start..i).unwrap_or_default().iter().collect();
+            out.push(Tok::W(normalize_word(w)));
+            continue;
+        }
+        i += 1;
+        if c.is_whitespace() || c == '\'' || c == '"' {
+            continue;
+        }
+        // "north-west", "fire-station", "high-priority": a hyphen inside a word is a space.
+        if c == '-' && i >= 2 && at(i - 2).is_alphanumeric() && at(i).is_alphanumeric() {
+            continue;
+        }
+        if c == '.'
+            && let Some(Tok::W(w)) = out.last()
+            && is_abbreviation(w)
+        {
+            continue;
+        }
+        out.push(Tok::P(c));
+    }
+    out
+}
+
+pub(super) fn is_p(t: Option<&Tok>, set: &[char]) -> bool {
+    matches!(t, Some(Tok::P(c)) if set.contains(c))
+}
+
+pub(super) fn is_w(t: Option<&Tok>, set: &[&str]) -> bool {
+    matches!(t, Some(Tok::W(w)) if set.contains(&w.as_str()))
+}
+
+pub(super) fn num(t: Option<&Tok>) -> Option<f64> {
+    match t {
+        Some(Tok::N(v)) => Some(*v),
+        _ => None,
+    }
+}
+
+/// A coordinate pair starting at `i`: `(x, y, tokens used)`.
+pub(super) fn coord_at(t: &[Tok], i: usize) -> Option<(f64, f64, usize)> {
+    let mut j = i;
+    // "x=420 y=615", "x 420, y 615", "x: 420 and y: 615"
+    if is_w(t.get(j), &["x"]) {
+        j += 1;
+        if is_p(t.get(j), &['=', ':']) {
+            j += 1;
+        }
+        let a = num(t.get(j))?;
+        j += 1;
+        if is_p(t.get(j), &[',', ';']) {
+            j += 1;
+        }
+        if is_w(t.get(j), &["and"]) {
+            j += 1;
+        }
+        if !is_w(t.get(j), &["y"]) {
+            return None;
+        }
+        j += 1;
+        if is_p(t.get(j), &['=', ':']) {
+            j += 1;
+        }
+        let b = num(t.get(j))?;
+        return Some((a, b, j + 1 - i));
+    }
+    // "(420, 615)", "[420 615]"
+    let paren = is_p(t.get(j), &['(', '[']);
+    if paren {
+        j += 1;
+    }
+    let a = num(t.get(j))?;
+    j += 1;
+    if is_p(t.get(j), &[',', ';', '/']) {
+        j += 1;
+    }
+    let b = num(t.get(j))?;
+    j += 1;
+    if paren && is_p(t.get(j), &[')', ']']) {
+        j += 1;
+    }
+    Some((a, b, j - i))
+}
+
+pub(super) fn extract_coords(t: Vec<Tok>) -> Vec<Tok> {
+    let mut out = Vec::with_capacity(t.len());
+    let mut i = 0;
+    while i < t.len() {
+        if let Some((x, y, len)) = coord_at(&t, i) {
+            out.push(Tok::C(x, y));
+            i += len.max(1);
+            continue;
+        }
+        if let Some(tok) = t.get(i) {
+            out.push(tok.clone());
+        }
+        i += 1;
+    }
+    out
+}
+
+pub(super) fn words_at(t: &[Tok], i: usize, k: usize) -> Option<Vec<&str>> {
+    let mut v = Vec::with_capacity(k);
+    for tok in t.get(i..i + k)? {
+        match tok {
+            Tok::W(w) => v.push(w.as_str()),
+            _ => return None,
+        }
+    }
+    Some(v)
+}
