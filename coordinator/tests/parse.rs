@@ -159,3 +159,42 @@ fn a_failing_llm_falls_back_to_the_embedded_parser_when_configured() {
         .expect("spawn");
     assert_eq!(out.status.code(), Some(1));
 }
+
+#[test]
+fn a_number_is_read_whole_or_the_instruction_is_bad_input_naming_the_token() {
+    let sut = json_of(&coordfield(&["parse", "--json", "inspect (1e2, 5)"]));
+    assert_eq!(sut["tasks"][0]["x"], 100.0);
+    assert_eq!(sut["tasks"][0]["y"], 5.0);
+    for (text, token) in [("inspect (0x1F4, 5)", "0x1F4"), ("inspect (NaN, 5)", "NaN"), ("inspect (inf, 5)", "inf")] {
+        let out = coordfield(&["parse", "--json", text]);
+        assert_eq!(out.status.code(), Some(2), "{text}");
+        assert!(out.stdout.is_empty(), "{text}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(&format!("\"{token}\"")) && err.lines().count() == 1, "{text}: {err}");
+    }
+}
+
+#[test]
+fn a_scenario_file_instruction_goes_through_the_same_number_reader() {
+    let dir = std::env::temp_dir().join(format!("cf-parse-number-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let default = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios/default.toml"))
+        .expect("default scenario");
+    let scenario = dir.join("hex.toml");
+    let text = format!("{default}\n[[instruction]]\nat_s = 5.0\ntext = \"Inspect (0x1F4, 5)\"\n");
+    std::fs::write(&scenario, text).expect("write scenario");
+    let out = coordfield(&[
+        "run",
+        "--mode",
+        "inproc",
+        "--duration",
+        "10",
+        "--scenario",
+        &scenario.display().to_string(),
+        "--out",
+        &dir.join("out").display().to_string(),
+    ]);
+    let _ = std::fs::remove_dir_all(&dir);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("\"0x1F4\""), "{}", String::from_utf8_lossy(&out.stderr));
+}

@@ -70,12 +70,21 @@ pub enum ParseError {
     #[error("no task in the instruction")]
     NoTask,
     /// The instruction names a point outside the map.
-    #[error("({x}, {y}) is outside the map")]
+    #[error("({}, {}) is outside the map", show_coord(*.x), show_coord(*.y))]
     OutsideMap {
         /// East coordinate as written (m).
         x: f64,
         /// North coordinate as written (m).
         y: f64,
+    },
+    /// A token looks like a number but is not one the parser reads (hexadecimal, `NaN`,
+    /// `inf`, a value that is not finite, two decimal points): never read in part.
+    #[error("{token:?} is not a number the parser reads ({reason})")]
+    BadNumber {
+        /// The token as written.
+        token: String,
+        /// Why it is not read.
+        reason: String,
     },
     /// More tasks than one instruction may produce.
     #[error("{n} tasks in one instruction, at most {max} are allowed")]
@@ -96,6 +105,11 @@ pub enum ParseError {
     /// The backend failed (network, protocol, a reply that is not data).
     #[error("backend failure: {0}")]
     Backend(String),
+}
+
+/// A coordinate for a message: as written, in scientific notation when huge (`1e308`).
+fn show_coord(v: f64) -> String {
+    if v.is_finite() && v.abs() >= 1e9 { format!("{v:e}") } else { format!("{v}") }
 }
 
 /// A way to turn text into tasks. Implementations need not validate: [`parse_with`] does.

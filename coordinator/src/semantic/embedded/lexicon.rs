@@ -26,6 +26,7 @@ impl Lexicon {
         let mut add = |list: &[&str], lex: Lex| {
             for p in list {
                 let words: Vec<String> = tokenize(p)
+                    .unwrap_or_default()
                     .into_iter()
                     .filter_map(|t| match t {
                         Tok::W(w) => Some(w),

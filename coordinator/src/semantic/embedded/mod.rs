@@ -4,7 +4,10 @@
 //! Pipeline:
 //! 1. **Tokens**: lower-cased words, numbers, punctuation; explicit coordinate pairs in every
 //!    common form (`(420, 615)`, `420,615`, `x=420 y=615`, `x 420 y 615`,
-//!    `coordinates 420 615`, `420/615`) become one coordinate token.
+//!    `coordinates 420 615`, `420/615`) become one coordinate token. Every number is read
+//!    whole by one reader (`number.rs`: signs, decimals, `.5`, exponents, thousands
+//!    separators where unambiguous) or the instruction is bad input naming the token
+//!    ([`ParseError::BadNumber`]: `0x1F4`, `NaN`, `inf`, `1.2.3`).
 //! 2. **Symbols**: at each position the longest known phrase wins, tried in this order:
 //!    coordinates, gazetteer landmarks (fuzzy: Damerau–Levenshtein ≤ 2 for names of 8 letters
 //!    or more, ≤ 1 for 5–7, exact below), intersections and roads (`5th avenue & oak street`,
@@ -27,6 +30,7 @@
 mod clauses;
 mod guards;
 mod lexicon;
+mod number;
 mod places;
 #[cfg(test)]
 mod tests;
@@ -75,7 +79,9 @@ impl Embedded {
         if text.len() > MAX_INPUT_BYTES {
             return Err(ParseError::BadField { field: "text", reason: format!("longer than {MAX_INPUT_BYTES} bytes") });
         }
-        let toks = extract_coords(tokenize(text));
+        let toks = extract_coords(
+            tokenize(text).map_err(|e| ParseError::BadNumber { token: e.token, reason: e.reason.to_owned() })?,
+        );
         let s = self.size;
         for t in &toks {
             if let Tok::C(x, y) = t

@@ -1,5 +1,7 @@
 //! Tokens: lower-cased words, numbers, punctuation, and explicit coordinate pairs.
 
+use super::number::{NumberError, not_a_number, read_number, starts_number};
+
 /// A token of the instruction.
 #[derive(Clone, Debug, PartialEq)]
 pub(super) enum Tok {
@@ -61,9 +63,12 @@ pub(super) fn is_abbreviation(w: &str) -> bool {
     matches!(w, "st" | "ave" | "av" | "str" | "rd" | "blvd" | "approx" | "dr" | "mr" | "mrs" | "ms" | "no")
 }
 
-/// Lower-cased tokens of `text`; never panics.
-pub(super) fn tokenize(text: &str) -> Vec<Tok> {
+/// Lower-cased tokens of `text`, every number read whole ([`read_number`]), or the first token
+/// that looks like a number but is not one; never panics.
+pub(super) fn tokenize(text: &str) -> Result<Vec<Tok>, NumberError> {
     let mut chars: Vec<char> = Vec::with_capacity(text.len());
+    // The characters as written, aligned with `chars` ('\0' where lower-casing added one).
+    let mut orig: Vec<char> = Vec::with_capacity(text.len());
     for c in text.chars() {
         let c = match c {
             '\u{2018}' | '\u{2019}' | '`' | '\u{b4}' => '\'',
@@ -71,7 +76,10 @@ pub(super) fn tokenize(text: &str) -> Vec<Tok> {
             '\u{201c}' | '\u{201d}' => '"',
             _ => c,
         };
-        chars.extend(c.to_lowercase());
+        for (k, l) in c.to_lowercase().enumerate() {
+            chars.push(l);
+            orig.push(if k == 0 { c } else { '\0' });
+        }
     }
     let at = |i: usize| chars.get(i).copied().unwrap_or(' ');
     let mut out = Vec::new();
@@ -79,34 +87,23 @@ pub(super) fn tokenize(text: &str) -> Vec<Tok> {
     let mut i = 0;
     while i < n {
         let c = at(i);
-        let minus = c == '-' && at(i + 1).is_ascii_digit() && (i == 0 || !at(i - 1).is_alphanumeric());
-        if c.is_ascii_digit() || minus {
-            let start = i;
-            if minus {
-                i += 1;
-            }
-            while i < n && at(i).is_ascii_digit() {
-                i += 1;
-            }
-            if at(i) == '.' && at(i + 1).is_ascii_digit() {
-                i += 1;
-                while i < n && at(i).is_ascii_digit() {
-                    i += 1;
-                }
-            }
-            let num: String = chars.get(start..i).unwrap_or_default().iter().collect();
+        if starts_number(&chars, i) {
+            // One coordinate on its own: the second of an opened pair, or `x=`, `y:`.
+            let single = matches!(out.as_slice(), [.., Tok::N(_), Tok::P(',')])
+                || matches!(out.as_slice(), [.., Tok::W(w)] | [.., Tok::W(w), Tok::P('=' | ':')] if w == "x" || w == "y");
+            let num = read_number(&chars, &orig, i, single)?;
+            let digits: String = chars.get(i..num.end).unwrap_or_default().iter().collect();
+            i = num.end;
             let ls = i;
             while i < n && at(i).is_alphabetic() {
                 i += 1;
             }
             let letters: String = chars.get(ls..i).unwrap_or_default().iter().collect();
             let ordinal = matches!(letters.as_str(), "st" | "nd" | "rd" | "th");
-            if ordinal && !minus && !num.contains('.') {
-                out.push(Tok::W(num + &letters));
+            if ordinal && num.plain {
+                out.push(Tok::W(digits + &letters));
             } else {
-                if let Ok(v) = num.parse::<f64>() {
-                    out.push(Tok::N(v));
-                }
+                out.push(Tok::N(num.value));
                 if !letters.is_empty() {
                     out.push(Tok::W(normalize_word(letters)));
                 }
@@ -117,6 +114,9 @@ pub(super) fn tokenize(text: &str) -> Vec<Tok> {
             let start = i;
             while i < n && (at(i).is_alphanumeric() || (at(i) == '\'' && at(i + 1).is_alphabetic())) {
                 i += 1;
+            }
+            if let Some(e) = not_a_number(&chars, &orig, start, i) {
+                return Err(e);
             }
             let w: String = chars.get(start..i).unwrap_or_default().iter().collect();
             out.push(Tok::W(normalize_word(w)));
@@ -138,7 +138,7 @@ pub(super) fn tokenize(text: &str) -> Vec<Tok> {
         }
         out.push(Tok::P(c));
     }
-    out
+    Ok(out)
 }
 
 pub(super) fn is_p(t: Option<&Tok>, set: &[char]) -> bool {

@@ -1,17 +1,32 @@
 //! Unit tests of the embedded parser, and its scores on the dev and test splits.
 #![allow(clippy::unwrap_used)] // tests may panic on purpose
 
+mod numbers;
+
+use std::sync::OnceLock;
+
 use super::*;
 use crate::semantic::parse_with;
 use citymap::city::CityParams;
 
-fn city() -> City {
-    City::generate(&CityParams::default(), 1)
+/// The default city, seed 1 (the dataset's), and the parser over it, built once.
+fn fixture() -> &'static (City, Embedded) {
+    static F: OnceLock<(City, Embedded)> = OnceLock::new();
+    F.get_or_init(|| {
+        let c = City::generate(&CityParams::default(), 1);
+        let e = Embedded::new(&c);
+        (c, e)
+    })
 }
 
+fn city() -> City {
+    fixture().0.clone()
+}
+
+/// Parse and validate `text` over the seed-1 city.
 fn parse(text: &str) -> Result<Vec<ParsedTask>, ParseError> {
-    let c = city();
-    parse_with(&Embedded::new(&c), &c, text)
+    let (c, sut) = fixture();
+    parse_with(sut, c, text)
 }
 
 /// One scored dataset line: (id, text, expected tasks or None for a rejection).
