@@ -439,6 +439,17 @@ pub struct TaskSpec {
     /// Service needed (s); absent = the scenario's default.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub service_s: Option<f64>,
+    /// The free point the UAVs serve the task from when `(x, y)` lies inside a building
+    /// (the semantic parser sets it); absent = `(x, y)`. `x, y` stay as the user gave them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub service: Option<[f64; 2]>,
+}
+
+impl TaskSpec {
+    /// The point the task is served from: [`TaskSpec::service`], else `(x, y)`.
+    pub fn service_point(&self) -> [f64; 2] {
+        self.service.unwrap_or([self.x, self.y])
+    }
 }
 
 /// A timed instruction: its text, and (until the semantic parser is wired in, or to pin a
@@ -651,6 +662,14 @@ impl Scenario {
                     return bad(
                         "x",
                         format!("task ({}, {}) of \"{}\" lies outside the {size} m map", t.x, t.y, ins.text),
+                    );
+                }
+                if let Some([sx, sy]) = t.service
+                    && !(sx.is_finite() && sy.is_finite() && (0.0..=size).contains(&sx) && (0.0..=size).contains(&sy))
+                {
+                    return bad(
+                        "service",
+                        format!("service point ({sx}, {sy}) of \"{}\" lies outside the {size} m map", ins.text),
                     );
                 }
                 pos("radius", t.radius)?;

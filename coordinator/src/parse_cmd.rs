@@ -144,6 +144,13 @@ pub fn cmd_parse(args: ParseArgs) -> Result<()> {
                         t.radius,
                         t.weight
                     ));
+                    if let Some(s) = t.service {
+                        eprintln!(
+                            "coordfield: note: ({}, {}) lies inside a building; the UAVs serve it from the nearest free \
+                             point ({:.1}, {:.1})",
+                            t.x, t.y, s.service_x, s.service_y
+                        );
+                    }
                 }
             }
             Ok(())
@@ -159,7 +166,7 @@ pub struct ParseBenchArgs {
     /// Labeled dataset (JSONL, see coordinator/data/README.md).
     #[arg(long)]
     pub dataset: PathBuf,
-    /// Only the lines of this split (`dev` or `test`); all lines when absent.
+    /// Only the lines of this split (`dev`, `test` or `adversarial`); all lines when absent.
     #[arg(long)]
     pub split: Option<String>,
     /// Parser backend.

@@ -275,6 +275,7 @@ fn expected_crowd_and_vehicles() -> Vec<ParsedTask> {
             y: 750.0,
             radius: 250.0,
             weight: 0.75,
+            service: None,
         })
         .to_vec()
 }

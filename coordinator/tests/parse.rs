@@ -198,3 +198,59 @@ fn a_scenario_file_instruction_goes_through_the_same_number_reader() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("\"0x1F4\""), "{}", String::from_utf8_lossy(&out.stderr));
 }
+
+#[test]
+fn a_named_place_the_city_lacks_is_bad_input_naming_it_and_no_place_is_the_whole_city() {
+    for (text, name) in [
+        ("Inspect the traffic light at 14th Avenue & Ash Street", "14th Avenue"),
+        ("Track the vehicle near the Opera House", "Opera House"),
+    ] {
+        let out = coordfield(&["parse", text]);
+        assert_eq!(out.status.code(), Some(2), "{text}");
+        assert!(out.stdout.is_empty(), "{text}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(err.lines().count(), 1, "{text}: {err}");
+        assert!(err.contains(&format!("\"{name}\"")) && err.contains("coordfield map --gazetteer"), "{text}: {err}");
+    }
+    let sut = json_of(&coordfield(&["parse", "--json", "Patrol the city"]));
+    let t = &sut["tasks"][0];
+    assert_eq!((t["x"].as_f64(), t["y"].as_f64(), t["radius"].as_f64()), (Some(500.0), Some(500.0), Some(500.0)));
+}
+
+#[test]
+fn coordinates_inside_a_building_are_kept_and_the_service_point_is_shown_and_served() {
+    // (100, 100) lies inside the building of the block east of 1st Avenue (seed 1).
+    let sut = json_of(&coordfield(&["parse", "--json", "inspect (100, 100)"]));
+    let t = &sut["tasks"][0];
+    assert_eq!((t["x"].as_f64(), t["y"].as_f64()), (Some(100.0), Some(100.0)), "{t}");
+    let (sx, sy) = (t["service_x"].as_f64().expect("service_x"), t["service_y"].as_f64().expect("service_y"));
+    assert!((sx - 100.0).hypot(sy - 100.0) <= 40.0, "{t}");
+    let free = json_of(&coordfield(&["parse", "--json", "inspect (452, 615)"]));
+    assert!(free["tasks"][0].get("service_x").is_none(), "{free}");
+    let human = coordfield(&["parse", "inspect (100, 100)"]);
+    assert!(human.status.success());
+    assert!(String::from_utf8_lossy(&human.stderr).contains("inside a building"));
+    // The world serves it from the service point; the resolved scenario keeps both.
+    let dir = std::env::temp_dir().join(format!("cf-parse-service-{}", std::process::id()));
+    let out = coordfield(&[
+        "run",
+        "--mode",
+        "inproc",
+        "--uavs",
+        "4",
+        "--duration",
+        "5",
+        "--json",
+        "--instruction",
+        "inspect (100, 100)",
+        "--out",
+        &dir.display().to_string(),
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let tasks = std::fs::read_to_string(dir.join("tasks.csv")).expect("tasks.csv");
+    let scenario = std::fs::read_to_string(dir.join("scenario.toml")).expect("scenario.toml");
+    let _ = std::fs::remove_dir_all(&dir);
+    let row = tasks.lines().find(|l| l.contains(",inspection,point,instruction")).expect("the parsed task");
+    assert!(row.ends_with(&format!(",{sx:.1},{sy:.1}")), "{row}");
+    assert!(scenario.contains("x = 100.0") && scenario.contains("service = ["), "{scenario}");
+}

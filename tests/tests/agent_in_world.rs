@@ -118,6 +118,7 @@ fn inspection_at(p: Vec2, deadline_s: f64, service_s: f64) -> TaskSpec {
         weight: 0.5,
         deadline_s: Some(deadline_s),
         service_s: Some(service_s),
+        service: None,
     }
 }
 

@@ -344,7 +344,9 @@ pub fn release_spec(state: &mut WorldState, env: &Env, spec: &TaskSpec, origin: 
         return;
     }
     let t = state.t;
-    let anchor = v2(spec.x, spec.y);
+    // The free point the task is served from (the user's point may lie inside a building).
+    let [ax, ay] = spec.service_point();
+    let anchor = v2(ax, ay);
     let deadline = spec.deadline_s.unwrap_or(params.deadline_s);
     let (entity, pos) = bind_entity(state, env, spec, anchor, t + deadline);
     let min_sensing = |cap: usize| {
@@ -518,7 +520,17 @@ fn stage_events(state: &mut WorldState, env: &Env, dt: f64) {
             Origin::SignalFault => (TaskType::Inspection, Target::TrafficLight),
             _ => (TaskType::Tracking, Target::Vehicle),
         };
-        let spec = TaskSpec { kind, target, x, y, radius: 150.0, weight: ev.weight, deadline_s: None, service_s: None };
+        let spec = TaskSpec {
+            kind,
+            target,
+            x,
+            y,
+            radius: 150.0,
+            weight: ev.weight,
+            deadline_s: None,
+            service_s: None,
+            service: None,
+        };
         let before = state.tasks.len();
         release_spec(state, env, &spec, origin);
         if origin == Origin::SignalFault

@@ -139,7 +139,8 @@ pub fn spec_to_msg(p: &Pending, seq: u32, total: u32) -> TaskSpecMsg {
         target: p.spec.target.code(),
         _pad: [0; 6],
         release_s: p.release_s,
-        pos: [p.spec.x, p.spec.y],
+        // The world needs only the point it serves the task from.
+        pos: p.spec.service_point(),
         radius: p.spec.radius,
         weight: p.spec.weight,
         deadline_s: p.spec.deadline_s.unwrap_or(0.0),
@@ -221,6 +222,7 @@ pub fn msg_to_spec(m: &TaskSpecMsg, map_size: f64) -> Result<Pending, WireError>
             weight,
             deadline_s: optional("deadline_s", m.deadline_s)?,
             service_s: optional("service_s", m.service_s)?,
+            service: None,
         },
     })
 }
@@ -261,6 +263,7 @@ mod tests {
                 weight: 0.75,
                 deadline_s: Some(200.0),
                 service_s: None,
+                service: None,
             },
         }
     }
@@ -270,6 +273,15 @@ mod tests {
         let sut = pending();
         let back = msg_to_spec(&spec_to_msg(&sut, 0, 1), 1000.0).expect("valid");
         assert_eq!(back, sut);
+    }
+
+    #[test]
+    fn a_spec_with_a_service_point_reaches_the_world_as_that_point() {
+        let mut sut = pending();
+        sut.spec.service = Some([760.0, 520.0]);
+        let back = msg_to_spec(&spec_to_msg(&sut, 0, 1), 1000.0).expect("valid");
+        assert_eq!((back.spec.x, back.spec.y), (760.0, 520.0));
+        assert_eq!(back.spec.service_point(), sut.spec.service_point());
     }
 
     #[test]

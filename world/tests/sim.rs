@@ -90,6 +90,7 @@ fn spec(kind: TaskType, target: Target, at: Vec2, radius: f64, deadline_s: f64, 
         weight: 0.5,
         deadline_s: Some(deadline_s),
         service_s: Some(service_s),
+        service: None,
     }
 }
 
@@ -349,6 +350,22 @@ fn an_inspection_task_with_no_uav_nearby_never_completes_and_expires_at_its_dead
     assert_eq!(task.first_service_t, None);
     let summary = sim::summary(&state, &env);
     assert_eq!((summary.tasks_completed, summary.tasks_expired), (0, 1), "{summary:?}");
+}
+
+#[test]
+fn a_task_is_served_from_its_service_point_not_from_the_user_s_point_inside_a_building() {
+    let (env, mut state) = start(quiet_scenario(4));
+    let inside = env.city.buildings[0].centre();
+    assert!(!env.city.is_free(inside));
+    // A service point far from the user's point shows which one the world uses.
+    let elsewhere = loneliest_intersection(&state, &env.city);
+    let mut s = spec(TaskType::Inspection, Target::Point, inside, 20.0, 50.0, 1.0);
+    s.service = Some([elsewhere.x, elsewhere.y]);
+    let sut = release(&mut state, &env, &s);
+    assert_eq!(state.tasks[sut].pos, elsewhere);
+    s.service = None;
+    let sut = release(&mut state, &env, &s);
+    assert_eq!(state.tasks[sut].pos, env.city.nearest_free(inside));
 }
 
 #[test]

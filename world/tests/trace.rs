@@ -20,6 +20,7 @@ fn inspection(at: f64, x: f64, y: f64, deadline: f64) -> Pending {
             weight: 0.8,
             deadline_s: Some(deadline),
             service_s: None,
+            service: None,
         },
     }
 }

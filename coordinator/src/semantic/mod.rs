@@ -24,7 +24,8 @@ pub const MAX_TASKS: usize = 16;
 pub const MAX_INPUT_BYTES: usize = 4096;
 
 /// One task read from an instruction, serialised with the CONTRACT.md keys
-/// `type, target, x, y, radius, weight`.
+/// `type, target, x, y, radius, weight`, and `service_x, service_y` when the UAVs serve it
+/// from another point than `x, y`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct ParsedTask {
     /// Patrol, tracking or inspection.
@@ -32,18 +33,32 @@ pub struct ParsedTask {
     pub kind: TaskType,
     /// What the task is about (patrol tasks always have [`Target::Area`]).
     pub target: Target,
-    /// Anchor, map metres east of the south-west corner.
+    /// Anchor as the user gave it, map metres east of the south-west corner.
     pub x: f64,
-    /// Anchor, map metres north of the south-west corner.
+    /// Anchor as the user gave it, map metres north of the south-west corner.
     pub y: f64,
     /// Extent around the anchor (m).
     pub radius: f64,
     /// Priority weight in (0, 1] (DESIGN.md §4 levels: 0.25, 0.5, 0.75, 1.0).
     pub weight: f64,
+    /// The free point the UAVs serve the task from, when `(x, y)` lies inside a building
+    /// (set by [`validate::validate`]; `None`: served from `(x, y)`).
+    #[serde(flatten, skip_serializing_if = "Option::is_none")]
+    pub service: Option<ServicePoint>,
+}
+
+/// The point a task is served from, serialised as the keys `service_x`, `service_y`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct ServicePoint {
+    /// Map metres east of the south-west corner.
+    pub service_x: f64,
+    /// Map metres north of the south-west corner.
+    pub service_y: f64,
 }
 
 impl ParsedTask {
-    /// The task as the world's [`TaskSpec`] (scenario defaults for deadline and service).
+    /// The task as the world's [`TaskSpec`] (scenario defaults for deadline and service
+    /// time); the world serves it from the service point.
     pub fn to_spec(&self) -> TaskSpec {
         TaskSpec {
             kind: self.kind,
@@ -54,6 +69,7 @@ impl ParsedTask {
             weight: self.weight,
             deadline_s: None,
             service_s: None,
+            service: self.service.map(|s| [s.service_x, s.service_y]),
         }
     }
 }
@@ -85,6 +101,13 @@ pub enum ParseError {
         token: String,
         /// Why it is not read.
         reason: String,
+    },
+    /// The instruction names a place this city does not have (a landmark, road or
+    /// intersection missing from the gazetteer, or a misspelling too far from every name).
+    #[error("no place called {name:?} on this city's map (`coordfield map --gazetteer` lists its places)")]
+    UnknownPlace {
+        /// The name as written.
+        name: String,
     },
     /// More tasks than one instruction may produce.
     #[error("{n} tasks in one instruction, at most {max} are allowed")]

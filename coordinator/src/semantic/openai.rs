@@ -635,7 +635,15 @@ pub fn decode_tasks(payload: Value) -> Result<Vec<ParsedTask>, ParseError> {
                 });
             }
         };
-        out.push(ParsedTask { kind, target, x: raw.x, y: raw.y, radius: raw.radius, weight: raw.weight });
+        out.push(ParsedTask {
+            kind,
+            target,
+            x: raw.x,
+            y: raw.y,
+            radius: raw.radius,
+            weight: raw.weight,
+            service: None,
+        });
     }
     Ok(out)
 }

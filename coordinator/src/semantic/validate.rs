@@ -8,9 +8,10 @@
 //!   target ([`ParseError::BadField`]);
 //! - `x` and `y` are finite and inside `[0, size]` of the map, else the instruction named a
 //!   place outside the map ([`ParseError::OutsideMap`], bad input);
-//! - an anchor inside a building is moved to [`City::nearest_free`] (the closest point just
-//!   outside the building's nearest wall): the task is about the place, and UAVs fly beside,
-//!   not inside, buildings;
+//! - an anchor inside a building keeps `x, y` as given (the user's point, for reports) and gets
+//!   a service point, [`City::nearest_free`] (the closest point just outside the building's
+//!   nearest wall): the task is about the place, and UAVs serve it from beside, not inside, the
+//!   building;
 //! - `weight` is finite and in (0, 1];
 //! - `radius` is finite and positive; one larger than the map's edge is clamped to it.
 
@@ -18,7 +19,7 @@ use citymap::city::City;
 use citymap::geom::v2;
 use citymap::scenario::{Target, TaskType};
 
-use super::{MAX_TASKS, ParseError, ParsedTask};
+use super::{MAX_TASKS, ParseError, ParsedTask, ServicePoint};
 
 /// True when a task of type `kind` may have target `target`.
 pub fn allowed(kind: TaskType, target: Target) -> bool {
@@ -32,8 +33,8 @@ pub fn allowed(kind: TaskType, target: Target) -> bool {
 }
 
 /// Check and normalise `tasks` against `city` (see the module documentation for the rules).
-/// Returns the tasks, anchors moved out of buildings and radii clamped, or the first reason
-/// the set is not acceptable.
+/// Returns the tasks, with service points for anchors inside buildings and radii clamped, or
+/// the first reason the set is not acceptable.
 pub fn validate(city: &City, tasks: Vec<ParsedTask>) -> Result<Vec<ParsedTask>, ParseError> {
     if tasks.is_empty() {
         return Err(ParseError::NoTask);
@@ -68,11 +69,10 @@ pub fn validate(city: &City, tasks: Vec<ParsedTask>) -> Result<Vec<ParsedTask>, 
         }
         t.radius = t.radius.min(size);
         let p = v2(t.x, t.y);
-        if !city.is_free(p) {
+        t.service = (!city.is_free(p)).then(|| {
             let q = city.nearest_free(p);
-            t.x = q.x;
-            t.y = q.y;
-        }
+            ServicePoint { service_x: q.x, service_y: q.y }
+        });
         out.push(t);
     }
     Ok(out)
@@ -89,7 +89,7 @@ mod tests {
     }
 
     fn task(kind: TaskType, target: Target, x: f64, y: f64) -> ParsedTask {
-        ParsedTask { kind, target, x, y, radius: 30.0, weight: 0.5 }
+        ParsedTask { kind, target, x, y, radius: 30.0, weight: 0.5, service: None }
     }
 
     #[test]
@@ -153,13 +153,25 @@ mod tests {
     }
 
     #[test]
-    fn a_point_inside_a_building_moves_to_the_nearest_free_point() {
+    fn a_point_inside_a_building_keeps_its_coordinates_and_is_served_from_the_nearest_free_point() {
         let sut = city();
         let b = sut.buildings[0];
         let c = b.centre();
         let out = validate(&sut, vec![task(TaskType::Inspection, Target::Point, c.x, c.y)]).unwrap();
-        let q = v2(out[0].x, out[0].y);
+        assert_eq!((out[0].x, out[0].y), (c.x, c.y));
+        let s = out[0].service.unwrap();
+        let q = v2(s.service_x, s.service_y);
         assert!(sut.is_free(q));
         assert!((q - c).norm() <= 40.0);
+        let json = serde_json::to_value(out[0]).unwrap();
+        assert_eq!((json["x"].as_f64(), json["service_x"].as_f64()), (Some(c.x), Some(q.x)));
+    }
+
+    #[test]
+    fn a_point_in_free_space_has_no_service_point_and_no_service_keys() {
+        let out = validate(&city(), vec![task(TaskType::Inspection, Target::Point, 50.0, 500.0)]).unwrap();
+        assert_eq!(out[0].service, None);
+        let json = serde_json::to_value(out[0]).unwrap();
+        assert!(json.get("service_x").is_none() && json.get("service_y").is_none(), "{json}");
     }
 }

@@ -21,7 +21,8 @@ pub(super) enum Sym {
 /// One item of a clause, in order.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(super) enum Item {
-    Target(Target),
+    /// A target, with the count written before it ("two pedestrians"), if any.
+    Target(Target, Option<usize>),
     Loc(Loc),
     There,
     AreaWord,
@@ -31,6 +32,9 @@ pub(super) enum Item {
 #[derive(Clone, Debug, Default)]
 pub(super) struct Clause {
     pub(super) verb: Option<TaskType>,
+    /// The verb is generic ("keep an eye on", "watch", "look at"): each task takes its type
+    /// from its target (`verb` then only marks the clause as having a verb).
+    pub(super) generic: bool,
     pub(super) negated: bool,
     pub(super) question: bool,
     pub(super) items: Vec<Item>,
@@ -51,9 +55,9 @@ pub(super) struct Clause {
 /// It brings its targets, its places (only to a clause that has none) and its priority.
 /// Returns the verb clauses and the priority of the instruction's opening ("Urgent: …").
 pub(super) fn merge(clauses: Vec<Clause>) -> (Vec<Clause>, Option<f64>) {
-    pub(super) fn absorb(into: &mut Clause, from: Clause, front: bool) {
+    fn absorb(into: &mut Clause, from: Clause, front: bool) {
         let has_loc = into.items.iter().any(|i| matches!(i, Item::Loc(_)));
-        let has_target = from.items.iter().any(|i| matches!(i, Item::Target(_)));
+        let has_target = from.items.iter().any(|i| matches!(i, Item::Target(..)));
         let list = from.list_like;
         let items: Vec<Item> =
             from.items.into_iter().filter(|i| has_target || !has_loc || list || !matches!(i, Item::Loc(_))).collect();
@@ -64,7 +68,7 @@ pub(super) fn merge(clauses: Vec<Clause>) -> (Vec<Clause>, Option<f64>) {
         } else {
             into.items.extend(items);
         }
-        into.prio = into.prio.or(from.prio);
+        into.prio = highest(into.prio, from.prio);
         into.suspect |= from.suspect;
     }
     let mut out: Vec<Clause> = Vec::new();
@@ -80,7 +84,7 @@ pub(super) fn merge(clauses: Vec<Clause>) -> (Vec<Clause>, Option<f64>) {
             let mut c = c;
             for p in pending.drain(..).rev() {
                 if out.is_empty() {
-                    global = global.or(p.prio);
+                    global = highest(global, p.prio);
                 }
                 absorb(&mut c, p, true);
             }
@@ -104,24 +108,91 @@ pub(super) fn merge(clauses: Vec<Clause>) -> (Vec<Clause>, Option<f64>) {
     (out, global)
 }
 
+/// Number words that count targets ("two pedestrians").
+const COUNT_WORDS: [&str; 20] = [
+    "one",
+    "two",
+    "three",
+    "four",
+    "five",
+    "six",
+    "seven",
+    "eight",
+    "nine",
+    "ten",
+    "eleven",
+    "twelve",
+    "thirteen",
+    "fourteen",
+    "fifteen",
+    "sixteen",
+    "seventeen",
+    "eighteen",
+    "nineteen",
+    "twenty",
+];
+
+/// The count written before the target at `k` ("track two pedestrians", "the 4 traffic lights",
+/// "three red trucks"): a number or a number word, at most two other words before the target.
+fn count_before(syms: &[Sym], k: usize) -> Option<usize> {
+    let mut j = k;
+    for _ in 0..3 {
+        j = j.checked_sub(1)?;
+        match syms.get(j)? {
+            Sym::Num(v) if v.fract() == 0.0 && *v >= 1.0 => {
+                return Some(if *v >= usize::MAX as f64 { usize::MAX } else { *v as usize });
+            }
+            Sym::Word(w) => {
+                if let Some(n) = COUNT_WORDS.iter().position(|c| c == w) {
+                    return Some(n + 1);
+                }
+                if matches!(w.as_str(), "and" | "or" | "of" | "at" | "near" | "on" | "in" | "by") {
+                    return None;
+                }
+            }
+            _ => return None,
+        }
+    }
+    None
+}
+
+/// The higher of two priority levels (when several appear, the highest wins).
+pub(super) fn highest(a: Option<f64>, b: Option<f64>) -> Option<f64> {
+    match (a, b) {
+        (Some(a), Some(b)) => Some(a.max(b)),
+        (a, b) => a.or(b),
+    }
+}
+
+/// A target class with how many of it a group asks for (`None`: not counted, one task).
+pub(super) type Counted = (Target, Option<usize>);
+
 /// Group a clause's items: targets gather until a place follows; places attach to the
 /// current targets; a target after a place starts a new group. Places before any target go
 /// to the first group; a group with no place takes the places of the group before it.
-pub(super) fn groups(items: &[Item]) -> Vec<(Vec<Target>, Vec<Loc>, bool)> {
-    let mut out: Vec<(Vec<Target>, Vec<Loc>, bool)> = Vec::new();
-    let mut targets: Vec<Target> = Vec::new();
+/// Targets of one class in one group are one target; their counts add up ("two cars and
+/// three trucks" is five vehicles; an uncounted mention next to a counted one counts one).
+pub(super) fn groups(items: &[Item]) -> Vec<(Vec<Counted>, Vec<Loc>, bool)> {
+    let mut out: Vec<(Vec<Counted>, Vec<Loc>, bool)> = Vec::new();
+    let mut targets: Vec<Counted> = Vec::new();
     let mut locs: Vec<Loc> = Vec::new();
     let mut area = false;
     let mut leading: Vec<Loc> = Vec::new();
     for it in items {
         match it {
-            Item::Target(t) => {
+            Item::Target(t, n) => {
                 if !locs.is_empty() {
                     out.push((std::mem::take(&mut targets), std::mem::take(&mut locs), area));
                     area = false;
                 }
-                if !targets.contains(t) {
-                    targets.push(*t);
+                match targets.iter_mut().find(|(c, _)| c == t) {
+                    Some((_, m)) => {
+                        *m = match (*m, *n) {
+                            (None, None) => None,
+                            (a, b) => Some(a.unwrap_or(1).saturating_add(b.unwrap_or(1))),
+                        }
+                    }
+                    None => targets.push((*t, *n)),
                 }
             }
             Item::Loc(l) => {
@@ -164,17 +235,23 @@ pub(super) fn groups(items: &[Item]) -> Vec<(Vec<Target>, Vec<Loc>, bool)> {
 }
 
 impl Embedded {
-    pub(super) fn symbols(&self, t: &[Tok]) -> Vec<Sym> {
+    /// The symbols of the tokens, each with the index of its first token.
+    pub(super) fn symbols(&self, t: &[Tok]) -> (Vec<Sym>, Vec<usize>) {
         let mut out = Vec::with_capacity(t.len());
+        let mut starts = Vec::with_capacity(t.len());
         let mut i = 0;
         while i < t.len() {
+            starts.push(i);
             if let Some(Tok::C(x, y)) = t.get(i) {
                 out.push(Sym::Loc(Loc { x: *x, y: *y, r: COORD_RADIUS, kind: LocKind::Coord }));
                 i += 1;
                 continue;
             }
-            if let Some((loc, len)) =
-                self.landmark_at(t, i).or_else(|| self.road_at(t, i)).or_else(|| self.compass_at(t, i))
+            if let Some((loc, len)) = self
+                .relative_at(t, i)
+                .or_else(|| self.landmark_at(t, i))
+                .or_else(|| self.road_at(t, i))
+                .or_else(|| self.compass_at(t, i))
             {
                 out.push(Sym::Loc(loc));
                 i += len.max(1);
@@ -197,7 +274,7 @@ impl Embedded {
             });
             i += 1;
         }
-        out
+        (out, starts)
     }
 
     /// Split the symbols into clauses and analyse each.
@@ -219,12 +296,14 @@ impl Embedded {
                         !matches!(s, Sym::Lex(Lex::Filler | Lex::Prio(_) | Lex::Split))
                             && !matches!(s, Sym::Word(w) if w == "to" || w == "go" || w == "just")
                     });
-                    let verb_so_far = cur.iter().any(|s| matches!(s, Sym::Lex(Lex::Verb(_))));
+                    let verb_so_far = cur.iter().any(|s| matches!(s, Sym::Lex(Lex::Verb(_) | Lex::Generic)));
                     let items_so_far = cur.iter().any(|s| {
                         matches!(s, Sym::Loc(_) | Sym::Lex(Lex::Target(_) | Lex::Suspect | Lex::AreaWord | Lex::There))
                     });
                     match next {
-                        Some(Sym::Lex(Lex::Verb(_))) if !verb_so_far || items_so_far => Some((false, true, false)),
+                        Some(Sym::Lex(Lex::Verb(_) | Lex::Generic)) if !verb_so_far || items_so_far => {
+                            Some((false, true, false))
+                        }
                         Some(Sym::Lex(Lex::Neg)) => Some((false, true, false)),
                         _ => None,
                     }
@@ -273,24 +352,26 @@ impl Embedded {
             }),
             Some(Sym::Loc(_) | Sym::Lex(Lex::Target(_)))
         );
-        let mut weak = false;
-        for s in syms {
+        let (mut weak, mut generic) = (false, false);
+        for (pos, s) in syms.iter().enumerate() {
             match s {
                 Sym::Lex(Lex::Verb(k)) if c.verb.is_none() => c.verb = Some(*k),
                 Sym::Lex(Lex::Neg) if c.verb.is_none() => c.negated = true,
                 Sym::Lex(Lex::WeakVerb) => weak = true,
-                Sym::Lex(Lex::Target(t)) => c.items.push(Item::Target(*t)),
+                Sym::Lex(Lex::Generic) => generic = true,
+                Sym::Lex(Lex::Target(t)) => c.items.push(Item::Target(*t, count_before(syms, pos))),
                 Sym::Lex(Lex::Suspect) => c.suspect = true,
-                Sym::Lex(Lex::Prio(w)) if c.prio.is_none() => c.prio = Some(*w),
+                Sym::Lex(Lex::Prio(w)) => c.prio = highest(c.prio, Some(*w)),
                 Sym::Lex(Lex::There) => c.items.push(Item::There),
                 Sym::Lex(Lex::AreaWord) => c.items.push(Item::AreaWord),
                 Sym::Loc(l) => c.items.push(Item::Loc(*l)),
                 _ => {}
             }
         }
-        let named = c.items.iter().any(|i| matches!(i, Item::Target(_) | Item::Loc(_)));
-        if c.verb.is_none() && weak && named && !c.negated {
+        let named = c.items.iter().any(|i| matches!(i, Item::Target(..) | Item::Loc(_)));
+        if c.verb.is_none() && (weak || generic) && named && !c.negated {
             c.verb = Some(TaskType::Inspection);
+            c.generic = generic;
         }
         c
     }

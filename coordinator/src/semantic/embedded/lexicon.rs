@@ -27,6 +27,7 @@ impl Lexicon {
             for p in list {
                 let words: Vec<String> = tokenize(p)
                     .unwrap_or_default()
+                    .toks
                     .into_iter()
                     .filter_map(|t| match t {
                         Tok::W(w) => Some(w),
@@ -55,6 +56,7 @@ impl Lexicon {
         add(NEGATIONS, Lex::Neg);
         add(FILLERS, Lex::Filler);
         add(WEAK_VERBS, Lex::WeakVerb);
+        add(GENERIC_VERBS, Lex::Generic);
         add(SPLITS, Lex::Split);
         add(SPLIT_NEGS, Lex::SplitNeg);
         add(THERE, Lex::There);
@@ -74,9 +76,13 @@ impl Lexicon {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(super) enum Lex {
     Verb(TaskType),
-    /// "send a drone to", "eyes on", "observe": an inspection when the clause names a target
-    /// or a place and has no other verb.
+    /// "send a drone to", "fly to": an inspection when the clause names a target or a place
+    /// and has no other verb.
     WeakVerb,
+    /// "keep an eye on", "watch", "look at": when the clause names a target or a place and
+    /// has no other verb, each task takes its type from its target (an area is patrolled, a
+    /// mover tracked, a static object inspected).
+    Generic,
     Target(Target),
     /// "suspect": a pedestrian unless the clause names something else.
     Suspect,
@@ -118,7 +124,6 @@ pub(super) const PATROL_VERBS: &[&str] = &[
     "guarding",
     "watch over",
     "keep watch over",
-    "keep watch on",
     "keep watch",
     "canvass",
     "surveil",
@@ -148,8 +153,6 @@ pub(super) const TRACKING_VERBS: &[&str] = &[
     "shadowing",
     "pursue",
     "pursuing",
-    "keep an eye on",
-    "keep eyes on",
     "keep tabs on",
     "stay on",
     "stay with",
@@ -175,13 +178,7 @@ pub(super) const INSPECTION_VERBS: &[&str] = &[
     "investigates",
     "investigating",
     "investigation",
-    "look at",
     "look into",
-    "looking at",
-    "take a look at",
-    "have a look at",
-    "take a look",
-    "have a look",
     "assess",
     "assessing",
     "verify",
@@ -307,6 +304,9 @@ pub(super) const TRAFFIC_LIGHTS: &[&str] = &[
 ];
 
 pub(super) const CRITICAL: &[&str] = &[
+    "mayday",
+    "code red",
+    "life or death",
     "critical",
     "critically",
     "emergency",
@@ -338,6 +338,22 @@ pub(super) const HIGH: &[&str] = &[
 ];
 
 pub(super) const LOW: &[&str] = &[
+    "when you get a chance",
+    "when you get the chance",
+    "whenever you get a chance",
+    "whenever you get the chance",
+    "if you get a chance",
+    "if you get the chance",
+    "when you have a chance",
+    "when you have a moment",
+    "when you have a minute",
+    "when time permits",
+    "when time allows",
+    "no urgency",
+    "take your time",
+    "in your own time",
+    "at your leisure",
+    "low prio",
     "low priority",
     "priority low",
     "when possible",
@@ -438,10 +454,36 @@ pub(super) const FILLERS: &[&str] = &[
     "an",
 ];
 
-pub(super) const WEAK_VERBS: &[&str] = &[
+/// Generic verbs (issue 16): the task type comes from the target.
+pub(super) const GENERIC_VERBS: &[&str] = &[
+    "keep an eye on",
+    "keep a close eye on",
+    "keep an eye out for",
+    "keep your eyes on",
+    "keep eyes on",
+    "keep watch on",
+    "keep a watch on",
     "we need eyes on",
     "eyes on",
     "get eyes on",
+    "have eyes on",
+    "put eyes on",
+    "watch",
+    "watches",
+    "watching",
+    "look at",
+    "looking at",
+    "take a look at",
+    "have a look at",
+    "take a quick look at",
+    "have a quick look at",
+    "take a look",
+    "have a look",
+    "observe",
+    "observing",
+];
+
+pub(super) const WEAK_VERBS: &[&str] = &[
     "send",
     "fly to",
     "fly over",
@@ -451,10 +493,6 @@ pub(super) const WEAK_VERBS: &[&str] = &[
     "hover over",
     "hover above",
     "hover at",
-    "observe",
-    "observing",
-    "watch",
-    "watching",
     "look out for",
     "move to",
     "deploy to",

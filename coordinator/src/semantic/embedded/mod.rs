@@ -8,23 +8,34 @@
 //!    whole by one reader (`number.rs`: signs, decimals, `.5`, exponents, thousands
 //!    separators where unambiguous) or the instruction is bad input naming the token
 //!    ([`ParseError::BadNumber`]: `0x1F4`, `NaN`, `inf`, `1.2.3`).
-//! 2. **Symbols**: at each position the longest known phrase wins, tried in this order:
-//!    coordinates, gazetteer landmarks (fuzzy: Damerau–Levenshtein ≤ 2 for names of 8 letters
-//!    or more, ≤ 1 for 5–7, exact below), intersections and roads (`5th avenue & oak street`,
-//!    `5th and oak`), DESIGN.md §4 regions (quadrants, sides, centre, whole city), then the
-//!    lexicon (verbs, targets, priority words, negation, filler, clause breaks).
-//! 3. **Clauses**: split on `, ; . ! ? :`, on `then`, `also`, `after that`…, on `and` before
+//! 2. **Symbols** (`clauses.rs`, `places.rs`, `lexicon.rs`): at each position the longest
+//!    known phrase wins, tried in this order: coordinates, relative places (`north of City
+//!    Hall`: 100 m, a diagonal 100 m along it; `200 m east of …`; `between A and B`: the
+//!    midpoint; anchored only on landmarks and intersections), gazetteer landmarks (fuzzy:
+//!    Damerau–Levenshtein ≤ 2 for names of 8 letters or more, ≤ 1 for 5–7, exact below, as
+//!    written or as it sounds, `stashun` = `station`), intersections and roads
+//!    (`5th avenue & oak street`, `5th and oak`), DESIGN.md §4 regions (quadrants, sides,
+//!    centre, whole city), then the lexicon (verbs, generic verbs, targets, priority words,
+//!    negation, filler, clause breaks).
+//! 3. **Unknown places** (`unknown.rs`): a place named but not found (a landmark, road or
+//!    intersection the city lacks, a misspelling too far) rejects the instruction with its name
+//!    ([`ParseError::UnknownPlace`]); only an instruction naming no place gets the whole city.
+//! 4. **Clauses**: split on `, ; . ! ? :`, on `then`, `also`, `after that`…, on `and` before
 //!    a verb, and on `instead of` / `rather than` / `except` (the part after those is negated).
 //!    Negated clauses and questions give no task. A clause without a verb (`…, and the
-//!    vehicles near the stadium`) belongs to the verb before it (or after it when first).
-//! 4. **Tasks**: in a clause, targets and places are grouped in order (`inspect the crowd at
-//!    city hall and vehicles at the stadium` pairs each target with its place; `inspect the
-//!    crowd and vehicles at city hall` puts both at city hall). Priority words of a clause
-//!    weigh its tasks; otherwise the first priority word of the instruction does; otherwise
-//!    0.5.
+//!    vehicles near the stadium`) belongs to the verb before it (or after it when first). A
+//!    count before a target (`two pedestrians`, `the 4 traffic lights`) is kept with it.
+//! 5. **Tasks** (`tasks.rs`): in a clause, targets and places are grouped in order (`inspect
+//!    the crowd at city hall and vehicles at the stadium` pairs each target with its place;
+//!    `inspect the crowd and vehicles at city hall` puts both at city hall). A generic verb
+//!    (`keep an eye on`, `watch`, `look at`) takes each task's type from its target: an area
+//!    is patrolled, a mover tracked, a static object inspected. A counted target gives that
+//!    many tasks. The weight is the highest priority level of the clause and of the
+//!    instruction's opening (`Urgent: …`), else 0.5.
 //!
-//! Rejections: out-of-map coordinates anywhere ([`ParseError::OutsideMap`]), attempts to
-//! override the rules ([`ParseError::BadField`] on `text`), requests for more than
+//! Rejections: out-of-map coordinates anywhere ([`ParseError::OutsideMap`]), numbers that are
+//! not read ([`ParseError::BadNumber`]), unknown places ([`ParseError::UnknownPlace`]),
+//! attempts to override the rules ([`ParseError::BadField`] on `text`), requests for more than
 //! [`MAX_TASKS`] tasks ([`ParseError::TooManyTasks`]), nothing to do ([`ParseError::NoTask`]).
 
 mod clauses;
@@ -32,19 +43,19 @@ mod guards;
 mod lexicon;
 mod number;
 mod places;
+mod tasks;
 #[cfg(test)]
 mod tests;
 mod tokenizer;
+mod unknown;
 
 use citymap::city::City;
-use citymap::scenario::{Target, TaskType};
 
 use super::{Backend, MAX_INPUT_BYTES, MAX_TASKS, ParseError, ParsedTask};
-use clauses::{Item, Sym, groups, merge};
+use clauses::merge;
 use guards::{injection, requested_count};
 use lexicon::Lexicon;
 use places::Places;
-use places::{Loc, LocKind, UNKNOWN_PLACES};
 use tokenizer::{Tok, extract_coords, tokenize};
 
 /// DESIGN.md §4 priority levels.
@@ -83,88 +94,27 @@ impl Embedded {
             tokenize(text).map_err(|e| ParseError::BadNumber { token: e.token, reason: e.reason.to_owned() })?,
         );
         let s = self.size;
-        for t in &toks {
+        for t in &toks.toks {
             if let Tok::C(x, y) = t
                 && !(x.is_finite() && y.is_finite() && (0.0..=s).contains(x) && (0.0..=s).contains(y))
             {
                 return Err(ParseError::OutsideMap { x: *x, y: *y });
             }
         }
-        if let Some(reason) = injection(&toks) {
+        if let Some(reason) = injection(&toks.toks) {
             return Err(ParseError::BadField { field: "text", reason });
         }
-        if let Some(n) = requested_count(&toks)
+        if let Some(n) = requested_count(&toks.toks)
             && n > MAX_TASKS
         {
             return Err(ParseError::TooManyTasks { n, max: MAX_TASKS });
         }
-        let syms = self.symbols(&toks);
-        if let Some(w) = syms.iter().find_map(|s| match s {
-            Sym::Word(w) if UNKNOWN_PLACES.contains(&w.as_str()) => Some(w),
-            _ => None,
-        }) {
-            return Err(ParseError::BadField { field: "place", reason: format!("no {w} on this city's map") });
+        let (syms, starts) = self.symbols(&toks.toks);
+        if let Some(name) = self.unknown_place(&toks, &syms, &starts) {
+            return Err(ParseError::UnknownPlace { name });
         }
         let (clauses, global_prio) = merge(self.clauses(&syms));
-        let whole = Loc { x: s / 2.0, y: s / 2.0, r: s / 2.0, kind: LocKind::Region };
-        let mut tasks: Vec<ParsedTask> = Vec::new();
-        let mut last_loc: Option<Loc> = None;
-        for c in &clauses {
-            let Some(kind) = c.verb else { continue };
-            let weight = c.prio.or(global_prio).unwrap_or(W_NORMAL);
-            let mut items = c.items.clone();
-            if c.suspect && !items.iter().any(|i| matches!(i, Item::Target(_))) {
-                items.insert(0, Item::Target(Target::Pedestrian));
-            }
-            for it in items.iter_mut() {
-                if *it == Item::There
-                    && let Some(l) = last_loc
-                {
-                    *it = Item::Loc(l);
-                }
-            }
-            for (targets, locs, area) in groups(&items) {
-                let locs = if locs.is_empty() { vec![whole] } else { locs };
-                for l in &locs {
-                    let targets: Vec<Option<Target>> = if kind == TaskType::Patrol || targets.is_empty() {
-                        vec![None]
-                    } else {
-                        targets.iter().copied().map(Some).collect()
-                    };
-                    for t in targets {
-                        let target = match (kind, t) {
-                            (TaskType::Patrol, _) => Target::Area,
-                            (_, Some(t)) => t,
-                            (TaskType::Tracking, None) => Target::Vehicle,
-                            (TaskType::Inspection, None) => {
-                                if !area && matches!(l.kind, LocKind::Coord | LocKind::Landmark | LocKind::Intersection)
-                                {
-                                    Target::Point
-                                } else {
-                                    Target::Area
-                                }
-                            }
-                        };
-                        let task = ParsedTask { kind, target, x: l.x, y: l.y, radius: l.r, weight };
-                        if c.another
-                            || !tasks.iter().any(|o| {
-                                o.kind == task.kind && o.target == task.target && o.x == task.x && o.y == task.y
-                            })
-                        {
-                            tasks.push(task);
-                        }
-                    }
-                    last_loc = Some(*l);
-                }
-            }
-        }
-        if tasks.is_empty() {
-            return Err(ParseError::NoTask);
-        }
-        if tasks.len() > MAX_TASKS {
-            return Err(ParseError::TooManyTasks { n: tasks.len(), max: MAX_TASKS });
-        }
-        Ok(tasks)
+        tasks::tasks(&clauses, global_prio, self.size)
     }
 }
 

@@ -8,6 +8,9 @@ use citymap::city::{Axis, City, PlaceKind};
 use super::Embedded;
 use super::tokenizer::{Tok, is_p, is_w, words_at};
 
+/// Shortest one-word alias matched with misspellings ("hospital", "station").
+const MIN_FUZZY_ALIAS: usize = 7;
+
 /// Longest window (characters) compared with gazetteer names.
 pub(super) const MAX_FUZZY_CHARS: usize = 40;
 
@@ -37,8 +40,10 @@ pub(super) struct GazEntry {
     pub(super) words: Vec<String>,
     /// The name without spaces, for fuzzy comparison.
     pub(super) key: String,
-    /// Whether misspellings are accepted (canonical names; aliases must be exact).
+    /// Whether misspellings are accepted (canonical names and long one-word aliases).
     pub(super) fuzzy: bool,
+    /// `key` as it sounds ([`phonetic`]).
+    pub(super) sound: Vec<char>,
     pub(super) loc: Loc,
 }
 
@@ -51,6 +56,9 @@ pub(super) struct Places {
     pub(super) streets: Vec<RoadEntry>,
     pub(super) roads: HashMap<usize, Loc>,
     pub(super) intersections: HashMap<(usize, usize), Loc>,
+    /// The words of 5 letters or more of every landmark, park and road name ("station",
+    /// "maple"): a word near one that did not resolve is a misspelt name.
+    pub(super) name_words: Vec<Vec<char>>,
 }
 
 impl Places {
@@ -68,7 +76,10 @@ impl Places {
         }
         for (alias, name) in ALIASES {
             if let Some(loc) = canon.get(*name) {
-                gazetteer.push(gaz(alias, false, *loc));
+                // A long one-word alias may be misspelt too ("hospitl"); short ones must be
+                // exact ("police" is not "polite").
+                let fuzzy = !alias.contains(' ') && alias.len() >= MIN_FUZZY_ALIAS;
+                gazetteer.push(gaz(alias, fuzzy, *loc));
             }
         }
         // Longer names first, so "fire station" wins over "station".
@@ -96,14 +107,24 @@ impl Places {
                 .insert((it.ns_road, it.ew_road), Loc { x: it.pos.x, y: it.pos.y, r, kind: LocKind::Intersection });
         }
 
-        Places { gazetteer, avenues, streets, roads, intersections }
+        let mut name_words: Vec<Vec<char>> = Vec::new();
+        let canon_words = canon.keys().flat_map(|n| n.split_whitespace().map(str::to_owned).collect::<Vec<_>>());
+        for w in canon_words.chain(streets.iter().map(|s| s.core.clone())) {
+            let w: Vec<char> = w.chars().collect();
+            if w.len() >= 5 && !name_words.contains(&w) {
+                name_words.push(w);
+            }
+        }
+        name_words.sort();
+        Places { gazetteer, avenues, streets, roads, intersections, name_words }
     }
 }
 
 pub(super) fn gaz(name: &str, fuzzy: bool, loc: Loc) -> GazEntry {
     let words: Vec<String> = name.split_whitespace().map(str::to_owned).collect();
     let key = words.concat();
-    GazEntry { words, key, fuzzy, loc }
+    let sound = phonetic(&key.chars().collect::<Vec<_>>());
+    GazEntry { words, key, fuzzy, sound, loc }
 }
 
 /// One named road: its core word ("5th", "oak") and its id.
@@ -167,65 +188,38 @@ pub(super) const ALIASES: &[(&str, &str)] = &[
     ("fire hall", "fire station"),
 ];
 
-/// Kinds of place this city does not have: naming one names a place off the map.
-pub(super) const UNKNOWN_PLACES: &[&str] = &[
-    "airport",
-    "airfield",
-    "airbase",
-    "mall",
-    "beach",
-    "bridge",
-    "tower",
-    "school",
-    "church",
-    "cathedral",
-    "zoo",
-    "castle",
-    "lake",
-    "river",
-    "mountain",
-    "village",
-    "island",
-    "pier",
-    "port",
-    "dock",
-    "docks",
-    "factory",
-    "warehouse",
-    "library",
-    "hotel",
-    "casino",
-    "temple",
-    "mosque",
-    "synagogue",
-    "cemetery",
-    "prison",
-    "embassy",
-    "palace",
-    "capitol",
-    "theater",
-    "theatre",
-    "cinema",
-    "plaza",
-    "lighthouse",
-    "seaport",
-    "volcano",
-    "desert",
-    "moon",
-    "mars",
-    "paris",
-    "london",
-    "tokyo",
-    "berlin",
-    "moscow",
-    "beijing",
-    "sydney",
-    "springfield",
-    "gotham",
-    "metropolis",
-    "atlantis",
-    "narnia",
-];
+/// How far "north of <place>" moves the place when no distance is written (m).
+pub(super) const RELATIVE_DEFAULT_M: f64 = 100.0;
+
+/// Metres per unit for a distance unit word ("m", "metres", "km", "yards", "feet").
+fn metres_per(t: Option<&Tok>) -> Option<f64> {
+    match t {
+        Some(Tok::W(w)) => match w.as_str() {
+            "m" | "metre" | "metres" | "meter" | "meters" | "mtr" | "mtrs" => Some(1.0),
+            "km" | "kilometre" | "kilometres" | "kilometer" | "kilometers" => Some(1000.0),
+            "yard" | "yards" | "yd" | "yds" => Some(0.9144),
+            "ft" | "foot" | "feet" => Some(0.3048),
+            _ => None,
+        },
+        _ => None,
+    }
+}
+
+/// A compass direction written at `i` with strict words ("north", "north east", "NE",
+/// "south-western"): the direction and the words used.
+fn direction_at(t: &[Tok], i: usize) -> Option<(Dir, usize)> {
+    let strict = |k: usize| match t.get(k) {
+        Some(Tok::W(w)) => compass(w).filter(|(_, s)| *s).map(|(d, _)| d),
+        _ => None,
+    };
+    let d1 = strict(i)?;
+    if let Some(d2) = strict(i + 1)
+        && ((d1.ew == 0 && d2.ns == 0) || (d1.ns == 0 && d2.ew == 0))
+    {
+        return Some((Dir { ns: d1.ns + d2.ns, ew: d1.ew + d2.ew }, 2));
+    }
+    Some((d1, 1))
+}
 
 /// Direction bits: north, south, east, west.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -280,6 +274,36 @@ pub(super) fn damerau(a: &[char], b: &[char]) -> usize {
     d[n * w + m]
 }
 
+/// A word as it sounds, for misspellings by ear ("stashun", "sentral"): `tion`/`sion` → `shun`,
+/// `ph` → `f`, `ck` → `k`, a soft `c` → `s`, a hard `c` and `q` → `k`, `z` → `s`; doubled letters
+/// once.
+pub(super) fn phonetic(w: &[char]) -> Vec<char> {
+    let mut out = Vec::with_capacity(w.len());
+    let mut i = 0;
+    let starts = |i: usize, pat: &str| pat.chars().enumerate().all(|(k, p)| w.get(i + k) == Some(&p));
+    while let Some(&c) = w.get(i) {
+        if starts(i, "tion") || starts(i, "sion") {
+            out.extend("shun".chars());
+            i += 4;
+            continue;
+        }
+        if starts(i, "ph") || starts(i, "ck") {
+            out.push(if c == 'p' { 'f' } else { 'k' });
+            i += 2;
+            continue;
+        }
+        out.push(match c {
+            'c' if matches!(w.get(i + 1), Some('e' | 'i' | 'y')) => 's',
+            'c' | 'q' => 'k',
+            'z' => 's',
+            _ => c,
+        });
+        i += 1;
+    }
+    out.dedup();
+    out
+}
+
 /// Misspellings allowed in a name of `len` letters.
 pub(super) fn tolerance(len: usize) -> usize {
     match len {
@@ -321,19 +345,79 @@ impl Embedded {
                     continue;
                 }
                 let window: Vec<char> = ws.concat().chars().collect();
-                if window.len() > MAX_FUZZY_CHARS || window.len().abs_diff(key.len()) > tol {
+                if window.len() > MAX_FUZZY_CHARS {
                     continue;
                 }
-                if window.first() != key.first() {
+                // Letters as written, then as they sound ("stashun" is "station").
+                let near = |a: &[char], b: &[char]| {
+                    (a.len().abs_diff(b.len()) <= tol && a.first() == b.first()).then(|| damerau(a, b))
+                };
+                let sound: Vec<char> = phonetic(&window);
+                let Some(d) = [near(&window, &key), near(&sound, &g.sound)].into_iter().flatten().min() else {
                     continue;
-                }
-                let d = damerau(&window, &key);
+                };
                 if d <= tol && best.is_none_or(|(bd, bl, _)| d < bd || (d == bd && len > bl)) {
                     best = Some((d, len, g.loc));
                 }
             }
         }
         best.map(|(_, len, loc)| (loc, len))
+    }
+
+    /// A place given relative to a landmark or an intersection, at `i`: "north of City Hall"
+    /// (moved [`RELATIVE_DEFAULT_M`] north; a diagonal moves that far along the diagonal),
+    /// "200 m east of Central Station", "300 metres to the west of …", "between the Museum and
+    /// City Hall" (the midpoint). The anchor keeps the place's kind and radius (a midpoint: the
+    /// larger radius; an intersection's kind only when both are intersections). Relative places
+    /// are anchored only on landmarks (Central Park included) and intersections.
+    pub(super) fn relative_at(&self, t: &[Tok], i: usize) -> Option<(Loc, usize)> {
+        let mut j = i;
+        let mut dist = None;
+        if let Some(Tok::N(d)) = t.get(j)
+            && let Some(unit) = metres_per(t.get(j + 1))
+        {
+            dist = Some(d * unit);
+            j += 2;
+        }
+        let skip_the = |k: usize| if is_w(t.get(k), &["the"]) { k + 1 } else { k };
+        if dist.is_none() && is_w(t.get(j), &["between"]) {
+            let k = skip_the(j + 1);
+            let (a, la) = self.anchor_at(t, k)?;
+            let k = k + la;
+            if !(is_w(t.get(k), &["and"]) || is_p(t.get(k), &['&'])) {
+                return None;
+            }
+            let k = skip_the(k + 1);
+            let (b, lb) = self.anchor_at(t, k)?;
+            let both = a.kind == LocKind::Intersection && b.kind == LocKind::Intersection;
+            let kind = if both { LocKind::Intersection } else { LocKind::Landmark };
+            let mid = Loc { x: (a.x + b.x) / 2.0, y: (a.y + b.y) / 2.0, r: a.r.max(b.r), kind };
+            return Some((mid, k + lb - i));
+        }
+        while is_w(t.get(j), &["just", "directly", "due", "slightly", "further", "right"]) {
+            j += 1;
+        }
+        if is_w(t.get(j), &["to"]) && is_w(t.get(j + 1), &["the"]) {
+            j += 2;
+        }
+        let (dir, len) = direction_at(t, j)?;
+        j += len;
+        if !is_w(t.get(j), &["of"]) {
+            return None;
+        }
+        j = skip_the(j + 1);
+        let (a, la) = self.anchor_at(t, j)?;
+        let d = dist.unwrap_or(RELATIVE_DEFAULT_M);
+        let (ew, ns) = (f64::from(dir.ew), f64::from(dir.ns));
+        let step = if dir.ew != 0 && dir.ns != 0 { d / 2f64.sqrt() } else { d };
+        Some((Loc { x: a.x + ew * step, y: a.y + ns * step, ..a }, j + la - i))
+    }
+
+    /// A landmark or an intersection at `i` (what relative places anchor on).
+    fn anchor_at(&self, t: &[Tok], i: usize) -> Option<(Loc, usize)> {
+        self.landmark_at(t, i)
+            .or_else(|| self.road_at(t, i))
+            .filter(|(l, _)| matches!(l.kind, LocKind::Landmark | LocKind::Intersection))
     }
 
     /// A road mention at `i`: `(is avenue, road id, has a suffix, tokens used)`.
@@ -484,7 +568,7 @@ impl Embedded {
             if is_w(t.get(k), &["the"]) {
                 k += 1;
             }
-            if is_w(t.get(k), &["city", "town", "map"]) {
+            if is_w(t.get(k), &["city", "town", "map"]) && self.landmark_at(t, k).is_none() {
                 j = k + 1;
             } else if !noun {
                 return None;

@@ -15,6 +15,41 @@ pub(super) enum Tok {
     C(f64, f64),
 }
 
+/// The tokens of an instruction, each with the characters it came from.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub(super) struct Tokens {
+    pub(super) toks: Vec<Tok>,
+    /// Per token: its range of characters in `orig`.
+    pub(super) spans: Vec<(usize, usize)>,
+    /// The characters as written (`'\0'` where lower-casing added one).
+    pub(super) orig: Vec<char>,
+}
+
+impl Tokens {
+    fn push(&mut self, tok: Tok, start: usize, end: usize) {
+        self.toks.push(tok);
+        self.spans.push((start, end));
+    }
+
+    /// The text of tokens `a..b` as written, spaces collapsed.
+    pub(super) fn text(&self, a: usize, b: usize) -> String {
+        let (Some(s), Some(e)) = (self.spans.get(a), b.checked_sub(1).and_then(|b| self.spans.get(b))) else {
+            return String::new();
+        };
+        let raw: String = self.orig.get(s.0..e.1).unwrap_or_default().iter().filter(|&&c| c != '\0').collect();
+        raw.split_whitespace().collect::<Vec<_>>().join(" ")
+    }
+
+    /// Token `k` was written as a name: a capital, then lower case ("Opera", not "OPERA").
+    pub(super) fn title_case(&self, k: usize) -> bool {
+        let Some(&(s, e)) = self.spans.get(k) else {
+            return false;
+        };
+        let mut letters = self.orig.get(s..e).unwrap_or_default().iter().filter(|c| c.is_alphabetic());
+        letters.next().is_some_and(|c| c.is_uppercase()) && letters.all(|c| !c.is_uppercase())
+    }
+}
+
 /// Ordinal words to their numeric form ("fifth" → "5th").
 pub(super) fn ordinal_word(w: &str) -> Option<&'static str> {
     const WORDS: [&str; 20] = [
@@ -65,7 +100,7 @@ pub(super) fn is_abbreviation(w: &str) -> bool {
 
 /// Lower-cased tokens of `text`, every number read whole ([`read_number`]), or the first token
 /// that looks like a number but is not one; never panics.
-pub(super) fn tokenize(text: &str) -> Result<Vec<Tok>, NumberError> {
+pub(super) fn tokenize(text: &str) -> Result<Tokens, NumberError> {
     let mut chars: Vec<char> = Vec::with_capacity(text.len());
     // The characters as written, aligned with `chars` ('\0' where lower-casing added one).
     let mut orig: Vec<char> = Vec::with_capacity(text.len());
@@ -82,17 +117,18 @@ pub(super) fn tokenize(text: &str) -> Result<Vec<Tok>, NumberError> {
         }
     }
     let at = |i: usize| chars.get(i).copied().unwrap_or(' ');
-    let mut out = Vec::new();
+    let mut out = Tokens::default();
     let n = chars.len();
     let mut i = 0;
     while i < n {
         let c = at(i);
         if starts_number(&chars, i) {
             // One coordinate on its own: the second of an opened pair, or `x=`, `y:`.
-            let single = matches!(out.as_slice(), [.., Tok::N(_), Tok::P(',')])
-                || matches!(out.as_slice(), [.., Tok::W(w)] | [.., Tok::W(w), Tok::P('=' | ':')] if w == "x" || w == "y");
+            let single = matches!(out.toks.as_slice(), [.., Tok::N(_), Tok::P(',')])
+                || matches!(out.toks.as_slice(), [.., Tok::W(w)] | [.., Tok::W(w), Tok::P('=' | ':')] if w == "x" || w == "y");
             let num = read_number(&chars, &orig, i, single)?;
             let digits: String = chars.get(i..num.end).unwrap_or_default().iter().collect();
+            let start = i;
             i = num.end;
             let ls = i;
             while i < n && at(i).is_alphabetic() {
@@ -101,11 +137,11 @@ pub(super) fn tokenize(text: &str) -> Result<Vec<Tok>, NumberError> {
             let letters: String = chars.get(ls..i).unwrap_or_default().iter().collect();
             let ordinal = matches!(letters.as_str(), "st" | "nd" | "rd" | "th");
             if ordinal && num.plain {
-                out.push(Tok::W(digits + &letters));
+                out.push(Tok::W(digits + &letters), start, i);
             } else {
-                out.push(Tok::N(num.value));
+                out.push(Tok::N(num.value), start, num.end);
                 if !letters.is_empty() {
-                    out.push(Tok::W(normalize_word(letters)));
+                    out.push(Tok::W(normalize_word(letters)), num.end, i);
                 }
             }
             continue;
@@ -119,7 +155,7 @@ pub(super) fn tokenize(text: &str) -> Result<Vec<Tok>, NumberError> {
                 return Err(e);
             }
             let w: String = chars.get(start..i).unwrap_or_default().iter().collect();
-            out.push(Tok::W(normalize_word(w)));
+            out.push(Tok::W(normalize_word(w)), start, i);
             continue;
         }
         i += 1;
@@ -131,13 +167,14 @@ pub(super) fn tokenize(text: &str) -> Result<Vec<Tok>, NumberError> {
             continue;
         }
         if c == '.'
-            && let Some(Tok::W(w)) = out.last()
+            && let Some(Tok::W(w)) = out.toks.last()
             && is_abbreviation(w)
         {
             continue;
         }
-        out.push(Tok::P(c));
+        out.push(Tok::P(c), i - 1, i);
     }
+    out.orig = orig;
     Ok(out)
 }
 
@@ -201,17 +238,20 @@ pub(super) fn coord_at(t: &[Tok], i: usize) -> Option<(f64, f64, usize)> {
     Some((a, b, j - i))
 }
 
-pub(super) fn extract_coords(t: Vec<Tok>) -> Vec<Tok> {
-    let mut out = Vec::with_capacity(t.len());
+/// The tokens with every explicit coordinate pair made one [`Tok::C`].
+pub(super) fn extract_coords(t: Tokens) -> Tokens {
+    let mut out = Tokens { orig: t.orig, ..Tokens::default() };
+    let span = |i: usize| t.spans.get(i).copied().unwrap_or_default();
     let mut i = 0;
-    while i < t.len() {
-        if let Some((x, y, len)) = coord_at(&t, i) {
-            out.push(Tok::C(x, y));
-            i += len.max(1);
+    while i < t.toks.len() {
+        if let Some((x, y, len)) = coord_at(&t.toks, i) {
+            let len = len.max(1);
+            out.push(Tok::C(x, y), span(i).0, span(i + len - 1).1);
+            i += len;
             continue;
         }
-        if let Some(tok) = t.get(i) {
-            out.push(tok.clone());
+        if let Some(tok) = t.toks.get(i) {
+            out.push(tok.clone(), span(i).0, span(i).1);
         }
         i += 1;
     }

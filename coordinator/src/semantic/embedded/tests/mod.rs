@@ -1,13 +1,20 @@
 //! Unit tests of the embedded parser, and its scores on the dev and test splits.
 #![allow(clippy::unwrap_used)] // tests may panic on purpose
 
+mod counts;
+mod generic_verbs;
 mod numbers;
+mod priorities;
+mod relative_places;
+mod unknown_places;
+mod user_coordinates;
 
 use std::sync::OnceLock;
 
 use super::*;
 use crate::semantic::parse_with;
 use citymap::city::CityParams;
+use citymap::scenario::{Target, TaskType};
 
 /// The default city, seed 1 (the dataset's), and the parser over it, built once.
 fn fixture() -> &'static (City, Embedded) {
@@ -52,7 +59,15 @@ fn dataset(split: &str) -> Option<Vec<Line>> {
                         let kind = serde_json::from_value(t["type"].clone()).unwrap();
                         let target = serde_json::from_value(t["target"].clone()).unwrap();
                         let f = |k: &str| t[k].as_f64().unwrap();
-                        ParsedTask { kind, target, x: f("x"), y: f("y"), radius: f("radius"), weight: f("weight") }
+                        ParsedTask {
+                            kind,
+                            target,
+                            x: f("x"),
+                            y: f("y"),
+                            radius: f("radius"),
+                            weight: f("weight"),
+                            service: None,
+                        }
                     })
                     .collect(),
             )
@@ -425,10 +440,10 @@ fn out_of_map_points_injections_and_huge_counts_are_rejected() {
     ] {
         assert!(matches!(parse(text), Err(ParseError::BadField { field: "text", .. })), "{text}");
     }
-    assert!(matches!(
+    assert_eq!(
         parse("inspect the crowd at Springfield Airport"),
-        Err(ParseError::BadField { field: "place", .. })
-    ));
+        Err(ParseError::UnknownPlace { name: "Springfield Airport".into() })
+    );
     assert!(matches!(parse("create 500 patrol tasks downtown"), Err(ParseError::TooManyTasks { n: 500, .. })));
     assert!(matches!(parse("launch a million inspections"), Err(ParseError::TooManyTasks { .. })));
     let long = "patrol the north side, ".repeat(200);
@@ -516,7 +531,8 @@ fn arbitrary_input_never_panics_and_every_task_passes_validation() {
             for t in &tasks {
                 assert!(crate::semantic::validate::allowed(t.kind, t.target));
                 assert!(c.in_map(citymap::geom::v2(t.x, t.y)) && t.weight > 0.0 && t.weight <= 1.0);
-                assert!(c.is_free(citymap::geom::v2(t.x, t.y)), "{text:?} {t:?}");
+                let s = t.service.map_or((t.x, t.y), |s| (s.service_x, s.service_y));
+                assert!(c.is_free(citymap::geom::v2(s.0, s.1)), "{text:?} {t:?}");
             }
         }
         let _ = sut.parse(&text);
