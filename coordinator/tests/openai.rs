@@ -611,3 +611,85 @@ fn the_city_s_named_places_reach_the_prompt() {
     assert!(sut.system_prompt().contains(&landmark.name));
     assert!(sut.system_prompt().contains(&c.roads[0].name));
 }
+
+// ---- issue 16: the same rules as the embedded parser, checked on every reply ----
+
+/// The backend pointed at `server` with the seed-1 city (its prompt and its referee).
+fn city_backend_for(server: &Replay) -> OpenAi {
+    backend_for(server).with_city(&city())
+}
+
+#[test]
+fn a_reply_reporting_an_unknown_place_is_bad_input_naming_it() {
+    let args = json!({"tasks": [], "unknown_place": "Opera House"}).to_string();
+    let server = Replay::start(vec![Reply::tool_call(&args)]);
+    let sut = city_backend_for(&server);
+    let c = city();
+    let r = parse_with(&sut, &c, "Track the vehicle near the Opera House");
+    assert_eq!(r, Err(ParseError::UnknownPlace { name: "Opera House".into() }));
+    let schema = &server.requests()[0].json()["tools"][0]["function"]["parameters"];
+    assert_eq!(schema["properties"]["unknown_place"]["type"], "string");
+    assert_eq!(schema["properties"]["tasks"]["items"]["properties"]["place"]["type"], "string");
+}
+
+#[test]
+fn a_reply_with_tasks_for_an_instruction_naming_an_unknown_place_is_rejected() {
+    // The model ignored the rule and sent the task to the map centre.
+    let args = tasks_json(json!([
+        {"type": "tracking", "target": "vehicle", "x": 500, "y": 500, "radius": 500, "weight": 0.5},
+    ]));
+    let server = Replay::start(vec![Reply::tool_call(&args)]);
+    let sut = city_backend_for(&server);
+    let r = parse_with(&sut, &city(), "Inspect the traffic light at 14th Avenue & Ash Street");
+    assert_eq!(r, Err(ParseError::UnknownPlace { name: "14th Avenue".into() }));
+}
+
+#[test]
+fn a_reply_anchoring_a_task_on_a_place_the_gazetteer_lacks_is_rejected() {
+    let args = tasks_json(json!([
+        {"type": "inspection", "target": "point", "x": 300, "y": 300, "radius": 60, "weight": 0.5, "place": "Old Mill"},
+    ]));
+    let server = Replay::start(vec![Reply::tool_call(&args)]);
+    let sut = city_backend_for(&server);
+    let r = parse_with(&sut, &city(), "inspect the old mill");
+    assert_eq!(r, Err(ParseError::UnknownPlace { name: "Old Mill".into() }));
+}
+
+#[test]
+fn a_reply_with_more_tasks_than_the_instruction_asks_for_is_rejected() {
+    let one = json!({"type": "patrol", "target": "area", "x": 500, "y": 500, "radius": 150, "weight": 0.5});
+    let server = Replay::start(vec![Reply::tool_call(&tasks_json(json!([one, one, one])))]);
+    let sut = city_backend_for(&server);
+    match parse_with(&sut, &city(), "patrol downtown") {
+        Err(ParseError::BadField { field: "tasks", reason }) => assert!(reason.contains("at most 1"), "{reason}"),
+        other => panic!("{other:?}"),
+    }
+}
+
+#[test]
+fn a_reply_with_the_counted_tasks_named_places_and_kept_coordinates_passes() {
+    let h = city().place("museum").unwrap().pos;
+    let ped = json!({"type": "tracking", "target": "pedestrian", "x": h.x, "y": h.y, "radius": 60, "weight": 0.5, "place": "Museum"});
+    let point = json!({"type": "inspection", "target": "point", "x": 100, "y": 100, "radius": 30, "weight": 0.5});
+    let server = Replay::start(vec![
+        Reply::tool_call(&tasks_json(json!([ped, ped]))),
+        Reply::tool_call(&tasks_json(json!([point]))),
+    ]);
+    let sut = city_backend_for(&server);
+    let c = city();
+    let v = parse_with(&sut, &c, "track two pedestrians near the Museum").unwrap();
+    assert_eq!(v.len(), 2);
+    let v = parse_with(&sut, &c, "inspect (100, 100)").unwrap();
+    assert_eq!((v[0].x, v[0].y), (100.0, 100.0));
+    assert!(v[0].service.is_some(), "(100, 100) lies inside a building: {v:?}");
+}
+
+#[test]
+fn the_prompt_with_a_city_carries_the_unknown_place_rule() {
+    let server = Replay::start(vec![Reply::tool_call(&crowd_and_vehicles())]);
+    let sut = city_backend_for(&server);
+    assert_eq!(sut.parse(TEXT).unwrap(), expected_crowd_and_vehicles());
+    let body = server.requests()[0].json();
+    let prompt = body["messages"][0]["content"].as_str().unwrap();
+    assert!(prompt.contains("\"unknown_place\"") && prompt.contains("Generic verbs") && prompt.contains("midpoint"));
+}

@@ -19,6 +19,7 @@ use citymap::city::City;
 use citymap::geom::v2;
 use citymap::scenario::{Target, TaskType};
 
+use super::embedded::Embedded;
 use super::{MAX_TASKS, ParseError, ParsedTask, ServicePoint};
 
 /// True when a task of type `kind` may have target `target`.
@@ -76,6 +77,47 @@ pub fn validate(city: &City, tasks: Vec<ParsedTask>) -> Result<Vec<ParsedTask>, 
         out.push(t);
     }
     Ok(out)
+}
+
+/// Check a reply of a backend that reads the text its own way (the LLM) against what the
+/// instruction says by the embedded parser's reading (`referee`, over the same city):
+/// - a place the reply says the instruction names but the city lacks (`unknown_place`), or a
+///   place the instruction names that the city lacks, is [`ParseError::UnknownPlace`] whatever
+///   tasks the reply has;
+/// - a task anchored on a named place (`places[i]`) must name a place of this city;
+/// - a number the embedded parser does not read is [`ParseError::BadNumber`];
+/// - more tasks than the instruction can ask for ([`super::embedded::Reading::max_tasks`]) is
+///   [`ParseError::BadField`] on `tasks`.
+pub fn against_instruction(
+    referee: &Embedded,
+    text: &str,
+    tasks: &[ParsedTask],
+    places: &[Option<String>],
+    unknown_place: Option<&str>,
+) -> Result<(), ParseError> {
+    if let Some(name) = unknown_place.map(str::trim).filter(|n| !n.is_empty()) {
+        return Err(ParseError::UnknownPlace { name: name.to_owned() });
+    }
+    let reading = referee.reading(text)?;
+    if let Some(name) = reading.unknown_place {
+        return Err(ParseError::UnknownPlace { name });
+    }
+    for name in places.iter().flatten().map(|n| n.trim()).filter(|n| !n.is_empty()) {
+        if !referee.names_a_place(name) {
+            return Err(ParseError::UnknownPlace { name: name.to_owned() });
+        }
+    }
+    if tasks.len() > reading.max_tasks {
+        return Err(ParseError::BadField {
+            field: "tasks",
+            reason: format!(
+                "the reply has {} tasks, the instruction asks for at most {}",
+                tasks.len(),
+                reading.max_tasks
+            ),
+        });
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -165,6 +207,31 @@ mod tests {
         assert!((q - c).norm() <= 40.0);
         let json = serde_json::to_value(out[0]).unwrap();
         assert_eq!((json["x"].as_f64(), json["service_x"].as_f64()), (Some(c.x), Some(q.x)));
+    }
+
+    #[test]
+    fn a_reply_is_checked_against_what_the_instruction_says() {
+        let c = city();
+        let referee = Embedded::new(&c);
+        let patrol = task(TaskType::Patrol, Target::Area, 500.0, 500.0);
+        let ok = |text: &str, tasks: &[ParsedTask]| against_instruction(&referee, text, tasks, &[], None);
+        assert_eq!(ok("patrol downtown", &[patrol]), Ok(()));
+        assert!(matches!(ok("patrol downtown", &[patrol; 3]), Err(ParseError::BadField { field: "tasks", .. })));
+        assert_eq!(ok("track two cars downtown", &[patrol; 2]), Ok(()));
+        assert_eq!(
+            ok("track the van near the Opera House", &[patrol]),
+            Err(ParseError::UnknownPlace { name: "Opera House".into() })
+        );
+        assert!(matches!(ok("inspect (0x1F4, 5)", &[patrol]), Err(ParseError::BadNumber { .. })));
+        let named =
+            |place: &str| against_instruction(&referee, "patrol downtown", &[patrol], &[Some(place.to_string())], None);
+        assert_eq!(named("City Hall"), Ok(()));
+        assert_eq!(named("5th Avenue & Oak Street"), Ok(()));
+        assert_eq!(named("Opera House"), Err(ParseError::UnknownPlace { name: "Opera House".into() }));
+        assert_eq!(
+            against_instruction(&referee, "patrol downtown", &[], &[], Some("Town Library")),
+            Err(ParseError::UnknownPlace { name: "Town Library".into() })
+        );
     }
 
     #[test]

@@ -134,7 +134,7 @@ const COUNT_WORDS: [&str; 20] = [
 
 /// The count written before the target at `k` ("track two pedestrians", "the 4 traffic lights",
 /// "three red trucks"): a number or a number word, at most two other words before the target.
-fn count_before(syms: &[Sym], k: usize) -> Option<usize> {
+pub(super) fn count_before(syms: &[Sym], k: usize) -> Option<usize> {
     let mut j = k;
     for _ in 0..3 {
         j = j.checked_sub(1)?;

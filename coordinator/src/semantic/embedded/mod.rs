@@ -52,8 +52,9 @@ mod unknown;
 use citymap::city::City;
 
 use super::{Backend, MAX_INPUT_BYTES, MAX_TASKS, ParseError, ParsedTask};
-use clauses::merge;
+use clauses::{Sym, merge};
 use guards::{injection, requested_count};
+use lexicon::Lex;
 use lexicon::Lexicon;
 use places::Places;
 use tokenizer::{Tok, extract_coords, tokenize};
@@ -115,6 +116,50 @@ impl Embedded {
         }
         let (clauses, global_prio) = merge(self.clauses(&syms));
         tasks::tasks(&clauses, global_prio, self.size)
+    }
+}
+
+/// What an instruction says by the embedded parser's reading, for checking another
+/// backend's reply ([`super::validate::against_instruction`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Reading {
+    /// A place it names that the city does not have.
+    pub unknown_place: Option<String>,
+    /// Most tasks it can ask for: (targets, counted) × (places), each at least 1.
+    pub max_tasks: usize,
+}
+
+impl Embedded {
+    /// The instruction's unknown place and task bound, or bad input for a number that is not
+    /// read (the same number reader for every backend).
+    pub fn reading(&self, text: &str) -> Result<Reading, ParseError> {
+        let toks = extract_coords(
+            tokenize(text).map_err(|e| ParseError::BadNumber { token: e.token, reason: e.reason.to_owned() })?,
+        );
+        let (syms, starts) = self.symbols(&toks.toks);
+        let unknown_place = self.unknown_place(&toks, &syms, &starts);
+        let mut targets = 0usize;
+        let mut places = 0usize;
+        for (k, s) in syms.iter().enumerate() {
+            match s {
+                Sym::Lex(Lex::Target(_)) => {
+                    targets = targets.saturating_add(clauses::count_before(&syms, k).unwrap_or(1))
+                }
+                Sym::Loc(_) => places += 1,
+                _ => {}
+            }
+        }
+        Ok(Reading { unknown_place, max_tasks: targets.max(1).saturating_mul(places.max(1)) })
+    }
+
+    /// `name` names a place of this city (a landmark, park, road, intersection, region or a
+    /// place relative to one) and nothing the city lacks.
+    pub fn names_a_place(&self, name: &str) -> bool {
+        let Ok(toks) = tokenize(name).map(extract_coords) else {
+            return false;
+        };
+        let (syms, starts) = self.symbols(&toks.toks);
+        self.unknown_place(&toks, &syms, &starts).is_none() && syms.iter().any(|s| matches!(s, Sym::Loc(_)))
     }
 }
 
