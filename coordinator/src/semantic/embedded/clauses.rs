@@ -146,6 +146,12 @@ pub(super) fn count_before(syms: &[Sym], k: usize) -> Option<usize> {
                 if let Some(n) = COUNT_WORDS.iter().position(|c| c == w) {
                     return Some(n + 1);
                 }
+                // "a couple of cars", "a pair of joggers"
+                if w == "of"
+                    && matches!(j.checked_sub(1).and_then(|p| syms.get(p)), Some(Sym::Word(c)) if c == "couple" || c == "pair")
+                {
+                    return Some(2);
+                }
                 if matches!(w.as_str(), "and" | "or" | "of" | "at" | "near" | "on" | "in" | "by") {
                     return None;
                 }

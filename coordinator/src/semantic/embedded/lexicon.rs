@@ -481,6 +481,10 @@ pub(super) const GENERIC_VERBS: &[&str] = &[
     "have a look",
     "observe",
     "observing",
+    "look around",
+    "looking around",
+    "have a look around",
+    "take a look around",
 ];
 
 pub(super) const WEAK_VERBS: &[&str] = &[

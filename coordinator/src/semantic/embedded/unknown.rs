@@ -15,11 +15,17 @@
 //!    Harbor Market); not when the noun is only described by a place that follows (`the
 //!    warehouse at (300, 400)`, `the house on Oak Street`);
 //! 4. **a name written as one** (capital, then lower case) after a word that introduces a place
-//!    (`near the Grand Terminal`, `at Lincoln Square`), or right before a real landmark's name
-//!    (`the Science Museum`). Not when most of the instruction's words are capitalised;
-//! 5. **a misspelling too far from the name** to resolve, after a word that introduces a place:
+//!    (`near the Grand Terminal`, `at Lincoln Square`), right after a patrol, inspection or
+//!    generic verb (`patrol Chinatown`; not a tracking verb: `follow Bob`), before a place word
+//!    (`Riverside Area`), or right before a real landmark's name (`the Science Museum`). Not
+//!    when most of the instruction's words are capitalised;
+//! 5. **a district the city does not have** (`the Riverside district`, `the business quarter`);
+//!    the DESIGN.md §4 regions are found before (`the central district`, `the NW district`);
+//! 6. **a misspelling too far from the name** to resolve, after a word that introduces a place:
 //!    a word of 5 letters or more within 2 edits (as written or as it sounds) of a word of a
 //!    real name (`near the genrl hospitle`).
+
+use citymap::scenario::TaskType;
 
 use super::Embedded;
 use super::clauses::Sym;
@@ -158,6 +164,13 @@ const HEAD_WORDS: &[&str] = &[
     "stadium", "tower", "bridge", "street", "avenue", "road",
 ];
 
+/// Words after a name that make it a district ("the Riverside district").
+const DISTRICT_WORDS: &[&str] =
+    &["district", "districts", "quarter", "neighborhood", "neighbourhood", "borough", "suburb"];
+
+/// Words after a capitalised name that make it a place ("Riverside Area").
+const AREA_NOUNS: &[&str] = &["area", "zone", "sector", "square", "plaza", "gardens", "heights", "hill", "valley"];
+
 /// Capitalised words that are not places ("at Noon", "on Monday").
 const NOT_PLACES: &[&str] = &[
     "monday",
@@ -280,7 +293,7 @@ impl Embedded {
                 }
                 return Some(quote(a, b));
             }
-            // 5. A misspelling too far from the name.
+            // 6. A misspelling too far from the name.
             let part_of_a_name = matches!(syms.get(k + 1), Some(Sym::Loc(l)) if l.kind == LocKind::Landmark);
             if self.near_miss(w) && after_place_word(syms, k) && !part_of_a_name {
                 let mut b = k;
@@ -288,6 +301,10 @@ impl Embedded {
                     b += 1;
                 }
                 return Some(quote(k, b));
+            }
+            // 5. A district the city does not have ("the Riverside district").
+            if name_like(w) && word(k + 1).is_some_and(|d| DISTRICT_WORDS.contains(&d)) {
+                return Some(quote(k, k + 1));
             }
             // 4. A name written as one.
             if mostly_caps || !title(k) || !name_like(w) || w == "i" || NOT_PLACES.contains(&w) {
@@ -305,9 +322,19 @@ impl Embedded {
                 steps += 1;
             }
             let after_prep = p > 0 && word(p - 1).is_some_and(|x| PLACE_PREPS.contains(&x));
+            // Right after a verb whose object is a place ("Patrol Chinatown"; not "follow Bob").
+            let after_place_verb = p > 0
+                && matches!(
+                    syms.get(p - 1),
+                    Some(Sym::Lex(Lex::Verb(TaskType::Patrol | TaskType::Inspection) | Lex::Generic | Lex::WeakVerb))
+                );
+            let introduced = the_before(k)
+                || after_place_verb
+                || k.checked_sub(1).and_then(word).is_some_and(|x| PLACE_PREPS.contains(&x));
             let before_landmark =
-                the_before(k) && matches!(syms.get(k + 1), Some(Sym::Loc(l)) if l.kind == LocKind::Landmark);
-            if after_prep || before_landmark {
+                introduced && matches!(syms.get(k + 1), Some(Sym::Loc(l)) if l.kind == LocKind::Landmark);
+            let before_place_word = word(k + 1).is_some_and(|n| HEAD_WORDS.contains(&n) || AREA_NOUNS.contains(&n));
+            if after_prep || before_landmark || after_place_verb || before_place_word {
                 let mut b = k;
                 while (word(b + 1).is_some() && title(b + 1))
                     || (before_landmark && b == k && matches!(syms.get(b + 1), Some(Sym::Loc(_))))
@@ -376,11 +403,12 @@ fn described_by_a_place(syms: &[Sym], k: usize) -> bool {
     false
 }
 
-/// Most words of the instruction start with a capital ("Track The Car", "INSPECT CITY HALL"):
-/// capitals say nothing about names.
+/// Most words of the instruction after the first start with a capital ("Track The Car Near
+/// The Museum", "INSPECT THE CROWD AT CITY HALL"): capitals say nothing about names.
 fn mostly_capitalised(toks: &Tokens) -> bool {
     let (mut words, mut caps) = (0usize, 0usize);
-    for (t, &(s, e)) in toks.toks.iter().zip(&toks.spans) {
+    let first = toks.toks.iter().position(|t| matches!(t, Tok::W(_))).map_or(0, |i| i + 1);
+    for (t, &(s, e)) in toks.toks.iter().zip(&toks.spans).skip(first) {
         if matches!(t, Tok::W(_)) {
             words += 1;
             if toks

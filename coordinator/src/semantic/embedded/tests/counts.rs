@@ -58,3 +58,9 @@ fn a_count_above_the_task_limit_is_too_many_tasks() {
     assert!(matches!(parse("track 40 cars downtown"), Err(ParseError::TooManyTasks { n: 40, max: MAX_TASKS })));
     assert!(matches!(parse("track twenty cars"), Err(ParseError::TooManyTasks { n: 20, .. })));
 }
+
+#[test]
+fn a_couple_or_a_pair_of_targets_is_two() {
+    assert_eq!(count("track a couple of pedestrians near the Museum"), 2);
+    assert_eq!(count("follow a pair of joggers downtown"), 2);
+}

@@ -87,3 +87,15 @@ fn descriptions_and_capitalised_words_that_are_not_places_are_not_unknown_places
     assert!(parse("INSPECT THE CROWD AT CITY HALL").is_ok());
     assert!(parse("Patrol The North Side").is_ok());
 }
+
+#[test]
+fn a_district_or_a_capitalised_name_the_city_lacks_is_an_unknown_place() {
+    assert_eq!(unknown("patrol the Riverside district"), "Riverside district");
+    assert_eq!(unknown("inspect the shopping district"), "shopping district");
+    assert_eq!(unknown("Patrol Chinatown"), "Chinatown");
+    assert_eq!(unknown("Patrol Riverside Park"), "Riverside Park");
+    // DESIGN.md §4 regions are regions, and a tracking verb's object is not a place.
+    assert_eq!(at(&one("patrol the central district")), (500.0, 500.0, 150.0));
+    assert_eq!(at(&one("patrol the NW district")), (250.0, 750.0, 250.0));
+    assert!(parse("follow Bob near City Hall").is_ok());
+}
