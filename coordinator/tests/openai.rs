@@ -651,7 +651,7 @@ fn a_reply_anchoring_a_task_on_a_place_the_gazetteer_lacks_is_rejected() {
     ]));
     let server = Replay::start(vec![Reply::tool_call(&args)]);
     let sut = city_backend_for(&server);
-    let r = parse_with(&sut, &city(), "inspect the old mill");
+    let r = parse_with(&sut, &city(), "inspect the spot we talked about");
     assert_eq!(r, Err(ParseError::UnknownPlace { name: "Old Mill".into() }));
 }
 
