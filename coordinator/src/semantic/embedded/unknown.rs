@@ -218,134 +218,194 @@ impl Embedded {
     /// `None` (see the module documentation for the rules). `starts[k]` is the index of the
     /// first token of `syms[k]` in `toks`.
     pub(super) fn unknown_place(&self, toks: &Tokens, syms: &[Sym], starts: &[usize]) -> Option<String> {
-        let end = |k: usize| starts.get(k + 1).copied().unwrap_or(toks.toks.len());
-        let quote = |a: usize, b: usize| toks.text(starts.get(a).copied().unwrap_or(0), end(b));
-        let word = |k: usize| match syms.get(k) {
+        let sut = Scan { parser: self, toks, syms, starts, mostly_caps: mostly_capitalised(toks) };
+        (0..syms.len()).find_map(|k| {
+            let w = sut.word(k)?;
+            sut.road(k, w)
+                .or_else(|| sut.intersection(k, w))
+                .or_else(|| sut.place_noun(k, w))
+                .or_else(|| sut.misspelling(k, w))
+                .or_else(|| sut.district(k, w))
+                .or_else(|| sut.name(k, w))
+        })
+    }
+}
+
+/// One instruction's symbols, scanned for unknown places: each rule of the module
+/// documentation is a method that gives the quoted name found at symbol `k` (a word `w`).
+struct Scan<'a> {
+    parser: &'a Embedded,
+    toks: &'a Tokens,
+    syms: &'a [Sym],
+    starts: &'a [usize],
+    mostly_caps: bool,
+}
+
+impl Scan<'_> {
+    /// Index just after the last token of symbol `k`.
+    fn end(&self, k: usize) -> usize {
+        self.starts.get(k + 1).copied().unwrap_or(self.toks.toks.len())
+    }
+
+    /// Symbols `a..=b` as written.
+    fn quote(&self, a: usize, b: usize) -> Option<String> {
+        Some(self.toks.text(self.starts.get(a).copied().unwrap_or(0), self.end(b)))
+    }
+
+    fn word(&self, k: usize) -> Option<&str> {
+        match self.syms.get(k) {
             Some(Sym::Word(w)) => Some(w.as_str()),
             _ => None,
-        };
-        let title = |k: usize| starts.get(k).is_some_and(|&i| toks.title_case(i));
-        let the_before = |k: usize| {
-            k > 0 && matches!(syms.get(k - 1), Some(Sym::Lex(Lex::Filler))) && {
-                starts.get(k - 1).is_some_and(|&i| matches!(toks.toks.get(i), Some(Tok::W(w)) if w == "the"))
-            }
-        };
-        let ordinal = |w: &str| {
-            w.len() > 2
-                && w.chars().next().is_some_and(|c| c.is_ascii_digit())
-                && matches!(w.get(w.len() - 2..), Some("st" | "nd" | "rd" | "th"))
-        };
-        let known_road = |w: &str| self.places.avenues.iter().chain(&self.places.streets).any(|r| r.core == w);
-        // A word that may be (part of) a name: not a word the lexicons know, not a description.
-        let name_like = |w: &str| {
-            !self.lexicon.vocab.contains(w)
-                && !NOT_NAMES.contains(&w)
-                && !known_road(w)
-                && w.chars().any(char::is_alphabetic)
-        };
-        let mostly_caps = mostly_capitalised(toks);
-        for k in 0..syms.len() {
-            let Some(w) = word(k) else { continue };
-            // 1. A road that does not exist.
-            if let Some(next) = word(k + 1)
-                && (ROAD_WORDS.contains(&next)
-                    || self.is_street_word(toks.toks.get(end(k)))
-                    || self.is_avenue_word(toks.toks.get(end(k))))
-                && (ordinal(w) || name_like(w) || known_road(w))
-                && !(the_before(k) && !title(k) && !ordinal(w) && !known_road(w))
-            {
-                return Some(quote(k, k + 1));
-            }
-            // 2. An intersection with a road that does not exist.
-            if let Some(other) = word(k + 2) {
-                let amp = matches!(syms.get(k + 1), Some(Sym::Punct('&' | '/')));
-                let and = word(k + 1) == Some("and") && (ordinal(w) || ordinal(other));
-                let roadish = |x: &str| ordinal(x) || known_road(x);
-                if (amp || and)
-                    && (roadish(w) || roadish(other))
-                    && (roadish(w) || name_like(w))
-                    && (roadish(other) || name_like(other))
-                {
-                    return Some(quote(k, k + 2));
-                }
-            }
-            // 3. A kind of place this city has none of.
-            let noun =
-                |w: &str| PLACE_NOUNS.contains(&w) || w.strip_suffix('s').is_some_and(|s| PLACE_NOUNS.contains(&s));
-            if noun(w) && !described_by_a_place(syms, k) {
-                let mut a = k;
-                while a > 0
-                    && a + 3 > k
-                    && match syms.get(a - 1) {
-                        Some(Sym::Word(p)) => {
-                            !PLACE_PREPS.contains(&p.as_str()) && !NOT_NAMES.contains(&p.as_str()) && p != "and"
-                        }
-                        Some(Sym::Loc(l)) => l.kind == LocKind::Landmark,
-                        _ => false,
-                    }
-                {
-                    a -= 1;
-                }
-                let mut b = k;
-                while word(b + 1).is_some_and(|n| noun(n) || HEAD_WORDS.contains(&n) || (title(b + 1) && name_like(n)))
-                {
-                    b += 1;
-                }
-                return Some(quote(a, b));
-            }
-            // 6. A misspelling too far from the name.
-            let part_of_a_name = matches!(syms.get(k + 1), Some(Sym::Loc(l)) if l.kind == LocKind::Landmark);
-            if self.near_miss(w) && after_place_word(syms, k) && !part_of_a_name {
-                let mut b = k;
-                while word(b + 1).is_some_and(|n| name_like(n) || self.near_miss(n)) {
-                    b += 1;
-                }
-                return Some(quote(k, b));
-            }
-            // 5. A district the city does not have ("the Riverside district").
-            if name_like(w) && word(k + 1).is_some_and(|d| DISTRICT_WORDS.contains(&d)) {
-                return Some(quote(k, k + 1));
-            }
-            // 4. A name written as one.
-            if mostly_caps || !title(k) || !name_like(w) || w == "i" || NOT_PLACES.contains(&w) {
-                continue;
-            }
-            let mut p = k;
-            let mut steps = 0;
-            while p > 0 && steps < 3 {
-                match syms.get(p - 1) {
-                    Some(Sym::Lex(Lex::Filler)) => {}
-                    Some(Sym::Word(x)) if title(p - 1) || !PLACE_PREPS.contains(&x.as_str()) => {}
-                    _ => break,
-                }
-                p -= 1;
-                steps += 1;
-            }
-            let after_prep = p > 0 && word(p - 1).is_some_and(|x| PLACE_PREPS.contains(&x));
-            // Right after a verb whose object is a place ("Patrol Chinatown"; not "follow Bob").
-            let after_place_verb = p > 0
-                && matches!(
-                    syms.get(p - 1),
-                    Some(Sym::Lex(Lex::Verb(TaskType::Patrol | TaskType::Inspection) | Lex::Generic | Lex::WeakVerb))
-                );
-            let introduced = the_before(k)
-                || after_place_verb
-                || k.checked_sub(1).and_then(word).is_some_and(|x| PLACE_PREPS.contains(&x));
-            let before_landmark =
-                introduced && matches!(syms.get(k + 1), Some(Sym::Loc(l)) if l.kind == LocKind::Landmark);
-            let before_place_word = word(k + 1).is_some_and(|n| HEAD_WORDS.contains(&n) || AREA_NOUNS.contains(&n));
-            if after_prep || before_landmark || after_place_verb || before_place_word {
-                let mut b = k;
-                while (word(b + 1).is_some() && title(b + 1))
-                    || (before_landmark && b == k && matches!(syms.get(b + 1), Some(Sym::Loc(_))))
-                {
-                    b += 1;
-                }
-                return Some(quote(k, b));
-            }
         }
-        None
     }
+
+    fn title(&self, k: usize) -> bool {
+        self.starts.get(k).is_some_and(|&i| self.toks.title_case(i))
+    }
+
+    fn the_before(&self, k: usize) -> bool {
+        k > 0
+            && matches!(self.syms.get(k - 1), Some(Sym::Lex(Lex::Filler)))
+            && self.starts.get(k - 1).is_some_and(|&i| matches!(self.toks.toks.get(i), Some(Tok::W(w)) if w == "the"))
+    }
+
+    fn known_road(&self, w: &str) -> bool {
+        self.parser.places.avenues.iter().chain(&self.parser.places.streets).any(|r| r.core == w)
+    }
+
+    /// A word that may be (part of) a name: not a word the lexicons know, not a description.
+    fn name_like(&self, w: &str) -> bool {
+        !self.parser.lexicon.vocab.contains(w)
+            && !NOT_NAMES.contains(&w)
+            && !self.known_road(w)
+            && w.chars().any(char::is_alphabetic)
+    }
+
+    fn landmark_at(&self, k: usize) -> bool {
+        matches!(self.syms.get(k), Some(Sym::Loc(l)) if l.kind == LocKind::Landmark)
+    }
+
+    /// Rule 1: a road that does not exist.
+    fn road(&self, k: usize, w: &str) -> Option<String> {
+        let next = self.word(k + 1)?;
+        let road_word = ROAD_WORDS.contains(&next)
+            || self.parser.is_street_word(self.toks.toks.get(self.end(k)))
+            || self.parser.is_avenue_word(self.toks.toks.get(self.end(k)));
+        let name = ordinal(w) || self.name_like(w) || self.known_road(w);
+        let description = self.the_before(k) && !self.title(k) && !ordinal(w) && !self.known_road(w);
+        (road_word && name && !description).then(|| self.quote(k, k + 1)).flatten()
+    }
+
+    /// Rule 2: an intersection with a road that does not exist.
+    fn intersection(&self, k: usize, w: &str) -> Option<String> {
+        let other = self.word(k + 2)?;
+        let amp = matches!(self.syms.get(k + 1), Some(Sym::Punct('&' | '/')));
+        let and = self.word(k + 1) == Some("and") && (ordinal(w) || ordinal(other));
+        let roadish = |x: &str| ordinal(x) || self.known_road(x);
+        let side = |x: &str| roadish(x) || self.name_like(x);
+        ((amp || and) && (roadish(w) || roadish(other)) && side(w) && side(other))
+            .then(|| self.quote(k, k + 2))
+            .flatten()
+    }
+
+    /// Rule 3: a kind of place this city has none of.
+    fn place_noun(&self, k: usize, w: &str) -> Option<String> {
+        if !place_noun(w) || described_by_a_place(self.syms, k) {
+            return None;
+        }
+        let mut a = k;
+        while a > 0
+            && a + 3 > k
+            && match self.syms.get(a - 1) {
+                Some(Sym::Word(p)) => {
+                    !PLACE_PREPS.contains(&p.as_str()) && !NOT_NAMES.contains(&p.as_str()) && p != "and"
+                }
+                Some(Sym::Loc(l)) => l.kind == LocKind::Landmark,
+                _ => false,
+            }
+        {
+            a -= 1;
+        }
+        let mut b = k;
+        while self
+            .word(b + 1)
+            .is_some_and(|n| place_noun(n) || HEAD_WORDS.contains(&n) || (self.title(b + 1) && self.name_like(n)))
+        {
+            b += 1;
+        }
+        self.quote(a, b)
+    }
+
+    /// Rule 6: a misspelling too far from the name (not when a real name follows it: "genrl
+    /// hospitel" is General Hospital).
+    fn misspelling(&self, k: usize, w: &str) -> Option<String> {
+        if !self.parser.near_miss(w) || !after_place_word(self.syms, k) || self.landmark_at(k + 1) {
+            return None;
+        }
+        let mut b = k;
+        while self.word(b + 1).is_some_and(|n| self.name_like(n) || self.parser.near_miss(n)) {
+            b += 1;
+        }
+        self.quote(k, b)
+    }
+
+    /// Rule 5: a district the city does not have ("the Riverside district").
+    fn district(&self, k: usize, w: &str) -> Option<String> {
+        let district = self.word(k + 1).is_some_and(|d| DISTRICT_WORDS.contains(&d));
+        (self.name_like(w) && district).then(|| self.quote(k, k + 1)).flatten()
+    }
+
+    /// Rule 4: a name written as one.
+    fn name(&self, k: usize, w: &str) -> Option<String> {
+        if self.mostly_caps || !self.title(k) || !self.name_like(w) || w == "i" || NOT_PLACES.contains(&w) {
+            return None;
+        }
+        let mut p = k;
+        let mut steps = 0;
+        while p > 0 && steps < 3 {
+            match self.syms.get(p - 1) {
+                Some(Sym::Lex(Lex::Filler)) => {}
+                Some(Sym::Word(x)) if self.title(p - 1) || !PLACE_PREPS.contains(&x.as_str()) => {}
+                _ => break,
+            }
+            p -= 1;
+            steps += 1;
+        }
+        let after_prep = p > 0 && self.word(p - 1).is_some_and(|x| PLACE_PREPS.contains(&x));
+        // Right after a verb whose object is a place ("Patrol Chinatown"; not "follow Bob").
+        let after_place_verb = p > 0
+            && matches!(
+                self.syms.get(p - 1),
+                Some(Sym::Lex(Lex::Verb(TaskType::Patrol | TaskType::Inspection) | Lex::Generic | Lex::WeakVerb))
+            );
+        let introduced = self.the_before(k)
+            || after_place_verb
+            || k.checked_sub(1).and_then(|j| self.word(j)).is_some_and(|x| PLACE_PREPS.contains(&x));
+        let before_landmark = introduced && self.landmark_at(k + 1);
+        let before_place_word = self.word(k + 1).is_some_and(|n| HEAD_WORDS.contains(&n) || AREA_NOUNS.contains(&n));
+        if !(after_prep || before_landmark || after_place_verb || before_place_word) {
+            return None;
+        }
+        let mut b = k;
+        while (self.word(b + 1).is_some() && self.title(b + 1))
+            || (before_landmark && b == k && matches!(self.syms.get(b + 1), Some(Sym::Loc(_))))
+        {
+            b += 1;
+        }
+        self.quote(k, b)
+    }
+}
+
+/// `w` is a road ordinal ("14th").
+fn ordinal(w: &str) -> bool {
+    w.len() > 2
+        && w.chars().next().is_some_and(|c| c.is_ascii_digit())
+        && matches!(w.get(w.len() - 2..), Some("st" | "nd" | "rd" | "th"))
+}
+
+/// `w` (or its singular) is a kind of place this city has none of.
+fn place_noun(w: &str) -> bool {
+    PLACE_NOUNS.contains(&w) || w.strip_suffix('s').is_some_and(|s| PLACE_NOUNS.contains(&s))
 }
 
 impl Embedded {
