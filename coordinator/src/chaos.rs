@@ -52,6 +52,8 @@ pub struct ChaosFacts {
     pub tasks_completed_after_faults: usize,
     pub rejoined_service_s: f64,
     pub baseline_tasks_completed: u64,
+    /// `--kill-planner-at`: the tick at which the world found the planner gone.
+    pub planner_died_tick: Option<u64>,
     pub faults: Vec<ChaosFired>,
     pub killed: Vec<u32>,
     pub hung: Vec<u32>,
@@ -100,6 +102,7 @@ impl ChaosFacts {
                 .map_or(0, |t0| w.completed_at_s.iter().filter(|t| **t > t0).count()),
             rejoined_service_s: w.uav_events.iter().filter(|e| e.kind == "rejoined").map(|e| e.service_s_after).sum(),
             baseline_tasks_completed: baseline.summary.tasks_completed,
+            planner_died_tick: w.planner_died_tick,
             faults: fired.clone(),
             killed,
             hung: stopped,

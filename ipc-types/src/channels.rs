@@ -197,8 +197,7 @@ impl RunConfig {
             for i in 0..slots {
                 creator = creator.add::<AgentState>(board_key::slot_key(i), AgentState::unwritten(id));
             }
-            match creator.create()
-            {
+            match creator.create() {
                 Ok(b) => return Ok((board, b)),
                 Err(BlackboardCreateError::AlreadyExists | BlackboardCreateError::IsBeingCreatedByAnotherInstance) => {}
                 Err(e) => return Err(err(&e)),

@@ -591,7 +591,8 @@ pub struct StationMsg {
 
 impl StationMsg {
     /// Nothing known.
-    pub const EMPTY: Self = Self { version: PROTOCOL_VERSION, n_tasks: 0, tick: 0, tasks: [TaskService::EMPTY; MAX_TASKS] };
+    pub const EMPTY: Self =
+        Self { version: PROTOCOL_VERSION, n_tasks: 0, tick: 0, tasks: [TaskService::EMPTY; MAX_TASKS] };
 }
 
 /// A task to create, from a parsed instruction. Coordinator → world.

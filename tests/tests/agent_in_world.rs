@@ -19,13 +19,17 @@ use world::task::Origin;
 
 // ---- helpers ----------------------------------------------------------------------------
 
-/// The built-in scenario with six UAVs, shortened.
+/// The end-to-end tests' short scenario with six UAVs, shortened; with a perfect radio and
+/// no battery, since these tests are about the decision (its instructions pin their tasks:
+/// the world and the agents never parse text; the coordinator does).
 fn short_scenario() -> Scenario {
-    // The end-to-end tests' short scenario: its instructions pin their tasks (the world
-    // and the agents never parse text; the coordinator does).
     let mut sc = Scenario::parse(include_str!("../../tests/scenarios/short.toml")).expect("short scenario");
     sc.duration_s = 60.0;
     sc.set_uavs(6);
+    sc.radio = RadioParams::default();
+    for f in &mut sc.fleet {
+        f.battery_kj = 0.0;
+    }
     sc
 }
 
@@ -350,7 +354,17 @@ fn a_lost_or_non_finite_uav_gets_a_zero_command_and_an_inactive_state() {
         urgency: 0.5,
         ..ipc_types::TaskWire::EMPTY
     };
-    let pose = |status: u8, pos: [f64; 2], vel: [f64; 2]| UavPose { id: 0, kind: 0, status, board: 0, flags: 0, _pad: 0, pos, vel, charge: 1.0 };
+    let pose = |status: u8, pos: [f64; 2], vel: [f64; 2]| UavPose {
+        id: 0,
+        kind: 0,
+        status,
+        board: 0,
+        flags: 0,
+        _pad: 0,
+        pos,
+        vel,
+        charge: 1.0,
+    };
     let cases = [
         pose(uav_status::LOST, [p.x, p.y], [0.0, 0.0]),
         pose(uav_status::ALIVE, [f64::NAN, p.y], [0.0, 0.0]),

@@ -295,3 +295,31 @@ fn bad_fault_options_exit_2_with_a_reason_naming_the_option() {
         assert!(sut.stdout.is_empty());
     }
 }
+
+#[test]
+fn killing_the_planner_mid_run_stops_the_plans_while_the_world_and_the_uavs_run_to_the_end() {
+    let out = fresh_out("planner-kill");
+    let args = [
+        "chaos",
+        "--scenario",
+        SHORT,
+        "--uavs",
+        "6",
+        "--kill",
+        "0",
+        "--duration",
+        "60",
+        "--algorithm",
+        "hungarian",
+        "--kill-planner-at",
+        "30",
+    ];
+    let doc = coordfield_json(&args, &out);
+    assert_eq!(doc["planner_died_tick"], 300, "the world found the planner gone at 30 s");
+    assert_eq!(n(&doc, "ticks"), 600, "and stepped on to the end");
+    assert_nothing_left(&doc);
+    // Without a planner there is nothing to kill.
+    let refused = coordfield().args(["chaos", "--kill-planner-at", "30", "--kill", "0"]).output().expect("spawn");
+    assert_eq!(refused.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("--kill-planner-at"));
+}

@@ -116,8 +116,13 @@ impl Beliefs {
             if s.done_s.is_finite() && s.done_s > b.done_s {
                 b.done_s = s.done_s.min(task.service_s.max(0.0));
             }
-            let fix = TargetFix { pos: v2(s.target_pos[0], s.target_pos[1]), vel: v2(s.target_vel[0], s.target_vel[1]), t: s.target_t };
-            let sane = s.flags & service_flags::HAS_TARGET != 0 && finite(fix.pos) && finite(fix.vel) && fix.t.is_finite();
+            let fix = TargetFix {
+                pos: v2(s.target_pos[0], s.target_pos[1]),
+                vel: v2(s.target_vel[0], s.target_vel[1]),
+                t: s.target_t,
+            };
+            let sane =
+                s.flags & service_flags::HAS_TARGET != 0 && finite(fix.pos) && finite(fix.vel) && fix.t.is_finite();
             if sane && b.target.is_none_or(|old| fix.t > old.t) {
                 b.target = Some(fix);
             }
@@ -179,7 +184,8 @@ impl Beliefs {
     /// freshest of its own or heard sightings and the broadcast's ground report, carried along
     /// its velocity for at most [`MAX_EXTRAPOLATION_S`].
     pub fn target_at(&self, task: &TaskWire, t: f64) -> (Vec2, Vec2) {
-        let report = TargetFix { pos: v2(task.pos[0], task.pos[1]), vel: v2(task.vel[0], task.vel[1]), t: task.reported_at };
+        let report =
+            TargetFix { pos: v2(task.pos[0], task.pos[1]), vel: v2(task.vel[0], task.vel[1]), t: task.reported_at };
         let fix = match self.get(task.id).target {
             Some(f) if f.t > report.t => f,
             _ => report,
@@ -280,19 +286,34 @@ mod tests {
     }
 
     fn inspection(id: u32) -> TaskWire {
-        TaskWire { id, kind: task_kind::INSPECTION, pos: [100.0, 100.0], radius: 30.0, service_s: 30.0, ..TaskWire::EMPTY }
+        TaskWire {
+            id,
+            kind: task_kind::INSPECTION,
+            pos: [100.0, 100.0],
+            radius: 30.0,
+            service_s: 30.0,
+            ..TaskWire::EMPTY
+        }
     }
 
     fn senses(pos: Vec2) -> Senses {
-        Senses { pos, vel: Vec2::zeros(), sensing: 60.0, capability: [1.0, 0.0, 0.8], hover_speed: 5.0, dt: 0.1, t: 10.0 }
+        Senses {
+            pos,
+            vel: Vec2::zeros(),
+            sensing: 60.0,
+            capability: [1.0, 0.0, 0.8],
+            hover_speed: 5.0,
+            dt: 0.1,
+            t: 10.0,
+        }
     }
 
     #[test]
     fn own_sensing_sweeps_the_cells_within_reach_like_the_world() {
         let task = patrol(1);
         let sut = cells_within(&task, v2(25.0, 25.0), 60.0);
-        // Centres (25,25), (75,25), (25,75), (75,75) are within 60 m of (25,25); (125,25) is not.
-        assert_eq!(sut, 1 | 2 | (1 << 8) | (1 << 9));
+        // Centres (25,25), (75,25) and (25,75) are within 60 m of (25,25); (75,75) is 70.7 m away.
+        assert_eq!(sut, 1 | 2 | (1 << 8));
         assert_eq!(cells_within(&task, v2(-500.0, -500.0), 60.0), 0);
         assert_eq!(cells_within(&TaskWire { cell_size: f64::NAN, ..task }, v2(25.0, 25.0), 60.0), 0);
     }
@@ -338,7 +359,13 @@ mod tests {
         k.sweeps[0] = SweepBelief { task: 99, _pad: 0, swept: u64::MAX };
         k.n_sweeps = 1;
         k.service[0] = ServiceBelief { task: 2, flags: 0, done_s: f64::NAN, ..ServiceBelief::EMPTY };
-        k.service[1] = ServiceBelief { task: 2, flags: service_flags::HAS_TARGET, done_s: 1e9, target_pos: [f64::INFINITY, 0.0], ..ServiceBelief::EMPTY };
+        k.service[1] = ServiceBelief {
+            task: 2,
+            flags: service_flags::HAS_TARGET,
+            done_s: 1e9,
+            target_pos: [f64::INFINITY, 0.0],
+            ..ServiceBelief::EMPTY
+        };
         k.n_service = 2;
         let mut sut = Beliefs::default();
         sut.update(&tasks, &[k], &senses(v2(900.0, 900.0)), &[]);

@@ -90,7 +90,12 @@ mod tests {
     use super::*;
 
     fn radio(latency: u32, range: f64, loss: f64) -> RadioParams {
-        RadioParams { assignment_latency_ticks: latency, station_range_m: range, packet_loss: loss, ..RadioParams::default() }
+        RadioParams {
+            assignment_latency_ticks: latency,
+            station_range_m: range,
+            packet_loss: loss,
+            ..RadioParams::default()
+        }
     }
 
     #[test]

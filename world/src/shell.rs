@@ -14,7 +14,9 @@ use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
 use ipc_types::channels::{self, RunConfig};
-use ipc_types::{AgentCommand, AssignmentMsg, ServiceNames, StationMsg, TaskSpecMsg, TickMsg, command_flags, uav_status};
+use ipc_types::{
+    AgentCommand, AssignmentMsg, ServiceNames, StationMsg, TaskSpecMsg, TickMsg, command_flags, uav_status,
+};
 use serde::Serialize;
 
 use crate::metrics::{Summary, quantile};
@@ -355,6 +357,8 @@ impl Watch {
                 self.on_lost(state, u.id, "stale");
             } else if was == uav_status::ALIVE && u.status == uav_status::HOLDING {
                 self.event(state, u.id, "holding");
+            } else if was != uav_status::FLAT && u.status == uav_status::FLAT {
+                self.event(state, u.id, "flat");
             }
         }
         for a in self.abandoned.iter_mut().filter(|a| a.recovered_t.is_none()) {
@@ -584,14 +588,7 @@ impl<'e> Episode<'e> {
         let k = self.state.tick;
         let mut complete = false;
         loop {
-            self.watch.drain_commands(
-                &ports.cmd_sub,
-                &mut self.state,
-                &mut self.newest,
-                &mut self.flags,
-                &mut self.reports,
-                |_| true,
-            );
+            self.drain(ports, |_| true);
             if !complete && self.all_answered(k) {
                 complete = true;
                 self.timing.round_trip.record(t0.elapsed().as_nanos() as u64);
@@ -624,12 +621,15 @@ impl<'e> Episode<'e> {
         }
     }
 
+    /// Take in the agents' commands (those whose tick `keep` accepts, or newer ones).
+    fn drain(&mut self, ports: &Ports, keep: impl Fn(u64) -> bool) {
+        let (state, newest, flags, reports) = (&mut self.state, &mut self.newest, &mut self.flags, &mut self.reports);
+        self.watch.drain_commands(&ports.cmd_sub, state, newest, flags, reports, keep);
+    }
+
     /// Has every UAV not lost sent its command for tick `k`?
     fn all_answered(&self, k: u64) -> bool {
-        self.state
-            .uavs
-            .iter()
-            .all(|u| !u.in_service() || self.newest[u.id as usize].is_some_and(|(t, _)| t == k))
+        self.state.uavs.iter().all(|u| !u.in_service() || self.newest[u.id as usize].is_some_and(|(t, _)| t == k))
     }
 
     /// Lockstep collection: take the commands of this tick (and, for a centralized baseline,
@@ -642,14 +642,7 @@ impl<'e> Episode<'e> {
         let mut next_liveness = t0 + liveness_every;
         let mut recorded = false;
         loop {
-            self.watch.drain_commands(
-                &ports.cmd_sub,
-                &mut self.state,
-                &mut self.newest,
-                &mut self.flags,
-                &mut self.reports,
-                |t| t == k,
-            );
+            self.drain(ports, |t| t == k);
             for (c, latest) in self.cmds.iter_mut().zip(&self.newest) {
                 if let Some((t, v)) = latest
                     && *t == k
@@ -660,11 +653,7 @@ impl<'e> Episode<'e> {
             let plan_ready = self.plan_ready(ports, k);
             self.waiting.clear();
             self.waiting.extend(
-                self.state
-                    .uavs
-                    .iter()
-                    .filter(|u| u.in_service() && self.cmds[u.id as usize].is_none())
-                    .map(|u| u.id),
+                self.state.uavs.iter().filter(|u| u.in_service() && self.cmds[u.id as usize].is_none()).map(|u| u.id),
             );
             if self.waiting.is_empty() && !recorded {
                 recorded = true;

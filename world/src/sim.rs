@@ -829,7 +829,8 @@ fn fill_sightings(state: &WorldState, msg: &mut TickMsg) {
         for task in state.tasks.iter().filter(|t| t.status == Status::Live && t.kind == TaskType::Tracking) {
             let d = (task.pos - u.pos).norm();
             if d <= u.sensing {
-                let s = Sighting { uav: u.id, task: task.id, pos: [task.pos.x, task.pos.y], vel: [task.vel.x, task.vel.y] };
+                let s =
+                    Sighting { uav: u.id, task: task.id, pos: [task.pos.x, task.pos.y], vel: [task.vel.x, task.vel.y] };
                 mine.push((d, s));
             }
         }

@@ -19,6 +19,10 @@ fn short_scenario(seed: u64) -> Scenario {
     sc.seed = seed;
     sc.duration_s = 60.0;
     sc.set_uavs(6);
+    // Batteries have their own tests below; the rest is about the simulation core.
+    for f in &mut sc.fleet {
+        f.battery_kj = 0.0;
+    }
     sc
 }
 
@@ -614,4 +618,126 @@ fn a_command_list_shorter_than_the_fleet_counts_the_rest_as_missing() {
     let summary = sim::summary(&state, &env);
     assert_eq!(summary.missing_commands, 3 + 4, "{summary:?}");
     assert_eq!(summary.uavs_lost, 0);
+}
+
+// ---- the information rule -----------------------------------------------------------------
+
+#[test]
+fn the_task_broadcast_carries_no_service_state_two_worlds_that_differ_only_in_service_publish_the_same_tick() {
+    let (env, mut state) = start(quiet_scenario(4));
+    let far = loneliest_intersection(&state, &env.city);
+    let patrol = release(&mut state, &env, &spec(TaskType::Patrol, Target::Area, far, 200.0, 300.0, 0.0));
+    let inspect = release(&mut state, &env, &spec(TaskType::Inspection, Target::Point, far, 30.0, 300.0, 30.0));
+    for _ in 0..50 {
+        step_hovering(&mut state, &env);
+    }
+    let mut served = state.clone();
+    // The same world, except that far away somebody swept half the area, inspected for
+    // 20 s, and served everything from the start.
+    for (i, t) in served.tasks.iter_mut().enumerate() {
+        if let Some(g) = t.patrol.as_mut() {
+            g.swept = g.cells & 0x5555_5555_5555_5555;
+        }
+        if i == inspect {
+            t.service_done = 20.0;
+        }
+        t.unserved_s = 0.0;
+        t.covered = true;
+        t.covered_s = 5.0;
+        t.first_service_t = Some(1.0);
+        t.urgency = t.compute_urgency(&env.scenario.tasks);
+    }
+    assert_ne!(served.tasks[patrol].progress(), state.tasks[patrol].progress());
+    let mut sut = Box::new(ipc_types::TickMsg::EMPTY);
+    let mut other = Box::new(ipc_types::TickMsg::EMPTY);
+    sim::fill_tick(&state, &env, false, &mut sut);
+    sim::fill_tick(&served, &env, false, &mut other);
+    assert_eq!(sut.n_tasks, 2);
+    assert_eq!(sut.tasks[..2], other.tasks[..2], "the broadcast tells service apart");
+    assert_eq!(sut.uavs[..4], other.uavs[..4]);
+    assert_eq!(sut.sightings[..], other.sightings[..]);
+}
+
+#[test]
+fn a_tracking_targets_position_is_broadcast_only_every_report_period_and_a_uav_that_sees_it_has_it_every_tick() {
+    let mut sc = quiet_scenario(4);
+    sc.tasks.target_report_s = 5.0;
+    let (env, mut state) = start(sc);
+    let vehicle = state.traffic.vehicles.first().map(|v| v.pos).expect("a vehicle");
+    let track = release(&mut state, &env, &spec(TaskType::Tracking, Target::Vehicle, vehicle, 50.0, 300.0, 60.0));
+    let tracker = state.uavs.iter().position(|u| u.kind == citymap::scenario::UavType::Tracking).expect("a tracker");
+    let mut msg = Box::new(ipc_types::TickMsg::EMPTY);
+    let mut reports = std::collections::BTreeSet::new();
+    for _ in 0..200 {
+        // The tracker sits on the target every tick.
+        let p = state.tasks[track].pos;
+        place(&mut state, tracker, p);
+        sim::fill_tick(&state, &env, false, &mut msg);
+        let wire = msg.tasks[..msg.n_tasks as usize].iter().find(|t| t.id == track as u32).expect("live");
+        reports.insert(wire.reported_at.to_bits());
+        let seen = msg.sightings_of(tracker as u32);
+        assert_eq!(seen.len(), 1, "at t = {}", state.t);
+        assert_eq!(seen[0].pos, [p.x, p.y], "the tracker sees where the target is now");
+        step_hovering(&mut state, &env);
+    }
+    // Ticks at t = 0 … 19.9 s: the release's report, then those of 5, 10 and 15 s.
+    assert_eq!(reports.len(), 4, "{} distinct report times", reports.len());
+    let others: Vec<u32> = (0..4).filter(|&i| i != tracker as u32).collect();
+    assert!(others.iter().all(|&i| msg.sightings_of(i).iter().all(|s| s.task != track as u32)));
+}
+
+// ---- batteries ----------------------------------------------------------------------------
+
+/// The quiet scenario with a battery of `kj` on every UAV, full at the start.
+fn battery_scenario(kj: f64) -> Scenario {
+    let mut sc = quiet_scenario(2);
+    for f in &mut sc.fleet {
+        (f.battery_kj, f.drain_j_per_m, f.hover_w, f.start_charge_min) = (kj, 5.0, 150.0, 1.0);
+    }
+    sc
+}
+
+#[test]
+fn a_uav_whose_battery_runs_out_lands_flat_for_good_and_is_counted() {
+    // 1.5 kJ at 150 W: 10 s of hovering.
+    let (env, mut state) = start(battery_scenario(1.5));
+    for _ in 0..95 {
+        step_hovering(&mut state, &env);
+    }
+    assert!(state.uavs.iter().all(|u| u.status == uav_status::ALIVE));
+    for _ in 0..10 {
+        step_hovering(&mut state, &env);
+    }
+    assert!(state.uavs.iter().all(|u| u.status == uav_status::FLAT));
+    assert_eq!(state.metrics.uavs_ran_flat, 2);
+    // Flat for good: commands no longer move it, and nothing revives it.
+    let at = state.uavs[0].pos;
+    for _ in 0..10 {
+        sim::step(&mut state, &env, &[Some(v2(5.0, 0.0)), Some(v2(5.0, 0.0))]);
+    }
+    assert_eq!(state.uavs[0].pos, at);
+    assert!(!sim::revive(&mut state, 0));
+    assert_eq!(sim::summary(&state, &env).uavs_ran_flat, 2);
+}
+
+#[test]
+fn a_uav_resting_on_a_pad_gets_a_full_battery_after_the_swap_time_only_if_it_asked_to_charge() {
+    let (env, mut state) = start(battery_scenario(90.0));
+    let pad = env.pads[0];
+    for id in 0..2 {
+        place(&mut state, id, pad + v2(2.0 * id as f64, 0.0));
+        state.uavs[id].charge_j = 0.5 * state.uavs[id].battery_j;
+    }
+    sim::report_returning(&mut state, 0, true);
+    let swap_ticks = (env.scenario.charging.swap_s / env.scenario.tick_s).round() as usize;
+    for _ in 0..swap_ticks - 2 {
+        step_hovering(&mut state, &env);
+    }
+    assert!(state.uavs[0].charge() < 0.6, "not before the swap time");
+    for _ in 0..3 {
+        step_hovering(&mut state, &env);
+    }
+    assert_eq!(state.uavs[0].charge(), 1.0, "UAV 0 asked and was swapped");
+    assert!(state.uavs[1].charge() < 0.5, "UAV 1 did not ask: it hovered and drained");
+    assert_eq!(state.metrics.battery_swaps, 1);
 }

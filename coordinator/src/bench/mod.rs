@@ -16,10 +16,13 @@
 //! - [`sweep`]: the scaling sweep's cells and page.
 
 pub mod queue;
+pub mod radio;
 pub mod report;
 pub mod stats;
 pub mod sweep;
 pub mod variants;
 
-pub use stats::{Stats, stats, t_975};
-pub use variants::{Ablation, Selection, Variant, ablation_variants, select_variants};
+pub use stats::{Stats, paired, stats, t_975};
+pub use variants::{
+    Ablation, RADIO_ALGORITHMS, RadioCase, Selection, Variant, ablation_variants, radio_variants, select_variants,
+};

@@ -53,12 +53,32 @@ pub fn stats(xs: &[f64]) -> Stats {
     Stats { mean, ci95, min, max }
 }
 
+/// The [`Stats`] of the paired differences `a[i] − b[i]` (the same seeds for both): how much
+/// better `a` is than `b`, with its 95% confidence interval. Pairs with a NaN are left out.
+pub fn paired(a: &[f64], b: &[f64]) -> Stats {
+    let d: Vec<f64> = a.iter().zip(b).map(|(x, y)| x - y).filter(|d| !d.is_nan()).collect();
+    stats(&d)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     fn close(a: f64, b: f64, tol: f64) -> bool {
         (a - b).abs() <= tol
+    }
+
+    #[test]
+    fn a_paired_difference_is_tighter_than_the_two_spreads_when_the_seeds_move_both_alike() {
+        // Both rise and fall with the seed; a is always 0.1 better.
+        let b = [0.5, 0.9, 0.6, 0.8, 0.7];
+        let a: Vec<f64> = b.iter().map(|x| x + 0.1).collect();
+        let sut = paired(&a, &b);
+        assert!(close(sut.mean, 0.1, 1e-12) && sut.ci95 < 1e-12, "{sut:?}");
+        assert!(stats(&a).ci95 > 0.1, "the raw intervals overlap");
+        let worse = paired(&b, &a);
+        assert!(close(worse.mean, -0.1, 1e-12));
+        assert_eq!(paired(&[1.0, f64::NAN], &[0.5, 0.5]).mean, 0.5, "a NaN pair is left out");
     }
 
     #[test]

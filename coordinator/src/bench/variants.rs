@@ -1,5 +1,6 @@
 //! What a bench runs: the algorithms, CoordField's ablation variants (one term of the field
-//! switched off), and `--algorithms all|a,b,...` parsed through the same names.
+//! switched off), the radio cases (`--radio`: CoordField and Hungarian when the radio or the
+//! planner fails), and `--algorithms all|a,b,...` parsed through the same names.
 
 use anyhow::Result;
 use citymap::scenario::{Algorithm, Scenario};
@@ -34,21 +35,85 @@ impl Ablation {
     }
 }
 
-/// One contestant of a bench: an algorithm, for CoordField possibly with a term switched off.
+/// A failure of the radio or of the planner that `--radio` runs every algorithm under (the
+/// nominal case is the scenario as it is). A link latency applies to the neighbour states and
+/// to the ground station's assignments alike.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RadioCase {
+    Latency5,
+    Latency20,
+    Loss30,
+    /// The ground station in the south-west corner, reaching 600 m.
+    StationCorner600,
+    /// The planner dies at 200 s (nothing changes for a decentralized algorithm).
+    PlannerKilled200,
+}
+
+impl RadioCase {
+    /// Every case, in report order.
+    pub const ALL: [RadioCase; 5] = [
+        RadioCase::Latency5,
+        RadioCase::Latency20,
+        RadioCase::Loss30,
+        RadioCase::StationCorner600,
+        RadioCase::PlannerKilled200,
+    ];
+
+    /// The case's name (the variant is `<case>/<algorithm>`).
+    pub fn name(self) -> &'static str {
+        match self {
+            RadioCase::Latency5 => "latency-5",
+            RadioCase::Latency20 => "latency-20",
+            RadioCase::Loss30 => "loss-0.3",
+            RadioCase::StationCorner600 => "station-corner-600m",
+            RadioCase::PlannerKilled200 => "planner-killed-200s",
+        }
+    }
+
+    /// What the case says, for the page.
+    pub fn describe(self) -> &'static str {
+        match self {
+            RadioCase::Latency5 => "link latency 5 ticks (0.5 s), states and assignments",
+            RadioCase::Latency20 => "link latency 20 ticks (2 s), states and assignments",
+            RadioCase::Loss30 => "packet loss 0.3, states and assignments",
+            RadioCase::StationCorner600 => "ground station at (0, 0), range 600 m",
+            RadioCase::PlannerKilled200 => "planner killed at 200 s",
+        }
+    }
+
+    fn apply(self, sc: &mut Scenario) {
+        let r = &mut sc.radio;
+        match self {
+            RadioCase::Latency5 => (r.latency_ticks, r.assignment_latency_ticks) = (5, 5),
+            RadioCase::Latency20 => (r.latency_ticks, r.assignment_latency_ticks) = (20, 20),
+            RadioCase::Loss30 => r.packet_loss = 0.3,
+            RadioCase::StationCorner600 => (r.station, r.station_range_m) = ([0.0, 0.0], 600.0),
+            RadioCase::PlannerKilled200 => sc.planner.kill_at_s = Some(200.0),
+        }
+    }
+}
+
+/// One contestant of a bench: an algorithm, for CoordField possibly with a term switched off,
+/// possibly under a radio case.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Variant {
     pub name: String,
     pub algorithm: Algorithm,
     pub ablation: Option<Ablation>,
+    pub radio: Option<RadioCase>,
 }
 
 impl Variant {
     fn plain(a: Algorithm) -> Self {
-        Self { name: a.name().to_owned(), algorithm: a, ablation: None }
+        Self { name: a.name().to_owned(), algorithm: a, ablation: None, radio: None }
     }
 
     fn ablated(ab: Ablation) -> Self {
-        Self { name: ab.variant_name().to_owned(), algorithm: Algorithm::Coordfield, ablation: Some(ab) }
+        Self { name: ab.variant_name().to_owned(), algorithm: Algorithm::Coordfield, ablation: Some(ab), radio: None }
+    }
+
+    fn under(case: RadioCase, a: Algorithm) -> Self {
+        Self { name: format!("{}/{}", case.name(), a.name()), algorithm: a, ablation: None, radio: Some(case) }
     }
 
     /// The variant by its name (`hungarian`, `coordfield-no-vortex`, …): the algorithm names
@@ -62,6 +127,9 @@ impl Variant {
     /// Set `sc` up for this variant.
     pub fn apply(&self, sc: &mut Scenario) {
         sc.algorithm = self.algorithm;
+        if let Some(case) = self.radio {
+            case.apply(sc);
+        }
         let f = &mut sc.field;
         match self.ablation {
             None => {}
@@ -78,6 +146,19 @@ impl Variant {
 pub fn ablation_variants() -> Vec<Variant> {
     std::iter::once(Variant::plain(Algorithm::Coordfield))
         .chain(Ablation::ALL.into_iter().map(Variant::ablated))
+        .collect()
+}
+
+/// The algorithms of the radio table.
+pub const RADIO_ALGORITHMS: [Algorithm; 2] = [Algorithm::Coordfield, Algorithm::Hungarian];
+
+/// The radio set: for CoordField and Hungarian, the scenario as it is, then each radio case.
+pub fn radio_variants() -> Vec<Variant> {
+    RADIO_ALGORITHMS
+        .into_iter()
+        .flat_map(|a| {
+            std::iter::once(Variant::plain(a)).chain(RadioCase::ALL.into_iter().map(move |c| Variant::under(c, a)))
+        })
         .collect()
 }
 

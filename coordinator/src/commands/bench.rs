@@ -13,7 +13,7 @@ use crate::args::{Mode, Override, ScenarioArgs, available_algorithms};
 use crate::bench::queue::{Rounds, run_queue};
 use crate::bench::report::{self, BenchDoc};
 use crate::bench::sweep::{self, SweepPlan};
-use crate::bench::{Selection, Variant, select_variants};
+use crate::bench::{Selection, Variant, radio_variants, select_variants};
 use crate::output::{OutputArgs, bad};
 
 /// `coordfield bench`.
@@ -41,6 +41,11 @@ pub struct BenchArgs {
     /// Run the CoordField ablation variants (with --algorithms: in addition to those).
     #[arg(long)]
     pub ablation: bool,
+    /// The radio table: CoordField and Hungarian under each radio and planner failure
+    /// (link latency 5 and 20 ticks, packet loss 0.3, a ground station reaching 600 m from a
+    /// corner, the planner killed at 200 s), and as the scenario is.
+    #[arg(long, conflicts_with_all = ["algorithms", "ablation", "report_only", "sweep"])]
+    pub radio: bool,
     /// Output folder (default `out/bench-<timestamp>`).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -72,6 +77,9 @@ impl BenchArgs {
     }
 
     fn variants(&self) -> Result<Vec<Variant>> {
+        if self.radio {
+            return Ok(radio_variants());
+        }
         select_variants(self.algorithms.as_ref(), self.ablation, &available_algorithms())
     }
 }
@@ -148,8 +156,10 @@ fn run_bench(args: &BenchArgs) -> Result<()> {
     write_file(&out.join("rounds.csv"), rounds_csv)?;
     write_file(&out.join("summary.csv"), report::summary_csv(&variants, &table, args.rounds))?;
     report::chart(&out.join("bench"), &chart_title(args, &base), &variants, &table)?;
-    if let Some(md) = &args.markdown {
-        report::write_markdown(md, &serde_json::to_value(&doc)?, &out)?;
+    match &args.markdown {
+        Some(md) if args.radio => crate::bench::radio::write_radio_page(md, &variants, &values, &doc, &out)?,
+        Some(md) => report::write_markdown(md, &serde_json::to_value(&doc)?, &out)?,
+        None => {}
     }
     args.output.print(&doc, |o| report::print_table(o, &doc, &variants, &table, &out))
 }

@@ -8,7 +8,9 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use serde::Serialize;
 
-use crate::args::{Mode, ScenarioArgs};
+use citymap::scenario::Algorithm;
+
+use crate::args::{AlgorithmArg, Mode, ScenarioArgs};
 use crate::chaos::{ChaosFacts, plan};
 use crate::commands::parse::BackendName;
 use crate::episode::{self, ProcessOptions, SupervisionPlan};
@@ -23,6 +25,9 @@ use crate::supervisor::{PolicyName, SupervisionArgs};
 pub struct ChaosArgs {
     #[command(flatten)]
     pub scenario: ScenarioArgs,
+    /// Allocation algorithm.
+    #[arg(long, value_enum, default_value_t = AlgorithmArg(Algorithm::Coordfield))]
+    pub algorithm: AlgorithmArg,
     /// Agents to SIGKILL.
     #[arg(long, default_value_t = 5)]
     pub kill: usize,
@@ -32,6 +37,10 @@ pub struct ChaosArgs {
     /// Agents to SIGSTOP (hangs).
     #[arg(long, default_value_t = 0)]
     pub hang: usize,
+    /// Kill the centralized planner at this sim time (s): it stops planning without a word,
+    /// and the UAVs keep their last assignment. Only for the centralized algorithms.
+    #[arg(long, value_name = "SECONDS")]
+    pub kill_planner_at: Option<f64>,
     /// Restart failed agents (policy on-failure, up to --max-restarts each).
     #[arg(long)]
     pub restart: bool,
@@ -67,6 +76,7 @@ struct ChaosDoc {
 /// Run the baseline, then the faulty episode, and report.
 pub fn run(args: ChaosArgs) -> Result<()> {
     let mut sc = args.scenario.load()?;
+    sc.algorithm = args.algorithm.available()?;
     let n = sc.n_uavs();
     if args.kill + args.hang > n {
         return Err(bad(format!("--kill {} plus --hang {} exceed the {n} agents", args.kill, args.hang)));
@@ -75,6 +85,20 @@ pub fn run(args: ChaosArgs) -> Result<()> {
         && !(at.is_finite() && at >= 0.0 && at < sc.duration_s)
     {
         return Err(bad(format!("--at must be a sim time within the {} s episode, got {at}", sc.duration_s)));
+    }
+    if let Some(at) = args.kill_planner_at {
+        if !sc.algorithm.is_centralized() {
+            return Err(bad(format!(
+                "--kill-planner-at needs a centralized algorithm (astar, aco, gwo, woa, hungarian); {} has no planner",
+                sc.algorithm.name()
+            )));
+        }
+        if !(at.is_finite() && at >= 0.0 && at < sc.duration_s) {
+            return Err(bad(format!(
+                "--kill-planner-at must be a sim time within the {} s episode, got {at}",
+                sc.duration_s
+            )));
+        }
     }
     if let Some((id, _)) = args.agent_faults.iter().find(|(id, _)| *id as usize >= n) {
         return Err(bad(format!("--agent-fault names agent {id}, but the run has {n}")));
@@ -113,6 +137,12 @@ pub fn run(args: ChaosArgs) -> Result<()> {
         for a in &actions {
             eprintln!("coordfield chaos: {:?} agent {} at {:.1} s", a.kind, a.id, a.at_s);
         }
+    }
+    if let Some(at) = args.kill_planner_at {
+        if !quiet {
+            eprintln!("coordfield chaos: the planner dies at {at:.1} s");
+        }
+        sc.planner.kill_at_s = Some(at);
     }
     let faulty = episode::run_supervised(&sc, specs, &out, &ProcessOptions::default(), &plan)?;
     let doc = ChaosDoc {

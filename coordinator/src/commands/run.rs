@@ -167,6 +167,7 @@ fn print_human(out: &mut Out<impl std::io::Write>, r: &RunReport) -> Result<()> 
         "  min separation {:.1} m, building incursions {}",
         m.min_separation_m, m.building_incursions
     ))?;
+    out.line(format_args!("  batteries: {} swapped, {} UAVs ran flat", m.battery_swaps, m.uavs_ran_flat))?;
     out.line(format_args!(
         "  tick wall time p50 {:.0} µs, p99 {:.0} µs; agent decision p50 {:.0} µs",
         r.tick_wall_us_p50, r.tick_wall_us_p99, r.decision_us_p50

@@ -192,7 +192,9 @@ impl PlannerThread {
         let handle = match super::allocator_of(scenario)? {
             Some(alloc) => {
                 let (sc, rid, flag) = (scenario.clone(), run_id.to_owned(), Arc::clone(&stop));
-                Some(std::thread::spawn(move || super::planner_loop::run(&sc, &rid, alloc, &flag, sc.planner.kill_at_s)))
+                Some(std::thread::spawn(move || {
+                    super::planner_loop::run(&sc, &rid, alloc, &flag, sc.planner.kill_at_s)
+                }))
             }
             None => None,
         };

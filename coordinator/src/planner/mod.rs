@@ -205,7 +205,11 @@ impl Planner {
         let tasks: Vec<TaskWire> = msg.tasks[..(msg.n_tasks as usize).min(ipc_types::MAX_TASKS)].to_vec();
         let known = &station.tasks[..(station.n_tasks as usize).min(ipc_types::MAX_TASKS)];
         let service_of = |t: &TaskWire| -> TaskService {
-            known.iter().find(|s| s.id == t.id).copied().unwrap_or(TaskService { id: t.id, urgency: t.urgency, ..TaskService::EMPTY })
+            known.iter().find(|s| s.id == t.id).copied().unwrap_or(TaskService {
+                id: t.id,
+                urgency: t.urgency,
+                ..TaskService::EMPTY
+            })
         };
         let live: Vec<u32> = tasks.iter().map(|t| t.id).collect();
         self.fields.retain(|id, _| live.contains(id));

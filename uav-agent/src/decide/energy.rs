@@ -131,7 +131,8 @@ impl Agent {
             Some(AgentState { target_pos, .. }) => {
                 let t = v2(target_pos[0], target_pos[1]);
                 let grid = &self.city.grid;
-                let onward = self.energy.pad_fields(grid).iter().map(|f| f.distance(grid, t)).fold(f64::INFINITY, f64::min);
+                let onward =
+                    self.energy.pad_fields(grid).iter().map(|f| f.distance(grid, t)).fold(f64::INFINITY, f64::min);
                 self.distances.distance(p, t) + onward
             }
             None => to_pads.iter().copied().fold(f64::INFINITY, f64::min),
@@ -140,8 +141,10 @@ impl Agent {
         let hover = if last.is_some() { hover_s } else { 0.0 };
         let e = &self.energy;
         if !can_afford(&e.fleet, me.charge, trip, speed, hover, e.reserve) {
-            let cost = |j: usize| to_pads[j] / speed + e.queue_at(e.pads[j], neighbours) as f64 * (e.swap_s + APPROACH_S);
-            let best = (0..to_pads.len()).filter(|&j| to_pads[j].is_finite()).min_by(|&a, &b| cost(a).total_cmp(&cost(b)));
+            let cost =
+                |j: usize| to_pads[j] / speed + e.queue_at(e.pads[j], neighbours) as f64 * (e.swap_s + APPROACH_S);
+            let best =
+                (0..to_pads.len()).filter(|&j| to_pads[j].is_finite()).min_by(|&a, &b| cost(a).total_cmp(&cost(b)));
             // No reachable pad: keep flying what it can (it will run flat; the metric counts it).
             self.energy.returning = best;
         }

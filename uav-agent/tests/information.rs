@@ -1,0 +1,185 @@
+//! The information rule (DESIGN.md §2) and the paper's control, through the agent's public
+//! API on hand-made observations: beliefs spread only over the radio graph, hop by hop; the
+//! vortex is an offset that never accumulates; a UAV low on charge goes to a pad.
+
+use std::sync::Arc;
+
+use citymap::city::City;
+use citymap::geom::{Vec2, v2};
+use citymap::scenario::Scenario;
+use ipc_types::{AgentState, NONE_ID, TaskWire, UavPose, command_flags, task_kind, uav_kind, uav_status};
+use uav_agent::beliefs::cells_within;
+use uav_agent::decide::{Agent, Observation, select_neighbours};
+
+/// The built-in scenario with three UAVs (ids 0 and 1 patrol, 2 tracking) and no battery.
+fn three_uavs() -> Scenario {
+    let mut sc = Scenario::builtin();
+    sc.set_uavs(3);
+    for f in &mut sc.fleet {
+        f.battery_kj = 0.0;
+    }
+    sc
+}
+
+fn pose(id: u32, kind: u8, p: Vec2, v: Vec2) -> UavPose {
+    UavPose {
+        id,
+        kind,
+        status: uav_status::ALIVE,
+        board: 0,
+        flags: 0,
+        _pad: 0,
+        pos: [p.x, p.y],
+        vel: [v.x, v.y],
+        charge: 1.0,
+    }
+}
+
+/// What agent `me` observes at `tick` of `sc`: the tasks, no sightings, `neighbours`.
+fn observe<'a>(
+    sc: &Scenario,
+    tick: u64,
+    me: UavPose,
+    tasks: &'a [TaskWire],
+    neighbours: &'a [AgentState],
+) -> Observation<'a> {
+    Observation {
+        tick,
+        sim_time: tick as f64 * sc.tick_s,
+        dt: sc.tick_s,
+        me,
+        tasks,
+        sightings: &[],
+        neighbours,
+        assignment: None,
+    }
+}
+
+/// A patrol area of 8 × 8 cells of 37.5 m around `centre`, as the broadcast gives it.
+fn patrol_area(id: u32, centre: Vec2) -> TaskWire {
+    TaskWire {
+        id,
+        kind: task_kind::PATROL,
+        pos: [centre.x, centre.y],
+        radius: 150.0,
+        sigma: 150.0,
+        urgency: 0.5,
+        service_s: 0.0,
+        grid_origin: [centre.x - 150.0, centre.y - 150.0],
+        cell_size: 37.5,
+        cells: u64::MAX,
+        deadline: 600.0,
+        ..TaskWire::EMPTY
+    }
+}
+
+/// `ticks` ticks of the agents `ids` held at `at` (they hear each other through the radio of
+/// `sc`: every state ever written is on offer, the radio picks the tick), over the one task
+/// `task`.
+fn hold_and_gossip(sc: &Scenario, ids: &[u32], at: &[Vec2], task: TaskWire, ticks: u64) -> Vec<Agent> {
+    let city = Arc::new(City::generate(&sc.city, sc.seed));
+    let mut agents: Vec<Agent> = ids.iter().map(|&i| Agent::new(i, sc, Arc::clone(&city)).expect("agent")).collect();
+    let kinds: Vec<u8> = ids.iter().map(|&i| sc.uav_types()[i as usize].kind.code()).collect();
+    let mut written: Vec<AgentState> = Vec::new();
+    for tick in 0..ticks {
+        let mut next = Vec::new();
+        for (k, agent) in agents.iter_mut().enumerate() {
+            let me = pose(ids[k], kinds[k], at[k], Vec2::zeros());
+            let heard = select_neighbours(written.iter(), &me, tick, &sc.radio, sc.seed);
+            let tasks = [task];
+            next.push(agent.decide(&observe(sc, tick, me, &tasks, &heard)).state);
+        }
+        written.extend(next);
+    }
+    agents
+}
+
+#[test]
+fn a_sweep_reaches_a_uav_out_of_radio_range_only_through_a_relay_in_between() {
+    let sc = three_uavs();
+    assert_eq!(sc.radio.comm_radius_m, 400.0);
+    // On Ash Street (y = 50): A–B and B–C are 350 m apart, A–C 700 m (out of range).
+    let (a, b, c) = (v2(100.0, 50.0), v2(450.0, 50.0), v2(800.0, 50.0));
+    let task = patrol_area(7, v2(100.0, 150.0));
+    let swept_by_a = cells_within(&task, a, sc.fleet[0].sensing_radius);
+    assert_ne!(swept_by_a, 0);
+    assert_eq!(cells_within(&task, b, 60.0) | cells_within(&task, c, 60.0), 0, "only A can sweep");
+
+    let sut = hold_and_gossip(&sc, &[0, 1, 2], &[a, b, c], task, 3);
+    assert_eq!(sut[0].beliefs().get(7).swept, swept_by_a, "A swept them itself");
+    assert_eq!(sut[1].beliefs().get(7).swept, swept_by_a, "B heard it from A");
+    assert_eq!(sut[2].beliefs().get(7).swept, swept_by_a, "C heard it from B, two hops in two ticks");
+
+    let sut = hold_and_gossip(&sc, &[0, 2], &[a, c], task, 50);
+    assert_eq!(sut[1].beliefs().get(7).swept, 0, "without the relay C never learns of A's sweep");
+}
+
+#[test]
+fn gossip_lags_by_the_radios_latency() {
+    let mut sc = three_uavs();
+    sc.radio.latency_ticks = 5;
+    let (a, b) = (v2(100.0, 50.0), v2(450.0, 50.0));
+    let task = patrol_area(7, v2(100.0, 150.0));
+    let before = hold_and_gossip(&sc, &[0, 2], &[a, b], task, 6);
+    assert_eq!(before[1].beliefs().get(7).swept, 0, "A's state of tick 0 arrives at tick 6");
+    let after = hold_and_gossip(&sc, &[0, 2], &[a, b], task, 7);
+    assert_ne!(after[1].beliefs().get(7).swept, 0);
+}
+
+#[test]
+fn a_neighbours_vortex_is_an_offset_that_does_not_accumulate_from_tick_to_tick() {
+    let mut sc = three_uavs();
+    (sc.field.pressure, sc.field.viscosity, sc.field.separation_m) = (false, false, 0.0);
+    let city = Arc::new(City::generate(&sc.city, sc.seed));
+    let mut sut = Agent::new(0, &sc, Arc::clone(&city)).expect("agent");
+    // A free corridor on Ash Street; a neighbour 20 m east with a strong circulation.
+    let p = v2(400.0, 50.0);
+    let neighbour = AgentState {
+        tick: 0,
+        flags: 1,
+        pos: [420.0, 50.0],
+        gamma: 200.0,
+        capability_score: 0.6,
+        ..AgentState::unwritten(1)
+    };
+    let theta = uav_agent::field::vortex_velocity(p, v2(420.0, 50.0), 200.0, sc.field.r0);
+    assert!(theta.norm() > 0.3 && theta.norm() < 3.0, "{theta:?}");
+    let mut v = Vec2::zeros();
+    for tick in 1..200u64 {
+        let states = [AgentState { tick: tick - 1, ..neighbour }];
+        let d = sut.decide(&observe(&sc, tick, pose(0, uav_kind::PATROL, p, v), &[], &states));
+        // The UAV follows its setpoint exactly, and is put back where it was.
+        v = v2(d.command.vel[0], d.command.vel[1]);
+    }
+    // Fed back, the offset would grow to θ / (k·dt) = 5 θ; as the paper writes it, it stays θ.
+    assert!((v - theta).norm() < 0.02 * theta.norm(), "command {v:?}, vortex velocity {theta:?}");
+}
+
+#[test]
+fn a_uav_whose_charge_will_not_carry_it_to_its_task_and_back_heads_to_the_nearest_pad_with_capability_zero() {
+    let mut sc = Scenario::builtin();
+    sc.set_uavs(3);
+    let city = Arc::new(City::generate(&sc.city, sc.seed));
+    let pads = citymap::charging::pad_positions(&sc.charging, &city);
+    let mut sut = Agent::new(0, &sc, Arc::clone(&city)).expect("agent");
+    let near_pad = pads[0] + v2(0.0, 0.0);
+    let far = patrol_area(3, v2(850.0, 850.0));
+    let decide = |sut: &mut Agent, tick: u64, charge: f64| {
+        let me = UavPose { charge, ..pose(0, uav_kind::PATROL, near_pad + v2(40.0, 0.0), Vec2::zeros()) };
+        sut.decide(&observe(&sc, tick, me, &[far], &[]))
+    };
+    let first = decide(&mut sut, 0, 1.0);
+    assert_eq!(first.state.target_task, 3, "a full battery goes for the task");
+    assert_eq!(first.command.flags & command_flags::RETURNING, 0);
+    let low = decide(&mut sut, 1, 0.12);
+    assert_eq!(low.state.target_task, NONE_ID);
+    assert_eq!(v2(low.state.target_pos[0], low.state.target_pos[1]), pads[0], "the nearest pad");
+    assert_eq!(low.state.capability, [0.0; 3]);
+    assert_eq!(low.state.capability_score, 0.0);
+    assert_ne!(low.command.flags & command_flags::RETURNING, 0, "it tells the world (telemetry)");
+    // It stays on its way even if its estimate of the trip improves, until swapped.
+    assert_ne!(decide(&mut sut, 2, 0.11).command.flags & command_flags::RETURNING, 0);
+    let swapped = decide(&mut sut, 3, 1.0);
+    assert_eq!(swapped.command.flags & command_flags::RETURNING, 0);
+    assert_eq!(swapped.state.target_task, 3);
+}
