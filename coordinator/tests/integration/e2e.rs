@@ -120,7 +120,7 @@ fn assert_clean_after(doc: &Value, out: &std::path::Path) {
 
 #[test]
 fn a_process_run_completes_tasks_and_matches_the_inproc_run_exactly() {
-    let scenario = concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/short.toml");
+    let scenario = concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/scenarios/short.toml");
     let args = ["--scenario", scenario, "--seed", "3"];
     let out_p = out_dir("proc");
     let process = run_json(&[&args[..], &["--mode", "process"]].concat(), &out_p);
@@ -142,7 +142,7 @@ fn a_process_run_completes_tasks_and_matches_the_inproc_run_exactly() {
 
 #[test]
 fn a_centralized_baseline_runs_its_planner_over_ipc_with_the_same_result_as_inproc() {
-    let scenario = concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/short.toml");
+    let scenario = concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/scenarios/short.toml");
     let args = ["--scenario", scenario, "--seed", "5", "--algorithm", "hungarian"];
     let out_p = out_dir("hung");
     let process = run_json(&[&args[..], &["--mode", "process"]].concat(), &out_p);

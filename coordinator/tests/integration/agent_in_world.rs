@@ -23,7 +23,7 @@ use world::task::Origin;
 fn short_scenario() -> Scenario {
     // The end-to-end tests' short scenario: its instructions pin their tasks (the world
     // and the agents never parse text; the coordinator does).
-    let mut sc = Scenario::parse(include_str!("../../tests/scenarios/short.toml")).expect("short scenario");
+    let mut sc = Scenario::parse(include_str!("../../../tests/scenarios/short.toml")).expect("short scenario");
     sc.duration_s = 60.0;
     sc.set_uavs(6);
     sc

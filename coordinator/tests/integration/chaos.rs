@@ -11,7 +11,7 @@ use ipc_types::channels::{self, RunConfig};
 use ipc_types::{AgentCommand, PROTOCOL_VERSION, TickMsg};
 use serde_json::Value;
 
-const SHORT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/short.toml");
+const SHORT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/scenarios/short.toml");
 
 fn json_of(output: &Output) -> Value {
     let stdout = String::from_utf8_lossy(&output.stdout);

@@ -1,0 +1,5 @@
+//! The agent's integration tests in one test binary: the `uav-agent` binary as a process.
+//! (The decision in a real world episode is tested in `coordinator/tests/integration/`,
+//! which may link the world; this crate may not.)
+
+mod process;
