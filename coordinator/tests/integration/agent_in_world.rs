@@ -7,10 +7,11 @@ use std::sync::Arc;
 use citymap::city::City;
 use citymap::geom::{Vec2, finite, v2};
 use citymap::rng::Rng;
-use citymap::scenario::{EventRates, Scenario, Target, TaskSpec, TaskType};
+use citymap::scenario::{Scenario, Target, TaskSpec, TaskType};
 use ipc_types::{
     AgentState, MAX_TASKS, NONE_ID, PROTOCOL_VERSION, TickMsg, UavPose, state_flags, task_kind, uav_status,
 };
+use test_support::{quiet_scenario, short_scenario};
 use uav_agent::decide::{Agent, Decision, Observation, select_neighbours};
 use uav_agent::execute::{Limits, predict, safe_setpoint};
 use uav_agent::field;
@@ -18,31 +19,6 @@ use world::sim::{self, Env, WorldState};
 use world::task::Origin;
 
 // ---- helpers ----------------------------------------------------------------------------
-
-/// The built-in scenario with six UAVs, shortened.
-fn short_scenario() -> Scenario {
-    // The end-to-end tests' short scenario: its instructions pin their tasks (the world
-    // and the agents never parse text; the coordinator does).
-    let mut sc = Scenario::parse(include_str!("../../../tests/scenarios/short.toml")).expect("short scenario");
-    sc.duration_s = 60.0;
-    sc.set_uavs(6);
-    sc
-}
-
-/// No instructions, no emergent events: only the tasks a test releases.
-fn quiet_scenario(n_uavs: usize) -> Scenario {
-    let mut sc = short_scenario();
-    sc.set_uavs(n_uavs);
-    sc.instructions.clear();
-    sc.events = EventRates {
-        crowd_per_min: 0.0,
-        incident_per_min: 0.0,
-        signal_fault_per_min: 0.0,
-        suspect_per_min: 0.0,
-        ..sc.events
-    };
-    sc
-}
 
 /// A world episode with one agent per UAV, stepped in lockstep like `run --mode inproc`.
 struct Harness {

@@ -2,11 +2,14 @@
 
 #![allow(clippy::unwrap_used)] // tests may panic on purpose
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::Path;
+use std::process::Output;
 
 use coordinator::report::METRICS;
 use serde_json::Value;
+use test_support::fresh_dir;
+
+use crate::coordfield;
 
 const ALGORITHMS: [&str; 2] = ["coordfield", "hungarian"];
 
@@ -20,15 +23,9 @@ fn timing_keys() -> impl Iterator<Item = &'static str> {
     METRICS.iter().filter(|m| m.is_timing()).map(|m| m.key)
 }
 
-fn tmp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("cf-bench-test-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
-}
-
 /// The tiny bench of the brief, into `out`.
 fn tiny_bench(out: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_coordfield"))
+    coordfield()
         .args([
             "bench",
             "--rounds",
@@ -47,11 +44,11 @@ fn tiny_bench(out: &Path) -> Output {
         .expect("spawn coordfield")
 }
 
+/// The bench's document, which must be on one line.
 fn json_of(out: &Output) -> Value {
-    assert!(out.status.success(), "bench failed: {}", String::from_utf8_lossy(&out.stderr));
-    let text = String::from_utf8(out.stdout.clone()).expect("utf-8 stdout");
-    assert_eq!(text.trim_end().lines().count(), 1, "stdout must be one JSON document: {text}");
-    serde_json::from_str(&text).expect("stdout is JSON")
+    let doc = test_support::json_of(out);
+    assert_eq!(String::from_utf8_lossy(&out.stdout).trim_end().lines().count(), 1, "stdout must be one line");
+    doc
 }
 
 /// The document without the timing keys (top level and per metric).
@@ -71,7 +68,7 @@ fn without_timing(mut doc: Value) -> Value {
 
 #[test]
 fn the_same_seeds_give_the_same_document_with_every_algorithm_and_metric() {
-    let (d1, d2) = (tmp("a"), tmp("b"));
+    let (d1, d2) = (fresh_dir("bench-a"), fresh_dir("bench-b"));
     let first = json_of(&tiny_bench(&d1));
     let second = json_of(&tiny_bench(&d2));
 
@@ -154,9 +151,9 @@ fn check_chart(path: &Path) {
 
 #[test]
 fn a_bad_algorithm_name_is_bad_input_that_names_it() {
-    let out = Command::new(env!("CARGO_BIN_EXE_coordfield"))
+    let out = coordfield()
         .args(["bench", "--rounds", "1", "--algorithms", "coordfield,warpdrive", "--json", "--out"])
-        .arg(tmp("bad"))
+        .arg(fresh_dir("bench-bad"))
         .output()
         .expect("spawn coordfield");
     assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
@@ -167,19 +164,16 @@ fn a_bad_algorithm_name_is_bad_input_that_names_it() {
 
 #[test]
 fn zero_rounds_are_bad_input() {
-    let out = Command::new(env!("CARGO_BIN_EXE_coordfield"))
-        .args(["bench", "--rounds", "0", "--json"])
-        .output()
-        .expect("spawn");
+    let out = coordfield().args(["bench", "--rounds", "0", "--json"]).output().expect("spawn");
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--rounds"));
 }
 
 #[test]
 fn a_sweep_runs_every_fleet_size_and_arrival_scale_and_more_arrivals_release_more_tasks() {
-    let out = tmp("sweep");
+    let out = fresh_dir("bench-sweep");
     let page = out.join("docs").join("SCALING.md");
-    let run = Command::new(env!("CARGO_BIN_EXE_coordfield"))
+    let run = coordfield()
         .args([
             "bench",
             "--sweep",

@@ -2,27 +2,15 @@
 //! killed, stopped, restarted or purpose-built to misbehave, and hostile messages published
 //! on the real iceoryx2 services of a run. No assertion on wall-clock time.
 
-use std::path::Path;
-use std::process::{Output, Stdio};
+use std::process::Stdio;
 use std::time::{Duration, Instant};
 
-use e2e_tests::{coordfield, fresh_out, iox2_files_of_run, processes_of_run, wait_for_file};
 use ipc_types::channels::{self, RunConfig};
 use ipc_types::{AgentCommand, PROTOCOL_VERSION, TickMsg};
 use serde_json::Value;
+use test_support::{SHORT_SCENARIO as SHORT, fresh_dir, iox2_files_of_run, json_of, processes_of_run, run_id_of};
 
-const SHORT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/scenarios/short.toml");
-
-fn json_of(output: &Output) -> Value {
-    let stdout = String::from_utf8_lossy(&output.stdout);
-    assert!(output.status.success(), "coordfield failed: {}", String::from_utf8_lossy(&output.stderr));
-    serde_json::from_str(stdout.trim()).unwrap_or_else(|e| panic!("stdout is not one JSON document ({e}): {stdout}"))
-}
-
-fn coordfield_json(args: &[&str], out: &Path) -> Value {
-    let output = coordfield().args(args).arg("--out").arg(out).arg("--json").output().expect("spawn coordfield");
-    json_of(&output)
-}
+use crate::{coordfield, coordfield_json};
 
 fn n(doc: &Value, key: &str) -> u64 {
     doc[key].as_u64().unwrap_or_else(|| panic!("{key} is not a count in {doc}"))
@@ -45,7 +33,7 @@ fn assert_nothing_left(doc: &Value) {
 fn run_with_fault(name: &str, fault: &str) -> Value {
     let doc = coordfield_json(
         &["run", "--scenario", SHORT, "--seed", "3", "--agent-fault", &format!("2={fault}")],
-        &fresh_out(name),
+        &fresh_dir(&format!("chaos-{name}")),
     );
     assert_eq!(doc["ticks"], 1200, "the world ran the whole episode: {doc}");
     assert!(n(&doc, "tasks_completed") > 0, "{doc}");
@@ -58,7 +46,7 @@ fn run_with_fault(name: &str, fault: &str) -> Value {
 fn killing_5_of_20_agents_mid_run_is_detected_within_2_ticks_and_the_survivors_keep_completing_tasks() {
     let sut = coordfield_json(
         &["chaos", "--scenario", SHORT, "--uavs", "20", "--kill", "5", "--at", "50", "--seed", "4"],
-        &fresh_out("kill5"),
+        &fresh_dir("chaos-kill5"),
     );
     assert_eq!(sut["agents_killed"], 5, "{sut}");
     assert_eq!(sut["kills_undetected"], 0, "{sut}");
@@ -92,7 +80,7 @@ fn a_restarted_agent_rejoins_its_uav_and_serves_tasks() {
             "--restart-delay-ms",
             "100",
         ],
-        &fresh_out("restart"),
+        &fresh_dir("chaos-restart"),
     );
     assert_eq!(sut["agents_killed"], 2);
     assert_eq!(n(&sut, "agents_restarted"), 2, "{sut}");
@@ -151,7 +139,7 @@ fn a_restart_policy_brings_a_crashed_agent_back_under_its_limit() {
             "--restart-delay-ms",
             "50",
         ],
-        &fresh_out("policy"),
+        &fresh_dir("chaos-policy"),
     );
     assert_eq!(sut["supervision"]["crashes"], 1, "the fault is not passed to the restart: {sut}");
     assert_eq!(sut["supervision"]["restarts"], 1);
@@ -161,7 +149,7 @@ fn a_restart_policy_brings_a_crashed_agent_back_under_its_limit() {
 
 #[test]
 fn when_the_world_dies_the_supervisor_stops_every_agent_and_reports_it() {
-    let out = fresh_out("worlddies");
+    let out = fresh_dir("chaos-worlddies");
     let child = coordfield()
         .args(["run", "--scenario", SHORT, "--realtime", "--duration", "600", "--json", "--out"])
         .arg(&out)
@@ -169,8 +157,8 @@ fn when_the_world_dies_the_supervisor_stops_every_agent_and_reports_it() {
         .stderr(Stdio::piped())
         .spawn()
         .expect("spawn");
-    assert!(wait_for_file(&out.join("trajectories.csv"), 30), "the world never started");
-    let run_id = std::fs::read_to_string(out.join("run-id")).expect("run-id").trim().to_owned();
+    assert!(test_support::wait_for_file(&out.join("trajectories.csv"), 30), "the world never started");
+    let run_id = run_id_of(&out, 30).expect("run-id");
     let world = processes_of_run(&run_id)
         .into_iter()
         .find(|pid| {
@@ -198,12 +186,11 @@ fn hostile(id: u32, tick: u64, vel: [f64; 2]) -> AgentCommand {
 
 #[test]
 fn hostile_messages_on_a_runs_services_are_counted_and_change_nothing() {
-    let out = fresh_out("hostile");
+    let out = fresh_dir("chaos-hostile");
     let args = ["run", "--scenario", SHORT, "--seed", "6", "--duration", "400", "--json"];
     let child = coordfield().args(args).arg("--out").arg(&out).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn();
     let child = child.expect("spawn");
-    assert!(wait_for_file(&out.join("run-id"), 30));
-    let run_id = std::fs::read_to_string(out.join("run-id")).expect("run-id").trim().to_owned();
+    let run_id = run_id_of(&out, 30).expect("run-id");
     let rc = RunConfig::new(&run_id, 8).expect("run config");
     let node = rc.node("cf-hostile").expect("node");
     let t_open = Instant::now();
@@ -268,7 +255,7 @@ fn hostile_messages_on_a_runs_services_are_counted_and_change_nothing() {
     assert_eq!(sut["missing_commands"], 0, "hostile traffic displaced a real command: {sut}");
     let clean = coordfield_json(
         &["run", "--scenario", SHORT, "--seed", "6", "--duration", "400", "--mode", "inproc"],
-        &fresh_out("calm"),
+        &fresh_dir("chaos-calm"),
     );
     for k in ["tasks_completed", "completion_rate", "coverage_efficiency", "min_separation_m", "building_incursions"] {
         assert_eq!(sut[k], clean[k], "hostile traffic changed {k}");

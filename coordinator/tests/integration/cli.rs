@@ -1,11 +1,6 @@
-//! The `coordfield` binary's command-line contract (this test also makes cargo build it for
-//! the end-to-end tests).
+//! The `coordfield` binary's command-line contract.
 
-use std::process::Command;
-
-fn coordfield() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_coordfield"))
-}
+use crate::coordfield;
 
 #[test]
 fn bad_input_exits_with_code_two_and_names_what_was_wrong() {
@@ -18,7 +13,7 @@ fn bad_input_exits_with_code_two_and_names_what_was_wrong() {
 
 #[test]
 fn a_scenario_file_error_names_the_key_and_the_line() {
-    let dir = std::env::temp_dir().join(format!("cf-cli-test-{}", std::process::id()));
+    let dir = test_support::fresh_dir("cli-bad-scenario");
     std::fs::create_dir_all(&dir).expect("tmp");
     let path = dir.join("bad.toml");
     std::fs::write(&path, citymap::scenario::DEFAULT_SCENARIO.replace("comm_radius_m = 400.0", "comm_radius_m = -5.0"))

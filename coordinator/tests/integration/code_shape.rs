@@ -10,7 +10,9 @@
 //! literals, and tells lifetimes from characters, which is all that braces in this codebase
 //! hide behind.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
+
+use test_support::{files_under, workspace_root};
 
 /// The most lines one function may take.
 const MAX_LINES: usize = 120;
@@ -199,30 +201,11 @@ fn functions(src: &str) -> Vec<Function> {
     found
 }
 
-/// The `.rs` files under `dir`, recursively, sorted.
-fn rust_files(dir: &Path) -> Vec<PathBuf> {
-    let mut out = Vec::new();
-    let mut stack = vec![dir.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        let entries = std::fs::read_dir(&d).unwrap_or_else(|e| panic!("cannot read {}: {e}", d.display()));
-        for e in entries.flatten() {
-            let p = e.path();
-            if p.is_dir() {
-                stack.push(p);
-            } else if p.extension().is_some_and(|x| x == "rs") {
-                out.push(p);
-            }
-        }
-    }
-    out.sort();
-    out
-}
-
 /// `path:line fn name (n lines)` for every function of the checked crates over the limit.
 fn too_long(root: &Path) -> Vec<String> {
     let mut out = Vec::new();
     for dir in CHECKED {
-        for file in rust_files(&root.join(dir)) {
+        for file in files_under(&root.join(dir), "rs") {
             let src = std::fs::read_to_string(&file).unwrap_or_else(|e| panic!("cannot read {}: {e}", file.display()));
             let rel = file.strip_prefix(root).unwrap_or(&file).display().to_string();
             out.extend(
@@ -236,10 +219,6 @@ fn too_long(root: &Path) -> Vec<String> {
     out
 }
 
-fn workspace_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().map(Path::to_path_buf).unwrap_or_default()
-}
-
 #[test]
 fn no_function_in_the_world_the_agent_or_citymap_is_longer_than_120_lines() {
     let sut = too_long(&workspace_root());
@@ -250,7 +229,7 @@ fn no_function_in_the_world_the_agent_or_citymap_is_longer_than_120_lines() {
 fn the_scan_sees_every_checked_crate() {
     let root = workspace_root();
     for dir in CHECKED {
-        let files = rust_files(&root.join(dir));
+        let files = files_under(&root.join(dir), "rs");
         let n: usize = files.iter().map(|f| functions(&std::fs::read_to_string(f).unwrap_or_default()).len()).sum();
         assert!(n > 20, "{dir}: only {n} functions found in {} files", files.len());
     }

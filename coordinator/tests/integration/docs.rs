@@ -12,31 +12,18 @@
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 
+use test_support::{files_under, workspace_root};
+
 /// Largest README.md, in bytes.
 const README_MAX_BYTES: u64 = 12_288;
 /// Largest ARCHITECTURE.md, in bytes.
 const ARCHITECTURE_MAX_BYTES: u64 = 25_600;
 
-fn repo_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("tests/ has a parent").to_path_buf()
-}
-
 /// The Markdown files the link check covers, sorted.
 fn doc_files(root: &Path) -> Vec<PathBuf> {
     let mut files: Vec<PathBuf> =
         ["README.md", "ARCHITECTURE.md", "CHANGELOG.md"].iter().map(|f| root.join(f)).collect();
-    let mut dirs = vec![root.join("docs")];
-    while let Some(dir) = dirs.pop() {
-        let entries = std::fs::read_dir(&dir).unwrap_or_else(|e| panic!("cannot list {}: {e}", dir.display()));
-        for entry in entries {
-            let path = entry.expect("directory entry").path();
-            if path.is_dir() {
-                dirs.push(path);
-            } else if path.extension().is_some_and(|x| x == "md") {
-                files.push(path);
-            }
-        }
-    }
+    files.extend(files_under(&root.join("docs"), "md"));
     files.sort();
     files
 }
@@ -226,7 +213,7 @@ fn read(path: &Path) -> String {
 
 #[test]
 fn every_relative_link_in_the_docs_resolves() {
-    let root = repo_root().canonicalize().expect("repository root");
+    let root = workspace_root().canonicalize().expect("repository root");
     let files = doc_files(&root);
     let mut cache: BTreeMap<PathBuf, Option<Vec<String>>> = BTreeMap::new();
     let mut anchors_of = |p: &Path| {
@@ -253,14 +240,14 @@ fn every_relative_link_in_the_docs_resolves() {
 
 #[test]
 fn the_readme_is_at_most_12_kib() {
-    let sut = repo_root().join("README.md");
+    let sut = workspace_root().join("README.md");
     let len = std::fs::metadata(&sut).expect("README.md").len();
     assert!(len <= README_MAX_BYTES, "README.md is {len} bytes, more than {README_MAX_BYTES}: move detail into docs/");
 }
 
 #[test]
 fn the_architecture_document_is_at_most_25_kib() {
-    let sut = repo_root().join("ARCHITECTURE.md");
+    let sut = workspace_root().join("ARCHITECTURE.md");
     let len = std::fs::metadata(&sut).expect("ARCHITECTURE.md").len();
     assert!(len <= ARCHITECTURE_MAX_BYTES, "ARCHITECTURE.md is {len} bytes, more than {ARCHITECTURE_MAX_BYTES}");
 }
@@ -293,8 +280,7 @@ fn links_in_code_are_not_links_and_titles_are_not_targets() {
 
 #[test]
 fn a_missing_file_a_missing_anchor_and_a_link_out_of_the_repo_are_each_reported() {
-    let base = std::env::temp_dir().join(format!("cf-docs-check-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&base);
+    let base = test_support::fresh_dir("docs-check");
     std::fs::create_dir_all(base.join("repo/docs")).expect("temp dir");
     let base = base.canonicalize().expect("temp dir");
     let root = base.join("repo");

@@ -6,19 +6,17 @@ use std::process::Command;
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
+use test_support::fresh_dir;
+
+use crate::coordfield;
+
 const FIGURES: [&str; 3] = ["map", "phi", "trajectories"];
 const FIGURE_SIZE: (u32, u32) = (1240, 1000);
 
-fn tmp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("cf-figures-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
-}
-
 /// A short run of the built-in scenario into a fresh folder.
 fn run(mode: &str, name: &str) -> PathBuf {
-    let out = tmp(name);
-    let res = Command::new(env!("CARGO_BIN_EXE_coordfield"))
+    let out = fresh_dir(&format!("figures-{name}"));
+    let res = coordfield()
         .args(["run", "--mode", mode, "--uavs", "6", "--duration", "40", "--seed", "2", "--json", "--out"])
         .arg(&out)
         .output()
@@ -99,7 +97,7 @@ fn a_process_run_leaves_the_same_outputs_built_from_the_world_process_trace() {
 #[test]
 fn replay_of_a_damaged_trace_is_bad_input_that_says_what_is_wrong() {
     let good = std::fs::read(inproc_run().join("trace.cftrace")).expect("trace");
-    let dir = tmp("damaged");
+    let dir = fresh_dir("figures-damaged");
     std::fs::create_dir_all(&dir).expect("dir");
     let mut future = good.clone();
     future[8] = future[8].wrapping_add(1);
@@ -111,7 +109,7 @@ fn replay_of_a_damaged_trace_is_bad_input_that_says_what_is_wrong() {
     for (name, bytes, expect) in cases {
         let path = dir.join(name);
         std::fs::write(&path, bytes).expect("write");
-        let res = Command::new(env!("CARGO_BIN_EXE_coordfield")).arg("replay").arg(&path).output().expect("spawn");
+        let res = coordfield().arg("replay").arg(&path).output().expect("spawn");
         let err = String::from_utf8_lossy(&res.stderr);
         assert_eq!(res.status.code(), Some(2), "{name}: {err}");
         assert!(err.contains(expect) && err.contains(name), "{name}: {err}");
@@ -122,10 +120,10 @@ fn replay_of_a_damaged_trace_is_bad_input_that_says_what_is_wrong() {
 
 #[test]
 fn replay_writes_a_self_contained_page_from_a_trace() {
-    let dir = tmp("replay-cmd");
+    let dir = fresh_dir("figures-replay-cmd");
     std::fs::create_dir_all(&dir).expect("dir");
     let page = dir.join("page.html");
-    let res = Command::new(env!("CARGO_BIN_EXE_coordfield"))
+    let res = coordfield()
         .arg("replay")
         .arg(inproc_run().join("trace.cftrace"))
         .arg("--out")
@@ -163,7 +161,7 @@ fn the_replay_page_loads_in_headless_chromium_draws_and_moves_when_played() {
         return;
     };
     let page = inproc_run().join("replay.html");
-    let profile = tmp("chromium-profile");
+    let profile = fresh_dir("figures-chromium-profile");
     let url = format!("file://{}#selftest", page.canonicalize().expect("page path").display());
     let mut child = Command::new(&browser)
         .args([

@@ -3,6 +3,11 @@
 //! do): one link instead of twelve, and `CARGO_BIN_EXE_coordfield` names the binary cargo
 //! built for this very test run.
 
+use std::path::Path;
+use std::process::Command;
+
+use serde_json::Value;
+
 mod agent_in_world;
 mod bench;
 mod chaos;
@@ -15,3 +20,14 @@ mod inproc;
 mod mavlink;
 mod openai;
 mod parse;
+
+/// A `coordfield` command: the binary cargo built for this test run.
+fn coordfield() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_coordfield"))
+}
+
+/// `coordfield ARGS --out OUT --json`, which must succeed; its JSON document.
+fn coordfield_json(args: &[&str], out: &Path) -> Value {
+    let output = coordfield().args(args).arg("--out").arg(out).arg("--json").output().expect("spawn coordfield");
+    test_support::json_of(&output)
+}

@@ -11,14 +11,14 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdin, Command, Stdio};
 
 use serde_json::Value;
+use test_support::{SHORT_SCENARIO, fresh_dir, workspace_root};
 
-fn workspace() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("workspace root").to_path_buf()
-}
+use crate::{coordfield, coordfield_json};
 
 /// The venv's Python, or `None` (after a loud note) when absent and not required.
 fn python() -> Option<PathBuf> {
-    let venv = std::env::var_os("COORDFIELD_PYVENV").map_or_else(|| workspace().join("target/pyvenv"), PathBuf::from);
+    let venv =
+        std::env::var_os("COORDFIELD_PYVENV").map_or_else(|| workspace_root().join("target/pyvenv"), PathBuf::from);
     let py = venv.join("bin/python");
     if py.is_file() {
         return Some(py);
@@ -33,16 +33,9 @@ fn python() -> Option<PathBuf> {
     None
 }
 
-fn coordfield() -> Command {
-    let exe = std::env::current_exe().expect("test exe");
-    let path = exe.parent().and_then(|p| p.parent()).expect("target dir").join("coordfield");
-    assert!(path.is_file(), "{} missing: run the tests with `cargo test --workspace`", path.display());
-    Command::new(path)
-}
-
-fn fresh_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("cf-mavlink-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
+/// A fresh, existing folder for MAVLink test `name`.
+fn mavlink_dir(name: &str) -> PathBuf {
+    let d = fresh_dir(&format!("mavlink-{name}"));
     std::fs::create_dir_all(&d).expect("create out dir");
     d
 }
@@ -59,7 +52,7 @@ impl Peer {
     fn start(py: &Path, mode: &str, uavs: usize, dir: &Path, extra: &[&str]) -> Self {
         let report = dir.join(format!("peer-{mode}.json"));
         let mut child = Command::new(py)
-            .arg(workspace().join("tests/mavlink/peer.py"))
+            .arg(workspace_root().join("tests/mavlink/peer.py"))
             .args([mode, "--uavs", &uavs.to_string(), "--out"])
             .arg(&report)
             .args(extra)
@@ -98,21 +91,9 @@ impl Drop for Peer {
 
 /// `coordfield run ... --json` with MAVLink to the peer; returns the summary.
 fn run_with_mavlink(scenario: &Path, out: &Path, peer: &Peer, extra: &[&str]) -> Value {
-    let output = coordfield()
-        .arg("run")
-        .arg("--scenario")
-        .arg(scenario)
-        .args(["--mavlink", &format!("udpout:127.0.0.1:{}", peer.base_port)])
-        .args(extra)
-        .arg("--out")
-        .arg(out)
-        .arg("--json")
-        .output()
-        .expect("spawn coordfield");
-    let stderr = String::from_utf8_lossy(&output.stderr);
-    assert!(output.status.success(), "coordfield failed: {stderr}");
-    let stdout = String::from_utf8_lossy(&output.stdout);
-    serde_json::from_str(stdout.trim()).unwrap_or_else(|e| panic!("not one JSON document ({e}): {stdout}"))
+    let link = format!("udpout:127.0.0.1:{}", peer.base_port);
+    let scenario = scenario.to_str().expect("a UTF-8 scenario path");
+    coordfield_json(&[&["run", "--scenario", scenario, "--mavlink", &link], extra].concat(), out)
 }
 
 fn num(v: &Value, key: &str) -> f64 {
@@ -137,11 +118,10 @@ fn commanded(out: &Path, uavs: usize) -> HashMap<(u64, u64), (f64, f64)> {
 #[test]
 fn every_uav_streams_heartbeats_and_velocity_setpoints_an_independent_peer_accepts() {
     let Some(py) = python() else { return };
-    let out = fresh_dir("stream");
+    let out = mavlink_dir("stream");
     let uavs = 2;
     let peer = Peer::start(&py, "record", uavs, &out, &[]);
-    let scenario = workspace().join("tests/scenarios/short.toml");
-    let doc = run_with_mavlink(&scenario, &out, &peer, &["--uavs", "2", "--duration", "6"]);
+    let doc = run_with_mavlink(Path::new(SHORT_SCENARIO), &out, &peer, &["--uavs", "2", "--duration", "6"]);
     let seen = peer.finish();
     assert_eq!(doc["realtime"], Value::Bool(true), "--mavlink runs in real time");
     assert_eq!(num(&doc["mavlink"], "links"), 2.0);
@@ -191,7 +171,7 @@ fn every_uav_streams_heartbeats_and_velocity_setpoints_an_independent_peer_accep
 /// The short scenario for 2 UAVs, without random events, and with `tasks` as its only
 /// instruction (none when empty).
 fn vehicle_scenario(tasks: &str) -> String {
-    let text = std::fs::read_to_string(workspace().join("tests/scenarios/short.toml")).expect("short.toml");
+    let text = std::fs::read_to_string(SHORT_SCENARIO).expect("short.toml");
     let mut head = text.split("# ---- timed instructions").next().expect("head").to_owned();
     for key in ["crowd_per_min", "incident_per_min", "signal_fault_per_min", "suspect_per_min"] {
         let at = head.find(&format!("{key} = ")).expect("event key");
@@ -227,7 +207,7 @@ fn spawn_of_uav0(scenario: &Path, out: &Path) -> (f64, f64) {
 #[test]
 fn a_fake_vehicle_closes_the_loop_and_serves_a_task_and_a_silent_vehicle_is_lost() {
     let Some(py) = python() else { return };
-    let out = fresh_dir("vehicle");
+    let out = mavlink_dir("vehicle");
     let probe = out.join("probe.toml");
     std::fs::write(&probe, vehicle_scenario("")).expect("write");
     let (x0, y0) = spawn_of_uav0(&probe, &out.join("probe"));
@@ -267,7 +247,6 @@ fn a_fake_vehicle_closes_the_loop_and_serves_a_task_and_a_silent_vehicle_is_lost
 
 #[test]
 fn bad_mavlink_flags_are_bad_input_that_names_the_flag() {
-    let scenario = workspace().join("tests/scenarios/short.toml");
     let cases: &[(&[&str], &str)] = &[
         (&["--mavlink", "tcp:127.0.0.1:5760"], "--mavlink"),
         (&["--mavlink", "udpout:127.0.0.1:65535", "--uavs", "2"], "--mavlink"),
@@ -279,12 +258,11 @@ fn bad_mavlink_flags_are_bad_input_that_names_the_flag() {
         (&["--mavlink", "udpout:127.0.0.1:14550", "--mavlink-timeout-s", "0"], "--mavlink-timeout-s"),
         (&["--pose-source", "mavlink"], "--pose-source"),
     ];
-    let out = fresh_dir("bad-flags");
+    let out = mavlink_dir("bad-flags");
     for (args, flag) in cases {
         let output = coordfield()
             .arg("run")
-            .arg("--scenario")
-            .arg(&scenario)
+            .args(["--scenario", SHORT_SCENARIO])
             .args(*args)
             .arg("--out")
             .arg(&out)

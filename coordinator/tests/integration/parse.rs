@@ -1,16 +1,10 @@
 //! `coordfield parse`, `parse-bench` and `map --gazetteer` as a user runs them.
 
-use std::process::Command;
+use test_support::json_of;
 
-use serde_json::Value;
-
+/// `coordfield ARGS`, run to the end.
 fn coordfield(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_coordfield")).args(args).output().expect("spawn coordfield")
-}
-
-fn json_of(out: &std::process::Output) -> Value {
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    serde_json::from_slice(&out.stdout).expect("one JSON document")
+    crate::coordfield().args(args).output().expect("spawn coordfield")
 }
 
 const DATASET: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/data/instructions.jsonl");
@@ -89,7 +83,7 @@ fn an_injection_or_an_out_of_map_place_is_bad_input_with_no_task() {
 
 #[test]
 fn the_openai_backend_without_a_key_is_a_clear_error() {
-    let out = Command::new(env!("CARGO_BIN_EXE_coordfield"))
+    let out = crate::coordfield()
         .args(["parse", "--backend", "openai", "patrol downtown"])
         .env_remove("COORDFIELD_LLM_API_KEY")
         .output()
@@ -100,7 +94,7 @@ fn the_openai_backend_without_a_key_is_a_clear_error() {
 
 #[test]
 fn run_accepts_an_instruction_and_rejects_one_without_a_task() {
-    let dir = std::env::temp_dir().join(format!("cf-parse-run-{}", std::process::id()));
+    let dir = test_support::fresh_dir("parse-run");
     let out = coordfield(&[
         "run",
         "--mode",
@@ -135,7 +129,7 @@ fn run_accepts_an_instruction_and_rejects_one_without_a_task() {
 #[test]
 fn a_failing_llm_falls_back_to_the_embedded_parser_when_configured() {
     // Nothing listens on this port: every attempt fails at once.
-    let out = Command::new(env!("CARGO_BIN_EXE_coordfield"))
+    let out = crate::coordfield()
         .args(["parse", "--backend", "openai", "--json", "patrol downtown"])
         .env("COORDFIELD_LLM_API_KEY", "test-key")
         .env("COORDFIELD_LLM_BASE_URL", "http://127.0.0.1:9/v1")
@@ -148,7 +142,7 @@ fn a_failing_llm_falls_back_to_the_embedded_parser_when_configured() {
     assert_eq!(doc["tasks"][0]["type"], "patrol");
     assert!(String::from_utf8_lossy(&out.stderr).contains("falling back"));
     // Without the fallback the same failure is an internal error (exit 1), not bad input.
-    let out = Command::new(env!("CARGO_BIN_EXE_coordfield"))
+    let out = crate::coordfield()
         .args(["parse", "--backend", "openai", "patrol downtown"])
         .env("COORDFIELD_LLM_API_KEY", "test-key")
         .env("COORDFIELD_LLM_BASE_URL", "http://127.0.0.1:9/v1")

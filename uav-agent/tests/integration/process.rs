@@ -1,14 +1,10 @@
-//! The `uav-agent` binary as a process (this test also makes cargo build it for the
-//! end-to-end tests).
+//! The `uav-agent` binary as a process.
 
 use std::process::Command;
 
 #[test]
 fn an_agent_with_an_id_outside_the_fleet_refuses_to_start() {
-    let dir = std::env::temp_dir().join(format!("cf-agent-test-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("tmp");
-    let path = dir.join("s.toml");
-    std::fs::write(&path, citymap::scenario::DEFAULT_SCENARIO).expect("write");
+    let path = test_support::builtin_scenario_file("agent-outside-fleet");
     let out = Command::new(env!("CARGO_BIN_EXE_uav-agent"))
         .args(["--run-id", "t2", "--id", "999", "--scenario"])
         .arg(&path)
@@ -21,10 +17,7 @@ fn an_agent_with_an_id_outside_the_fleet_refuses_to_start() {
 
 #[test]
 fn an_agent_without_a_world_gives_up_after_its_idle_timeout() {
-    let dir = std::env::temp_dir().join(format!("cf-agent-test2-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("tmp");
-    let path = dir.join("s.toml");
-    std::fs::write(&path, citymap::scenario::DEFAULT_SCENARIO).expect("write");
+    let path = test_support::builtin_scenario_file("agent-idle");
     let run_id = format!("t3{}", std::process::id());
     let out = Command::new(env!("CARGO_BIN_EXE_uav-agent"))
         .args(["--run-id", &run_id, "--id", "0", "--idle-timeout-s", "0.5", "--scenario"])

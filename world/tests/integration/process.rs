@@ -1,5 +1,4 @@
-//! The `world` binary as a process (this test also makes cargo build it for the
-//! end-to-end tests).
+//! The `world` binary as a process.
 
 use std::process::Command;
 
@@ -16,15 +15,13 @@ fn the_world_process_rejects_a_missing_scenario_with_a_clear_message() {
 
 #[test]
 fn the_world_process_rejects_a_bad_run_id() {
-    let dir = std::env::temp_dir().join(format!("cf-world-test-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("tmp");
-    let path = dir.join("s.toml");
-    std::fs::write(&path, citymap::scenario::DEFAULT_SCENARIO).expect("write");
+    let path = test_support::builtin_scenario_file("world-bad-run-id");
+    let dir = path.parent().expect("the scenario's folder");
     let out = Command::new(env!("CARGO_BIN_EXE_world"))
         .args(["--run-id", "bad/id", "--scenario"])
         .arg(&path)
         .args(["--out"])
-        .arg(&dir)
+        .arg(dir)
         .output()
         .expect("spawn world");
     assert!(!out.status.success());

@@ -4,36 +4,23 @@
 use citymap::city::City;
 use citymap::geom::{Vec2, clamp_norm, finite, v2};
 use citymap::rng::Rng;
-use citymap::scenario::{EventRates, Scenario, Target, TaskSpec, TaskType};
+use citymap::scenario::{Scenario, Target, TaskSpec, TaskType};
 use ipc_types::uav_status;
 use world::sim::{self, Env, WorldState};
 use world::task::{Entity, Origin, PatrolGrid, Status};
 
 // ---- helpers ----------------------------------------------------------------------------
 
-/// The built-in scenario, shortened to a minute and six UAVs.
+/// The tests' short scenario (a minute, six UAVs) on `seed`.
 fn short_scenario(seed: u64) -> Scenario {
-    // The end-to-end tests' short scenario: its instructions pin their tasks (the world
-    // and the agents never parse text; the coordinator does).
-    let mut sc = Scenario::parse(include_str!("../../../tests/scenarios/short.toml")).expect("short scenario");
-    sc.seed = seed;
-    sc.duration_s = 60.0;
-    sc.set_uavs(6);
-    sc
+    Scenario { seed, ..test_support::short_scenario() }
 }
 
-/// A scenario without instructions or emergent events: only the tasks a test releases.
+/// The shared quiet scenario (only the tasks a test releases), tuned for the task
+/// lifecycle and staleness tests: a wider inspection radius, a slower hover, a 90 % patrol
+/// sweep, and short hold and lost times.
 fn quiet_scenario(n_uavs: usize) -> Scenario {
-    let mut sc = short_scenario(1);
-    sc.set_uavs(n_uavs);
-    sc.instructions.clear();
-    sc.events = EventRates {
-        crowd_per_min: 0.0,
-        incident_per_min: 0.0,
-        signal_fault_per_min: 0.0,
-        suspect_per_min: 0.0,
-        ..sc.events
-    };
+    let mut sc = test_support::quiet_scenario(n_uavs);
     sc.tasks.inspection_radius = 30.0;
     sc.tasks.hover_speed = 5.0;
     sc.tasks.patrol_coverage = 0.9;
