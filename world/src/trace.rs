@@ -559,37 +559,36 @@ impl Recorder {
     }
 }
 
-/// CRC-32 (IEEE 802.3, reflected, as zlib and PNG use it).
+/// The record checksum: CRC-32 (IEEE 802.3, reflected, as zlib and PNG use it), by
+/// `crc32fast`.
 pub fn crc32(bytes: &[u8]) -> u32 {
-    const TABLE: [u32; 256] = {
-        let mut t = [0u32; 256];
-        let mut i = 0;
-        while i < 256 {
-            let mut c = i as u32;
-            let mut k = 0;
-            while k < 8 {
-                c = if c & 1 != 0 { 0xEDB8_8320 ^ (c >> 1) } else { c >> 1 };
-                k += 1;
-            }
-            t[i] = c;
-            i += 1;
-        }
-        t
-    };
-    let mut c = !0u32;
-    for b in bytes {
-        c = TABLE[((c ^ u32::from(*b)) & 0xff) as usize] ^ (c >> 8);
-    }
-    !c
+    crc32fast::hash(bytes)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
+    /// The checksum of format version 1, bit by bit (the definition, not a fast form).
+    fn crc32_by_definition(bytes: &[u8]) -> u32 {
+        let mut c = !0u32;
+        for b in bytes {
+            c ^= u32::from(*b);
+            for _ in 0..8 {
+                c = if c & 1 != 0 { 0xEDB8_8320 ^ (c >> 1) } else { c >> 1 };
+            }
+        }
+        !c
+    }
+
     #[test]
-    fn crc32_matches_the_reference_check_value() {
-        assert_eq!(crc32(b"123456789"), 0xCBF4_3926);
+    fn crc32_is_the_checksum_of_format_version_1_so_old_traces_still_decode() {
+        assert_eq!(crc32(b"123456789"), 0xCBF4_3926, "the CRC-32/ISO-HDLC check value");
         assert_eq!(crc32(b""), 0);
+        let mut rng = citymap::rng::Rng::new(5);
+        for len in [1, 3, 16, 255, 4096, 100_003] {
+            let bytes: Vec<u8> = (0..len).map(|_| rng.below(256) as u8).collect();
+            assert_eq!(crc32(&bytes), crc32_by_definition(&bytes), "{len} bytes");
+        }
     }
 }
