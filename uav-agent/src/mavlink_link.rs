@@ -8,7 +8,6 @@
 //! [`Link::observe`] replaces the world's pose by the vehicle's reported one and
 //! [`Link::annotate`] forwards it (or the vehicle's loss) to the world in the command.
 
-use std::io::Write;
 use std::net::{SocketAddr, UdpSocket};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -149,7 +148,7 @@ pub struct Link {
     pose: Option<(NedPose, Instant)>,
     watch_from: Option<Instant>,
     stats: LinkStats,
-    log: Option<std::io::BufWriter<std::fs::File>>,
+    log: Option<csv::Writer<std::fs::File>>,
     stats_path: Option<PathBuf>,
     buf: Vec<u8>,
 }
@@ -174,8 +173,8 @@ impl Link {
             Some(dir) => {
                 let path = dir.join(format!("mavlink-{id}.csv"));
                 let f = std::fs::File::create(&path).with_context(|| format!("cannot create {}", path.display()))?;
-                let mut w = std::io::BufWriter::new(f);
-                writeln!(w, "time_boot_ms,sysid,tick,vx,vy,vn,ve,vd")?;
+                let mut w = csv::Writer::from_writer(f);
+                w.write_record(["time_boot_ms", "sysid", "tick", "vx", "vy", "vn", "ve", "vd"])?;
                 Some(w)
             }
             None => None,
@@ -242,7 +241,8 @@ impl Link {
                 if let Some(w) = self.log.as_mut() {
                     let [vn, ve, vd] = mavlink::map_to_ned_velocity(vel);
                     let tick = command.map_or(String::new(), |c| c.0.to_string());
-                    let _ = writeln!(w, "{ms},{},{tick},{},{},{vn},{ve},{vd}", self.sysid, vel[0], vel[1]);
+                    let row = [ms.to_string(), self.sysid.to_string(), tick, vel[0].to_string(), vel[1].to_string()];
+                    let _ = w.write_record(row.into_iter().chain([vn, ve, vd].map(|v| v.to_string())));
                 }
             }
         }

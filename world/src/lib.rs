@@ -10,6 +10,7 @@ pub mod external;
 pub mod metrics;
 pub mod shell;
 pub mod sim;
+pub mod table;
 pub mod task;
 pub mod trace;
 pub mod traffic;

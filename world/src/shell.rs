@@ -4,7 +4,6 @@
 //! agent up to a deadline, step, repeat. Real-time: tick on the wall clock and use the newest
 //! command each agent has sent.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
@@ -924,7 +923,7 @@ pub fn read_trace(path: &Path) -> Result<Trace> {
 /// trace ([`Recorder`], every tick; written as [`TRACE_FILE`] by [`TrajectoryLog::finish`]).
 #[derive(Debug)]
 pub struct TrajectoryLog {
-    traj: std::io::BufWriter<std::fs::File>,
+    traj: csv::Writer<std::fs::File>,
     every: u64,
     out: PathBuf,
     recorder: Recorder,
@@ -936,8 +935,8 @@ impl TrajectoryLog {
         std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
         let path = out.join("trajectories.csv");
         let f = std::fs::File::create(&path).with_context(|| format!("cannot create {}", path.display()))?;
-        let mut traj = std::io::BufWriter::new(f);
-        writeln!(traj, "t,uav,kind,status,x,y,vx,vy")?;
+        let mut traj = csv::Writer::from_writer(f);
+        traj.write_record(["t", "uav", "kind", "status", "x", "y", "vx", "vy"])?;
         Ok(Self { traj, every: 10, out: out.to_path_buf(), recorder: Recorder::new(env) })
     }
 
@@ -948,18 +947,16 @@ impl TrajectoryLog {
             return;
         }
         for u in &state.uavs {
-            let _ = writeln!(
-                self.traj,
-                "{:.1},{},{},{},{:.2},{:.2},{:.2},{:.2}",
-                state.t,
-                u.id,
-                u.kind.code(),
-                u.status,
-                u.pos.x,
-                u.pos.y,
-                u.vel.x,
-                u.vel.y
-            );
+            let _ = self.traj.write_record([
+                format!("{:.1}", state.t),
+                u.id.to_string(),
+                u.kind.code().to_string(),
+                u.status.to_string(),
+                format!("{:.2}", u.pos.x),
+                format!("{:.2}", u.pos.y),
+                format!("{:.2}", u.vel.x),
+                format!("{:.2}", u.vel.y),
+            ]);
         }
     }
 

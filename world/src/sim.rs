@@ -798,23 +798,37 @@ pub fn task_table(state: &WorldState) -> Vec<TaskRow> {
 
 /// `tasks.csv` text for `rows`.
 pub fn task_csv(rows: &[TaskRow]) -> String {
-    let mut s = String::from("id,kind,target,origin,status,release_s,end_s,first_service_s,covered_s,progress,x,y\n");
-    for r in rows {
-        s.push_str(&format!(
-            "{},{},{},{},{:?},{:.1},{:.1},{},{:.1},{:.3},{:.1},{:.1}\n",
-            r.id,
-            r.kind,
-            r.target,
-            r.origin,
-            r.status,
-            r.release_s,
-            r.end_s,
-            r.first_service_s.map(|v| format!("{v:.1}")).unwrap_or_default(),
-            r.covered_s,
-            r.progress,
-            r.x,
-            r.y
-        ));
-    }
-    s
+    const HEADER: [&str; 12] = [
+        "id",
+        "kind",
+        "target",
+        "origin",
+        "status",
+        "release_s",
+        "end_s",
+        "first_service_s",
+        "covered_s",
+        "progress",
+        "x",
+        "y",
+    ];
+    crate::table::csv_text(
+        &HEADER,
+        rows.iter().map(|r| {
+            [
+                r.id.to_string(),
+                r.kind.to_owned(),
+                r.target.to_owned(),
+                r.origin.clone(),
+                format!("{:?}", r.status),
+                format!("{:.1}", r.release_s),
+                format!("{:.1}", r.end_s),
+                r.first_service_s.map(|v| format!("{v:.1}")).unwrap_or_default(),
+                format!("{:.1}", r.covered_s),
+                format!("{:.3}", r.progress),
+                format!("{:.1}", r.x),
+                format!("{:.1}", r.y),
+            ]
+        }),
+    )
 }

@@ -14,6 +14,7 @@ use crate::charts::{self, Bar, GroupedBars};
 use crate::episode::Outcome;
 use crate::output::Out;
 use crate::report::{Better, Kind, METRICS, Metric, Metrics};
+use world::table::csv_text;
 
 /// A JSON object whose keys keep their order.
 #[derive(Debug, Clone)]
@@ -59,8 +60,8 @@ pub fn timing_keys() -> Vec<&'static str> {
 /// and round, in that order), from the outcomes of `queue`.
 pub fn collect(variants: &[Variant], queue: &[Job], outcomes: &[Outcome]) -> (RoundValues, String) {
     let mut values: RoundValues = vec![vec![Vec::new(); METRICS.len()]; variants.len()];
-    let keys: Vec<&str> = METRICS.iter().map(|m| m.key).collect();
-    let mut csv = format!("algorithm,round,seed,{}\n", keys.join(","));
+    let header: Vec<&str> = ["algorithm", "round", "seed"].into_iter().chain(METRICS.iter().map(|m| m.key)).collect();
+    let mut rows = Vec::with_capacity(queue.len());
     let mut order: Vec<usize> = (0..queue.len()).collect();
     order.sort_by_key(|&i| (queue[i].variant, queue[i].round));
     for i in order {
@@ -69,10 +70,10 @@ pub fn collect(variants: &[Variant], queue: &[Job], outcomes: &[Outcome]) -> (Ro
         for (m, v) in vals.iter().enumerate() {
             values[job.variant][m].push(*v);
         }
-        let cells: Vec<String> = vals.iter().map(|v| v.to_string()).collect();
-        csv.push_str(&format!("{},{},{},{}\n", variants[job.variant].name, job.round, job.seed, cells.join(",")));
+        let head = [variants[job.variant].name.clone(), job.round.to_string(), job.seed.to_string()];
+        rows.push(head.into_iter().chain(vals.iter().map(f64::to_string)).collect::<Vec<_>>());
     }
-    (values, csv)
+    (values, csv_text(&header, rows))
 }
 
 /// The statistics of every variant and metric.
@@ -82,13 +83,13 @@ pub fn summarise(values: &RoundValues) -> Table {
 
 /// `summary.csv`: one row per variant and metric.
 pub fn summary_csv(variants: &[Variant], table: &Table, rounds: usize) -> String {
-    let mut csv = String::from("algorithm,metric,rounds,mean,ci95,min,max\n");
-    for (v, row) in variants.iter().zip(table) {
-        for (m, s) in METRICS.iter().zip(row) {
-            csv.push_str(&format!("{},{},{rounds},{},{},{},{}\n", v.name, m.key, s.mean, s.ci95, s.min, s.max));
-        }
-    }
-    csv
+    let rows = variants.iter().zip(table).flat_map(|(v, row)| {
+        METRICS.iter().zip(row).map(move |(m, s)| {
+            let stats = [s.mean, s.ci95, s.min, s.max].map(|x| x.to_string());
+            [v.name.clone(), m.key.to_owned(), rounds.to_string()].into_iter().chain(stats).collect::<Vec<_>>()
+        })
+    });
+    csv_text(&["algorithm", "metric", "rounds", "mean", "ci95", "min", "max"], rows)
 }
 
 /// The `algorithms` object: per variant, in run order, the statistics of the metrics picked

@@ -14,6 +14,7 @@ use super::report::{
 use super::{Stats, Variant, stats};
 use crate::episode::Outcome;
 use crate::report::{METRICS, Metric};
+use world::table::csv_text;
 
 /// The grid of a sweep, and what its page says it was run with.
 #[derive(Debug, Clone, PartialEq)]
@@ -52,15 +53,13 @@ pub fn cell(
     let (values, _) = collect(variants, queue, outcomes);
     let algorithms = algorithms_of(variants, &summarise(&values), in_sweep);
     let released: Vec<f64> = outcomes.iter().map(|o| o.summary.tasks_released as f64).collect();
-    let mut csv = String::new();
-    for (name, row) in &algorithms.0 {
-        for (key, st) in &row.0 {
-            csv.push_str(&format!(
-                "{uavs},{scale},{name},{key},{rounds},{},{},{},{}\n",
-                st.mean, st.ci95, st.min, st.max
-            ));
-        }
-    }
+    let rows = algorithms.0.iter().flat_map(|(name, row)| {
+        row.0.iter().map(move |(key, st)| {
+            let head = [uavs.to_string(), scale.to_string(), name.clone(), key.clone(), rounds.to_string()];
+            head.into_iter().chain([st.mean, st.ci95, st.min, st.max].map(|x| x.to_string())).collect::<Vec<_>>()
+        })
+    });
+    let csv = csv_text(&[], rows);
     let cell = SweepCell { uavs, arrival_scale: scale, tasks_released_mean: stats(&released).mean, algorithms };
     (cell, csv)
 }

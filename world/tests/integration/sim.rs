@@ -585,3 +585,21 @@ fn a_command_list_shorter_than_the_fleet_counts_the_rest_as_missing() {
     assert_eq!(summary.missing_commands, 3 + 4, "{summary:?}");
     assert_eq!(summary.uavs_lost, 0);
 }
+
+// ---- tasks.csv --------------------------------------------------------------------------
+
+#[test]
+fn a_task_row_whose_origin_holds_a_comma_and_a_quote_reads_back_from_tasks_csv() {
+    let (env, mut state) = start(quiet_scenario(2));
+    release(&mut state, &env, &spec(TaskType::Inspection, Target::Point, v2(300.0, 300.0), 20.0, 60.0, 5.0));
+    let mut rows = sim::task_table(&state);
+    rows[0].origin = "instruction 2, \"the \"urgent\" one\"".to_owned();
+    let sut = sim::task_csv(&rows);
+    let mut reader = csv::Reader::from_reader(sut.as_bytes());
+    let header = reader.headers().expect("header").clone();
+    let back: Vec<csv::StringRecord> = reader.records().collect::<Result<_, _>>().expect("records");
+    assert_eq!(back.len(), 1, "{sut}");
+    assert_eq!(header.len(), back[0].len(), "every row has the header's fields: {sut}");
+    assert_eq!(&back[0][3], rows[0].origin, "{sut}");
+    assert_eq!(&back[0][1], rows[0].kind);
+}
