@@ -1,19 +1,45 @@
-//! A small log-linear latency histogram (HdrHistogram-like: 64 sub-buckets per power of two,
-//! so every recorded value is known to within 1.6%), mergeable across processes.
+//! Latency histograms: HdrHistogram (the `hdrhistogram` crate) at two significant digits,
+//! so every recorded value is known to within 1 %, mergeable across processes (the agents
+//! write theirs as JSON, the coordinator adds them up).
 //!
 //! Pure: no clock, no I/O; the shells record durations they measured themselves.
 
+use hdrhistogram::Histogram as Hdr;
 use serde::{Deserialize, Serialize};
 
-const SUB: u64 = 64;
+/// Significant decimal digits of every value recorded.
+const SIGFIG: u8 = 2;
 
-/// Counts of nanosecond values in log-linear buckets.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct Histogram {
-    /// Sparse `(bucket, count)`, kept sorted by bucket.
-    buckets: Vec<(u32, u64)>,
-    count: u64,
-    max_ns: u64,
+/// The largest value a histogram grows to (about 146 years in ns); larger ones count as it.
+const MAX_TRACKABLE: u64 = i64::MAX as u64 / 2;
+
+/// Counts of nanosecond values, to [`SIGFIG`] significant digits.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(from = "Sparse", into = "Sparse")]
+pub struct Histogram(Hdr<u64>);
+
+/// The JSON form of a [`Histogram`]: per non-empty bucket, its highest value and its count,
+/// in value order.
+#[derive(Serialize, Deserialize)]
+struct Sparse {
+    #[serde(default)]
+    counts: Vec<(u64, u64)>,
+}
+
+impl From<Sparse> for Histogram {
+    fn from(s: Sparse) -> Self {
+        let mut h = Histogram::new();
+        for (v, n) in s.counts {
+            h.record_n(v, n);
+        }
+        h
+    }
+}
+
+impl From<Histogram> for Sparse {
+    fn from(h: Histogram) -> Self {
+        Sparse { counts: h.0.iter_recorded().map(|v| (v.value_iterated_to(), v.count_at_value())).collect() }
+    }
 }
 
 /// p50, p99, p999 and max of a histogram, in microseconds.
@@ -26,80 +52,55 @@ pub struct Quantiles {
     pub count: u64,
 }
 
-fn bucket_of(v: u64) -> u32 {
-    if v < 2 * SUB {
-        return v as u32;
+impl Default for Histogram {
+    fn default() -> Self {
+        Self::new()
     }
-    let e = 63 - v.leading_zeros() - 6; // v in [2^(e+6), 2^(e+7))
-    let m = v >> e; // 64..=127
-    ((u64::from(e) + 1) * SUB + (m - SUB)) as u32
-}
-
-/// The highest value that falls in bucket `b`.
-fn bucket_high(b: u32) -> u64 {
-    let b = u64::from(b);
-    if b < 2 * SUB {
-        return b;
-    }
-    let e = b / SUB - 1;
-    let m = b % SUB + SUB;
-    ((m + 1) << e) - 1
 }
 
 impl Histogram {
-    /// An empty histogram.
+    /// An empty histogram that grows to whatever value it is given.
     pub fn new() -> Self {
-        Self::default()
+        // `new` fails only for more than 5 significant digits.
+        Self(Hdr::new(SIGFIG).expect("2 significant digits is a valid precision"))
     }
 
     /// Record one value (ns).
     pub fn record(&mut self, ns: u64) {
-        let b = bucket_of(ns);
-        match self.buckets.binary_search_by_key(&b, |(k, _)| *k) {
-            Ok(i) => self.buckets[i].1 += 1,
-            Err(i) => self.buckets.insert(i, (b, 1)),
+        self.record_n(ns, 1);
+    }
+
+    /// Record `n` times the value `ns`, growing the histogram to it.
+    fn record_n(&mut self, ns: u64, n: u64) {
+        // Growing fails only past MAX_TRACKABLE: a larger value counts as that one.
+        if self.0.record_n(ns.min(MAX_TRACKABLE), n).is_err() {
+            self.0.saturating_record_n(ns, n);
         }
-        self.count += 1;
-        self.max_ns = self.max_ns.max(ns);
     }
 
     /// Add every count of `other`.
     pub fn merge(&mut self, other: &Histogram) {
-        for &(b, c) in &other.buckets {
-            match self.buckets.binary_search_by_key(&b, |(k, _)| *k) {
-                Ok(i) => self.buckets[i].1 += c,
-                Err(i) => self.buckets.insert(i, (b, c)),
+        // A histogram that grows takes any addend; should it not, add value by value.
+        if self.0.add(&other.0).is_err() {
+            for v in other.0.iter_recorded() {
+                self.record_n(v.value_iterated_to(), v.count_at_value());
             }
         }
-        self.count += other.count;
-        self.max_ns = self.max_ns.max(other.max_ns);
     }
 
     /// Number of values recorded.
     pub fn count(&self) -> u64 {
-        self.count
+        self.0.len()
     }
 
-    /// The `q` quantile in ns (the upper edge of its bucket, at most the maximum seen).
+    /// The `q` quantile in ns (the highest value of its bucket).
     pub fn quantile_ns(&self, q: f64) -> u64 {
-        if self.count == 0 {
-            return 0;
-        }
-        let rank = ((q * self.count as f64).ceil() as u64).clamp(1, self.count);
-        let mut seen = 0;
-        for &(b, c) in &self.buckets {
-            seen += c;
-            if seen >= rank {
-                return bucket_high(b).min(self.max_ns);
-            }
-        }
-        self.max_ns
+        if self.0.is_empty() { 0 } else { self.0.value_at_quantile(q) }
     }
 
     /// How many recorded values are certainly above `ns` (whole buckets above it).
     pub fn count_above(&self, ns: u64) -> u64 {
-        let b0 = bucket_of(ns);
-        self.buckets.iter().filter(|(b, _)| *b > b0).map(|(_, c)| c).sum()
+        self.0.len().saturating_sub(self.0.count_between(0, ns))
     }
 
     /// p50, p99, p999 and max in µs.
@@ -109,46 +110,43 @@ impl Histogram {
             p50: us(self.quantile_ns(0.5)),
             p99: us(self.quantile_ns(0.99)),
             p999: us(self.quantile_ns(0.999)),
-            max: us(self.max_ns),
-            count: self.count,
+            max: if self.0.is_empty() { 0.0 } else { us(self.0.max()) },
+            count: self.count(),
         }
     }
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)] // tests may panic on purpose
 mod tests {
     use super::*;
 
     #[test]
-    fn buckets_are_contiguous_and_tight() {
-        let mut prev = 0;
-        for v in 0..200_000u64 {
-            let b = bucket_of(v);
-            assert!(b == prev || b == prev + 1, "gap at {v}");
-            assert!(bucket_high(b) >= v);
-            assert!((bucket_high(b) - v) as f64 <= v as f64 / 60.0 + 1.0, "bucket of {v} too wide");
-            prev = b;
-        }
-        assert!(bucket_high(bucket_of(u64::MAX)) == u64::MAX);
-    }
-
-    #[test]
-    fn quantiles_of_a_uniform_sample_are_within_two_percent() {
+    fn quantiles_of_a_uniform_sample_are_within_one_percent() {
         let mut sut = Histogram::new();
         for v in 1..=10_000u64 {
             sut.record(v * 1000);
         }
         let q = sut.quantiles_us();
-        assert!((q.p50 - 5000.0).abs() / 5000.0 < 0.02, "{q:?}");
-        assert!((q.p99 - 9900.0).abs() / 9900.0 < 0.02, "{q:?}");
-        assert_eq!(q.max, 10_000.0);
+        assert!((q.p50 - 5000.0).abs() / 5000.0 < 0.01, "{q:?}");
+        assert!((q.p99 - 9900.0).abs() / 9900.0 < 0.01, "{q:?}");
+        assert!((q.p999 - 9990.0).abs() / 9990.0 < 0.01, "{q:?}");
+        assert!((q.max - 10_000.0).abs() / 10_000.0 < 0.01, "{q:?}");
+        assert_eq!(q.count, 10_000);
+    }
+
+    #[test]
+    fn an_empty_histogram_reports_zeros() {
+        let sut = Histogram::default();
+        assert_eq!(sut.quantiles_us(), Quantiles::default());
+        assert_eq!(sut.count_above(0), 0);
     }
 
     #[test]
     fn merged_histograms_equal_one_histogram_of_everything() {
         let (mut a, mut b, mut all) = (Histogram::new(), Histogram::new(), Histogram::new());
         for v in 0..5000u64 {
-            let x = v * 37 % 9000 + 3;
+            let x = v * 37 % 9000 + 3 + (v % 7) * 1_000_000;
             if v % 3 == 0 {
                 a.record(x)
             } else {
@@ -158,5 +156,29 @@ mod tests {
         }
         a.merge(&b);
         assert_eq!(a, all);
+    }
+
+    #[test]
+    fn a_histogram_round_trips_through_its_json() {
+        let mut sut = Histogram::new();
+        for v in [0, 1, 999, 1000, 123_456, 50_000_000, u64::MAX] {
+            sut.record(v);
+        }
+        let text = serde_json::to_string(&sut).unwrap();
+        let back: Histogram = serde_json::from_str(&text).unwrap();
+        assert_eq!(back, sut, "{text}");
+        assert_eq!(serde_json::from_str::<Histogram>("{}").unwrap(), Histogram::new());
+    }
+
+    #[test]
+    fn count_above_counts_only_the_buckets_wholly_above() {
+        let mut sut = Histogram::new();
+        for v in [10_000u64, 20_000, 30_000, 30_050, 40_000] {
+            sut.record(v);
+        }
+        assert_eq!(sut.count_above(25_000), 3);
+        assert_eq!(sut.count_above(30_000), 1, "30 050 shares the bucket of 30 000 at 2 digits");
+        assert_eq!(sut.count_above(50_000), 0);
+        assert_eq!(sut.count_above(0), 5);
     }
 }
