@@ -1,6 +1,14 @@
 //! The Hungarian algorithm (Kuhn–Munkres, O(n³), potentials form): the optimal assignment
 //! of the per-epoch problem, each task slot (a patrol area has several) to at most one UAV.
 //! It is optimal for one re-plan epoch, not for the whole dynamic run.
+//!
+//! Kept by hand rather than `pathfinding::kuhn_munkres`: the per-epoch problem has exact
+//! ties (two UAVs of a type reaching two equally urgent tasks through a common waypoint
+//! cost the same either way round), so the optimum is not unique and which plan wins is
+//! part of the results. This solver breaks ties by its own order of `f64` operations;
+//! `kuhn_munkres` needs totally ordered (integer) weights, and with the costs quantised it
+//! picked the other, equally cheap plan in 6 re-plans of `bench --rounds 5 --algorithms
+//! hungarian`, which changed every allocation metric of that bench.
 
 use super::{Allocator, INFEASIBLE, Problem};
 
