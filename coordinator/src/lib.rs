@@ -18,6 +18,7 @@ pub mod instructions;
 pub mod latency;
 pub mod output;
 pub mod planner;
+pub mod progress;
 pub mod replay;
 pub mod report;
 pub mod semantic;

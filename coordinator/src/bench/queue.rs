@@ -1,7 +1,6 @@
 //! The episodes of a bench: one per (round, variant), run on worker threads that take them
 //! from a shared queue; the outcomes come back by index, whatever the scheduling.
 
-use std::io::{IsTerminal, Write as _};
 use std::path::Path;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -14,6 +13,7 @@ use crate::args::Mode;
 use crate::commands::parse::BackendName;
 use crate::episode::{self, Outcome, ProcessOptions};
 use crate::output::bad;
+use crate::progress::Progress;
 
 /// How many rounds, from which seed, on how many threads (shared by the bench and the sweep).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -69,9 +69,9 @@ impl Rounds {
     }
 }
 
-/// Run every job of `queue` on `jobs` threads; the outcomes come back in queue order. The
-/// first failure (or panic) of an episode stops the others and is returned with the
-/// variant, round and seed it happened in.
+/// Run every job of `queue` on `jobs` threads, a step of `progress` each; the outcomes come
+/// back in queue order. The first failure (or panic) of an episode stops the others and is
+/// returned with the variant, round and seed it happened in.
 pub fn run_queue(
     base: &Scenario,
     variants: &[Variant],
@@ -79,13 +79,12 @@ pub fn run_queue(
     jobs: usize,
     mode: Mode,
     out: &Path,
+    progress: &Progress,
 ) -> Result<Vec<Outcome>> {
     let next = AtomicUsize::new(0);
-    let done = AtomicUsize::new(0);
     let failed = AtomicBool::new(false);
     let slots: Vec<Mutex<Option<Outcome>>> = queue.iter().map(|_| Mutex::new(None)).collect();
     let first_error: Mutex<Option<anyhow::Error>> = Mutex::new(None);
-    let progress = Progress::new(queue.len());
     let worker = || {
         while !failed.load(Ordering::SeqCst) {
             let i = next.fetch_add(1, Ordering::SeqCst);
@@ -94,8 +93,7 @@ pub fn run_queue(
             match run_caught(base, variant, job, mode, out) {
                 Ok(o) => {
                     *slots[i].lock().unwrap_or_else(|e| e.into_inner()) = Some(o);
-                    let d = done.fetch_add(1, Ordering::SeqCst) + 1;
-                    progress.report(d, &variant.name, job.round);
+                    progress.step(format!("{} round {}", variant.name, job.round));
                 }
                 Err(e) => {
                     let e = e.context(format!("{} round {} (seed {})", variant.name, job.round, job.seed));
@@ -120,7 +118,6 @@ pub fn run_queue(
         }
         Ok(())
     })?;
-    progress.finish();
     if let Some(e) = first_error.into_inner().unwrap_or_else(|e| e.into_inner()) {
         return Err(e);
     }
@@ -163,45 +160,6 @@ fn run_one(base: &Scenario, variant: &Variant, job: Job, mode: Mode, out: &Path)
             let dir = out.join("runs").join(format!("{}-r{:03}", variant.name, job.round));
             std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
             episode::run_process(&sc, specs, &dir, &ProcessOptions::default())
-        }
-    }
-}
-
-/// The progress line on stderr: rewritten in place on a terminal, one line per tenth of the
-/// work otherwise (logs stay short).
-#[derive(Debug)]
-struct Progress {
-    total: usize,
-    tty: bool,
-    lock: Mutex<usize>,
-}
-
-impl Progress {
-    fn new(total: usize) -> Self {
-        Self { total, tty: std::io::stderr().is_terminal(), lock: Mutex::new(0) }
-    }
-
-    fn report(&self, done: usize, name: &str, round: usize) {
-        let mut shown = self.lock.lock().unwrap_or_else(|e| e.into_inner());
-        if done <= *shown {
-            return;
-        }
-        let line = format!("[{done}/{}] {name} round {round}", self.total);
-        let mut err = std::io::stderr().lock();
-        if self.tty {
-            let _ = write!(err, "\r{line:<60}");
-            let _ = err.flush();
-        } else if done * 10 / self.total != *shown * 10 / self.total || done == self.total {
-            let _ = writeln!(err, "{line}");
-        } else {
-            return;
-        }
-        *shown = done;
-    }
-
-    fn finish(&self) {
-        if self.tty && *self.lock.lock().unwrap_or_else(|e| e.into_inner()) > 0 {
-            eprintln!();
         }
     }
 }

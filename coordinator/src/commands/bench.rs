@@ -15,6 +15,7 @@ use crate::bench::report::{self, BenchDoc};
 use crate::bench::sweep::{self, SweepPlan};
 use crate::bench::{Selection, Variant, select_variants};
 use crate::output::{OutputArgs, bad};
+use crate::progress::Progress;
 
 /// `coordfield bench`.
 #[derive(Debug, clap::Args)]
@@ -129,7 +130,10 @@ fn run_bench(args: &BenchArgs) -> Result<()> {
         jobs,
         out.display()
     );
-    let outcomes = run_queue(&base, &variants, &queue, jobs, args.mode, &out)?;
+    let progress = Progress::new(queue.len() as u64, "bench", !args.output.json);
+    let outcomes = run_queue(&base, &variants, &queue, jobs, args.mode, &out, &progress);
+    progress.finish();
+    let outcomes = outcomes?;
     let (values, rounds_csv) = report::collect(&variants, &queue, &outcomes);
     let table = report::summarise(&values);
     let doc = BenchDoc {
@@ -184,6 +188,8 @@ fn run_sweep(args: &BenchArgs) -> Result<()> {
     let jobs = rounds.inproc_jobs();
     let out = super::output_folder(args.out.as_deref(), "sweep")?;
     let mut cells = Vec::new();
+    let episodes = args.sweep_uavs.len() * args.sweep_arrivals.len() * rounds.queue(variants.len()).len();
+    let progress = Progress::new(episodes as u64, "sweep", !args.output.json);
     let mut csv = String::from(sweep::CSV_HEADER);
     let mut scenario_name = String::new();
     let mut duration = 0.0;
@@ -194,13 +200,15 @@ fn run_sweep(args: &BenchArgs) -> Result<()> {
             scenario_name.clone_from(&base.name);
             duration = base.duration_s;
             let queue = rounds.queue(variants.len());
-            eprintln!("coordfield: sweep cell {n} UAVs, arrivals ×{scale}: {} episodes", queue.len());
-            let outcomes = run_queue(&base, &variants, &queue, jobs.min(queue.len()), Mode::Inproc, &out)?;
+            progress.note(&format!("coordfield: sweep cell {n} UAVs, arrivals ×{scale}: {} episodes", queue.len()));
+            let outcomes = run_queue(&base, &variants, &queue, jobs.min(queue.len()), Mode::Inproc, &out, &progress);
+            let outcomes = outcomes.inspect_err(|_| progress.finish())?;
             let (cell, rows) = sweep::cell(n, scale, &variants, &queue, &outcomes, args.rounds);
             cells.push(cell);
             csv.push_str(&rows);
         }
     }
+    progress.finish();
     let doc = serde_json::json!({
         "rounds": args.rounds,
         "seed_base": args.seed_base,

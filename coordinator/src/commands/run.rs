@@ -123,6 +123,8 @@ fn episode_of(args: &RunArgs, sc: &Scenario, specs: Vec<world::sim::Pending>, ou
             if let Some((id, _)) = plan.faults.iter().find(|(id, _)| *id as usize >= sc.n_uavs()) {
                 return Err(bad(format!("--agent-fault names agent {id}, but the run has {}", sc.n_uavs())));
             }
+            // A real-time run lasts its duration in wall time: show how far it is.
+            let _clock = args.realtime.then(|| crate::progress::WallClock::start(sc.duration_s, !args.output.json));
             episode::run_supervised(sc, specs, out, &opts, &plan)
         }
     }
