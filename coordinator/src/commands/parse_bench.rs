@@ -18,7 +18,7 @@ pub struct ParseBenchArgs {
     /// the built-in scenario (seed 1).
     #[arg(long)]
     pub dataset: PathBuf,
-    /// Only the lines of this split (`dev` or `test`); all lines when absent.
+    /// Only the lines of this split (`dev`, `test` or `adversarial`); all lines when absent.
     #[arg(long)]
     pub split: Option<String>,
     /// Parser backend.
