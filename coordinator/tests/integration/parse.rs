@@ -170,7 +170,7 @@ fn a_number_is_read_whole_or_the_instruction_is_bad_input_naming_the_token() {
 
 #[test]
 fn a_scenario_file_instruction_goes_through_the_same_number_reader() {
-    let dir = std::env::temp_dir().join(format!("cf-parse-number-{}", std::process::id()));
+    let dir = test_support::fresh_dir("parse-number");
     std::fs::create_dir_all(&dir).expect("temp dir");
     let default = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios/default.toml"))
         .expect("default scenario");
@@ -225,7 +225,7 @@ fn coordinates_inside_a_building_are_kept_and_the_service_point_is_shown_and_ser
     assert!(human.status.success());
     assert!(String::from_utf8_lossy(&human.stderr).contains("inside a building"));
     // The world serves it from the service point; the resolved scenario keeps both.
-    let dir = std::env::temp_dir().join(format!("cf-parse-service-{}", std::process::id()));
+    let dir = test_support::fresh_dir("parse-service");
     let out = coordfield(&[
         "run",
         "--mode",
