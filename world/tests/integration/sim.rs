@@ -4,36 +4,23 @@
 use citymap::city::City;
 use citymap::geom::{Vec2, clamp_norm, finite, v2};
 use citymap::rng::Rng;
-use citymap::scenario::{EventRates, Scenario, Target, TaskSpec, TaskType};
+use citymap::scenario::{Scenario, Target, TaskSpec, TaskType};
 use ipc_types::uav_status;
 use world::sim::{self, Env, WorldState};
 use world::task::{Entity, Origin, PatrolGrid, Status};
 
 // ---- helpers ----------------------------------------------------------------------------
 
-/// The built-in scenario, shortened to a minute and six UAVs.
+/// The tests' short scenario (a minute, six UAVs) on `seed`.
 fn short_scenario(seed: u64) -> Scenario {
-    // The end-to-end tests' short scenario: its instructions pin their tasks (the world
-    // and the agents never parse text; the coordinator does).
-    let mut sc = Scenario::parse(include_str!("../../tests/scenarios/short.toml")).expect("short scenario");
-    sc.seed = seed;
-    sc.duration_s = 60.0;
-    sc.set_uavs(6);
-    sc
+    Scenario { seed, ..test_support::short_scenario() }
 }
 
-/// A scenario without instructions or emergent events: only the tasks a test releases.
+/// The shared quiet scenario (only the tasks a test releases), tuned for the task
+/// lifecycle and staleness tests: a wider inspection radius, a slower hover, a 90 % patrol
+/// sweep, and short hold and lost times.
 fn quiet_scenario(n_uavs: usize) -> Scenario {
-    let mut sc = short_scenario(1);
-    sc.set_uavs(n_uavs);
-    sc.instructions.clear();
-    sc.events = EventRates {
-        crowd_per_min: 0.0,
-        incident_per_min: 0.0,
-        signal_fault_per_min: 0.0,
-        suspect_per_min: 0.0,
-        ..sc.events
-    };
+    let mut sc = test_support::quiet_scenario(n_uavs);
     sc.tasks.inspection_radius = 30.0;
     sc.tasks.hover_speed = 5.0;
     sc.tasks.patrol_coverage = 0.9;
@@ -614,4 +601,22 @@ fn a_command_list_shorter_than_the_fleet_counts_the_rest_as_missing() {
     let summary = sim::summary(&state, &env);
     assert_eq!(summary.missing_commands, 3 + 4, "{summary:?}");
     assert_eq!(summary.uavs_lost, 0);
+}
+
+// ---- tasks.csv --------------------------------------------------------------------------
+
+#[test]
+fn a_task_row_whose_origin_holds_a_comma_and_a_quote_reads_back_from_tasks_csv() {
+    let (env, mut state) = start(quiet_scenario(2));
+    release(&mut state, &env, &spec(TaskType::Inspection, Target::Point, v2(300.0, 300.0), 20.0, 60.0, 5.0));
+    let mut rows = sim::task_table(&state);
+    rows[0].origin = "instruction 2, \"the \"urgent\" one\"".to_owned();
+    let sut = sim::task_csv(&rows);
+    let mut reader = csv::Reader::from_reader(sut.as_bytes());
+    let header = reader.headers().expect("header").clone();
+    let back: Vec<csv::StringRecord> = reader.records().collect::<Result<_, _>>().expect("records");
+    assert_eq!(back.len(), 1, "{sut}");
+    assert_eq!(header.len(), back[0].len(), "every row has the header's fields: {sut}");
+    assert_eq!(&back[0][3], rows[0].origin, "{sut}");
+    assert_eq!(&back[0][1], rows[0].kind);
 }
