@@ -52,10 +52,18 @@ pub const SHORT_SCENARIO: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios
 ///
 /// # Panics
 /// If the fixture does not parse.
+///
+/// In-process tests are about the simulation and the decision: this one has a perfect radio
+/// and no battery (the radio and the batteries have their own tests, and the end-to-end runs
+/// use the file as it is, lossy, late and on batteries).
 pub fn short_scenario() -> Scenario {
     let mut sc = Scenario::parse(include_str!("../scenarios/short.toml")).expect("short scenario");
     sc.duration_s = 60.0;
     sc.set_uavs(6);
+    sc.radio = citymap::scenario::RadioParams::default();
+    for f in &mut sc.fleet {
+        f.battery_kj = 0.0;
+    }
     sc
 }
 
