@@ -246,6 +246,9 @@ pub struct FieldParams {
     pub slow_radius: f64,
     /// Re-plan the geodesic distances every this many ticks.
     pub replan_ticks: u32,
+    /// Commitment: the attractor targeted last tick stays the target while its log term is
+    /// within this margin of the best (0: always the best; no flipping between near-equals).
+    pub commit_margin: f64,
     /// Terms that can be switched off (the ablation).
     pub vortex: bool,
     pub pressure: bool,
@@ -272,6 +275,7 @@ impl Default for FieldParams {
             separation_m: 8.0,
             slow_radius: 30.0,
             replan_ticks: 20,
+            commit_margin: 0.5,
             vortex: true,
             pressure: true,
             viscosity: true,
@@ -787,6 +791,7 @@ impl Scenario {
             check.positive(k, v)?;
         }
         check.non_negative("separation_m", fp.separation_m)?;
+        check.non_negative("commit_margin", fp.commit_margin)?;
         for (k, v) in [
             ("k", fp.k),
             ("nu", fp.nu),

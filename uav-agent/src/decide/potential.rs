@@ -7,6 +7,10 @@ use super::attractors::Attractor;
 use super::{Agent, Observation};
 use crate::field;
 
+/// Pulls whose resultant is below this share of their summed magnitudes cancel: the UAV
+/// heads for the dominant attractor instead of following their (near-zero) sum.
+pub(super) const CANCELLING: f64 = 0.5;
+
 /// What the potential hands on to the later stages.
 #[derive(Clone, Copy, Debug)]
 pub(super) struct Preference {
@@ -71,8 +75,14 @@ impl Agent {
         let (top, n_top) = top_four(&logs);
         let order = &top[..n_top];
         let mut out = Preference { phi, v_pref: Vec2::zeros(), target_is_point: false };
-        if let Some(star) = order.first().map(|&i| attractors[i]) {
-            out.v_pref = self.preferred_velocity(p, attractors, &logs, order, log_phi, &star);
+        let star = order.first().map(|&best| self.committed(obs, attractors, &logs, best).unwrap_or(best));
+        if let Some(star) = star.map(|i| attractors[i]) {
+            let committed = order.first().is_some_and(|&best| attractors[best].pos != star.pos);
+            out.v_pref = if committed {
+                self.toward(p, &star, None)
+            } else {
+                self.preferred_velocity(p, attractors, &logs, order, log_phi, &star)
+            };
             out.target_is_point = star.kind != task_kind::PATROL;
             state.target_task = star.task_id;
             state.target_pos = [star.pos.x, star.pos.y];
@@ -87,14 +97,25 @@ impl Agent {
         out
     }
 
+    /// **Commitment** (the execution layer must trap nobody, DESIGN.md §6): the attractor this
+    /// UAV targeted last tick stays its target while its term is within `commit_margin` of
+    /// the best (`l_a ≥ l_best − commit_margin`), so that it does not flip between two
+    /// attractors of nearly equal pull. `None`: no commitment (no target last tick, it is
+    /// gone, weighed out by the workload, or too far behind).
+    fn committed(&self, obs: &Observation<'_>, attractors: &[Attractor], logs: &[f64], best: usize) -> Option<usize> {
+        let last = self.last.filter(|s| s.tick.checked_add(1) == Some(obs.tick) && s.target_task != ipc_types::NONE_ID)?;
+        let target = v2(last.target_pos[0], last.target_pos[1]);
+        let i = attractors.iter().position(|a| a.task_id == last.target_task && (a.pos - target).norm() < 1.0)?;
+        (logs[i].is_finite() && logs[i] >= logs[best] - self.params.commit_margin).then_some(i)
+    }
+
     /// The preferred velocity towards the dominant attractor `star`. The **direction** is
     /// that of `∇ log φ = Σ π_a · (d_a/σ_a²) · u_a` over the four largest terms (`order`)
     /// with share `π_a = exp(l_a − ln φ) ≥ 0.01`, `u_a` the unit free-space direction
-    /// towards the attractor's aim point. The **speed comes from distance, not from |∇φ|**:
-    /// far away `v_max` along that direction; within `slow_radius` of `star` and in line of
-    /// sight a proportional capture with feed-forward, `v_pref = v_target + (x_a −
-    /// x)·v_max/slow_radius`; in every case clamped to `max(0.5, √(2·a_max·r) + |v_target|)`
-    /// so that the UAV can always stop at the attractor.
+    /// towards the attractor's aim point; when those pulls nearly cancel (their resultant is
+    /// less than [`CANCELLING`] of their summed magnitudes: two cells whose paths leave in
+    /// opposite directions), it heads for `star` itself instead of sitting between them.
+    /// The **speed comes from distance, not from |∇φ|** ([`Agent::toward`]).
     fn preferred_velocity(
         &mut self,
         p: Vec2,
@@ -104,9 +125,8 @@ impl Agent {
         log_phi: f64,
         star: &Attractor,
     ) -> Vec2 {
-        let v_max = self.limits.max_speed;
-        let mut v_pref = Vec2::zeros();
         let mut grad = Vec2::zeros();
+        let mut pulls = 0.0;
         for &i in order {
             let a = &attractors[i];
             let pi = (logs[i] - log_phi).exp();
@@ -114,10 +134,24 @@ impl Agent {
                 continue;
             }
             if let Some(dir) = self.distances.direction(p, a.aim) {
-                grad += dir * (pi * a.dist.max(1.0) / (a.sigma * a.sigma));
+                let pull = pi * a.dist.max(1.0) / (a.sigma * a.sigma);
+                grad += dir * pull;
+                pulls += pull;
             }
         }
-        let dir = if grad.norm() > 1e-12 { Some(grad.normalize()) } else { self.distances.direction(p, star.aim) };
+        let along = grad.norm() > 1e-12 && grad.norm() >= CANCELLING * pulls;
+        self.toward(p, star, along.then(|| grad.normalize()))
+    }
+
+    /// The preferred velocity towards `star` along `dir` (or the free-space direction to it):
+    /// far away `v_max`; within `slow_radius` of `star` and in line of sight a proportional
+    /// capture with feed-forward, `v_pref = v_target + (x_a − x)·v_max/slow_radius`; in every
+    /// case clamped to `max(0.5, √(2·a_max·r) + |v_target|)` so that the UAV can always stop at
+    /// the attractor.
+    fn toward(&mut self, p: Vec2, star: &Attractor, dir: Option<Vec2>) -> Vec2 {
+        let v_max = self.limits.max_speed;
+        let mut v_pref = Vec2::zeros();
+        let dir = dir.or_else(|| self.distances.direction(p, star.aim));
         let capture = self.params.slow_radius;
         if star.dist <= capture && self.city.grid.line_of_sight(p, star.pos) {
             // Near the peak the Gaussian's gradient is linear: a proportional capture,
