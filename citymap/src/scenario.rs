@@ -1,7 +1,8 @@
 //! Scenario files (TOML): everything a run is made of, with no constants hidden in code.
 //!
-//! Parsing is pure (text in, value or error out); reading the file is the caller's job.
-//! Errors name the key and the line.
+//! Parsing is pure (text in, value or error out); reading the file is the caller's job (at
+//! most [`MAX_SCENARIO_BYTES`]). Every error is one line that names the key (its path, like
+//! `fleet[1].max_speed`) and the line of the value that failed, found from the TOML spans.
 
 use serde::{Deserialize, Serialize};
 
@@ -9,6 +10,15 @@ use crate::city::CityParams;
 
 /// The built-in default scenario (the file `scenarios/default.toml` of the repository).
 pub const DEFAULT_SCENARIO: &str = include_str!("../../scenarios/default.toml");
+
+/// Longest scenario text accepted (bytes); callers cap their file reads at this too.
+pub const MAX_SCENARIO_BYTES: usize = 1 << 20;
+
+/// Longest scenario `name` accepted (characters): it is copied into every report.
+pub const MAX_NAME_CHARS: usize = 200;
+
+/// Longest instruction `text` accepted (bytes), as for an instruction on the command line.
+pub const MAX_INSTRUCTION_BYTES: usize = 4096;
 
 /// A whole scenario.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -462,28 +472,134 @@ pub struct Instruction {
     pub tasks: Vec<TaskSpec>,
 }
 
-/// A scenario that could not be used.
+/// A scenario that could not be used. Each message is one line.
 #[derive(Debug, thiserror::Error)]
 pub enum ScenarioError {
-    /// The text is not valid TOML or does not fit the schema (the message has the line).
-    #[error("{0}")]
-    Syntax(String),
-    /// A value is out of its allowed range.
-    #[error("key `{key}`{line}: {reason}")]
-    Invalid { key: String, line: String, reason: String },
+    /// The text is longer than [`MAX_SCENARIO_BYTES`].
+    #[error("the scenario is {0} bytes, more than the limit of {MAX_SCENARIO_BYTES}")]
+    TooLarge(usize),
+    /// The text is not valid TOML or does not fit the schema (an unknown key, a value of the
+    /// wrong type): where, what, and the start of the offending line.
+    #[error("line {line}, column {column}: {message}{}", .snippet.as_ref().map(|s| format!(" (at `{s}`)")).unwrap_or_default())]
+    Syntax { line: usize, column: usize, message: String, snippet: Option<String> },
+    /// A value is out of its allowed range (`line`: of the value, when the text is known).
+    #[error("key `{key}`{}: {reason}", .line.map(|l| format!(" (line {l})")).unwrap_or_default())]
+    Invalid { key: KeyPath, line: Option<usize>, reason: String },
 }
 
-/// Range checks of [`Scenario::validate`]: each names the key of a bad value and, when the
-/// source text is known, its line.
-struct Checker<'s> {
-    source: Option<&'s str>,
+/// Where a value sits in the scenario: `fleet[1].max_speed`, `traffic.green_s`,
+/// `instruction[3].tasks[0].weight`.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct KeyPath(Vec<Seg>);
+
+/// One step of a [`KeyPath`].
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Seg {
+    Key(String),
+    Index(usize),
 }
 
-impl Checker<'_> {
+impl KeyPath {
+    /// The steps.
+    pub fn segments(&self) -> &[Seg] {
+        &self.0
+    }
+
+    /// The index `i` of `instruction[i]` when the path lies in an instruction.
+    pub fn instruction_index(&self) -> Option<usize> {
+        match self.0.as_slice() {
+            [Seg::Key(k), Seg::Index(i), ..] if k == "instruction" => Some(*i),
+            _ => None,
+        }
+    }
+
+    /// The same path under `instruction[i]` replaced by nothing: the key inside the
+    /// instruction (`tasks[0].weight`), for messages that name the instruction another way.
+    pub fn within_instruction(&self) -> KeyPath {
+        match self.instruction_index() {
+            Some(_) => KeyPath(self.0[2..].to_vec()),
+            None => self.clone(),
+        }
+    }
+
+    /// The 1-based line of the deepest value of this path that `text` has.
+    pub fn line_in(&self, text: &str) -> Option<usize> {
+        let doc = toml::de::DeTable::parse(text).ok()?;
+        let mut span = None;
+        let mut at: Option<&toml::Spanned<toml::de::DeValue<'_>>> = None;
+        for seg in &self.0 {
+            let next = match (seg, at) {
+                (Seg::Key(k), None) => doc.get_ref().get(k.as_str()),
+                (Seg::Key(k), Some(v)) => v.get_ref().get(k.as_str()),
+                (Seg::Index(i), Some(v)) => v.get_ref().get(*i),
+                (Seg::Index(_), None) => None,
+            };
+            let Some(v) = next else { break };
+            span = Some(v.span());
+            at = Some(v);
+        }
+        span.map(|s| line_of_offset(text, s.start))
+    }
+}
+
+impl std::fmt::Display for KeyPath {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        for (i, seg) in self.0.iter().enumerate() {
+            match seg {
+                Seg::Key(k) if i == 0 => write!(f, "{k}")?,
+                Seg::Key(k) => write!(f, ".{k}")?,
+                Seg::Index(n) => write!(f, "[{n}]")?,
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The 1-based line of byte `offset` of `text`.
+fn line_of_offset(text: &str, offset: usize) -> usize {
+    text.as_bytes()[..offset.min(text.len())].iter().filter(|b| **b == b'\n').count() + 1
+}
+
+impl ScenarioError {
+    /// A TOML or schema error of `text` as one line ([`ScenarioError::Syntax`]).
+    fn syntax(text: &str, e: &toml::de::Error) -> Self {
+        let start = e.span().map_or(0, |s| s.start).min(text.len());
+        let line_start = text[..start].rfind('\n').map_or(0, |i| i + 1);
+        let column = text[line_start..start].chars().count() + 1;
+        let snippet = text[line_start..].lines().next().map(str::trim).filter(|l| !l.is_empty()).map(|l| {
+            let cut: String = l.chars().take(60).collect();
+            if cut.len() < l.len() { format!("{cut}…") } else { cut }
+        });
+        let message = e.message().lines().next().unwrap_or("invalid TOML").trim().to_owned();
+        ScenarioError::Syntax { line: line_of_offset(text, start), column, message, snippet }
+    }
+}
+
+/// Range checks of [`Scenario::validate`]: each names the path of a bad value
+/// ([`KeyPath`]; [`Scenario::parse`] adds the line).
+#[derive(Clone, Debug, Default)]
+struct Checker {
+    at: KeyPath,
+}
+
+impl Checker {
+    /// The checks of the table `key` inside this one (`traffic`, `tasks`).
+    fn within(&self, key: &str) -> Checker {
+        let mut at = self.at.clone();
+        at.0.push(Seg::Key(key.to_owned()));
+        Checker { at }
+    }
+
+    /// The checks of entry `i` of the array `key` (`fleet`, `instruction`, `tasks`).
+    fn item(&self, key: &str, i: usize) -> Checker {
+        let mut at = self.within(key).at;
+        at.0.push(Seg::Index(i));
+        Checker { at }
+    }
+
     /// The error for `key`.
     fn bad(&self, key: &str, reason: String) -> Result<(), ScenarioError> {
-        let line = self.source.and_then(|s| line_of_key(s, key)).map(|l| format!(" (line {l})")).unwrap_or_default();
-        Err(ScenarioError::Invalid { key: key.to_owned(), line, reason })
+        Err(ScenarioError::Invalid { key: self.within(key).at, line: None, reason })
     }
 
     fn positive(&self, key: &str, v: f64) -> Result<(), ScenarioError> {
@@ -499,7 +615,16 @@ impl Checker<'_> {
     }
 
     fn unit(&self, key: &str, v: f64) -> Result<(), ScenarioError> {
-        if (0.0..=1.0).contains(&v) { Ok(()) } else { self.bad(key, format!("must be within [0, 1], got {v}")) }
+        self.range(key, v, 0.0, 1.0)
+    }
+
+    /// A finite number within `[lo, hi]`.
+    fn range(&self, key: &str, v: f64, lo: f64, hi: f64) -> Result<(), ScenarioError> {
+        if v.is_finite() && (lo..=hi).contains(&v) {
+            Ok(())
+        } else {
+            self.bad(key, format!("must be within [{lo}, {hi}], got {v}"))
+        }
     }
 
     /// A weight in (0, 1].
@@ -520,8 +645,10 @@ impl Scenario {
 
     /// Parse and validate a scenario from TOML text.
     pub fn parse(text: &str) -> Result<Self, ScenarioError> {
-        let scenario: Scenario =
-            toml::from_str(text).map_err(|e| ScenarioError::Syntax(e.to_string().trim_end().to_owned()))?;
+        if text.len() > MAX_SCENARIO_BYTES {
+            return Err(ScenarioError::TooLarge(text.len()));
+        }
+        let scenario: Scenario = toml::from_str(text).map_err(|e| ScenarioError::syntax(text, &e))?;
         scenario.validate(Some(text))?;
         Ok(scenario)
     }
@@ -559,18 +686,30 @@ impl Scenario {
         self.fleet.iter().flat_map(|f| std::iter::repeat_n(f, f.count)).collect()
     }
 
-    /// Check ranges. `source` (the text) is used to name the line of a bad key.
+    /// Check ranges. `source` (the text) is used to name the line of a bad value.
     pub fn validate(&self, source: Option<&str>) -> Result<(), ScenarioError> {
-        let check = Checker { source };
-        self.validate_run(&check)?;
-        self.validate_fleet(&check)?;
-        self.validate_field(&check)?;
-        self.validate_tasks_and_events(&check)?;
-        self.validate_instructions(&check)
+        let check = Checker::default();
+        let checked = self
+            .validate_run(&check)
+            .and_then(|()| self.validate_city_and_traffic(&check))
+            .and_then(|()| self.validate_fleet(&check))
+            .and_then(|()| self.validate_field(&check))
+            .and_then(|()| self.validate_tasks_and_events(&check))
+            .and_then(|()| self.validate_instructions(&check));
+        match (checked, source) {
+            (Err(ScenarioError::Invalid { key, line: None, reason }), Some(text)) => {
+                Err(ScenarioError::Invalid { line: key.line_in(text), key, reason })
+            }
+            (other, _) => other,
+        }
     }
 
     /// The episode, the radio and the map.
-    fn validate_run(&self, check: &Checker<'_>) -> Result<(), ScenarioError> {
+    fn validate_run(&self, check: &Checker) -> Result<(), ScenarioError> {
+        let chars = self.name.chars().count();
+        if chars > MAX_NAME_CHARS {
+            return check.bad("name", format!("is {chars} characters long, more than the limit of {MAX_NAME_CHARS}"));
+        }
         check.positive("duration_s", self.duration_s)?;
         check.positive("tick_s", self.tick_s)?;
         if self.tick_s > 1.0 {
@@ -579,17 +718,40 @@ impl Scenario {
         if self.duration_s / self.tick_s > 10_000_000.0 {
             return check.bad("duration_s", "more than ten million ticks".into());
         }
-        check.positive("comm_radius_m", self.comm_radius_m)?;
-        check.unit("packet_loss", self.packet_loss)?;
-        check.positive("size_m", self.city.size_m)?;
-        if self.city.size_m > 20_000.0 {
-            return check.bad("size_m", format!("at most 20000 m, got {}", self.city.size_m));
+        if self.n_ticks() == 0 {
+            return check.bad(
+                "duration_s",
+                format!("{} s is not one tick of {} s: the episode would not run", self.duration_s, self.tick_s),
+            );
         }
-        check.positive("grid_cell_m", self.city.grid_cell_m)
+        check.positive("comm_radius_m", self.comm_radius_m)?;
+        check.unit("packet_loss", self.packet_loss)
+    }
+
+    /// The city and the traffic: finite, and within the ranges [`CityParams::sanitized`] and
+    /// [`TrafficParams::sanitized`] would otherwise clamp them to without a word.
+    fn validate_city_and_traffic(&self, check: &Checker) -> Result<(), ScenarioError> {
+        let (c, city) = (&self.city, check.within("city"));
+        city.range("size_m", c.size_m, 100.0, 10_000.0)?;
+        city.range("street_spacing_m", c.street_spacing_m, 20.0, c.size_m / 2.0)?;
+        city.range("road_width_m", c.road_width_m, 4.0, 0.8 * c.street_spacing_m)?;
+        city.unit("park_fraction", c.park_fraction)?;
+        city.range("grid_cell_m", c.grid_cell_m, (c.size_m / 2000.0).max(1.0), c.street_spacing_m)?;
+        let (t, traffic) = (&self.traffic, check.within("traffic"));
+        for (k, v, hi) in [("vehicles", t.vehicles, 5000), ("pedestrians", t.pedestrians, 20_000)] {
+            if v > hi {
+                return traffic.bad(k, format!("must be at most {hi}, got {v}"));
+            }
+        }
+        traffic.range("green_s", t.green_s, 1.0, 600.0)?;
+        traffic.range("yellow_s", t.yellow_s, 0.0, 60.0)?;
+        traffic.range("all_red_s", t.all_red_s, 0.0, 60.0)?;
+        traffic.range("vehicle_speed", t.vehicle_speed, 0.5, 40.0)?;
+        traffic.range("pedestrian_speed", t.pedestrian_speed, 0.1, 5.0)
     }
 
     /// The fleet's size and every type's limits and capabilities.
-    fn validate_fleet(&self, check: &Checker<'_>) -> Result<(), ScenarioError> {
+    fn validate_fleet(&self, check: &Checker) -> Result<(), ScenarioError> {
         if self.fleet.is_empty() {
             return check.bad("fleet", "the fleet has no entries".into());
         }
@@ -597,7 +759,8 @@ impl Scenario {
         if n == 0 || n > ipc_types::MAX_UAVS {
             return check.bad("count", format!("the fleet must have 1 to {} UAVs, has {n}", ipc_types::MAX_UAVS));
         }
-        for f in &self.fleet {
+        for (i, f) in self.fleet.iter().enumerate() {
+            let check = check.item("fleet", i);
             check.positive("max_speed", f.max_speed)?;
             check.positive("max_accel", f.max_accel)?;
             check.positive("sensing_radius", f.sensing_radius)?;
@@ -606,15 +769,16 @@ impl Scenario {
                 ("tracking", f.capability.tracking),
                 ("inspection", f.capability.inspection),
             ] {
-                check.unit(k, v)?;
+                check.within("capability").unit(k, v)?;
             }
         }
         Ok(())
     }
 
     /// The coordination field's parameters.
-    fn validate_field(&self, check: &Checker<'_>) -> Result<(), ScenarioError> {
+    fn validate_field(&self, check: &Checker) -> Result<(), ScenarioError> {
         let fp = &self.field;
+        let check = &check.within("field");
         for (k, v) in [
             ("sigma", fp.sigma),
             ("r0", fp.r0),
@@ -642,8 +806,9 @@ impl Scenario {
     }
 
     /// The task parameters, the emergent events, the lockstep deadline and the planner.
-    fn validate_tasks_and_events(&self, check: &Checker<'_>) -> Result<(), ScenarioError> {
+    fn validate_tasks_and_events(&self, root: &Checker) -> Result<(), ScenarioError> {
         let tp = &self.tasks;
+        let check = &root.within("tasks");
         for (k, v) in [
             ("deadline_s", tp.deadline_s),
             ("inspection_dwell_s", tp.inspection_dwell_s),
@@ -658,6 +823,7 @@ impl Scenario {
         check.unit("consumed_share", tp.consumed_share)?;
         check.non_negative("aging_per_s", tp.aging_per_s)?;
         let ev = &self.events;
+        let check = &root.within("events");
         for (k, v) in [
             ("crowd_per_min", ev.crowd_per_min),
             ("incident_per_min", ev.incident_per_min),
@@ -669,21 +835,34 @@ impl Scenario {
             }
         }
         check.weight("weight", ev.weight)?;
-        check.positive("deadline_ms", self.lockstep.deadline_ms)?;
+        root.within("lockstep").positive("deadline_ms", self.lockstep.deadline_ms)?;
+        let check = &root.within("planner");
         check.positive("replan_s", self.planner.replan_s)?;
         check.positive("horizon_s", self.planner.horizon_s)?;
-        if self.planner.patrol_cells_per_uav == 0 || self.planner.patrol_max_uavs == 0 {
-            return check.bad("patrol_cells_per_uav", "planner capacities must be at least 1".into());
+        for (k, v) in [
+            ("patrol_cells_per_uav", self.planner.patrol_cells_per_uav),
+            ("patrol_max_uavs", self.planner.patrol_max_uavs),
+        ] {
+            if v == 0 {
+                return check.bad(k, "planner capacities must be at least 1".into());
+            }
         }
         Ok(())
     }
 
     /// The timed instructions and the tasks pinned to them (on the map, at most
     /// `MAX_SPECS` in all).
-    fn validate_instructions(&self, check: &Checker<'_>) -> Result<(), ScenarioError> {
+    fn validate_instructions(&self, root: &Checker) -> Result<(), ScenarioError> {
         let size = self.city.size_m;
         let mut specs = 0usize;
-        for ins in &self.instructions {
+        for (i, ins) in self.instructions.iter().enumerate() {
+            let check = root.item("instruction", i);
+            if ins.text.len() > MAX_INSTRUCTION_BYTES {
+                return check.bad(
+                    "text",
+                    format!("is {} bytes long, more than the limit of {MAX_INSTRUCTION_BYTES}", ins.text.len()),
+                );
+            }
             if !(ins.at_s.is_finite() && ins.at_s >= 0.0) {
                 return check.bad("at_s", format!("must be a non-negative time, got {}", ins.at_s));
             }
@@ -692,12 +871,21 @@ impl Scenario {
             {
                 return check.bad("repeat_every_s", format!("must be at least 1 s, got {r}"));
             }
-            for t in &ins.tasks {
+            for (j, t) in ins.tasks.iter().enumerate() {
                 specs += 1;
-                if !(t.x.is_finite() && t.y.is_finite() && (0.0..=size).contains(&t.x) && (0.0..=size).contains(&t.y)) {
+                let check = check.item("tasks", j);
+                for (k, v) in [("x", t.x), ("y", t.y)] {
+                    if !(v.is_finite() && (0.0..=size).contains(&v)) {
+                        return check.bad(k, format!("task ({}, {}) lies outside the {size} m map", t.x, t.y));
+                    }
+                }
+                if t.kind == TaskType::Patrol && t.target != Target::Area {
                     return check.bad(
-                        "x",
-                        format!("task ({}, {}) of \"{}\" lies outside the {size} m map", t.x, t.y, ins.text),
+                        "target",
+                        format!(
+                            "a patrol task sweeps an area: its target must be \"area\", got \"{}\"",
+                            t.target.name()
+                        ),
                     );
                 }
                 check.positive("radius", t.radius)?;
@@ -711,7 +899,7 @@ impl Scenario {
             }
         }
         if specs > ipc_types::MAX_SPECS {
-            return check.bad("instruction", format!("at most {} tasks in all, got {specs}", ipc_types::MAX_SPECS));
+            return root.bad("instruction", format!("at most {} tasks in all, got {specs}", ipc_types::MAX_SPECS));
         }
         Ok(())
     }
@@ -742,16 +930,6 @@ impl Scenario {
         out.truncate(ipc_types::MAX_SPECS);
         out
     }
-}
-
-/// The 1-based line of the first `key = ...` assignment in `text`.
-fn line_of_key(text: &str, key: &str) -> Option<usize> {
-    text.lines()
-        .position(|l| {
-            let l = l.trim_start();
-            l.strip_prefix(key).is_some_and(|rest| rest.trim_start().starts_with('='))
-        })
-        .map(|i| i + 1)
 }
 
 /// Traffic parameters; [`TrafficParams::sanitized`] clamps silly values.
