@@ -41,8 +41,10 @@ pub const MAX_RUN_ID_LEN: usize = 24;
 /// What failed while setting up a run's IPC.
 #[derive(Debug, thiserror::Error)]
 pub enum ChannelError {
-    /// The run id is empty, too long or has characters other than `[A-Za-z0-9_-]`.
-    #[error("run id {0:?} must be 1 to 24 characters of [A-Za-z0-9_-]")]
+    /// The run id is empty, too long or has characters other than `[A-Za-z0-9-]` (no `_`:
+    /// it ends the run id in the file prefix `cf_<run-id>_`, so that a sweep can read a file's
+    /// run back from its name).
+    #[error("run id {0:?} must be 1 to 24 characters of [A-Za-z0-9-]")]
     BadRunId(String),
     /// The iceoryx2 node could not be created.
     #[error("cannot create iceoryx2 node {name}: {reason}")]
@@ -81,7 +83,7 @@ impl RunConfig {
     pub fn new(run_id: &str, n_uavs: usize) -> Result<Self, ChannelError> {
         let ok = !run_id.is_empty()
             && run_id.len() <= MAX_RUN_ID_LEN
-            && run_id.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+            && run_id.chars().all(|c| c.is_ascii_alphanumeric() || c == '-');
         if !ok {
             return Err(ChannelError::BadRunId(run_id.to_owned()));
         }

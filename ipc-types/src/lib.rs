@@ -12,6 +12,7 @@ use iceoryx2::prelude::ZeroCopySend;
 
 pub mod channels;
 pub mod check;
+pub mod files;
 
 /// Bumped whenever any payload below, or the set of services, changes its layout or meaning.
 /// 2: agent states travel on sharded services (`agent-state/<shard>`); 3: [`AgentCommand`]

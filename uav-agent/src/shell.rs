@@ -277,8 +277,8 @@ impl<'a> Shell<'a> {
     /// Start-up: the scenario and the agent, the ports, this agent's own state board and
     /// (until the first tick) the other UAVs' first boards, the MAVLink link.
     fn start(args: &'a AgentArgs) -> Result<Self> {
-        let text = std::fs::read_to_string(&args.scenario)
-            .with_context(|| format!("cannot read scenario {}", args.scenario.display()))?;
+        let text = ipc_types::files::read_text_capped(&args.scenario, citymap::scenario::MAX_SCENARIO_BYTES as u64)
+            .context("scenario")?;
         let scenario = Scenario::parse(&text).with_context(|| format!("scenario {}", args.scenario.display()))?;
         let n = scenario.n_uavs();
         if args.id as usize >= n {

@@ -404,8 +404,8 @@ pub const UNRELIABLE_TICKS: u64 = 100;
 /// collect the commands (lockstep or real time) and step, then finish.
 pub fn run(args: &WorldArgs) -> Result<()> {
     let started = Instant::now();
-    let text = std::fs::read_to_string(&args.scenario)
-        .with_context(|| format!("cannot read scenario {}", args.scenario.display()))?;
+    let text = ipc_types::files::read_text_capped(&args.scenario, citymap::scenario::MAX_SCENARIO_BYTES as u64)
+        .context("scenario")?;
     let scenario = Scenario::parse(&text).with_context(|| format!("scenario {}", args.scenario.display()))?;
     let env = Env::new(scenario);
     let ports = Ports::open(&args.run_id, &env)?;
@@ -916,7 +916,7 @@ pub fn write_trace(path: &Path, trace: &Trace) -> Result<()> {
 
 /// Read the trace at `path`; a defect is an error naming the file and what is wrong.
 pub fn read_trace(path: &Path) -> Result<Trace> {
-    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let bytes = ipc_types::files::read_capped(path, crate::trace::MAX_TRACE_BYTES)?;
     Trace::decode(&bytes).with_context(|| format!("trace {}", path.display()))
 }
 

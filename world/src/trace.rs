@@ -37,6 +37,8 @@ use crate::traffic::Signal;
 pub const MAGIC: [u8; 8] = *b"CFTRACE\n";
 /// The format version this build writes and reads.
 pub const FORMAT_VERSION: u16 = 1;
+/// Largest trace file read (bytes): 600 s of 200 UAVs take about 40 MB.
+pub const MAX_TRACE_BYTES: u64 = 2 << 30;
 /// Scene frames (entities, tasks, metrics) once per this many simulated seconds.
 pub const SCENE_PERIOD_S: f64 = 1.0;
 
