@@ -46,8 +46,8 @@ impl ScenarioArgs {
     pub fn load(&self) -> Result<Scenario> {
         let mut sc = match &self.scenario {
             Some(p) => {
-                let text = std::fs::read_to_string(p)
-                    .map_err(|e| bad(format!("cannot read scenario {}: {e}", p.display())))?;
+                let text = ipc_types::files::read_text_capped(p, citymap::scenario::MAX_SCENARIO_BYTES as u64)
+                    .map_err(|e| bad(format!("scenario: {e}")))?;
                 Scenario::parse(&text).map_err(|e| bad(format!("scenario {}: {e}", p.display())))?
             }
             None => Scenario::builtin(),
@@ -67,8 +67,23 @@ impl ScenarioArgs {
             }
             sc.duration_s = d;
         }
-        sc.validate(None).map_err(|e| bad(e.to_string()))?;
+        sc.validate(None).map_err(|e| self.blame(e))?;
         Ok(sc)
+    }
+
+    /// An invalid resolved scenario as bad input: a value the command line overrode is named
+    /// by its flag, anything else by the file.
+    fn blame(&self, e: citymap::scenario::ScenarioError) -> anyhow::Error {
+        use citymap::scenario::ScenarioError;
+        match (&e, self.duration) {
+            (ScenarioError::Invalid { key, reason, .. }, Some(d)) if key.to_string() == "duration_s" => {
+                bad(format!("--duration {d}: {reason}"))
+            }
+            _ => match &self.scenario {
+                Some(p) => bad(format!("scenario {}: {e}", p.display())),
+                None => bad(format!("the built-in scenario: {e}")),
+            },
+        }
     }
 
     /// Bad input when `command` was given one of the `unused` overrides (`why` says what it

@@ -43,6 +43,7 @@ pub trait Figure {
 
 /// Draw `fig` into `<stem>.png` and `<stem>.svg`, `size` pixels; returns both paths.
 pub fn save_png_svg(fig: &impl Figure, stem: &Path, size: (u32, u32)) -> Result<[PathBuf; 2]> {
+    crate::interrupt::check()?;
     ensure_font()?;
     let png = stem.with_extension("png");
     let svg = stem.with_extension("svg");
@@ -51,6 +52,7 @@ pub fn save_png_svg(fig: &impl Figure, stem: &Path, size: (u32, u32)) -> Result<
         fig.draw(&root).map_err(|e| e.context(format!("cannot draw {}", png.display())))?;
         root.present().map_err(|e| anyhow!("cannot write {}: {e}", png.display()))?;
     }
+    crate::interrupt::check()?;
     {
         let root = SVGBackend::new(&svg, size).into_drawing_area();
         fig.draw(&root).map_err(|e| e.context(format!("cannot draw {}", svg.display())))?;

@@ -13,6 +13,10 @@ use crate::commands;
     about = "CoordField: coordination-field task allocation for a heterogeneous UAV swarm"
 )]
 pub struct Cli {
+    /// On an error, print its details (causes, the child's log lines, the uncut input)
+    /// after the one-line reason.
+    #[arg(short = 'v', long, global = true)]
+    pub verbose: bool,
     #[command(subcommand)]
     pub command: Command,
 }
@@ -35,6 +39,8 @@ pub enum Command {
     Chaos(commands::chaos::ChaosArgs),
     /// The IPC and control loop, measured against raw iceoryx2 on this machine.
     Latency(commands::latency::LatencyArgs),
+    /// Remove every file (shared memory, iceoryx2 records) of runs that are no longer alive.
+    Clean(commands::clean::CleanArgs),
     /// The peer process of `latency`'s raw ping-pong.
     #[command(hide = true)]
     LatencyPeer(commands::latency_peer::PeerArgs),
@@ -44,6 +50,13 @@ pub enum Command {
     /// One agent process of a run (started by `run`; also the `uav-agent` binary).
     #[command(hide = true)]
     Agent(commands::agent::AgentArgs),
+}
+
+impl Command {
+    /// The hidden child processes a supervisor starts: they keep the default signal actions.
+    pub fn is_child(&self) -> bool {
+        matches!(self, Command::World(_) | Command::Agent(_) | Command::LatencyPeer(_))
+    }
 }
 
 #[cfg(test)]

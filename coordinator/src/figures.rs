@@ -167,6 +167,7 @@ impl<'a> PhiSampler<'a> {
 /// Write the three run figures (PNG and SVG) of `trace` into `out`; returns the paths.
 pub fn write_run_figures(out: &Path, trace: &Trace) -> Result<Vec<PathBuf>> {
     let city = city_of(trace)?;
+    crate::interrupt::check()?;
     let scene = trace.busiest_scene().or(trace.scenes.last()).context("the trace has no scene frame")?;
     let phi = PhiSampler::new(&city).sample(&scene.tasks, 1);
     let [map, heat, traj] = FIGURE_STEMS.map(|stem| out.join(stem));

@@ -6,7 +6,8 @@
 //! Every figure is a round trip or a one-way hop measured with the wall clock of one machine
 //! (`CLOCK_REALTIME` stamps in the payloads for the hops, `Instant` for round trips).
 
-use std::process::{Command, Stdio};
+use std::path::Path;
+use std::process::Stdio;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
@@ -117,16 +118,19 @@ pub fn serve_peer(run_id: &str, mode: PeerMode) -> Result<()> {
     }
 }
 
-/// Round trips of `samples` pings answered by a peer process in `mode`.
+/// Round trips of `samples` pings answered by a peer process in `mode`. Ctrl-C stops it
+/// between two round trips; the peer is stopped and the files removed either way.
 pub fn raw_ping_pong(mode: PeerMode, samples: u64) -> Result<Histogram> {
+    let _critical = crate::interrupt::Critical::enter();
     let run_id = format!("{}p", episode::new_run_id());
     let rc = RunConfig::new(&run_id, 1)?;
     let prefix = RunConfig::file_prefix(&run_id);
+    let lease = crate::runs::Lease::take(&run_id, Path::new("-"))?;
     let result = (|| -> Result<Histogram> {
         let node = rc.node("cf-latency")?;
         let p = raw_ports(&rc, &node)?;
         let me = std::env::current_exe().context("cannot locate the coordfield executable")?;
-        let mut cmd = Command::new(me);
+        let mut cmd = crate::supervisor::child_command(&me);
         cmd.args(["latency-peer", "--run-id", &run_id, "--mode", mode.name()])
             .stdin(Stdio::null())
             .stdout(Stdio::null())
@@ -143,11 +147,13 @@ pub fn raw_ping_pong(mode: PeerMode, samples: u64) -> Result<Histogram> {
                 if t0.elapsed() > Duration::from_secs(20) {
                     bail!("the latency peer did not come up");
                 }
+                crate::interrupt::check()?;
                 std::thread::sleep(Duration::from_millis(1));
             }
             let mut h = Histogram::new();
             let warmup = 200;
             for i in 0..warmup + samples {
+                crate::interrupt::check()?;
                 let start = Instant::now();
                 channels::send_copy(&p.ping_pub, i).context("ping")?;
                 if mode == PeerMode::Wake {
@@ -165,6 +171,7 @@ pub fn raw_ping_pong(mode: PeerMode, samples: u64) -> Result<Histogram> {
                     if start.elapsed() > Duration::from_secs(5) {
                         bail!("the latency peer stopped answering");
                     }
+                    crate::interrupt::check()?;
                 }
                 if i >= warmup {
                     h.record(start.elapsed().as_nanos() as u64);
@@ -183,5 +190,6 @@ pub fn raw_ping_pong(mode: PeerMode, samples: u64) -> Result<Histogram> {
         outcome
     })();
     crate::supervisor::wipe_prefix(&prefix);
+    drop(lease);
     result
 }

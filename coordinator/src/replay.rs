@@ -188,7 +188,11 @@ fn phi_data(trace: &Trace, scene_dt: f64) -> Result<Value> {
     let phi_every = (PHI_DT_S / scene_dt).round().max(1.0) as usize;
     let phi_scenes: Vec<_> = trace.scenes.iter().step_by(phi_every).collect();
     let step = 2;
-    let grids: Vec<_> = phi_scenes.iter().map(|s| sampler.sample(&s.tasks, step)).collect();
+    let mut grids = Vec::with_capacity(phi_scenes.len());
+    for s in &phi_scenes {
+        crate::interrupt::check()?;
+        grids.push(sampler.sample(&s.tasks, step));
+    }
     let phi_max = grids.iter().map(|g| g.max()).fold(0.0, f64::max);
     let size = trace.header.city.size_m;
     let (phi_nx, phi_ny, phi_cell) = grids.first().map_or((1, 1, f64::from(size)), |g| (g.nx, g.ny, g.cell));

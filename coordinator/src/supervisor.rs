@@ -9,8 +9,6 @@ use std::fs::File;
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
@@ -194,15 +192,8 @@ impl Supervisor {
             if append { std::fs::OpenOptions::new().append(true).create(true).open(log) } else { File::create(log) }
                 .with_context(|| format!("cannot create log {}", log.display()))?;
         let err = out.try_clone()?;
-        let mut cmd = Command::new(program);
-        cmd.args(args).stdin(Stdio::null()).stdout(out).stderr(err).process_group(0);
-        // SAFETY: prctl is async-signal-safe; nothing else runs between fork and exec.
-        unsafe {
-            cmd.pre_exec(|| {
-                libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL as libc::c_ulong, 0, 0, 0);
-                Ok(())
-            });
-        }
+        let mut cmd = child_command(program);
+        cmd.args(args).stdin(Stdio::null()).stdout(out).stderr(err);
         cmd.spawn().with_context(|| format!("cannot start {role} ({})", program.display()))
     }
 
@@ -280,10 +271,22 @@ impl Supervisor {
     /// The last lines of a child's log (for error messages).
     pub fn log_tail(&self, role: Role, lines: usize) -> String {
         let Some(c) = self.children.iter().find(|c| c.role == role) else { return String::new() };
-        let text = std::fs::read_to_string(&c.log).unwrap_or_default();
+        let text = tail_of(&c.log, 64 << 10);
         let all: Vec<&str> = text.lines().collect();
         all[all.len().saturating_sub(lines)..].join("\n")
     }
+}
+
+/// The last `max` bytes of the file at `path`, as text (empty when it cannot be read): a
+/// child that logged gigabytes costs no more to quote than one that logged a line.
+fn tail_of(path: &Path, max: u64) -> String {
+    use std::io::{Read, Seek, SeekFrom};
+    let Ok(mut f) = File::open(path) else { return String::new() };
+    let len = f.metadata().map(|m| m.len()).unwrap_or(0);
+    let _ = f.seek(SeekFrom::Start(len.saturating_sub(max)));
+    let mut bytes = Vec::new();
+    let _ = f.take(max).read_to_end(&mut bytes);
+    String::from_utf8_lossy(&bytes).into_owned()
 }
 
 impl Drop for Supervisor {
@@ -294,16 +297,21 @@ impl Drop for Supervisor {
     }
 }
 
-/// Set by Ctrl-C (SIGINT) or SIGTERM.
-pub fn interrupt_flag() -> Arc<AtomicBool> {
-    static FLAG: std::sync::OnceLock<Arc<AtomicBool>> = std::sync::OnceLock::new();
-    FLAG.get_or_init(|| {
-        let flag = Arc::new(AtomicBool::new(false));
-        let f = flag.clone();
-        let _ = ctrlc::set_handler(move || f.store(true, Ordering::SeqCst));
-        flag
-    })
-    .clone()
+/// A command for a child process of a run: in its own process group (a terminal's Ctrl-C
+/// reaches only the supervisor, which stops its children in order) and killed by the kernel
+/// when the thread that started it dies (`PR_SET_PDEATHSIG = SIGKILL`), so that a killed
+/// supervisor leaves no child running.
+pub fn child_command(program: &Path) -> Command {
+    let mut cmd = Command::new(program);
+    cmd.process_group(0);
+    // SAFETY: prctl is async-signal-safe; nothing else runs between fork and exec.
+    unsafe {
+        cmd.pre_exec(|| {
+            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL as libc::c_ulong, 0, 0, 0);
+            Ok(())
+        });
+    }
+    cmd
 }
 
 /// Remove the stale resources of every dead iceoryx2 node of the run (`config` carries its

@@ -13,6 +13,7 @@ use super::Variant;
 use crate::args::Mode;
 use crate::commands::parse::BackendName;
 use crate::episode::{self, Outcome, ProcessOptions};
+use crate::interrupt::{self, Interrupted};
 use crate::output::bad;
 
 /// How many rounds, from which seed, on how many threads (shared by the bench and the sweep).
@@ -69,9 +70,39 @@ impl Rounds {
     }
 }
 
+/// The episodes of a queue that ran: every outcome, or (after Ctrl-C) those that finished.
+#[derive(Debug)]
+pub struct Ran {
+    /// Per job of the queue, in queue order: its outcome, `None` if it did not finish.
+    pub outcomes: Vec<Option<Outcome>>,
+    /// A signal stopped the queue ([`crate::interrupt`]) before every job finished.
+    pub interrupted: bool,
+}
+
+impl Ran {
+    /// Every outcome, in queue order ([`Interrupted`] when some are missing).
+    pub fn complete(self) -> Result<Vec<Outcome>> {
+        if self.interrupted {
+            return Err(Interrupted.into());
+        }
+        self.outcomes
+            .into_iter()
+            .enumerate()
+            .map(|(i, o)| o.ok_or_else(|| anyhow!("episode {i} of the bench produced nothing")))
+            .collect()
+    }
+
+    /// The jobs that finished and their outcomes, in queue order.
+    pub fn finished(self, queue: &[Job]) -> (Vec<Job>, Vec<Outcome>) {
+        queue.iter().zip(self.outcomes).filter_map(|(j, o)| o.map(|o| (*j, o))).unzip()
+    }
+}
+
 /// Run every job of `queue` on `jobs` threads; the outcomes come back in queue order. The
 /// first failure (or panic) of an episode stops the others and is returned with the
-/// variant, round and seed it happened in.
+/// variant, round and seed it happened in. Ctrl-C stops the workers too (the running
+/// episodes stop at their next tick), and the episodes that finished come back in a [`Ran`]
+/// marked `interrupted`.
 pub fn run_queue(
     base: &Scenario,
     variants: &[Variant],
@@ -79,7 +110,7 @@ pub fn run_queue(
     jobs: usize,
     mode: Mode,
     out: &Path,
-) -> Result<Vec<Outcome>> {
+) -> Result<Ran> {
     let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
     let failed = AtomicBool::new(false);
@@ -87,7 +118,7 @@ pub fn run_queue(
     let first_error: Mutex<Option<anyhow::Error>> = Mutex::new(None);
     let progress = Progress::new(queue.len());
     let worker = || {
-        while !failed.load(Ordering::SeqCst) {
+        while !failed.load(Ordering::SeqCst) && !interrupt::requested() {
             let i = next.fetch_add(1, Ordering::SeqCst);
             let Some(job) = queue.get(i).copied() else { break };
             let variant = &variants[job.variant];
@@ -97,6 +128,7 @@ pub fn run_queue(
                     let d = done.fetch_add(1, Ordering::SeqCst) + 1;
                     progress.report(d, &variant.name, job.round);
                 }
+                Err(e) if e.chain().any(|c| c.is::<Interrupted>()) => break,
                 Err(e) => {
                     let e = e.context(format!("{} round {} (seed {})", variant.name, job.round, job.seed));
                     first_error.lock().unwrap_or_else(|e| e.into_inner()).get_or_insert(e);
@@ -124,15 +156,10 @@ pub fn run_queue(
     if let Some(e) = first_error.into_inner().unwrap_or_else(|e| e.into_inner()) {
         return Err(e);
     }
-    slots
-        .into_iter()
-        .enumerate()
-        .map(|(i, m)| {
-            m.into_inner()
-                .unwrap_or_else(|e| e.into_inner())
-                .ok_or_else(|| anyhow!("episode {i} of the bench produced nothing"))
-        })
-        .collect()
+    let outcomes: Vec<Option<Outcome>> =
+        slots.into_iter().map(|m| m.into_inner().unwrap_or_else(|e| e.into_inner())).collect();
+    let interrupted = outcomes.iter().any(Option::is_none) && interrupt::requested();
+    Ok(Ran { outcomes, interrupted })
 }
 
 /// [`run_one`], with a panic turned into an error.
@@ -201,7 +228,7 @@ impl Progress {
 
     fn finish(&self) {
         if self.tty && *self.lock.lock().unwrap_or_else(|e| e.into_inner()) > 0 {
-            eprintln!();
+            crate::output::note("");
         }
     }
 }

@@ -220,7 +220,7 @@ pub fn page_dir<'a>(path: &'a Path, default: &str) -> Result<(&'a Path, String)>
 /// saying where to write it) and write the page.
 pub fn finish_page(mut md: String, path: &Path, dir: &Path, stem: &str) -> Result<()> {
     let commentary_name = format!("{stem}-commentary.md");
-    match std::fs::read_to_string(dir.join(&commentary_name)) {
+    match ipc_types::files::read_text_capped(&dir.join(&commentary_name), 1 << 20) {
         Ok(text) => md.push_str(&text),
         Err(_) => md.push_str(&format!("(No commentary: write it in {commentary_name} beside this page.)\n")),
     }
@@ -268,7 +268,8 @@ pub fn write_markdown(path: &Path, doc: &serde_json::Value, out: &Path) -> Resul
     let png = out.join("bench.png");
     if png.is_file() {
         let name = format!("{stem}.png");
-        std::fs::copy(&png, dir.join(&name)).with_context(|| format!("cannot copy {}", png.display()))?;
+        let to = dir.join(&name);
+        std::fs::copy(&png, &to).with_context(|| format!("cannot copy the chart to {}", to.display()))?;
         md.push_str(&format!("![CR, CE, UUR and Jain per algorithm with 95% CIs]({name})\n\n"));
     }
     finish_page(md, path, dir, &stem)

@@ -14,7 +14,9 @@ use crate::bench::queue::{Rounds, run_queue};
 use crate::bench::report::{self, BenchDoc};
 use crate::bench::sweep::{self, SweepPlan};
 use crate::bench::{Selection, Variant, select_variants};
-use crate::output::{OutputArgs, bad};
+use crate::interrupt::Interrupted;
+use crate::outdir::{OutDir, check_output_file};
+use crate::output::{OutputArgs, bad, note};
 
 /// `coordfield bench`.
 #[derive(Debug, clap::Args)]
@@ -87,7 +89,8 @@ pub fn run(args: BenchArgs) -> Result<()> {
             return Err(bad("--report-only needs --out DIR and --markdown FILE"));
         };
         let path = out.join("bench.json");
-        let text = std::fs::read_to_string(&path).map_err(|e| bad(format!("cannot read {}: {e}", path.display())))?;
+        let text = ipc_types::files::read_text_capped(&path, super::MAX_DOCUMENT_BYTES)
+            .map_err(|e| bad(format!("--report-only: {e}")))?;
         let doc: serde_json::Value =
             serde_json::from_str(&text).map_err(|e| bad(format!("{} is not a bench document: {e}", path.display())))?;
         return report::write_markdown(md, &doc, out);
@@ -105,18 +108,21 @@ fn run_bench(args: &BenchArgs) -> Result<()> {
     let jobs = match args.mode {
         Mode::Process => {
             if args.jobs.is_some_and(|j| j > 1) {
-                eprintln!("coordfield: --mode process runs one episode at a time; --jobs ignored");
+                note("coordfield: --mode process runs one episode at a time; --jobs ignored");
             }
             1
         }
         Mode::Inproc => rounds.inproc_jobs(),
     };
-    let out = super::output_folder(args.out.as_deref(), "bench")?;
+    let out = OutDir::claim(args.out.as_deref(), "bench")?;
+    if let Some(md) = &args.markdown {
+        check_output_file(md, "--markdown", &[])?;
+    }
     write_file(&out.join("scenario.toml"), base.to_toml())?;
     let queue = rounds.queue(variants.len());
     let jobs = jobs.min(queue.len()).max(1);
     let names: Vec<&str> = variants.iter().map(|v| v.name.as_str()).collect();
-    eprintln!(
+    note(format_args!(
         "coordfield: bench of {} × {} rounds ({} episodes; seeds {}..={}), {} UAVs, {} s, mode {}, {} jobs -> {}",
         names.join(", "),
         args.rounds,
@@ -128,8 +134,18 @@ fn run_bench(args: &BenchArgs) -> Result<()> {
         args.mode.name(),
         jobs,
         out.display()
-    );
-    let outcomes = run_queue(&base, &variants, &queue, jobs, args.mode, &out)?;
+    ));
+    let ran = run_queue(&base, &variants, &queue, jobs, args.mode, &out)?;
+    if ran.interrupted {
+        // Keep what finished: its rows, as a complete bench would write them.
+        let (done, outcomes) = ran.finished(&queue);
+        let (_, rounds_csv) = report::collect(&variants, &done, &outcomes);
+        let path = out.join("rounds.csv");
+        write_file(&path, rounds_csv)?;
+        let kept = format!("{} of {} episodes finished, kept in {}", done.len(), queue.len(), path.display());
+        return Err(anyhow::Error::new(Interrupted).context(kept));
+    }
+    let outcomes = ran.complete()?;
     let (values, rounds_csv) = report::collect(&variants, &queue, &outcomes);
     let table = report::summarise(&values);
     let doc = BenchDoc {
@@ -182,7 +198,10 @@ fn run_sweep(args: &BenchArgs) -> Result<()> {
     }
     let variants = args.variants()?;
     let jobs = rounds.inproc_jobs();
-    let out = super::output_folder(args.out.as_deref(), "sweep")?;
+    let out = OutDir::claim(args.out.as_deref(), "sweep")?;
+    if let Some(md) = &args.markdown {
+        check_output_file(md, "--markdown", &[])?;
+    }
     let mut cells = Vec::new();
     let mut csv = String::from(sweep::CSV_HEADER);
     let mut scenario_name = String::new();
@@ -194,8 +213,15 @@ fn run_sweep(args: &BenchArgs) -> Result<()> {
             scenario_name.clone_from(&base.name);
             duration = base.duration_s;
             let queue = rounds.queue(variants.len());
-            eprintln!("coordfield: sweep cell {n} UAVs, arrivals ×{scale}: {} episodes", queue.len());
-            let outcomes = run_queue(&base, &variants, &queue, jobs.min(queue.len()), Mode::Inproc, &out)?;
+            note(format_args!("coordfield: sweep cell {n} UAVs, arrivals ×{scale}: {} episodes", queue.len()));
+            let ran = run_queue(&base, &variants, &queue, jobs.min(queue.len()), Mode::Inproc, &out)?;
+            if ran.interrupted {
+                let path = out.join("sweep.csv");
+                write_file(&path, &csv)?;
+                let kept = format!("{} finished sweep cells kept in {}", cells.len(), path.display());
+                return Err(anyhow::Error::new(Interrupted).context(kept));
+            }
+            let outcomes = ran.complete()?;
             let (cell, rows) = sweep::cell(n, scale, &variants, &queue, &outcomes, args.rounds);
             cells.push(cell);
             csv.push_str(&rows);

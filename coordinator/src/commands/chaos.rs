@@ -12,7 +12,8 @@ use crate::args::{Mode, ScenarioArgs};
 use crate::chaos::{ChaosFacts, plan};
 use crate::commands::parse::BackendName;
 use crate::episode::{self, ProcessOptions, SupervisionPlan};
-use crate::output::{Out, OutputArgs, bad};
+use crate::outdir::OutDir;
+use crate::output::{Out, OutputArgs, bad, note};
 use crate::report::RunReport;
 use crate::supervisor::{PolicyName, SupervisionArgs};
 
@@ -79,17 +80,17 @@ pub fn run(args: ChaosArgs) -> Result<()> {
     if let Some((id, _)) = args.agent_faults.iter().find(|(id, _)| *id as usize >= n) {
         return Err(bad(format!("--agent-fault names agent {id}, but the run has {n}")));
     }
-    let out = super::output_folder(args.out.as_deref(), "chaos")?;
     let specs = crate::instructions::resolve_instructions(&mut sc, &[], BackendName::Embedded)?;
+    let out = OutDir::claim(args.out.as_deref(), "chaos")?;
     let actions = plan(n, args.kill, args.hang, args.at, sc.duration_s, sc.seed);
     let quiet = args.output.json;
     if !quiet {
-        eprintln!(
+        note(format_args!(
             "coordfield chaos: {n} UAVs, {} s, seed {}; baseline first ({})",
             sc.duration_s,
             sc.seed,
             args.baseline_mode.name()
-        );
+        ));
     }
     let base_dir = out.join("baseline");
     std::fs::create_dir_all(&base_dir).with_context(|| format!("cannot create {}", base_dir.display()))?;
@@ -111,10 +112,18 @@ pub fn run(args: ChaosArgs) -> Result<()> {
     };
     if !quiet {
         for a in &actions {
-            eprintln!("coordfield chaos: {:?} agent {} at {:.1} s", a.kind, a.id, a.at_s);
+            note(format_args!("coordfield chaos: {:?} agent {} at {:.1} s", a.kind, a.id, a.at_s));
         }
     }
     let faulty = episode::run_supervised(&sc, specs, &out, &ProcessOptions::default(), &plan)?;
+    if faulty.chaos_fired.len() < actions.len() {
+        return Err(bad(format!(
+            "the {} s episode ended before {} of its {} faults could be injected; give it a longer --duration",
+            sc.duration_s,
+            actions.len() - faulty.chaos_fired.len(),
+            actions.len()
+        )));
+    }
     let doc = ChaosDoc {
         run: RunReport::new(&sc, Mode::Process, false, &faulty, &out),
         chaos: ChaosFacts::new(&faulty, &baseline),

@@ -16,7 +16,8 @@ use crate::args::{Override, ScenarioArgs};
 use crate::commands::parse::BackendName;
 use crate::episode::{self, ProcessOptions, SupervisionPlan};
 use crate::latency::{PeerMode, raw_ping_pong};
-use crate::output::{Out, OutputArgs, bad};
+use crate::outdir::OutDir;
+use crate::output::{Out, OutputArgs, bad, note};
 
 /// `coordfield latency`.
 #[derive(Debug, clap::Args)]
@@ -55,23 +56,23 @@ struct AgentHops {
 /// Measure the raw ping-pongs, then the episode, and report both.
 pub fn run(args: LatencyArgs) -> Result<()> {
     let mut sc = scenario_of(&args)?;
-    let out = super::output_folder(args.out.as_deref(), "latency")?;
+    let specs = crate::instructions::resolve_instructions(&mut sc, &[], BackendName::Embedded)?;
+    let out = OutDir::claim(args.out.as_deref(), "latency")?;
     let quiet = args.output.json;
     if !quiet {
-        eprintln!("coordfield latency: raw ping-pong ({} round trips each)", args.raw_samples);
+        note(format_args!("coordfield latency: raw ping-pong ({} round trips each)", args.raw_samples));
     }
     let wake = raw_ping_pong(PeerMode::Wake, args.raw_samples)?;
     let poll = raw_ping_pong(PeerMode::Poll, args.raw_samples)?;
     if !quiet {
-        eprintln!(
+        note(format_args!(
             "coordfield latency: {} agent processes, {} ticks at {:.0} Hz, {}",
             sc.n_uavs(),
             args.ticks,
             1.0 / sc.tick_s,
             if args.realtime { "real time" } else { "lockstep" }
-        );
+        ));
     }
-    let specs = crate::instructions::resolve_instructions(&mut sc, &[], BackendName::Embedded)?;
     let plan = SupervisionPlan { agent_stats: true, ..Default::default() };
     let opts = ProcessOptions { realtime: args.realtime, ..Default::default() };
     let o = episode::run_supervised(&sc, specs, &out, &opts, &plan)?;
@@ -141,7 +142,7 @@ fn agent_hops(out: &Path, n: usize) -> AgentHops {
     let mut hops = AgentHops::default();
     for i in 0..n {
         let path = out.join("logs").join(format!("agent-{i}.stats.json"));
-        let Ok(text) = std::fs::read_to_string(&path) else { continue };
+        let Ok(text) = ipc_types::files::read_text_capped(&path, super::MAX_DOCUMENT_BYTES) else { continue };
         if let Ok(s) = serde_json::from_str::<uav_agent::shell::AgentStats>(&text) {
             hops.world_to_agent.merge(&s.world_to_agent);
             hops.agent_to_agent.merge(&s.agent_to_agent);

@@ -1,7 +1,7 @@
 //! One module per subcommand, each with its `Args` and its `pub fn run(args)`; [`run`]
 //! dispatches the parsed command line ([`crate::cli`]) to them.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use anyhow::{Context, Result};
 
@@ -10,6 +10,7 @@ use crate::cli::{Cli, Command};
 pub mod agent;
 pub mod bench;
 pub mod chaos;
+pub mod clean;
 pub mod latency;
 pub mod latency_peer;
 pub mod map;
@@ -30,18 +31,16 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Replay(args) => replay::run(args),
         Command::Chaos(args) => chaos::run(args),
         Command::Latency(args) => latency::run(args),
+        Command::Clean(args) => clean::run(args),
         Command::LatencyPeer(args) => latency_peer::run(args),
         Command::World(args) => world::run(args),
         Command::Agent(args) => agent::run(args),
     }
 }
 
-/// The output folder of a command: `given`, or `out/<kind>-<timestamp>`; created.
-pub(crate) fn output_folder(given: Option<&Path>, kind: &str) -> Result<PathBuf> {
-    let out = given.map_or_else(|| PathBuf::from("out").join(format!("{kind}-{}", timestamp())), Path::to_path_buf);
-    std::fs::create_dir_all(&out).with_context(|| format!("cannot create output folder {}", out.display()))?;
-    Ok(out)
-}
+/// Most bytes read of a JSON document another process or command wrote (a world result, a
+/// bench document, agent statistics).
+pub const MAX_DOCUMENT_BYTES: u64 = 64 << 20;
 
 /// Write `contents` to `path`, naming the file in the error.
 pub(crate) fn write_file(path: &Path, contents: impl AsRef<[u8]>) -> Result<()> {

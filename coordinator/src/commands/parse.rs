@@ -82,7 +82,9 @@ impl Parser {
                 let (raw, stats) = b.parse_detailed(text);
                 let result = match (raw, fallback) {
                     (Err(ParseError::Backend(why)), Some(e)) => {
-                        eprintln!("coordfield: the LLM failed ({why}); falling back to the embedded parser");
+                        crate::output::note(format_args!(
+                            "coordfield: the LLM failed ({why}); falling back to the embedded parser"
+                        ));
                         return Parsed {
                             result: parse_with(e.as_ref(), city, text),
                             valid_json: Some(stats.valid_json),
@@ -128,7 +130,12 @@ pub fn run(args: ParseArgs) -> Result<()> {
     let parsed = parser.parse(&city, &text);
     match parsed.result {
         Ok(tasks) => args.output.print(&json!({ "tasks": tasks }), |out| {
-            out.line(format_args!("{} task(s) from {:?} ({}):", tasks.len(), text, parser.name()))?;
+            out.line(format_args!(
+                "{} task(s) from {} ({}):",
+                tasks.len(),
+                crate::output::quote(&text),
+                parser.name()
+            ))?;
             for t in &tasks {
                 out.line(format_args!(
                     "  {:<10} {:<13} at ({:>6.1}, {:>6.1}) radius {:>5.0} m, weight {}",
@@ -143,7 +150,7 @@ pub fn run(args: ParseArgs) -> Result<()> {
             Ok(())
         }),
         Err(ParseError::Backend(e)) => Err(anyhow::anyhow!("the {} backend failed: {e}", parser.name())),
-        Err(e) => Err(anyhow::Error::new(BadInput(format!("{e}: {text:?}")))),
+        Err(e) => Err(anyhow::Error::new(BadInput(format!("{e}: {}", crate::output::quote(&text))))),
     }
 }
 
@@ -176,18 +183,36 @@ pub struct ExpectTask {
     pub weight: f64,
 }
 
+/// Largest dataset read (bytes); the shipped one is about 115 KB.
+pub const MAX_DATASET_BYTES: u64 = 64 << 20;
+
+/// Longest `id` or `split` of a dataset line (characters): they are echoed in reports.
+pub const MAX_LABEL_CHARS: usize = 200;
+
 /// Read a dataset; errors name the file and the line.
 pub fn load_dataset(path: &std::path::Path) -> Result<Vec<Labeled>> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| anyhow::Error::new(BadInput(format!("cannot read dataset {}: {e}", path.display()))))?;
+    let text = ipc_types::files::read_text_capped(path, MAX_DATASET_BYTES)
+        .map_err(|e| anyhow::Error::new(BadInput(format!("dataset: {e}"))))?;
     let mut out = Vec::new();
     for (i, line) in text.lines().enumerate() {
         if line.trim().is_empty() {
             continue;
         }
-        let l: Labeled = serde_json::from_str(line)
-            .map_err(|e| anyhow::Error::new(BadInput(format!("dataset {} line {}: {e}", path.display(), i + 1))))?;
+        let at = || format!("dataset {} line {}", path.display(), i + 1);
+        let l: Labeled =
+            serde_json::from_str(line).map_err(|e| anyhow::Error::new(BadInput(format!("{}: {e}", at()))))?;
+        for (field, v) in [("id", &l.id), ("split", &l.split)] {
+            if v.chars().count() > MAX_LABEL_CHARS {
+                return Err(anyhow::Error::new(BadInput(format!(
+                    "{}: `{field}` is longer than the limit of {MAX_LABEL_CHARS} characters",
+                    at()
+                ))));
+            }
+        }
         out.push(l);
+    }
+    if out.is_empty() {
+        return Err(anyhow::Error::new(BadInput(format!("dataset {} has no labeled instruction", path.display()))));
     }
     Ok(out)
 }
@@ -291,6 +316,9 @@ pub fn bench(
     let mut json_ok = (0usize, 0usize);
     let (mut rejections, mut rejections_right) = (0, 0);
     for l in lines {
+        if crate::interrupt::requested() {
+            break; // the caller reports the interrupt, not these partial figures
+        }
         let t0 = Instant::now();
         let parsed = parser.parse(city, &l.text);
         latencies.push(t0.elapsed().as_secs_f64() * 1e3);

@@ -55,9 +55,10 @@ pub fn run(args: ParseBenchArgs) -> Result<()> {
                 Ok(t) => serde_json::to_string(t).unwrap_or_default(),
                 Err(e) => format!("rejected: {e}"),
             };
-            eprintln!("wrong {}: {:?}\n  got {got}", l.id, l.text);
+            crate::output::note(format_args!("wrong {}: {}\n  got {got}", l.id, crate::output::quote(&l.text)));
         }
     });
+    crate::interrupt::check()?;
     let mut doc = serde_json::to_value(&figures).context("figures")?;
     doc["backend"] = json!(parser.name());
     doc["split"] = json!(args.split);

@@ -9,7 +9,9 @@ use citymap::scenario::{Algorithm, Scenario};
 use crate::args::{AlgorithmArg, Mode, ScenarioArgs};
 use crate::commands::parse::BackendName;
 use crate::episode::{self, Outcome, ProcessOptions};
-use crate::output::{Out, OutputArgs, bad};
+use crate::interrupt;
+use crate::outdir::OutDir;
+use crate::output::{Out, OutputArgs, bad, note};
 use crate::report::RunReport;
 
 /// `coordfield run`.
@@ -52,10 +54,10 @@ pub struct RunArgs {
 /// Run one episode and report on it.
 pub fn run(mut args: RunArgs) -> Result<()> {
     let mut sc = scenario_of(&mut args)?;
-    let out = super::output_folder(args.out.as_deref(), "run")?;
     let specs = crate::instructions::resolve_instructions(&mut sc, &args.instructions, args.backend)?;
+    let out = OutDir::claim(args.out.as_deref(), "run")?;
     if !args.output.json {
-        eprintln!(
+        note(format_args!(
             "coordfield: {} UAVs, {} s, seed {}, mode {}, {} timed tasks -> {}",
             sc.n_uavs(),
             sc.duration_s,
@@ -63,7 +65,7 @@ pub fn run(mut args: RunArgs) -> Result<()> {
             args.mode.name(),
             specs.len(),
             out.display()
-        );
+        ));
     }
     let mut outcome = episode_of(&args, &sc, specs, &out)?;
     let mut report = RunReport::new(&sc, args.mode, args.realtime, &outcome, &out);
@@ -72,12 +74,14 @@ pub fn run(mut args: RunArgs) -> Result<()> {
     }
     super::write_file(&out.join("summary.json"), serde_json::to_string_pretty(&report)?)?;
     if !args.no_figures {
+        interrupt::check()?;
         // The same record in both modes: inproc hands it over, the world process wrote it.
         let trace = match outcome.trace.take() {
             Some(t) => *t,
             None => world::shell::read_trace(&out.join(world::shell::TRACE_FILE))?,
         };
         crate::figures::write_run_figures(&out, &trace)?;
+        interrupt::check()?;
         crate::replay::write_replay(&trace, &out.join("replay.html"))?;
     }
     args.output.print(&report, |out| print_human(out, &report))
@@ -98,6 +102,12 @@ fn scenario_of(args: &mut RunArgs) -> Result<Scenario> {
         }
         args.mavlink.validate(sc.n_uavs()).map_err(bad)?;
         args.realtime = true; // vehicles live in wall-clock time
+    }
+    if let Some((id, _)) = args.supervision.agent_faults.iter().find(|(id, _)| *id as usize >= sc.n_uavs()) {
+        return Err(bad(format!("--agent-fault names agent {id}, but the run has {}", sc.n_uavs())));
+    }
+    if args.mode == Mode::Inproc && !args.supervision.agent_faults.is_empty() {
+        return Err(bad("--agent-fault needs --mode process (it is a misbehaving agent process)"));
     }
     Ok(sc)
 }
@@ -120,9 +130,6 @@ fn episode_of(args: &RunArgs, sc: &Scenario, specs: Vec<world::sim::Pending>, ou
                 faults: args.supervision.agent_faults.clone(),
                 ..Default::default()
             };
-            if let Some((id, _)) = plan.faults.iter().find(|(id, _)| *id as usize >= sc.n_uavs()) {
-                return Err(bad(format!("--agent-fault names agent {id}, but the run has {}", sc.n_uavs())));
-            }
             episode::run_supervised(sc, specs, out, &opts, &plan)
         }
     }
@@ -132,10 +139,11 @@ fn episode_of(args: &RunArgs, sc: &Scenario, specs: Vec<world::sim::Pending>, ou
 /// (`mavlink-<i>.json`), plus what the world did with the vehicles' poses.
 fn mavlink_summary(out: &Path) -> serde_json::Value {
     let mut doc = uav_agent::mavlink_link::collect_stats(out);
-    let world: serde_json::Value = std::fs::read_to_string(out.join("world-result.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str(&t).ok())
-        .unwrap_or_default();
+    let world: serde_json::Value =
+        ipc_types::files::read_text_capped(&out.join("world-result.json"), super::MAX_DOCUMENT_BYTES)
+            .ok()
+            .and_then(|t| serde_json::from_str(&t).ok())
+            .unwrap_or_default();
     for key in ["external_poses_applied", "external_poses_rejected", "vehicles_lost"] {
         doc[key] = world.get(key).cloned().unwrap_or(serde_json::Value::Null);
     }

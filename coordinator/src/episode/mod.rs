@@ -51,7 +51,8 @@ pub struct Outcome {
 }
 
 /// Run an episode with every agent in this process (no IPC). Writes `trajectories.csv` and the
-/// trace to `out` when given (and returns the trace in the outcome).
+/// trace to `out` when given (and returns the trace in the outcome). Ctrl-C ends it at the
+/// next tick with [`crate::interrupt::Interrupted`].
 pub fn run_inproc(scenario: &Scenario, specs: Vec<Pending>, out: Option<&Path>) -> Result<Outcome> {
     let started = Instant::now();
     let env = Env::new(scenario.clone());
@@ -75,6 +76,7 @@ pub fn run_inproc(scenario: &Scenario, specs: Vec<Pending>, out: Option<&Path>) 
     let mut current_plan: Vec<u32> = vec![ipc_types::NONE_ID; n];
     let mut plan_ms: Vec<f64> = Vec::new();
     while !sim::finished(&state, &env) {
+        crate::interrupt::check()?;
         let t0 = Instant::now();
         if let Some(l) = log.as_mut() {
             l.record(&state);
@@ -214,6 +216,13 @@ pub struct SupervisionPlan {
     pub chaos: Vec<ChaosAction>,
     /// Agents write latency histograms to `out/logs/agent-<id>.stats.json`.
     pub agent_stats: bool,
+}
+
+impl SupervisionPlan {
+    /// Is a fault injected into agent `id` on purpose (a `--agent-fault`, a chaos action)?
+    pub fn injects_a_fault_into(&self, id: u32) -> bool {
+        self.faults.iter().any(|(i, _)| *i == id) || self.chaos.iter().any(|a| a.id == id)
+    }
 }
 
 impl Default for SupervisionPlan {

@@ -19,11 +19,15 @@ use world::shell::WorldResult;
 use world::sim::Pending;
 
 use super::{ChaosAction, ChaosFired, ChaosKind, Outcome, ProcessOptions, SupervisionPlan};
+use crate::output::note;
 use crate::supervisor::{self, Role, SupervisionReport, Supervisor};
 
 /// An agent is judged hung only once its current process has run this long (a restarted
 /// agent needs a moment before its first command).
 const HANG_GRACE: Duration = Duration::from_secs(2);
+
+/// The world's result in the output folder.
+const WORLD_RESULT: &str = "world-result.json";
 
 /// How often the supervisor looks at its children and at the newest tick.
 const POLL: Duration = Duration::from_millis(10);
@@ -43,14 +47,17 @@ pub fn run_supervised(
     plan: &SupervisionPlan,
 ) -> Result<Outcome> {
     let started = Instant::now();
+    // From here to the wipe, an interrupt waits for this function to clean up.
+    let _critical = crate::interrupt::Critical::enter();
     let files = RunFiles::prepare(scenario, out)?;
     let mut report = SupervisionReport::default();
     let result = supervise(scenario, specs, &files, opts, plan, &mut report);
-    // Whatever happened, the run's shared memory goes.
+    // Whatever happened, the run's shared memory goes, and then its lease.
     supervisor::wipe_prefix(&files.prefix);
     let left = supervisor::leftovers(&files.prefix);
+    drop(files.lease);
     if report.world_died {
-        eprintln!("coordfield: supervision: {report:?}");
+        note(format_args!("coordfield: supervision: {report:?}"));
     }
     let Finished { world: r, plan_ms, fired } = result?;
     Ok(Outcome {
@@ -84,15 +91,24 @@ struct RunFiles {
     out: PathBuf,
     logs: PathBuf,
     scenario: PathBuf,
+    /// Held for the life of the run: it tells a sweep that the run is alive.
+    lease: crate::runs::Lease,
 }
 
 impl RunFiles {
-    /// A fresh run id; `out/logs/`, `out/scenario.toml` and `out/run-id` written.
+    /// A fresh run id and its lease (after the sweep of dead runs' leftovers); `out/logs/`,
+    /// `out/scenario.toml` and `out/run-id` written, and what an earlier run in the same
+    /// folder left of the world's outputs removed, so that nothing of it can pass for this
+    /// run's.
     fn prepare(scenario: &Scenario, out: &Path) -> Result<Self> {
         let me = std::env::current_exe().context("cannot locate the coordfield executable")?;
         super::raise_fd_limit(scenario.n_uavs());
         let run_id = super::new_run_id();
+        let lease = crate::runs::Lease::take(&run_id, out)?;
         let prefix = RunConfig::file_prefix(&run_id);
+        for stale in [WORLD_RESULT, world::shell::TRACE_FILE, "trajectories.csv", "tasks.csv"] {
+            let _ = std::fs::remove_file(out.join(stale));
+        }
         let logs = out.join("logs");
         std::fs::create_dir_all(&logs).with_context(|| format!("cannot create {}", logs.display()))?;
         let scenario_path = out.join("scenario.toml");
@@ -100,7 +116,7 @@ impl RunFiles {
             .with_context(|| format!("cannot write {}", scenario_path.display()))?;
         std::fs::write(out.join("run-id"), format!("{run_id}\n"))
             .with_context(|| format!("cannot write {}", out.display()))?;
-        Ok(Self { me, run_id, prefix, out: out.to_path_buf(), logs, scenario: scenario_path })
+        Ok(Self { me, run_id, prefix, out: out.to_path_buf(), logs, scenario: scenario_path, lease })
     }
 
     /// The arguments every child gets, then `extra`.
@@ -134,7 +150,6 @@ fn supervise(
     plan: &SupervisionPlan,
     report: &mut SupervisionReport,
 ) -> Result<Finished> {
-    let interrupted = supervisor::interrupt_flag();
     let n = scenario.n_uavs();
     let rc = RunConfig::new(&files.run_id, n)?;
     let (world_end, plan_ms, fired) = {
@@ -145,18 +160,20 @@ fn supervise(
         let mut sup = spawn_children(files, n, opts, plan)?;
         let mut health = Health::new(sup.children.len(), n, plan);
         let ports = Ports { tick_sub: &tick_sub, spec_pub: &spec_pub, rc: &rc };
-        let world_end = match watch(&mut sup, &mut health, &ports, plan, report, &interrupted) {
+        let world_end = match watch(&mut sup, &mut health, &ports, plan, report) {
             Watched::WorldEnded(r) => r,
             Watched::Abort(e) => return Err(e),
         };
         sup.kill_hung();
         sup.shutdown(Duration::from_secs(3));
+        health.on_shut_down(&sup, plan);
+        let world_end = world_end.and_then(|()| health.no_agent_failed(&sup));
         (world_end, planner.stop(), health.fired)
     };
     wait_for_children_gone(&files.run_id, &rc, report);
     world_end?;
-    let path = files.out.join("world-result.json");
-    let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
+    let path = files.out.join(WORLD_RESULT);
+    let text = ipc_types::files::read_text_capped(&path, crate::commands::MAX_DOCUMENT_BYTES)?;
     let world = serde_json::from_str(&text).with_context(|| format!("{} is not a world result", path.display()))?;
     Ok(Finished { world, plan_ms, fired })
 }
@@ -206,11 +223,11 @@ impl PlannerThread {
             None => Vec::new(),
             Some(Ok(Ok(ms))) => ms,
             Some(Ok(Err(e))) => {
-                eprintln!("coordfield: planner: {e:#}");
+                note(format_args!("coordfield: planner: {e:#}"));
                 Vec::new()
             }
             Some(Err(_)) => {
-                eprintln!("coordfield: the planner thread panicked");
+                note("coordfield: the planner thread panicked");
                 Vec::new()
             }
         }
@@ -275,6 +292,8 @@ struct Health {
     /// The chaos plan, and whether each action has fired.
     chaos: Vec<(ChaosAction, bool)>,
     fired: Vec<ChaosFired>,
+    /// Agents without an injected fault that ended with a failure: they fail the run.
+    failed: Vec<(u32, std::process::ExitStatus)>,
 }
 
 /// The health loop: until the world ends, read the newest tick, reap the children that
@@ -285,12 +304,11 @@ fn watch(
     ports: &Ports<'_>,
     plan: &SupervisionPlan,
     report: &mut SupervisionReport,
-    interrupted: &AtomicBool,
 ) -> Watched {
     loop {
-        if interrupted.load(Ordering::SeqCst) {
+        if crate::interrupt::requested() {
             sup.shutdown(Duration::from_millis(200));
-            return Watched::Abort(anyhow::anyhow!("interrupted"));
+            return Watched::Abort(crate::interrupt::Interrupted.into());
         }
         let _ = ports.spec_pub.update_connections();
         health.read_ticks(ports.tick_sub);
@@ -329,7 +347,38 @@ impl Health {
             seen: None,
             chaos: plan.chaos.iter().map(|a| (*a, false)).collect(),
             fired: Vec::new(),
+            failed: Vec::new(),
         }
+    }
+
+    /// After the shutdown: an agent without an injected fault that exited with an error code
+    /// of its own (not by the supervisor's signals) failed too.
+    fn on_shut_down(&mut self, sup: &Supervisor, plan: &SupervisionPlan) {
+        for c in &sup.children {
+            let (Role::Agent(id), Some(status)) = (c.role, c.exit) else { continue };
+            let own_error = status.code().is_some_and(|code| code != 0);
+            if own_error
+                && !c.killed_by_us
+                && !plan.injects_a_fault_into(id)
+                && !self.failed.iter().any(|(i, _)| *i == id)
+            {
+                self.failed.push((id, status));
+            }
+        }
+    }
+
+    /// `Err` naming the agents that failed without an injected fault, with the last line of
+    /// the first one's log: the run's results cannot be trusted.
+    fn no_agent_failed(&self, sup: &Supervisor) -> Result<()> {
+        let Some((first, status)) = self.failed.first() else { return Ok(()) };
+        let ids: Vec<String> = self.failed.iter().map(|(id, _)| id.to_string()).collect();
+        let last = sup.log_tail(Role::Agent(*first), 1);
+        let why = if last.trim().is_empty() { String::new() } else { format!("; agent {first}: {}", last.trim()) };
+        anyhow::bail!(
+            "{} agent process(es) failed without an injected fault (agents {}; agent {first}: {status}){why}",
+            self.failed.len(),
+            ids.join(", ")
+        )
     }
 
     /// Take every tick published since the last look: the newest tick and the UAVs' status.
@@ -364,7 +413,12 @@ impl Health {
             }
             if !c.killed_by_us {
                 report.crashes += 1;
-                eprintln!("coordfield: {role} ended ({status})");
+                note(format_args!("coordfield: {role} ended ({status})"));
+                if let Role::Agent(id) = role
+                    && !plan.injects_a_fault_into(*id)
+                {
+                    self.failed.push((*id, *status));
+                }
             }
             report.cleanups += supervisor::sweep_dead_nodes(&rc.config);
             if plan.policy.allows(c.restarts) {
@@ -406,7 +460,7 @@ impl Health {
             {
                 c.hung = true;
                 report.hangs += 1;
-                eprintln!("coordfield: agent {i} is hung (its UAV is on hold)");
+                note(format_args!("coordfield: agent {i} is hung (its UAV is on hold)"));
                 if plan.policy.allows(c.restarts) {
                     c.killed_by_us = true;
                     // SAFETY: kill(2) on our own unreaped child.
@@ -433,7 +487,7 @@ impl Health {
             self.started_at[idx] = Instant::now();
             self.seen_alive[idx] = false;
             report.restarts += 1;
-            eprintln!("coordfield: {} restarted", sup.children[idx].role);
+            note(format_args!("coordfield: {} restarted", sup.children[idx].role));
         }
         Ok(())
     }
