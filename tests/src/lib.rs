@@ -10,9 +10,16 @@ pub fn bin_dir() -> PathBuf {
     exe.parent().and_then(|p| p.parent()).map(Path::to_path_buf).unwrap_or_default()
 }
 
-/// A `coordfield` command (the binary must have been built: `cargo test --workspace`).
+/// The `coordfield` binary under test: `$COORDFIELD_BIN` when set (to show that a test fails
+/// on an older build: `COORDFIELD_BIN=/path/to/old/coordfield cargo test ...`), else the one
+/// cargo built (`cargo test --workspace`).
+pub fn coordfield_path() -> PathBuf {
+    std::env::var_os("COORDFIELD_BIN").map_or_else(|| bin_dir().join("coordfield"), PathBuf::from)
+}
+
+/// A `coordfield` command ([`coordfield_path`]).
 pub fn coordfield() -> Command {
-    Command::new(bin_dir().join("coordfield"))
+    Command::new(coordfield_path())
 }
 
 /// A fresh, empty output folder for test `name`.
@@ -37,6 +44,14 @@ pub fn processes_of_run(run_id: &str) -> Vec<u32> {
         }
     }
     found
+}
+
+/// A process of run `run_id` started as `coordfield <role> ...` (`world`, `agent`).
+pub fn process_of_run(run_id: &str, role: &str) -> Option<u32> {
+    processes_of_run(run_id).into_iter().find(|pid| {
+        let cmd = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
+        cmd.split(|b| *b == 0).nth(1) == Some(role.as_bytes())
+    })
 }
 
 /// Files of run `run_id` (by its iceoryx2 prefix) under `/dev/shm` and `/tmp/iceoryx2`.

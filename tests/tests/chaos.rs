@@ -6,7 +6,7 @@ use std::path::Path;
 use std::process::{Output, Stdio};
 use std::time::{Duration, Instant};
 
-use e2e_tests::{coordfield, fresh_out, iox2_files_of_run, processes_of_run, wait_for_file};
+use e2e_tests::{coordfield, fresh_out, iox2_files_of_run, process_of_run, processes_of_run, wait_for_file};
 use ipc_types::channels::{self, RunConfig};
 use ipc_types::{AgentCommand, PROTOCOL_VERSION, TickMsg};
 use serde_json::Value;
@@ -171,13 +171,7 @@ fn when_the_world_dies_the_supervisor_stops_every_agent_and_reports_it() {
         .expect("spawn");
     assert!(wait_for_file(&out.join("trajectories.csv"), 30), "the world never started");
     let run_id = std::fs::read_to_string(out.join("run-id")).expect("run-id").trim().to_owned();
-    let world = processes_of_run(&run_id)
-        .into_iter()
-        .find(|pid| {
-            let cmd = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
-            cmd.split(|b| *b == 0).nth(1) == Some(b"world".as_slice())
-        })
-        .expect("the world process");
+    let world = process_of_run(&run_id, "world").expect("the world process");
     // SAFETY: SIGKILL to the world process of our own run.
     unsafe {
         libc::kill(world as libc::pid_t, libc::SIGKILL);
