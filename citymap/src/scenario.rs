@@ -17,6 +17,9 @@ pub const MAX_SCENARIO_BYTES: usize = 1 << 20;
 /// Longest scenario `name` accepted (characters): it is copied into every report.
 pub const MAX_NAME_CHARS: usize = 200;
 
+/// Longest lockstep wait for one tick's commands (ms): ten minutes.
+pub const MAX_DEADLINE_MS: f64 = 600_000.0;
+
 /// Longest instruction `text` accepted (bytes), as for an instruction on the command line.
 pub const MAX_INSTRUCTION_BYTES: usize = 4096;
 
@@ -487,6 +490,23 @@ pub enum ScenarioError {
     Invalid { key: KeyPath, line: Option<usize>, reason: String },
 }
 
+/// A number as a message shows it: plainly in the usual range (`25`, `0.15`), in exponent
+/// form beyond it (`1e308`, `1e-9`), so that an absurd value cannot fill a message with
+/// hundreds of digits.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Num(pub f64);
+
+impl std::fmt::Display for Num {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let v = self.0;
+        if v == 0.0 || !v.is_finite() || (1e-4..1e15).contains(&v.abs()) {
+            write!(f, "{v}")
+        } else {
+            write!(f, "{v:e}")
+        }
+    }
+}
+
 /// Where a value sits in the scenario: `fleet[1].max_speed`, `traffic.green_s`,
 /// `instruction[3].tasks[0].weight`.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
@@ -603,14 +623,18 @@ impl Checker {
     }
 
     fn positive(&self, key: &str, v: f64) -> Result<(), ScenarioError> {
-        if v.is_finite() && v > 0.0 { Ok(()) } else { self.bad(key, format!("must be a positive number, got {v}")) }
+        if v.is_finite() && v > 0.0 {
+            Ok(())
+        } else {
+            self.bad(key, format!("must be a positive number, got {}", Num(v)))
+        }
     }
 
     fn non_negative(&self, key: &str, v: f64) -> Result<(), ScenarioError> {
         if v.is_finite() && v >= 0.0 {
             Ok(())
         } else {
-            self.bad(key, format!("must be a non-negative number, got {v}"))
+            self.bad(key, format!("must be a non-negative number, got {}", Num(v)))
         }
     }
 
@@ -623,13 +647,13 @@ impl Checker {
         if v.is_finite() && (lo..=hi).contains(&v) {
             Ok(())
         } else {
-            self.bad(key, format!("must be within [{lo}, {hi}], got {v}"))
+            self.bad(key, format!("must be within [{}, {}], got {}", Num(lo), Num(hi), Num(v)))
         }
     }
 
     /// A weight in (0, 1].
     fn weight(&self, key: &str, v: f64) -> Result<(), ScenarioError> {
-        if v > 0.0 && v <= 1.0 { Ok(()) } else { self.bad(key, format!("must be within (0, 1], got {v}")) }
+        if v > 0.0 && v <= 1.0 { Ok(()) } else { self.bad(key, format!("must be within (0, 1], got {}", Num(v))) }
     }
 }
 
@@ -710,10 +734,14 @@ impl Scenario {
         if chars > MAX_NAME_CHARS {
             return check.bad("name", format!("is {chars} characters long, more than the limit of {MAX_NAME_CHARS}"));
         }
+        if self.name.chars().any(char::is_control) {
+            // It is printed in reports and chart titles: no terminal escape, no line break.
+            return check.bad("name", "must not contain control characters (escapes, line breaks, tabs)".into());
+        }
         check.positive("duration_s", self.duration_s)?;
         check.positive("tick_s", self.tick_s)?;
         if self.tick_s > 1.0 {
-            return check.bad("tick_s", format!("must be at most 1 s, got {}", self.tick_s));
+            return check.bad("tick_s", format!("must be at most 1 s, got {}", Num(self.tick_s)));
         }
         if self.duration_s / self.tick_s > 10_000_000.0 {
             return check.bad("duration_s", "more than ten million ticks".into());
@@ -721,7 +749,11 @@ impl Scenario {
         if self.n_ticks() == 0 {
             return check.bad(
                 "duration_s",
-                format!("{} s is not one tick of {} s: the episode would not run", self.duration_s, self.tick_s),
+                format!(
+                    "{} s is not one tick of {} s: the episode would not run",
+                    Num(self.duration_s),
+                    Num(self.tick_s)
+                ),
             );
         }
         check.positive("comm_radius_m", self.comm_radius_m)?;
@@ -831,11 +863,17 @@ impl Scenario {
             ("suspect_per_min", ev.suspect_per_min),
         ] {
             if !(v.is_finite() && (0.0..=600.0).contains(&v)) {
-                return check.bad(k, format!("must be within [0, 600] per minute, got {v}"));
+                return check.bad(k, format!("must be within [0, 600] per minute, got {}", Num(v)));
             }
         }
         check.weight("weight", ev.weight)?;
-        root.within("lockstep").positive("deadline_ms", self.lockstep.deadline_ms)?;
+        let deadline = self.lockstep.deadline_ms;
+        if !(deadline.is_finite() && deadline > 0.0 && deadline <= MAX_DEADLINE_MS) {
+            // Beyond it the wait is no deadline (and 1e308 ms is not even a Duration).
+            return root
+                .within("lockstep")
+                .bad("deadline_ms", format!("must be within (0, {}] ms, got {}", Num(MAX_DEADLINE_MS), Num(deadline)));
+        }
         let check = &root.within("planner");
         check.positive("replan_s", self.planner.replan_s)?;
         check.positive("horizon_s", self.planner.horizon_s)?;
@@ -864,19 +902,20 @@ impl Scenario {
                 );
             }
             if !(ins.at_s.is_finite() && ins.at_s >= 0.0) {
-                return check.bad("at_s", format!("must be a non-negative time, got {}", ins.at_s));
+                return check.bad("at_s", format!("must be a non-negative time, got {}", Num(ins.at_s)));
             }
             if let Some(r) = ins.repeat_every_s
                 && !(r.is_finite() && r >= 1.0)
             {
-                return check.bad("repeat_every_s", format!("must be at least 1 s, got {r}"));
+                return check.bad("repeat_every_s", format!("must be at least 1 s, got {}", Num(r)));
             }
             for (j, t) in ins.tasks.iter().enumerate() {
                 specs += 1;
                 let check = check.item("tasks", j);
                 for (k, v) in [("x", t.x), ("y", t.y)] {
                     if !(v.is_finite() && (0.0..=size).contains(&v)) {
-                        return check.bad(k, format!("task ({}, {}) lies outside the {size} m map", t.x, t.y));
+                        return check
+                            .bad(k, format!("task ({}, {}) lies outside the {} m map", Num(t.x), Num(t.y), Num(size)));
                     }
                 }
                 if t.kind == TaskType::Patrol && t.target != Target::Area {

@@ -9,7 +9,7 @@
 use std::path::PathBuf;
 
 use anyhow::Result;
-use citymap::scenario::{Algorithm, Scenario};
+use citymap::scenario::{Algorithm, Num, Scenario};
 use clap::ValueEnum;
 use clap::builder::PossibleValue;
 
@@ -63,7 +63,7 @@ impl ScenarioArgs {
         }
         if let Some(d) = self.duration {
             if !(d.is_finite() && d > 0.0) {
-                return Err(bad(format!("--duration must be a positive number of seconds, got {d}")));
+                return Err(bad(format!("--duration must be a positive number of seconds, got {}", Num(d))));
             }
             sc.duration_s = d;
         }
@@ -77,7 +77,7 @@ impl ScenarioArgs {
         use citymap::scenario::ScenarioError;
         match (&e, self.duration) {
             (ScenarioError::Invalid { key, reason, .. }, Some(d)) if key.to_string() == "duration_s" => {
-                bad(format!("--duration {d}: {reason}"))
+                bad(format!("--duration {}: {reason}", Num(d)))
             }
             _ => match &self.scenario {
                 Some(p) => bad(format!("scenario {}: {e}", p.display())),

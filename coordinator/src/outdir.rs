@@ -45,6 +45,9 @@ impl OutDir {
     pub fn claim(given: Option<&Path>, kind: &str) -> Result<OutDir> {
         let path = match given {
             Some(p) => {
+                if let (Ok(_), Err(e)) = (p.symlink_metadata(), p.metadata()) {
+                    return Err(bad(format!("--out {} is a link that leads nowhere: {e}", p.display())));
+                }
                 if p.exists() && !p.is_dir() {
                     return Err(bad(format!("--out {} is a file, not a folder", p.display())));
                 }

@@ -144,11 +144,32 @@ pub fn error_text(e: &anyhow::Error, verbose: bool) -> String {
         }
     }
     let whole = escape_controls(&parts.join(": "));
-    let line = cut(&whole, MAX_LINE_CHARS);
+    let line = cut(&shorten_words(&whole, MAX_WORD_CHARS), MAX_LINE_CHARS);
     if line.len() < whole.len() {
         details.insert(0, whole);
     }
     with_details(format!("coordfield: {line}"), &details, verbose)
+}
+
+/// Longest word of an error line (a path, a number, an echoed token) shown whole.
+pub const MAX_WORD_CHARS: usize = 80;
+
+/// Every word of `text` longer than `max` characters shortened to its start, `…` and its
+/// end: a 4000-character path no longer pushes the reason out of the line.
+fn shorten_words(text: &str, max: usize) -> String {
+    let words: Vec<String> = text
+        .split(' ')
+        .map(|w| {
+            let n = w.chars().count();
+            if n <= max {
+                return w.to_owned();
+            }
+            let head: String = w.chars().take(max / 2).collect();
+            let tail: String = w.chars().skip(n - max / 4).collect();
+            format!("{head}…{tail}")
+        })
+        .collect();
+    words.join(" ")
 }
 
 /// `line`, then `details` one per line with `verbose`, or a note that there are some.
@@ -214,7 +235,11 @@ pub fn exit_clap(e: &clap::Error, verbose: bool) -> ExitCode {
 fn clap_text(e: &clap::Error, verbose: bool) -> String {
     let full = e.render().to_string();
     let lines: Vec<&str> = full.lines().map(str::trim).filter(|l| !l.is_empty()).collect();
-    let first = lines.first().map(|l| l.strip_prefix("error: ").unwrap_or(l)).unwrap_or("bad command line");
+    let first = if e.kind() == clap::error::ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand {
+        "a subcommand (or an argument of it) is missing"
+    } else {
+        lines.first().map(|l| l.strip_prefix("error: ").unwrap_or(l)).unwrap_or("bad command line")
+    };
     let mut line = first.to_owned();
     for tip in lines.iter().filter(|l| l.starts_with("tip:") || l.starts_with("[possible values:")) {
         line.push_str("; ");
@@ -224,7 +249,7 @@ fn clap_text(e: &clap::Error, verbose: bool) -> String {
         line.push_str(&format!(" (usage: {usage}; more with --help)"));
     }
     let whole = escape_controls(&line);
-    let shown = cut(&whole, MAX_LINE_CHARS);
+    let shown = cut(&shorten_words(&whole, MAX_WORD_CHARS), MAX_LINE_CHARS);
     // clap's own text is the detail: with -v it follows whole.
     let details: Vec<String> =
         if verbose || shown.len() < whole.len() { full.lines().map(str::to_owned).collect() } else { Vec::new() };
@@ -337,6 +362,9 @@ mod tests {
         assert_eq!(quote("short"), "\"short\"");
         assert!(quote(&"y".repeat(500)).ends_with("…\" (500 bytes)"), "{}", quote(&"y".repeat(500)));
         assert_eq!(escape_controls("a\rb"), "a\\u{d}b");
+        let path = format!("/{}", "d/".repeat(2000));
+        let line = ending(&Err(bad(format!("cannot create output folder {path}: File name too long"))), false);
+        assert!(line.message.unwrap().ends_with(": File name too long (more with -v)"), "the reason was cut off");
     }
 
     #[test]

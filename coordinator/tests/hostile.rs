@@ -24,10 +24,13 @@ const DEFAULT: &str = include_str!("../../scenarios/default.toml");
 /// How long a test waits for an interrupted command to end before it gives up on it.
 const PATIENCE: Duration = Duration::from_secs(20);
 
+/// The binary under test (`$COORDFIELD_BIN` or cargo's), run in the temporary folder so
+/// that a default `out/` never lands in the repository.
 fn coordfield() -> Command {
-    Command::new(
-        std::env::var_os("COORDFIELD_BIN").map_or_else(|| env!("CARGO_BIN_EXE_coordfield").into(), PathBuf::from),
-    )
+    let bin = std::env::var_os("COORDFIELD_BIN").map_or_else(|| env!("CARGO_BIN_EXE_coordfield").into(), PathBuf::from);
+    let mut cmd = Command::new(bin);
+    cmd.current_dir(std::env::temp_dir());
+    cmd
 }
 
 fn tmp(name: &str) -> PathBuf {
@@ -485,4 +488,50 @@ fn bench_checks_its_markdown_path_before_running_any_episode() {
     ]);
     assert_bad_input(&o, &["/proc/cf-nope"], "bench --markdown /proc/...");
     assert!(!out.join("rounds.csv").exists(), "the episodes ran before the output was checked");
+}
+
+// ---- beyond the list: what the second sweep found -------------------------------------
+
+#[test]
+fn a_stderr_whose_reader_has_gone_is_no_reason_to_panic() {
+    let out = tmp("closed-stderr");
+    let (read, write) = std::io::pipe().unwrap();
+    drop(read);
+    let o = coordfield()
+        .args(["run", "--mode", "inproc", "--uavs", "2", "--duration", "3", "--no-figures", "--out"])
+        .arg(&out)
+        .stderr(write)
+        .stdout(Stdio::null())
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(0), "a run that printed its progress to a closed pipe failed");
+}
+
+#[test]
+fn absurd_counts_and_numbers_are_bad_input_on_one_line_that_keeps_its_reason() {
+    let deadline = scenario_file("deadline", &default_with("deadline_ms = 2000.0", "deadline_ms = 1e308"));
+    let name = scenario_file("escape-name", &default_with("name = \"default\"", "name = \"\\u001b[2Jpwned\""));
+    let report = tmp("report-only");
+    std::fs::create_dir_all(&report).unwrap();
+    std::fs::write(report.join("bench.json"), "{\"algorithms\": 5}").unwrap();
+    let long_out = format!("{}/{}", tmp("long").display(), "d/".repeat(3000));
+    let (d, n, r) = (deadline.display().to_string(), name.display().to_string(), report.display().to_string());
+    let md = format!("{r}/page.md");
+    let cases: [(&[&str], &[&str]); 8] = [
+        (&["bench", "--rounds", "1000000000000", "--algorithms", "coordfield"], &["--rounds", "100000"]),
+        (&["bench", "--rounds", "1", "--jobs", "100000", "--algorithms", "coordfield"], &["--jobs", "256"]),
+        // Accepted before, and then the world process panicked on it.
+        (&["map", "--gazetteer", "--scenario", &d], &["lockstep.deadline_ms", "1e308"]),
+        (&["map", "--gazetteer", "--scenario", &n], &["`name`", "control characters"]),
+        (&["run", "--mode", "inproc", "--duration", "1e-300"], &["--duration", "1e-300"]),
+        (
+            &["bench", "--sweep", "--sweep-uavs", "2", "--sweep-arrivals", "1e308", "--rounds", "1", "--duration", "5"],
+            &["--sweep-arrivals 1e308", "events.crowd_per_min"],
+        ),
+        (&["bench", "--report-only", "--out", &r, "--markdown", &md], &["--report-only", "without algorithms"]),
+        (&["run", "--mode", "inproc", "--duration", "5", "--out", &long_out], &["File name too long"]),
+    ];
+    for (args, needles) in cases {
+        assert_bad_input(&run_capped(args), needles, &args.join(" "));
+    }
 }

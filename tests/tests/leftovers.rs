@@ -212,3 +212,50 @@ fn a_live_process_run_holds_a_lease_and_gives_it_back_at_its_end() {
     json_of(&child.wait_with_output().unwrap());
     assert!(!lease_of(&run_id).exists(), "the lease outlived its run");
 }
+
+#[test]
+fn a_kill_9_of_latency_takes_its_ping_pong_peer_with_it() {
+    let _turn = one_at_a_time();
+    let out = fresh_out("latency-kill9");
+    let mut child = spawn(&[
+        "latency",
+        "--uavs",
+        "2",
+        "--ticks",
+        "20",
+        "--raw-samples",
+        "1000000000",
+        "--out",
+        &out.display().to_string(),
+    ]);
+    let t0 = Instant::now();
+    let peer = loop {
+        let found = std::fs::read_dir("/proc").unwrap().flatten().find_map(|e| {
+            let pid = e.file_name().to_string_lossy().parse::<u32>().ok()?;
+            let cmd = std::fs::read(e.path().join("cmdline")).ok()?;
+            let stat = std::fs::read_to_string(e.path().join("stat")).ok()?;
+            let ppid = stat.rsplit(") ").next()?.split(' ').nth(1)?.parse::<u32>().ok()?;
+            (ppid == child.id() && cmd.split(|b| *b == 0).nth(1) == Some(b"latency-peer".as_slice())).then_some(pid)
+        });
+        if let Some(p) = found {
+            break p;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(60), "the peer never started");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    sigkill(child.id());
+    let _ = child.wait();
+    let t1 = Instant::now();
+    let alive = || {
+        let stat = std::fs::read_to_string(format!("/proc/{peer}/stat")).unwrap_or_default();
+        !stat.is_empty() && !stat.contains(") Z ")
+    };
+    while alive() && t1.elapsed() < Duration::from_secs(10) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let still = alive();
+    if still {
+        sigkill(peer); // not to leave it spinning for ever
+    }
+    assert!(!still, "the peer {peer} outlived its killed parent");
+}

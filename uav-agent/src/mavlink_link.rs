@@ -78,8 +78,8 @@ impl MavlinkArgs {
         if !(self.mavlink_altitude.is_finite() && self.mavlink_altitude >= 0.0) {
             return Err(format!("--mavlink-altitude must be a non-negative number, got {}", self.mavlink_altitude));
         }
-        if !(self.mavlink_timeout_s.is_finite() && self.mavlink_timeout_s > 0.0) {
-            return Err(format!("--mavlink-timeout-s must be a positive number, got {}", self.mavlink_timeout_s));
+        if !(self.mavlink_timeout_s.is_finite() && self.mavlink_timeout_s > 0.0 && self.mavlink_timeout_s <= 3600.0) {
+            return Err(format!("--mavlink-timeout-s must be within (0, 3600] s, got {}", self.mavlink_timeout_s));
         }
         Ok(())
     }

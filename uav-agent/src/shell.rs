@@ -273,6 +273,15 @@ struct Shell<'a> {
     last_hello: Instant,
 }
 
+/// `--idle-timeout-s` as a duration: 0 to one day (beyond, it is no timeout, and 1e308 s is
+/// not even a `Duration`).
+fn idle_timeout(args: &AgentArgs) -> Result<Duration> {
+    Duration::try_from_secs_f64(args.idle_timeout_s)
+        .ok()
+        .filter(|d| *d <= Duration::from_secs(86_400))
+        .with_context(|| format!("--idle-timeout-s must be 0 to 86400 s, got {}", args.idle_timeout_s))
+}
+
 impl<'a> Shell<'a> {
     /// Start-up: the scenario and the agent, the ports, this agent's own state board and
     /// (until the first tick) the other UAVs' first boards, the MAVLink link.
@@ -297,7 +306,7 @@ impl<'a> Shell<'a> {
         let (board_no, my_board) = rc.create_state_board(&node, args.id)?;
         let board_writer = BoardWriter::new(&my_board, args.id)?;
         let mut neighbours = Neighbours::new(n, args.id);
-        let startup_deadline = Instant::now() + Duration::from_secs_f64(args.idle_timeout_s);
+        let startup_deadline = Instant::now() + idle_timeout(args)?;
         neighbours.open_first_boards(&rc, &node, || {
             Instant::now() > startup_deadline || tick_sub.has_samples().unwrap_or(false)
         });
@@ -407,7 +416,7 @@ impl<'a> Shell<'a> {
     /// No new tick: give up when the world has been quiet too long, else sleep on the tick
     /// event (shorter when the MAVLink link needs servicing).
     fn wait_for_tick(&self) -> Result<()> {
-        let idle = Duration::from_secs_f64(self.args.idle_timeout_s);
+        let idle = idle_timeout(self.args)?;
         if self.last_heard.elapsed() > idle {
             bail!("no tick from the world for {:.0} s", idle.as_secs_f64());
         }

@@ -410,7 +410,11 @@ pub fn run(args: &WorldArgs) -> Result<()> {
     let env = Env::new(scenario);
     let ports = Ports::open(&args.run_id, &env)?;
     let mut ep = Episode::new(&env);
-    ep.start_up(&ports, Instant::now() + Duration::from_secs_f64(args.startup_timeout_s))?;
+    let startup = Duration::try_from_secs_f64(args.startup_timeout_s)
+        .ok()
+        .filter(|d| *d <= Duration::from_secs(86_400))
+        .with_context(|| format!("--startup-timeout-s must be 0 to 86400 s, got {}", args.startup_timeout_s))?;
+    ep.start_up(&ports, Instant::now() + startup)?;
     let mut log = TrajectoryLog::new(&args.out, &env)?;
     let period = Duration::from_secs_f64(env.scenario.tick_s);
     let lockstep_deadline = Duration::from_secs_f64(env.scenario.lockstep.deadline_ms / 1000.0);

@@ -16,6 +16,12 @@ use crate::episode::{self, Outcome, ProcessOptions};
 use crate::interrupt::{self, Interrupted};
 use crate::output::bad;
 
+/// Most rounds of one bench (the queue of every episode is built before the first runs).
+pub const MAX_ROUNDS: usize = 100_000;
+
+/// Most worker threads (each has a 32 MiB stack).
+pub const MAX_JOBS: usize = 256;
+
 /// How many rounds, from which seed, on how many threads (shared by the bench and the sweep).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Rounds {
@@ -36,11 +42,11 @@ pub struct Job {
 impl Rounds {
     /// The checks of `--rounds`, `--jobs` and `--seed-base`: bad input naming the option.
     pub fn check(&self) -> Result<()> {
-        if self.rounds == 0 {
-            return Err(bad("--rounds must be at least 1"));
+        if self.rounds == 0 || self.rounds > MAX_ROUNDS {
+            return Err(bad(format!("--rounds must be 1 to {MAX_ROUNDS}, got {}", self.rounds)));
         }
-        if self.jobs == Some(0) {
-            return Err(bad("--jobs must be at least 1"));
+        if self.jobs.is_some_and(|j| j == 0 || j > MAX_JOBS) {
+            return Err(bad(format!("--jobs must be 1 to {MAX_JOBS}, got {}", self.jobs.unwrap_or(0))));
         }
         if self.seed_base.checked_add(self.rounds as u64 - 1).is_none() {
             return Err(bad(format!(

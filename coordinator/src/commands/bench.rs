@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::Result;
-use citymap::scenario::Scenario;
+use citymap::scenario::{Num, Scenario};
 
 use super::write_file;
 use crate::args::{Mode, Override, ScenarioArgs, available_algorithms};
@@ -93,7 +93,10 @@ pub fn run(args: BenchArgs) -> Result<()> {
             .map_err(|e| bad(format!("--report-only: {e}")))?;
         let doc: serde_json::Value =
             serde_json::from_str(&text).map_err(|e| bad(format!("{} is not a bench document: {e}", path.display())))?;
-        return report::write_markdown(md, &doc, out);
+        check_output_file(md, "--markdown", &[&path])?;
+        // The document is the user's input: one that lacks what the page needs is bad input.
+        return report::write_markdown(md, &doc, out)
+            .map_err(|e| bad(format!("--report-only {}: {e:#}", path.display())));
     }
     run_bench(&args)
 }
@@ -198,6 +201,16 @@ fn run_sweep(args: &BenchArgs) -> Result<()> {
     }
     let variants = args.variants()?;
     let jobs = rounds.inproc_jobs();
+    // Every cell's scenario first: a bad one is bad input before anything is written.
+    let mut grid = Vec::new();
+    for &n in &args.sweep_uavs {
+        for &scale in &args.sweep_arrivals {
+            let mut base = ScenarioArgs { uavs: Some(n), ..args.scenario.clone() }.load()?;
+            base.events = base.events.scaled(scale);
+            base.validate(None).map_err(|e| bad(format!("--sweep-arrivals {}: {e}", Num(scale))))?;
+            grid.push((n, scale, base));
+        }
+    }
     let out = OutDir::claim(args.out.as_deref(), "sweep")?;
     if let Some(md) = &args.markdown {
         check_output_file(md, "--markdown", &[])?;
@@ -206,26 +219,22 @@ fn run_sweep(args: &BenchArgs) -> Result<()> {
     let mut csv = String::from(sweep::CSV_HEADER);
     let mut scenario_name = String::new();
     let mut duration = 0.0;
-    for &n in &args.sweep_uavs {
-        for &scale in &args.sweep_arrivals {
-            let mut base = ScenarioArgs { uavs: Some(n), ..args.scenario.clone() }.load()?;
-            base.events = base.events.scaled(scale);
-            scenario_name.clone_from(&base.name);
-            duration = base.duration_s;
-            let queue = rounds.queue(variants.len());
-            note(format_args!("coordfield: sweep cell {n} UAVs, arrivals ×{scale}: {} episodes", queue.len()));
-            let ran = run_queue(&base, &variants, &queue, jobs.min(queue.len()), Mode::Inproc, &out)?;
-            if ran.interrupted {
-                let path = out.join("sweep.csv");
-                write_file(&path, &csv)?;
-                let kept = format!("{} finished sweep cells kept in {}", cells.len(), path.display());
-                return Err(anyhow::Error::new(Interrupted).context(kept));
-            }
-            let outcomes = ran.complete()?;
-            let (cell, rows) = sweep::cell(n, scale, &variants, &queue, &outcomes, args.rounds);
-            cells.push(cell);
-            csv.push_str(&rows);
+    for (n, scale, base) in grid {
+        scenario_name.clone_from(&base.name);
+        duration = base.duration_s;
+        let queue = rounds.queue(variants.len());
+        note(format_args!("coordfield: sweep cell {n} UAVs, arrivals ×{}: {} episodes", Num(scale), queue.len()));
+        let ran = run_queue(&base, &variants, &queue, jobs.min(queue.len()), Mode::Inproc, &out)?;
+        if ran.interrupted {
+            let path = out.join("sweep.csv");
+            write_file(&path, &csv)?;
+            let kept = format!("{} finished sweep cells kept in {}", cells.len(), path.display());
+            return Err(anyhow::Error::new(Interrupted).context(kept));
         }
+        let outcomes = ran.complete()?;
+        let (cell, rows) = sweep::cell(n, scale, &variants, &queue, &outcomes, args.rounds);
+        cells.push(cell);
+        csv.push_str(&rows);
     }
     let doc = serde_json::json!({
         "rounds": args.rounds,

@@ -8,6 +8,8 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use serde::Serialize;
 
+use citymap::scenario::Num;
+
 use crate::args::{Mode, ScenarioArgs};
 use crate::chaos::{ChaosFacts, plan};
 use crate::commands::parse::BackendName;
@@ -75,7 +77,11 @@ pub fn run(args: ChaosArgs) -> Result<()> {
     if let Some(at) = args.at
         && !(at.is_finite() && at >= 0.0 && at < sc.duration_s)
     {
-        return Err(bad(format!("--at must be a sim time within the {} s episode, got {at}", sc.duration_s)));
+        return Err(bad(format!(
+            "--at must be a sim time within the {} s episode, got {}",
+            Num(sc.duration_s),
+            Num(at)
+        )));
     }
     if let Some((id, _)) = args.agent_faults.iter().find(|(id, _)| *id as usize >= n) {
         return Err(bad(format!("--agent-fault names agent {id}, but the run has {n}")));
@@ -119,7 +125,7 @@ pub fn run(args: ChaosArgs) -> Result<()> {
     if faulty.chaos_fired.len() < actions.len() {
         return Err(bad(format!(
             "the {} s episode ended before {} of its {} faults could be injected; give it a longer --duration",
-            sc.duration_s,
+            Num(sc.duration_s),
             actions.len() - faulty.chaos_fired.len(),
             actions.len()
         )));

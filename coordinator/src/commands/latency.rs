@@ -125,7 +125,7 @@ fn scenario_of(args: &LatencyArgs) -> Result<Scenario> {
     if let Some(hz) = args.hz
         && !(hz.is_finite() && (1.0..=1000.0).contains(&hz))
     {
-        return Err(bad(format!("--hz must be 1 to 1000, got {hz}")));
+        return Err(bad(format!("--hz must be 1 to 1000, got {}", citymap::scenario::Num(hz))));
     }
     args.scenario.refuse("latency", &[Override::Duration], "the episode is --ticks ticks long")?;
     let mut sc = args.scenario.load()?;

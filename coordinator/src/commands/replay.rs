@@ -46,7 +46,15 @@ fn read_trace(path: &Path) -> Result<Trace> {
     }
     file.rest(&mut bytes).map_err(|e| bad(format!("trace: {e}")))?;
     let trace = Trace::decode(&bytes).map_err(|e| what(&e))?;
-    // The page regenerates the city from the embedded scenario: it must parse and match.
+    // The page regenerates the city from the embedded scenario: it must parse and match,
+    // and the header's name (shown on the page) is the scenario's.
     crate::figures::city_of(&trace).map_err(|e| what(&format!("{e:#}")))?;
+    let embedded = citymap::scenario::Scenario::parse(&trace.header.scenario_toml).map(|s| s.name).unwrap_or_default();
+    if trace.header.scenario != embedded {
+        return Err(what(&format!(
+            "its header names scenario {} but its embedded scenario is {embedded:?}",
+            crate::output::quote(&trace.header.scenario)
+        )));
+    }
     Ok(trace)
 }
