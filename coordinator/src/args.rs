@@ -46,8 +46,9 @@ impl ScenarioArgs {
     pub fn load(&self) -> Result<Scenario> {
         let mut sc = match &self.scenario {
             Some(p) => {
-                let text = ipc_types::files::read_text_capped(p, citymap::scenario::MAX_SCENARIO_BYTES as u64)
-                    .map_err(|e| bad(format!("scenario: {e}")))?;
+                let text =
+                    ipc_types::files::read_text_capped(p, "scenario", citymap::scenario::MAX_SCENARIO_BYTES as u64)
+                        .map_err(|e| bad(e.to_string()))?;
                 Scenario::parse(&text).map_err(|e| bad(format!("scenario {}: {e}", p.display())))?
             }
             None => Scenario::builtin(),

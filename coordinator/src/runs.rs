@@ -64,7 +64,11 @@ impl Lease {
             ));
         }
         let dir = runs_dir();
-        std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        if !dir.is_dir() {
+            std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+            // Shared by every user's runs, like /tmp (only the owner may change it).
+            let _ = std::fs::set_permissions(&dir, std::os::unix::fs::PermissionsExt::from_mode(0o1777));
+        }
         let path = dir.join(format!("{run_id}.lock"));
         let tmp = dir.join(format!(".{run_id}.{}.tmp", std::process::id()));
         let mut file = File::create_new(&tmp).with_context(|| format!("cannot create {}", tmp.display()))?;
@@ -122,7 +126,7 @@ pub fn sweep_dead_runs() -> Swept {
         runs.entry(id).or_default().lease = Some(path);
     }
     let named = run_ids_on_command_lines();
-    let mut swept = Swept::default();
+    let mut swept = Swept { files: remove_orphaned_temporaries(), ..Swept::default() };
     for (id, seen) in runs {
         // A lease locked here stays locked (by this process) until its file is removed.
         let lease = seen.lease.as_ref().and_then(|p| File::options().read(true).write(true).open(p).ok());
@@ -143,6 +147,26 @@ pub fn sweep_dead_runs() -> Swept {
         swept.dead_runs.push(id);
     }
     swept
+}
+
+/// Remove the temporary lease files (`.<run-id>.<pid>.tmp`) whose process is gone (it died
+/// between creating and renaming one); returns how many.
+fn remove_orphaned_temporaries() -> usize {
+    let mut n = 0;
+    for e in std::fs::read_dir(runs_dir()).into_iter().flatten().flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        let Some(pid) = name.strip_prefix('.').and_then(|r| r.strip_suffix(".tmp")).and_then(|r| r.rsplit('.').next())
+        else {
+            continue;
+        };
+        if pid.parse::<u32>().is_ok()
+            && !Path::new("/proc").join(pid).exists()
+            && std::fs::remove_file(e.path()).is_ok()
+        {
+            n += 1;
+        }
+    }
+    n
 }
 
 /// The run id of a file name `cf_<run-id>_…`, if it is one.

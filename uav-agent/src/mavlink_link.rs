@@ -406,7 +406,7 @@ pub fn collect_stats(out: &Path) -> serde_json::Value {
             if !(name.starts_with("mavlink-") && name.ends_with(".json")) {
                 continue;
             }
-            let Ok(s) = ipc_types::files::read_text_capped(&e.path(), 1 << 20) else { continue };
+            let Ok(s) = ipc_types::files::read_text_capped(&e.path(), "link statistics", 1 << 20) else { continue };
             let Ok(s) = serde_json::from_str::<LinkStats>(&s) else { continue };
             links += 1;
             total.add(&s);

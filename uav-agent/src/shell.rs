@@ -286,8 +286,11 @@ impl<'a> Shell<'a> {
     /// Start-up: the scenario and the agent, the ports, this agent's own state board and
     /// (until the first tick) the other UAVs' first boards, the MAVLink link.
     fn start(args: &'a AgentArgs) -> Result<Self> {
-        let text = ipc_types::files::read_text_capped(&args.scenario, citymap::scenario::MAX_SCENARIO_BYTES as u64)
-            .context("scenario")?;
+        let text = ipc_types::files::read_text_capped(
+            &args.scenario,
+            "scenario",
+            citymap::scenario::MAX_SCENARIO_BYTES as u64,
+        )?;
         let scenario = Scenario::parse(&text).with_context(|| format!("scenario {}", args.scenario.display()))?;
         let n = scenario.n_uavs();
         if args.id as usize >= n {

@@ -404,8 +404,8 @@ pub const UNRELIABLE_TICKS: u64 = 100;
 /// collect the commands (lockstep or real time) and step, then finish.
 pub fn run(args: &WorldArgs) -> Result<()> {
     let started = Instant::now();
-    let text = ipc_types::files::read_text_capped(&args.scenario, citymap::scenario::MAX_SCENARIO_BYTES as u64)
-        .context("scenario")?;
+    let text =
+        ipc_types::files::read_text_capped(&args.scenario, "scenario", citymap::scenario::MAX_SCENARIO_BYTES as u64)?;
     let scenario = Scenario::parse(&text).with_context(|| format!("scenario {}", args.scenario.display()))?;
     let env = Env::new(scenario);
     let ports = Ports::open(&args.run_id, &env)?;
@@ -920,7 +920,7 @@ pub fn write_trace(path: &Path, trace: &Trace) -> Result<()> {
 
 /// Read the trace at `path`; a defect is an error naming the file and what is wrong.
 pub fn read_trace(path: &Path) -> Result<Trace> {
-    let bytes = ipc_types::files::read_capped(path, crate::trace::MAX_TRACE_BYTES)?;
+    let bytes = ipc_types::files::read_capped(path, "trace", crate::trace::MAX_TRACE_BYTES)?;
     Trace::decode(&bytes).with_context(|| format!("trace {}", path.display()))
 }
 

@@ -220,7 +220,7 @@ pub fn page_dir<'a>(path: &'a Path, default: &str) -> Result<(&'a Path, String)>
 /// saying where to write it) and write the page.
 pub fn finish_page(mut md: String, path: &Path, dir: &Path, stem: &str) -> Result<()> {
     let commentary_name = format!("{stem}-commentary.md");
-    match ipc_types::files::read_text_capped(&dir.join(&commentary_name), 1 << 20) {
+    match ipc_types::files::read_text_capped(&dir.join(&commentary_name), "commentary", 1 << 20) {
         Ok(text) => md.push_str(&text),
         Err(_) => md.push_str(&format!("(No commentary: write it in {commentary_name} beside this page.)\n")),
     }

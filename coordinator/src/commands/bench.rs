@@ -89,7 +89,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
             return Err(bad("--report-only needs --out DIR and --markdown FILE"));
         };
         let path = out.join("bench.json");
-        let text = ipc_types::files::read_text_capped(&path, super::MAX_DOCUMENT_BYTES)
+        let text = ipc_types::files::read_text_capped(&path, "bench document", super::MAX_DOCUMENT_BYTES)
             .map_err(|e| bad(format!("--report-only: {e}")))?;
         let doc: serde_json::Value =
             serde_json::from_str(&text).map_err(|e| bad(format!("{} is not a bench document: {e}", path.display())))?;

@@ -142,7 +142,9 @@ fn agent_hops(out: &Path, n: usize) -> AgentHops {
     let mut hops = AgentHops::default();
     for i in 0..n {
         let path = out.join("logs").join(format!("agent-{i}.stats.json"));
-        let Ok(text) = ipc_types::files::read_text_capped(&path, super::MAX_DOCUMENT_BYTES) else { continue };
+        let Ok(text) = ipc_types::files::read_text_capped(&path, "agent statistics", super::MAX_DOCUMENT_BYTES) else {
+            continue;
+        };
         if let Ok(s) = serde_json::from_str::<uav_agent::shell::AgentStats>(&text) {
             hops.world_to_agent.merge(&s.world_to_agent);
             hops.agent_to_agent.merge(&s.agent_to_agent);

@@ -191,8 +191,8 @@ pub const MAX_LABEL_CHARS: usize = 200;
 
 /// Read a dataset; errors name the file and the line.
 pub fn load_dataset(path: &std::path::Path) -> Result<Vec<Labeled>> {
-    let text = ipc_types::files::read_text_capped(path, MAX_DATASET_BYTES)
-        .map_err(|e| anyhow::Error::new(BadInput(format!("dataset: {e}"))))?;
+    let text = ipc_types::files::read_text_capped(path, "dataset", MAX_DATASET_BYTES)
+        .map_err(|e| anyhow::Error::new(BadInput(e.to_string())))?;
     let mut out = Vec::new();
     for (i, line) in text.lines().enumerate() {
         if line.trim().is_empty() {

@@ -39,12 +39,12 @@ pub fn run(args: ReplayArgs) -> Result<()> {
 /// [`MAX_TRACE_BYTES`], the embedded scenario parsed. Every defect is bad input.
 fn read_trace(path: &Path) -> Result<Trace> {
     let what = |e: &dyn std::fmt::Display| bad(format!("trace {}: {e}", path.display()));
-    let mut file = CappedFile::open(path, MAX_TRACE_BYTES).map_err(|e| bad(format!("trace: {e}")))?;
-    let mut bytes = file.head(MAGIC.len()).map_err(|e| bad(format!("trace: {e}")))?;
+    let mut file = CappedFile::open(path, "trace", MAX_TRACE_BYTES).map_err(|e| bad(e.to_string()))?;
+    let mut bytes = file.head(MAGIC.len()).map_err(|e| bad(e.to_string()))?;
     if bytes != MAGIC {
         return Err(what(&world::trace::TraceError::NotATrace));
     }
-    file.rest(&mut bytes).map_err(|e| bad(format!("trace: {e}")))?;
+    file.rest(&mut bytes).map_err(|e| bad(e.to_string()))?;
     let trace = Trace::decode(&bytes).map_err(|e| what(&e))?;
     // The page regenerates the city from the embedded scenario: it must parse and match,
     // and the header's name (shown on the page) is the scenario's.

@@ -139,11 +139,14 @@ fn episode_of(args: &RunArgs, sc: &Scenario, specs: Vec<world::sim::Pending>, ou
 /// (`mavlink-<i>.json`), plus what the world did with the vehicles' poses.
 fn mavlink_summary(out: &Path) -> serde_json::Value {
     let mut doc = uav_agent::mavlink_link::collect_stats(out);
-    let world: serde_json::Value =
-        ipc_types::files::read_text_capped(&out.join("world-result.json"), super::MAX_DOCUMENT_BYTES)
-            .ok()
-            .and_then(|t| serde_json::from_str(&t).ok())
-            .unwrap_or_default();
+    let world: serde_json::Value = ipc_types::files::read_text_capped(
+        &out.join("world-result.json"),
+        "the world's result",
+        super::MAX_DOCUMENT_BYTES,
+    )
+    .ok()
+    .and_then(|t| serde_json::from_str(&t).ok())
+    .unwrap_or_default();
     for key in ["external_poses_applied", "external_poses_rejected", "vehicles_lost"] {
         doc[key] = world.get(key).cloned().unwrap_or(serde_json::Value::Null);
     }

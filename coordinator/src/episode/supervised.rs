@@ -173,7 +173,7 @@ fn supervise(
     wait_for_children_gone(&files.run_id, &rc, report);
     world_end?;
     let path = files.out.join(WORLD_RESULT);
-    let text = ipc_types::files::read_text_capped(&path, crate::commands::MAX_DOCUMENT_BYTES)?;
+    let text = ipc_types::files::read_text_capped(&path, "the world's result", crate::commands::MAX_DOCUMENT_BYTES)?;
     let world = serde_json::from_str(&text).with_context(|| format!("{} is not a world result", path.display()))?;
     Ok(Finished { world, plan_ms, fired })
 }
