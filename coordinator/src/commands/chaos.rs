@@ -30,7 +30,7 @@ pub struct ChaosArgs {
     #[arg(long, default_value_t = 5)]
     pub kill: usize,
     /// Sim time (s) of every fault; seeded random times in [20%, 60%] of the episode if absent.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub at: Option<f64>,
     /// Agents to SIGSTOP (hangs).
     #[arg(long, default_value_t = 0)]

@@ -33,7 +33,7 @@ pub struct LatencyArgs {
     #[arg(long)]
     pub realtime: bool,
     /// Tick rate (Hz); the scenario's (10 Hz built in) if absent.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub hz: Option<f64>,
     /// Round trips of each raw ping-pong (after 200 warm-up ones).
     #[arg(long, default_value_t = 5000)]
