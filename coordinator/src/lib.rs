@@ -20,6 +20,7 @@ pub mod latency;
 pub mod outdir;
 pub mod output;
 pub mod planner;
+pub mod progress;
 pub mod replay;
 pub mod report;
 pub mod runs;

@@ -1,7 +1,6 @@
 //! The episodes of a bench: one per (round, variant), run on worker threads that take them
 //! from a shared queue; the outcomes come back by index, whatever the scheduling.
 
-use std::io::{IsTerminal, Write as _};
 use std::path::Path;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -15,6 +14,7 @@ use crate::commands::parse::BackendName;
 use crate::episode::{self, Outcome, ProcessOptions};
 use crate::interrupt::{self, Interrupted};
 use crate::output::bad;
+use crate::progress::Progress;
 
 /// Most rounds of one bench (the queue of every episode is built before the first runs).
 pub const MAX_ROUNDS: usize = 100_000;
@@ -104,7 +104,7 @@ impl Ran {
     }
 }
 
-/// Run every job of `queue` on `jobs` threads; the outcomes come back in queue order. The
+/// Run every job of `queue` on `jobs` threads, a step of `progress` each; the outcomes come back in queue order. The
 /// first failure (or panic) of an episode stops the others and is returned with the
 /// variant, round and seed it happened in. Ctrl-C stops the workers too (the running
 /// episodes stop at their next tick), and the episodes that finished come back in a [`Ran`]
@@ -116,13 +116,12 @@ pub fn run_queue(
     jobs: usize,
     mode: Mode,
     out: &Path,
+    progress: &Progress,
 ) -> Result<Ran> {
     let next = AtomicUsize::new(0);
-    let done = AtomicUsize::new(0);
     let failed = AtomicBool::new(false);
     let slots: Vec<Mutex<Option<Outcome>>> = queue.iter().map(|_| Mutex::new(None)).collect();
     let first_error: Mutex<Option<anyhow::Error>> = Mutex::new(None);
-    let progress = Progress::new(queue.len());
     let worker = || {
         while !failed.load(Ordering::SeqCst) && !interrupt::requested() {
             let i = next.fetch_add(1, Ordering::SeqCst);
@@ -131,8 +130,7 @@ pub fn run_queue(
             match run_caught(base, variant, job, mode, out) {
                 Ok(o) => {
                     *slots[i].lock().unwrap_or_else(|e| e.into_inner()) = Some(o);
-                    let d = done.fetch_add(1, Ordering::SeqCst) + 1;
-                    progress.report(d, &variant.name, job.round);
+                    progress.step(format!("{} round {}", variant.name, job.round));
                 }
                 Err(e) if e.chain().any(|c| c.is::<Interrupted>()) => break,
                 Err(e) => {
@@ -158,7 +156,6 @@ pub fn run_queue(
         }
         Ok(())
     })?;
-    progress.finish();
     if let Some(e) = first_error.into_inner().unwrap_or_else(|e| e.into_inner()) {
         return Err(e);
     }
@@ -196,45 +193,6 @@ fn run_one(base: &Scenario, variant: &Variant, job: Job, mode: Mode, out: &Path)
             let dir = out.join("runs").join(format!("{}-r{:03}", variant.name, job.round));
             std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
             episode::run_process(&sc, specs, &dir, &ProcessOptions::default())
-        }
-    }
-}
-
-/// The progress line on stderr: rewritten in place on a terminal, one line per tenth of the
-/// work otherwise (logs stay short).
-#[derive(Debug)]
-struct Progress {
-    total: usize,
-    tty: bool,
-    lock: Mutex<usize>,
-}
-
-impl Progress {
-    fn new(total: usize) -> Self {
-        Self { total, tty: std::io::stderr().is_terminal(), lock: Mutex::new(0) }
-    }
-
-    fn report(&self, done: usize, name: &str, round: usize) {
-        let mut shown = self.lock.lock().unwrap_or_else(|e| e.into_inner());
-        if done <= *shown {
-            return;
-        }
-        let line = format!("[{done}/{}] {name} round {round}", self.total);
-        let mut err = std::io::stderr().lock();
-        if self.tty {
-            let _ = write!(err, "\r{line:<60}");
-            let _ = err.flush();
-        } else if done * 10 / self.total != *shown * 10 / self.total || done == self.total {
-            let _ = writeln!(err, "{line}");
-        } else {
-            return;
-        }
-        *shown = done;
-    }
-
-    fn finish(&self) {
-        if self.tty && *self.lock.lock().unwrap_or_else(|e| e.into_inner()) > 0 {
-            crate::output::note("");
         }
     }
 }

@@ -13,10 +13,11 @@ use crate::args::{Mode, Override, ScenarioArgs, available_algorithms};
 use crate::bench::queue::{Rounds, run_queue};
 use crate::bench::report::{self, BenchDoc};
 use crate::bench::sweep::{self, SweepPlan};
-use crate::bench::{Selection, Variant, select_variants};
+use crate::bench::{Selection, Variant, radio_variants, select_variants};
 use crate::interrupt::Interrupted;
 use crate::outdir::{OutDir, check_output_file};
 use crate::output::{OutputArgs, bad, note};
+use crate::progress::Progress;
 
 /// `coordfield bench`.
 #[derive(Debug, clap::Args)]
@@ -43,6 +44,11 @@ pub struct BenchArgs {
     /// Run the CoordField ablation variants (with --algorithms: in addition to those).
     #[arg(long)]
     pub ablation: bool,
+    /// The radio table: CoordField and Hungarian under each radio and planner failure
+    /// (link latency 5 and 20 ticks, packet loss 0.3, a ground station reaching 600 m from a
+    /// corner, the planner killed at 200 s), and as the scenario is.
+    #[arg(long, conflicts_with_all = ["algorithms", "ablation", "report_only", "sweep"])]
+    pub radio: bool,
     /// Output folder (default `out/bench-<timestamp>`).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -74,6 +80,9 @@ impl BenchArgs {
     }
 
     fn variants(&self) -> Result<Vec<Variant>> {
+        if self.radio {
+            return Ok(radio_variants());
+        }
         select_variants(self.algorithms.as_ref(), self.ablation, &available_algorithms())
     }
 }
@@ -138,7 +147,10 @@ fn run_bench(args: &BenchArgs) -> Result<()> {
         jobs,
         out.display()
     ));
-    let ran = run_queue(&base, &variants, &queue, jobs, args.mode, &out)?;
+    let progress = Progress::new(queue.len() as u64, "bench", !args.output.json);
+    let ran = run_queue(&base, &variants, &queue, jobs, args.mode, &out, &progress);
+    progress.finish();
+    let ran = ran?;
     if ran.interrupted {
         // Keep what finished: its rows, as a complete bench would write them.
         let (done, outcomes) = ran.finished(&queue);
@@ -167,8 +179,10 @@ fn run_bench(args: &BenchArgs) -> Result<()> {
     write_file(&out.join("rounds.csv"), rounds_csv)?;
     write_file(&out.join("summary.csv"), report::summary_csv(&variants, &table, args.rounds))?;
     report::chart(&out.join("bench"), &chart_title(args, &base), &variants, &table)?;
-    if let Some(md) = &args.markdown {
-        report::write_markdown(md, &serde_json::to_value(&doc)?, &out)?;
+    match &args.markdown {
+        Some(md) if args.radio => crate::bench::radio::write_radio_page(md, &variants, &values, &doc, &out)?,
+        Some(md) => report::write_markdown(md, &serde_json::to_value(&doc)?, &out)?,
+        None => {}
     }
     args.output.print(&doc, |o| report::print_table(o, &doc, &variants, &table, &out))
 }
@@ -219,13 +233,17 @@ fn run_sweep(args: &BenchArgs) -> Result<()> {
     let mut csv = String::from(sweep::CSV_HEADER);
     let mut scenario_name = String::new();
     let mut duration = 0.0;
+    let episodes = grid.len() * rounds.queue(variants.len()).len();
+    let progress = Progress::new(episodes as u64, "sweep", !args.output.json);
     for (n, scale, base) in grid {
         scenario_name.clone_from(&base.name);
         duration = base.duration_s;
         let queue = rounds.queue(variants.len());
-        note(format_args!("coordfield: sweep cell {n} UAVs, arrivals ×{}: {} episodes", Num(scale), queue.len()));
-        let ran = run_queue(&base, &variants, &queue, jobs.min(queue.len()), Mode::Inproc, &out)?;
+        progress.note(&format!("coordfield: sweep cell {n} UAVs, arrivals ×{}: {} episodes", Num(scale), queue.len()));
+        let ran = run_queue(&base, &variants, &queue, jobs.min(queue.len()), Mode::Inproc, &out, &progress);
+        let ran = ran.inspect_err(|_| progress.finish())?;
         if ran.interrupted {
+            progress.finish();
             let path = out.join("sweep.csv");
             write_file(&path, &csv)?;
             let kept = format!("{} finished sweep cells kept in {}", cells.len(), path.display());
@@ -236,6 +254,7 @@ fn run_sweep(args: &BenchArgs) -> Result<()> {
         cells.push(cell);
         csv.push_str(&rows);
     }
+    progress.finish();
     let doc = serde_json::json!({
         "rounds": args.rounds,
         "seed_base": args.seed_base,

@@ -146,6 +146,13 @@ pub fn run(args: ParseArgs) -> Result<()> {
                     t.radius,
                     t.weight
                 ))?;
+                if let Some(s) = t.service {
+                    crate::output::note(format_args!(
+                        "coordfield: note: ({}, {}) lies inside a building; the UAVs serve it from the nearest free \
+                         point ({:.1}, {:.1})",
+                        t.x, t.y, s.service_x, s.service_y
+                    ));
+                }
             }
             Ok(())
         }),

@@ -130,6 +130,8 @@ fn episode_of(args: &RunArgs, sc: &Scenario, specs: Vec<world::sim::Pending>, ou
                 faults: args.supervision.agent_faults.clone(),
                 ..Default::default()
             };
+            // A real-time run lasts its duration in wall time: show how far it is.
+            let _clock = args.realtime.then(|| crate::progress::WallClock::start(sc.duration_s, !args.output.json));
             episode::run_supervised(sc, specs, out, &opts, &plan)
         }
     }
@@ -178,6 +180,7 @@ fn print_human(out: &mut Out<impl std::io::Write>, r: &RunReport) -> Result<()> 
         "  min separation {:.1} m, building incursions {}",
         m.min_separation_m, m.building_incursions
     ))?;
+    out.line(format_args!("  batteries: {} swapped, {} UAVs ran flat", m.battery_swaps, m.uavs_ran_flat))?;
     out.line(format_args!(
         "  tick wall time p50 {:.0} µs, p99 {:.0} µs; agent decision p50 {:.0} µs",
         r.tick_wall_us_p50, r.tick_wall_us_p99, r.decision_us_p50

@@ -8,9 +8,10 @@
 //!   target ([`ParseError::BadField`]);
 //! - `x` and `y` are finite and inside `[0, size]` of the map, else the instruction named a
 //!   place outside the map ([`ParseError::OutsideMap`], bad input);
-//! - an anchor inside a building is moved to [`City::nearest_free`] (the closest point just
-//!   outside the building's nearest wall): the task is about the place, and UAVs fly beside,
-//!   not inside, buildings;
+//! - an anchor inside a building keeps `x, y` as given (the user's point, for reports) and gets
+//!   a service point, [`City::nearest_free`] (the closest point just outside the building's
+//!   nearest wall): the task is about the place, and UAVs serve it from beside, not inside, the
+//!   building;
 //! - `weight` is finite and in (0, 1];
 //! - `radius` is finite and positive; one larger than the map's edge is clamped to it.
 
@@ -18,7 +19,8 @@ use citymap::city::City;
 use citymap::geom::v2;
 use citymap::scenario::{Target, TaskType};
 
-use super::{MAX_TASKS, ParseError, ParsedTask};
+use super::embedded::Embedded;
+use super::{MAX_TASKS, ParseError, ParsedTask, ServicePoint};
 
 /// True when a task of type `kind` may have target `target`.
 pub fn allowed(kind: TaskType, target: Target) -> bool {
@@ -32,8 +34,8 @@ pub fn allowed(kind: TaskType, target: Target) -> bool {
 }
 
 /// Check and normalise `tasks` against `city` (see the module documentation for the rules).
-/// Returns the tasks, anchors moved out of buildings and radii clamped, or the first reason
-/// the set is not acceptable.
+/// Returns the tasks, with service points for anchors inside buildings and radii clamped, or
+/// the first reason the set is not acceptable.
 pub fn validate(city: &City, tasks: Vec<ParsedTask>) -> Result<Vec<ParsedTask>, ParseError> {
     if tasks.is_empty() {
         return Err(ParseError::NoTask);
@@ -68,14 +70,54 @@ pub fn validate(city: &City, tasks: Vec<ParsedTask>) -> Result<Vec<ParsedTask>, 
         }
         t.radius = t.radius.min(size);
         let p = v2(t.x, t.y);
-        if !city.is_free(p) {
+        t.service = (!city.is_free(p)).then(|| {
             let q = city.nearest_free(p);
-            t.x = q.x;
-            t.y = q.y;
-        }
+            ServicePoint { service_x: q.x, service_y: q.y }
+        });
         out.push(t);
     }
     Ok(out)
+}
+
+/// Check a reply of a backend that reads the text its own way (the LLM) against what the
+/// instruction says by the embedded parser's reading (`referee`, over the same city):
+/// - a place the reply says the instruction names but the city lacks (`unknown_place`), or a
+///   place the instruction names that the city lacks, is [`ParseError::UnknownPlace`] whatever
+///   tasks the reply has;
+/// - a task anchored on a named place (`places[i]`) must name a place of this city;
+/// - a number the embedded parser does not read is [`ParseError::BadNumber`];
+/// - more tasks than the instruction can ask for ([`super::embedded::Reading::max_tasks`]) is
+///   [`ParseError::BadField`] on `tasks`.
+pub fn against_instruction(
+    referee: &Embedded,
+    text: &str,
+    tasks: &[ParsedTask],
+    places: &[Option<String>],
+    unknown_place: Option<&str>,
+) -> Result<(), ParseError> {
+    if let Some(name) = unknown_place.map(str::trim).filter(|n| !n.is_empty()) {
+        return Err(ParseError::UnknownPlace { name: name.to_owned() });
+    }
+    let reading = referee.reading(text)?;
+    if let Some(name) = reading.unknown_place {
+        return Err(ParseError::UnknownPlace { name });
+    }
+    for name in places.iter().flatten().map(|n| n.trim()).filter(|n| !n.is_empty()) {
+        if !referee.names_a_place(name) {
+            return Err(ParseError::UnknownPlace { name: name.to_owned() });
+        }
+    }
+    if tasks.len() > reading.max_tasks {
+        return Err(ParseError::BadField {
+            field: "tasks",
+            reason: format!(
+                "the reply has {} tasks, the instruction asks for at most {}",
+                tasks.len(),
+                reading.max_tasks
+            ),
+        });
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -89,7 +131,7 @@ mod tests {
     }
 
     fn task(kind: TaskType, target: Target, x: f64, y: f64) -> ParsedTask {
-        ParsedTask { kind, target, x, y, radius: 30.0, weight: 0.5 }
+        ParsedTask { kind, target, x, y, radius: 30.0, weight: 0.5, service: None }
     }
 
     #[test]
@@ -153,13 +195,50 @@ mod tests {
     }
 
     #[test]
-    fn a_point_inside_a_building_moves_to_the_nearest_free_point() {
+    fn a_point_inside_a_building_keeps_its_coordinates_and_is_served_from_the_nearest_free_point() {
         let sut = city();
         let b = sut.buildings[0];
         let c = b.centre();
         let out = validate(&sut, vec![task(TaskType::Inspection, Target::Point, c.x, c.y)]).unwrap();
-        let q = v2(out[0].x, out[0].y);
+        assert_eq!((out[0].x, out[0].y), (c.x, c.y));
+        let s = out[0].service.unwrap();
+        let q = v2(s.service_x, s.service_y);
         assert!(sut.is_free(q));
         assert!((q - c).norm() <= 40.0);
+        let json = serde_json::to_value(out[0]).unwrap();
+        assert_eq!((json["x"].as_f64(), json["service_x"].as_f64()), (Some(c.x), Some(q.x)));
+    }
+
+    #[test]
+    fn a_reply_is_checked_against_what_the_instruction_says() {
+        let c = city();
+        let referee = Embedded::new(&c);
+        let patrol = task(TaskType::Patrol, Target::Area, 500.0, 500.0);
+        let ok = |text: &str, tasks: &[ParsedTask]| against_instruction(&referee, text, tasks, &[], None);
+        assert_eq!(ok("patrol downtown", &[patrol]), Ok(()));
+        assert!(matches!(ok("patrol downtown", &[patrol; 3]), Err(ParseError::BadField { field: "tasks", .. })));
+        assert_eq!(ok("track two cars downtown", &[patrol; 2]), Ok(()));
+        assert_eq!(
+            ok("track the van near the Opera House", &[patrol]),
+            Err(ParseError::UnknownPlace { name: "Opera House".into() })
+        );
+        assert!(matches!(ok("inspect (0x1F4, 5)", &[patrol]), Err(ParseError::BadNumber { .. })));
+        let named =
+            |place: &str| against_instruction(&referee, "patrol downtown", &[patrol], &[Some(place.to_string())], None);
+        assert_eq!(named("City Hall"), Ok(()));
+        assert_eq!(named("5th Avenue & Oak Street"), Ok(()));
+        assert_eq!(named("Opera House"), Err(ParseError::UnknownPlace { name: "Opera House".into() }));
+        assert_eq!(
+            against_instruction(&referee, "patrol downtown", &[], &[], Some("Town Library")),
+            Err(ParseError::UnknownPlace { name: "Town Library".into() })
+        );
+    }
+
+    #[test]
+    fn a_point_in_free_space_has_no_service_point_and_no_service_keys() {
+        let out = validate(&city(), vec![task(TaskType::Inspection, Target::Point, 50.0, 500.0)]).unwrap();
+        assert_eq!(out[0].service, None);
+        let json = serde_json::to_value(out[0]).unwrap();
+        assert!(json.get("service_x").is_none() && json.get("service_y").is_none(), "{json}");
     }
 }

@@ -1,0 +1,215 @@
+//! `coordfield bench` end to end: the real binary on a tiny scenario.
+
+#![allow(clippy::unwrap_used)] // tests may panic on purpose
+
+use std::path::Path;
+use std::process::Output;
+
+use coordinator::report::METRICS;
+use serde_json::Value;
+use test_support::fresh_dir;
+
+use crate::coordfield;
+
+const ALGORITHMS: [&str; 2] = ["coordfield", "hungarian"];
+
+/// Every metric the bench summarises, as the report defines them.
+fn metric_keys() -> impl Iterator<Item = &'static str> {
+    METRICS.iter().map(|m| m.key)
+}
+
+/// The metrics that measure the machine (compute and wall time), not the allocation.
+fn timing_keys() -> impl Iterator<Item = &'static str> {
+    METRICS.iter().filter(|m| m.is_timing()).map(|m| m.key)
+}
+
+/// The tiny bench of the brief, into `out`.
+fn tiny_bench(out: &Path) -> Output {
+    coordfield()
+        .args([
+            "bench",
+            "--rounds",
+            "2",
+            "--algorithms",
+            "coordfield,hungarian",
+            "--uavs",
+            "6",
+            "--duration",
+            "40",
+            "--json",
+            "--out",
+        ])
+        .arg(out)
+        .output()
+        .expect("spawn coordfield")
+}
+
+/// The bench's document, which must be on one line.
+fn json_of(out: &Output) -> Value {
+    let doc = test_support::json_of(out);
+    assert_eq!(String::from_utf8_lossy(&out.stdout).trim_end().lines().count(), 1, "stdout must be one line");
+    doc
+}
+
+/// The document without the timing keys (top level and per metric).
+fn without_timing(mut doc: Value) -> Value {
+    let top = doc.as_object_mut().expect("object");
+    top.remove("wall_time_s");
+    if let Some(Value::Object(algs)) = top.get_mut("algorithms") {
+        for metrics in algs.values_mut() {
+            let m = metrics.as_object_mut().expect("metrics object");
+            for t in timing_keys() {
+                assert!(m.remove(t).is_some(), "timing metric {t} is missing");
+            }
+        }
+    }
+    doc
+}
+
+#[test]
+fn the_same_seeds_give_the_same_document_with_every_algorithm_and_metric() {
+    let (d1, d2) = (fresh_dir("bench-a"), fresh_dir("bench-b"));
+    let first = json_of(&tiny_bench(&d1));
+    let second = json_of(&tiny_bench(&d2));
+
+    assert_eq!(first["rounds"], 2);
+    let algs = first["algorithms"].as_object().expect("algorithms object");
+    assert_eq!(algs.len(), ALGORITHMS.len(), "{algs:?}");
+    for a in ALGORITHMS {
+        let metrics = algs.get(a).and_then(Value::as_object).unwrap_or_else(|| panic!("algorithm {a} missing"));
+        for m in metric_keys() {
+            let s = metrics.get(m).and_then(Value::as_object).unwrap_or_else(|| panic!("{a}: metric {m} missing"));
+            for k in ["mean", "ci95", "min", "max"] {
+                let v =
+                    s.get(k).and_then(Value::as_f64).unwrap_or_else(|| panic!("{a}.{m}.{k} is not a number: {s:?}"));
+                assert!(v.is_finite(), "{a}.{m}.{k} = {v}");
+            }
+            let (mean, ci, min, max) = (
+                s["mean"].as_f64().unwrap(),
+                s["ci95"].as_f64().unwrap(),
+                s["min"].as_f64().unwrap(),
+                s["max"].as_f64().unwrap(),
+            );
+            assert!(min <= mean + 1e-12 && mean <= max + 1e-12 && ci >= 0.0, "{a}.{m}: {s:?}");
+        }
+        assert_eq!(metrics["building_incursions"]["max"], 0.0, "{a} entered a building");
+    }
+    assert_eq!(without_timing(first), without_timing(second), "identical seeds must give identical results");
+
+    // The other outputs: the document, one CSV row per algorithm × round, one per algorithm × metric.
+    let saved: Value =
+        serde_json::from_str(&std::fs::read_to_string(d1.join("bench.json")).expect("bench.json")).expect("JSON");
+    assert_eq!(saved["rounds"], 2);
+    let rounds = std::fs::read_to_string(d1.join("rounds.csv")).expect("rounds.csv");
+    assert_eq!(rounds.lines().count(), 1 + 2 * ALGORITHMS.len(), "{rounds}");
+    let header = rounds.lines().next().unwrap_or_default();
+    for m in metric_keys() {
+        assert!(header.split(',').any(|h| h == m), "rounds.csv lacks {m}: {header}");
+    }
+    let summary = std::fs::read_to_string(d1.join("summary.csv")).expect("summary.csv");
+    assert_eq!(summary.lines().count(), 1 + METRICS.len() * ALGORITHMS.len());
+
+    check_chart(&d1.join("bench.png"));
+    let _ = std::fs::remove_dir_all(&d1);
+    let _ = std::fs::remove_dir_all(&d2);
+}
+
+/// The chart is a real 1200×700 PNG with a drawing on it: bars in several colours, text.
+fn check_chart(path: &Path) {
+    let bytes = std::fs::read(path).expect("bench.png");
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "PNG signature");
+    assert_eq!(&bytes[12..16], b"IHDR");
+    let w = u32::from_be_bytes(bytes[16..20].try_into().unwrap());
+    let h = u32::from_be_bytes(bytes[20..24].try_into().unwrap());
+    assert_eq!((w, h), (1200, 700));
+
+    let mut decoder = png::Decoder::new(std::io::Cursor::new(&bytes));
+    decoder.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
+    let mut reader = decoder.read_info().expect("PNG header");
+    let mut buf = vec![0; reader.output_buffer_size()];
+    let frame = reader.next_frame(&mut buf).expect("PNG data");
+    assert_eq!((frame.width, frame.height), (1200, 700));
+    let channels = frame.color_type.samples();
+    assert!(channels >= 3, "colour image expected, got {:?}", frame.color_type);
+    let pixels: Vec<&[u8]> = buf[..frame.buffer_size()].chunks(channels).collect();
+    let white = pixels.iter().filter(|p| p[..3] == [255, 255, 255]).count();
+    let dark = pixels.iter().filter(|p| p[..3].iter().all(|c| *c < 80)).count();
+    let coloured = pixels
+        .iter()
+        .filter(|p| {
+            let (mx, mn) = (p[..3].iter().max().copied().unwrap_or(0), p[..3].iter().min().copied().unwrap_or(0));
+            mx - mn > 60
+        })
+        .count();
+    let distinct: std::collections::HashSet<[u8; 3]> = pixels.iter().map(|p| [p[0], p[1], p[2]]).collect();
+    let n = pixels.len();
+    assert!(white > n / 2, "mostly white background expected: {white} of {n}");
+    assert!(coloured > n / 100, "bars expected: only {coloured} coloured pixels of {n}");
+    assert!(dark > 1000, "text and axes expected: only {dark} dark pixels");
+    assert!(distinct.len() > 20, "anti-aliased text and several colours expected: {} colours", distinct.len());
+}
+
+#[test]
+fn a_bad_algorithm_name_is_bad_input_that_names_it() {
+    let out = coordfield()
+        .args(["bench", "--rounds", "1", "--algorithms", "coordfield,warpdrive", "--json", "--out"])
+        .arg(fresh_dir("bench-bad"))
+        .output()
+        .expect("spawn coordfield");
+    assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("warpdrive"), "{err}");
+    assert!(out.stdout.is_empty(), "nothing on stdout on bad input");
+}
+
+#[test]
+fn zero_rounds_are_bad_input() {
+    let out = coordfield().args(["bench", "--rounds", "0", "--json"]).output().expect("spawn");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--rounds"));
+}
+
+#[test]
+fn a_sweep_runs_every_fleet_size_and_arrival_scale_and_more_arrivals_release_more_tasks() {
+    let out = fresh_dir("bench-sweep");
+    let page = out.join("docs").join("SCALING.md");
+    let run = coordfield()
+        .args([
+            "bench",
+            "--sweep",
+            "--sweep-uavs",
+            "4,6",
+            "--sweep-arrivals",
+            "0,4",
+            "--rounds",
+            "2",
+            "--algorithms",
+            "coordfield,hungarian",
+            "--duration",
+            "120",
+            "--json",
+            "--out",
+        ])
+        .arg(&out)
+        .arg("--markdown")
+        .arg(&page)
+        .output()
+        .expect("spawn coordfield");
+    let doc = json_of(&run);
+    let cells = doc["cells"].as_array().unwrap();
+    let grid: Vec<(u64, f64)> =
+        cells.iter().map(|c| (c["uavs"].as_u64().unwrap(), c["arrival_scale"].as_f64().unwrap())).collect();
+    assert_eq!(grid, [(4, 0.0), (4, 4.0), (6, 0.0), (6, 4.0)]);
+    for c in cells {
+        for a in ALGORITHMS {
+            let cr = c["algorithms"][a]["completion_rate"]["mean"].as_f64().unwrap();
+            assert!((0.0..=1.0).contains(&cr), "{a}: CR {cr}");
+        }
+    }
+    let released = |i: usize| cells[i]["tasks_released_mean"].as_f64().unwrap();
+    assert!(released(1) > released(0), "arrivals ×4 released {} tasks, ×0 {}", released(1), released(0));
+    assert!(out.join("sweep.csv").is_file());
+    let md = std::fs::read_to_string(&page).unwrap();
+    assert!(md.contains("coordfield bench --sweep"), "the page names its command");
+    assert!(md.contains("| 6 | ×4 |"), "a row per cell:\n{md}");
+}
