@@ -9,7 +9,7 @@
 use std::path::PathBuf;
 
 use anyhow::Result;
-use citymap::scenario::{Algorithm, Scenario};
+use citymap::scenario::{Algorithm, Num, Scenario};
 use clap::ValueEnum;
 use clap::builder::PossibleValue;
 
@@ -28,7 +28,7 @@ pub struct ScenarioArgs {
     #[arg(long)]
     pub seed: Option<u64>,
     /// Episode length in seconds of simulated time.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub duration: Option<f64>,
 }
 
@@ -46,8 +46,9 @@ impl ScenarioArgs {
     pub fn load(&self) -> Result<Scenario> {
         let mut sc = match &self.scenario {
             Some(p) => {
-                let text = std::fs::read_to_string(p)
-                    .map_err(|e| bad(format!("cannot read scenario {}: {e}", p.display())))?;
+                let text =
+                    ipc_types::files::read_text_capped(p, "scenario", citymap::scenario::MAX_SCENARIO_BYTES as u64)
+                        .map_err(|e| bad(e.to_string()))?;
                 Scenario::parse(&text).map_err(|e| bad(format!("scenario {}: {e}", p.display())))?
             }
             None => Scenario::builtin(),
@@ -63,12 +64,27 @@ impl ScenarioArgs {
         }
         if let Some(d) = self.duration {
             if !(d.is_finite() && d > 0.0) {
-                return Err(bad(format!("--duration must be a positive number of seconds, got {d}")));
+                return Err(bad(format!("--duration must be a positive number of seconds, got {}", Num(d))));
             }
             sc.duration_s = d;
         }
-        sc.validate(None).map_err(|e| bad(e.to_string()))?;
+        sc.validate(None).map_err(|e| self.blame(e))?;
         Ok(sc)
+    }
+
+    /// An invalid resolved scenario as bad input: a value the command line overrode is named
+    /// by its flag, anything else by the file.
+    fn blame(&self, e: citymap::scenario::ScenarioError) -> anyhow::Error {
+        use citymap::scenario::ScenarioError;
+        match (&e, self.duration) {
+            (ScenarioError::Invalid { key, reason, .. }, Some(d)) if key.to_string() == "duration_s" => {
+                bad(format!("--duration {}: {reason}", Num(d)))
+            }
+            _ => match &self.scenario {
+                Some(p) => bad(format!("scenario {}: {e}", p.display())),
+                None => bad(format!("the built-in scenario: {e}")),
+            },
+        }
     }
 
     /// Bad input when `command` was given one of the `unused` overrides (`why` says what it

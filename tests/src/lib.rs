@@ -138,6 +138,14 @@ pub fn processes_of_run(run_id: &str) -> Vec<u32> {
     found
 }
 
+/// A process of run `run_id` started as `coordfield <role> ...` (`world`, `agent`).
+pub fn process_of_run(run_id: &str, role: &str) -> Option<u32> {
+    processes_of_run(run_id).into_iter().find(|pid| {
+        let cmd = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
+        cmd.split(|b| *b == 0).nth(1) == Some(role.as_bytes())
+    })
+}
+
 /// Files of run `run_id` (by its iceoryx2 prefix) under `/dev/shm` and `/tmp/iceoryx2`.
 pub fn iox2_files_of_run(run_id: &str) -> Vec<PathBuf> {
     let prefix = format!("cf_{run_id}_");

@@ -12,8 +12,15 @@ use super::Variant;
 use crate::args::Mode;
 use crate::commands::parse::BackendName;
 use crate::episode::{self, Outcome, ProcessOptions};
+use crate::interrupt::{self, Interrupted};
 use crate::output::bad;
 use crate::progress::Progress;
+
+/// Most rounds of one bench (the queue of every episode is built before the first runs).
+pub const MAX_ROUNDS: usize = 100_000;
+
+/// Most worker threads (each has a 32 MiB stack).
+pub const MAX_JOBS: usize = 256;
 
 /// How many rounds, from which seed, on how many threads (shared by the bench and the sweep).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -35,11 +42,11 @@ pub struct Job {
 impl Rounds {
     /// The checks of `--rounds`, `--jobs` and `--seed-base`: bad input naming the option.
     pub fn check(&self) -> Result<()> {
-        if self.rounds == 0 {
-            return Err(bad("--rounds must be at least 1"));
+        if self.rounds == 0 || self.rounds > MAX_ROUNDS {
+            return Err(bad(format!("--rounds must be 1 to {MAX_ROUNDS}, got {}", self.rounds)));
         }
-        if self.jobs == Some(0) {
-            return Err(bad("--jobs must be at least 1"));
+        if self.jobs.is_some_and(|j| j == 0 || j > MAX_JOBS) {
+            return Err(bad(format!("--jobs must be 1 to {MAX_JOBS}, got {}", self.jobs.unwrap_or(0))));
         }
         if self.seed_base.checked_add(self.rounds as u64 - 1).is_none() {
             return Err(bad(format!(
@@ -69,9 +76,39 @@ impl Rounds {
     }
 }
 
-/// Run every job of `queue` on `jobs` threads, a step of `progress` each; the outcomes come
-/// back in queue order. The first failure (or panic) of an episode stops the others and is
-/// returned with the variant, round and seed it happened in.
+/// The episodes of a queue that ran: every outcome, or (after Ctrl-C) those that finished.
+#[derive(Debug)]
+pub struct Ran {
+    /// Per job of the queue, in queue order: its outcome, `None` if it did not finish.
+    pub outcomes: Vec<Option<Outcome>>,
+    /// A signal stopped the queue ([`crate::interrupt`]) before every job finished.
+    pub interrupted: bool,
+}
+
+impl Ran {
+    /// Every outcome, in queue order ([`Interrupted`] when some are missing).
+    pub fn complete(self) -> Result<Vec<Outcome>> {
+        if self.interrupted {
+            return Err(Interrupted.into());
+        }
+        self.outcomes
+            .into_iter()
+            .enumerate()
+            .map(|(i, o)| o.ok_or_else(|| anyhow!("episode {i} of the bench produced nothing")))
+            .collect()
+    }
+
+    /// The jobs that finished and their outcomes, in queue order.
+    pub fn finished(self, queue: &[Job]) -> (Vec<Job>, Vec<Outcome>) {
+        queue.iter().zip(self.outcomes).filter_map(|(j, o)| o.map(|o| (*j, o))).unzip()
+    }
+}
+
+/// Run every job of `queue` on `jobs` threads, a step of `progress` each; the outcomes come back in queue order. The
+/// first failure (or panic) of an episode stops the others and is returned with the
+/// variant, round and seed it happened in. Ctrl-C stops the workers too (the running
+/// episodes stop at their next tick), and the episodes that finished come back in a [`Ran`]
+/// marked `interrupted`.
 pub fn run_queue(
     base: &Scenario,
     variants: &[Variant],
@@ -80,13 +117,13 @@ pub fn run_queue(
     mode: Mode,
     out: &Path,
     progress: &Progress,
-) -> Result<Vec<Outcome>> {
+) -> Result<Ran> {
     let next = AtomicUsize::new(0);
     let failed = AtomicBool::new(false);
     let slots: Vec<Mutex<Option<Outcome>>> = queue.iter().map(|_| Mutex::new(None)).collect();
     let first_error: Mutex<Option<anyhow::Error>> = Mutex::new(None);
     let worker = || {
-        while !failed.load(Ordering::SeqCst) {
+        while !failed.load(Ordering::SeqCst) && !interrupt::requested() {
             let i = next.fetch_add(1, Ordering::SeqCst);
             let Some(job) = queue.get(i).copied() else { break };
             let variant = &variants[job.variant];
@@ -95,6 +132,7 @@ pub fn run_queue(
                     *slots[i].lock().unwrap_or_else(|e| e.into_inner()) = Some(o);
                     progress.step(format!("{} round {}", variant.name, job.round));
                 }
+                Err(e) if e.chain().any(|c| c.is::<Interrupted>()) => break,
                 Err(e) => {
                     let e = e.context(format!("{} round {} (seed {})", variant.name, job.round, job.seed));
                     first_error.lock().unwrap_or_else(|e| e.into_inner()).get_or_insert(e);
@@ -121,15 +159,10 @@ pub fn run_queue(
     if let Some(e) = first_error.into_inner().unwrap_or_else(|e| e.into_inner()) {
         return Err(e);
     }
-    slots
-        .into_iter()
-        .enumerate()
-        .map(|(i, m)| {
-            m.into_inner()
-                .unwrap_or_else(|e| e.into_inner())
-                .ok_or_else(|| anyhow!("episode {i} of the bench produced nothing"))
-        })
-        .collect()
+    let outcomes: Vec<Option<Outcome>> =
+        slots.into_iter().map(|m| m.into_inner().unwrap_or_else(|e| e.into_inner())).collect();
+    let interrupted = outcomes.iter().any(Option::is_none) && interrupt::requested();
+    Ok(Ran { outcomes, interrupted })
 }
 
 /// [`run_one`], with a panic turned into an error.

@@ -159,13 +159,7 @@ fn when_the_world_dies_the_supervisor_stops_every_agent_and_reports_it() {
         .expect("spawn");
     assert!(test_support::wait_for_file(&out.join("trajectories.csv"), 30), "the world never started");
     let run_id = run_id_of(&out, 30).expect("run-id");
-    let world = processes_of_run(&run_id)
-        .into_iter()
-        .find(|pid| {
-            let cmd = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
-            cmd.split(|b| *b == 0).nth(1) == Some(b"world".as_slice())
-        })
-        .expect("the world process");
+    let world = test_support::process_of_run(&run_id, "world").expect("the world process");
     // SAFETY: SIGKILL to the world process of our own run.
     unsafe {
         libc::kill(world as libc::pid_t, libc::SIGKILL);
