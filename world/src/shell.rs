@@ -413,13 +413,17 @@ pub const UNRELIABLE_TICKS: u64 = 100;
 /// collect the commands (lockstep or real time) and step, then finish.
 pub fn run(args: &WorldArgs) -> Result<()> {
     let started = Instant::now();
-    let text = std::fs::read_to_string(&args.scenario)
-        .with_context(|| format!("cannot read scenario {}", args.scenario.display()))?;
+    let text =
+        ipc_types::files::read_text_capped(&args.scenario, "scenario", citymap::scenario::MAX_SCENARIO_BYTES as u64)?;
     let scenario = Scenario::parse(&text).with_context(|| format!("scenario {}", args.scenario.display()))?;
     let env = Env::new(scenario);
     let ports = Ports::open(&args.run_id, &env)?;
     let mut ep = Episode::new(&env);
-    ep.start_up(&ports, Instant::now() + Duration::from_secs_f64(args.startup_timeout_s))?;
+    let startup = Duration::try_from_secs_f64(args.startup_timeout_s)
+        .ok()
+        .filter(|d| *d <= Duration::from_secs(86_400))
+        .with_context(|| format!("--startup-timeout-s must be 0 to 86400 s, got {}", args.startup_timeout_s))?;
+    ep.start_up(&ports, Instant::now() + startup)?;
     let mut log = TrajectoryLog::new(&args.out, &env)?;
     let period = Duration::from_secs_f64(env.scenario.tick_s);
     let lockstep_deadline = Duration::from_secs_f64(env.scenario.lockstep.deadline_ms / 1000.0);
@@ -967,7 +971,7 @@ pub fn write_trace(path: &Path, trace: &Trace) -> Result<()> {
 
 /// Read the trace at `path`; a defect is an error naming the file and what is wrong.
 pub fn read_trace(path: &Path) -> Result<Trace> {
-    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let bytes = ipc_types::files::read_capped(path, "trace", crate::trace::MAX_TRACE_BYTES)?;
     Trace::decode(&bytes).with_context(|| format!("trace {}", path.display()))
 }
 

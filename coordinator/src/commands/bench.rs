@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::Result;
-use citymap::scenario::Scenario;
+use citymap::scenario::{Num, Scenario};
 
 use super::write_file;
 use crate::args::{Mode, Override, ScenarioArgs, available_algorithms};
@@ -14,7 +14,9 @@ use crate::bench::queue::{Rounds, run_queue};
 use crate::bench::report::{self, BenchDoc};
 use crate::bench::sweep::{self, SweepPlan};
 use crate::bench::{Selection, Variant, radio_variants, select_variants};
-use crate::output::{OutputArgs, bad};
+use crate::interrupt::Interrupted;
+use crate::outdir::{OutDir, check_output_file};
+use crate::output::{OutputArgs, bad, note};
 use crate::progress::Progress;
 
 /// `coordfield bench`.
@@ -96,10 +98,14 @@ pub fn run(args: BenchArgs) -> Result<()> {
             return Err(bad("--report-only needs --out DIR and --markdown FILE"));
         };
         let path = out.join("bench.json");
-        let text = std::fs::read_to_string(&path).map_err(|e| bad(format!("cannot read {}: {e}", path.display())))?;
+        let text = ipc_types::files::read_text_capped(&path, "bench document", super::MAX_DOCUMENT_BYTES)
+            .map_err(|e| bad(format!("--report-only: {e}")))?;
         let doc: serde_json::Value =
             serde_json::from_str(&text).map_err(|e| bad(format!("{} is not a bench document: {e}", path.display())))?;
-        return report::write_markdown(md, &doc, out);
+        check_output_file(md, "--markdown", &[&path])?;
+        // The document is the user's input: one that lacks what the page needs is bad input.
+        return report::write_markdown(md, &doc, out)
+            .map_err(|e| bad(format!("--report-only {}: {e:#}", path.display())));
     }
     run_bench(&args)
 }
@@ -114,18 +120,21 @@ fn run_bench(args: &BenchArgs) -> Result<()> {
     let jobs = match args.mode {
         Mode::Process => {
             if args.jobs.is_some_and(|j| j > 1) {
-                eprintln!("coordfield: --mode process runs one episode at a time; --jobs ignored");
+                note("coordfield: --mode process runs one episode at a time; --jobs ignored");
             }
             1
         }
         Mode::Inproc => rounds.inproc_jobs(),
     };
-    let out = super::output_folder(args.out.as_deref(), "bench")?;
+    let out = OutDir::claim(args.out.as_deref(), "bench")?;
+    if let Some(md) = &args.markdown {
+        check_output_file(md, "--markdown", &[])?;
+    }
     write_file(&out.join("scenario.toml"), base.to_toml())?;
     let queue = rounds.queue(variants.len());
     let jobs = jobs.min(queue.len()).max(1);
     let names: Vec<&str> = variants.iter().map(|v| v.name.as_str()).collect();
-    eprintln!(
+    note(format_args!(
         "coordfield: bench of {} × {} rounds ({} episodes; seeds {}..={}), {} UAVs, {} s, mode {}, {} jobs -> {}",
         names.join(", "),
         args.rounds,
@@ -137,11 +146,21 @@ fn run_bench(args: &BenchArgs) -> Result<()> {
         args.mode.name(),
         jobs,
         out.display()
-    );
+    ));
     let progress = Progress::new(queue.len() as u64, "bench", !args.output.json);
-    let outcomes = run_queue(&base, &variants, &queue, jobs, args.mode, &out, &progress);
+    let ran = run_queue(&base, &variants, &queue, jobs, args.mode, &out, &progress);
     progress.finish();
-    let outcomes = outcomes?;
+    let ran = ran?;
+    if ran.interrupted {
+        // Keep what finished: its rows, as a complete bench would write them.
+        let (done, outcomes) = ran.finished(&queue);
+        let (_, rounds_csv) = report::collect(&variants, &done, &outcomes);
+        let path = out.join("rounds.csv");
+        write_file(&path, rounds_csv)?;
+        let kept = format!("{} of {} episodes finished, kept in {}", done.len(), queue.len(), path.display());
+        return Err(anyhow::Error::new(Interrupted).context(kept));
+    }
+    let outcomes = ran.complete()?;
     let (values, rounds_csv) = report::collect(&variants, &queue, &outcomes);
     let table = report::summarise(&values);
     let doc = BenchDoc {
@@ -196,27 +215,44 @@ fn run_sweep(args: &BenchArgs) -> Result<()> {
     }
     let variants = args.variants()?;
     let jobs = rounds.inproc_jobs();
-    let out = super::output_folder(args.out.as_deref(), "sweep")?;
-    let mut cells = Vec::new();
-    let episodes = args.sweep_uavs.len() * args.sweep_arrivals.len() * rounds.queue(variants.len()).len();
-    let progress = Progress::new(episodes as u64, "sweep", !args.output.json);
-    let mut csv = String::from(sweep::CSV_HEADER);
-    let mut scenario_name = String::new();
-    let mut duration = 0.0;
+    // Every cell's scenario first: a bad one is bad input before anything is written.
+    let mut grid = Vec::new();
     for &n in &args.sweep_uavs {
         for &scale in &args.sweep_arrivals {
             let mut base = ScenarioArgs { uavs: Some(n), ..args.scenario.clone() }.load()?;
             base.events = base.events.scaled(scale);
-            scenario_name.clone_from(&base.name);
-            duration = base.duration_s;
-            let queue = rounds.queue(variants.len());
-            progress.note(&format!("coordfield: sweep cell {n} UAVs, arrivals ×{scale}: {} episodes", queue.len()));
-            let outcomes = run_queue(&base, &variants, &queue, jobs.min(queue.len()), Mode::Inproc, &out, &progress);
-            let outcomes = outcomes.inspect_err(|_| progress.finish())?;
-            let (cell, rows) = sweep::cell(n, scale, &variants, &queue, &outcomes, args.rounds);
-            cells.push(cell);
-            csv.push_str(&rows);
+            base.validate(None).map_err(|e| bad(format!("--sweep-arrivals {}: {e}", Num(scale))))?;
+            grid.push((n, scale, base));
         }
+    }
+    let out = OutDir::claim(args.out.as_deref(), "sweep")?;
+    if let Some(md) = &args.markdown {
+        check_output_file(md, "--markdown", &[])?;
+    }
+    let mut cells = Vec::new();
+    let mut csv = String::from(sweep::CSV_HEADER);
+    let mut scenario_name = String::new();
+    let mut duration = 0.0;
+    let episodes = grid.len() * rounds.queue(variants.len()).len();
+    let progress = Progress::new(episodes as u64, "sweep", !args.output.json);
+    for (n, scale, base) in grid {
+        scenario_name.clone_from(&base.name);
+        duration = base.duration_s;
+        let queue = rounds.queue(variants.len());
+        progress.note(&format!("coordfield: sweep cell {n} UAVs, arrivals ×{}: {} episodes", Num(scale), queue.len()));
+        let ran = run_queue(&base, &variants, &queue, jobs.min(queue.len()), Mode::Inproc, &out, &progress);
+        let ran = ran.inspect_err(|_| progress.finish())?;
+        if ran.interrupted {
+            progress.finish();
+            let path = out.join("sweep.csv");
+            write_file(&path, &csv)?;
+            let kept = format!("{} finished sweep cells kept in {}", cells.len(), path.display());
+            return Err(anyhow::Error::new(Interrupted).context(kept));
+        }
+        let outcomes = ran.complete()?;
+        let (cell, rows) = sweep::cell(n, scale, &variants, &queue, &outcomes, args.rounds);
+        cells.push(cell);
+        csv.push_str(&rows);
     }
     progress.finish();
     let doc = serde_json::json!({

@@ -8,13 +8,14 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use serde::Serialize;
 
-use citymap::scenario::Algorithm;
+use citymap::scenario::{Algorithm, Num};
 
 use crate::args::{AlgorithmArg, Mode, ScenarioArgs};
 use crate::chaos::{ChaosFacts, plan};
 use crate::commands::parse::BackendName;
 use crate::episode::{self, ProcessOptions, SupervisionPlan};
-use crate::output::{Out, OutputArgs, bad};
+use crate::outdir::OutDir;
+use crate::output::{Out, OutputArgs, bad, note};
 use crate::report::RunReport;
 use crate::supervisor::{PolicyName, SupervisionArgs};
 
@@ -32,7 +33,7 @@ pub struct ChaosArgs {
     #[arg(long, default_value_t = 5)]
     pub kill: usize,
     /// Sim time (s) of every fault; seeded random times in [20%, 60%] of the episode if absent.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub at: Option<f64>,
     /// Agents to SIGSTOP (hangs).
     #[arg(long, default_value_t = 0)]
@@ -84,7 +85,11 @@ pub fn run(args: ChaosArgs) -> Result<()> {
     if let Some(at) = args.at
         && !(at.is_finite() && at >= 0.0 && at < sc.duration_s)
     {
-        return Err(bad(format!("--at must be a sim time within the {} s episode, got {at}", sc.duration_s)));
+        return Err(bad(format!(
+            "--at must be a sim time within the {} s episode, got {}",
+            Num(sc.duration_s),
+            Num(at)
+        )));
     }
     if let Some(at) = args.kill_planner_at {
         if !sc.algorithm.is_centralized() {
@@ -95,25 +100,26 @@ pub fn run(args: ChaosArgs) -> Result<()> {
         }
         if !(at.is_finite() && at >= 0.0 && at < sc.duration_s) {
             return Err(bad(format!(
-                "--kill-planner-at must be a sim time within the {} s episode, got {at}",
-                sc.duration_s
+                "--kill-planner-at must be a sim time within the {} s episode, got {}",
+                Num(sc.duration_s),
+                Num(at)
             )));
         }
     }
     if let Some((id, _)) = args.agent_faults.iter().find(|(id, _)| *id as usize >= n) {
         return Err(bad(format!("--agent-fault names agent {id}, but the run has {n}")));
     }
-    let out = super::output_folder(args.out.as_deref(), "chaos")?;
     let specs = crate::instructions::resolve_instructions(&mut sc, &[], BackendName::Embedded)?;
+    let out = OutDir::claim(args.out.as_deref(), "chaos")?;
     let actions = plan(n, args.kill, args.hang, args.at, sc.duration_s, sc.seed);
     let quiet = args.output.json;
     if !quiet {
-        eprintln!(
+        note(format_args!(
             "coordfield chaos: {n} UAVs, {} s, seed {}; baseline first ({})",
             sc.duration_s,
             sc.seed,
             args.baseline_mode.name()
-        );
+        ));
     }
     let base_dir = out.join("baseline");
     std::fs::create_dir_all(&base_dir).with_context(|| format!("cannot create {}", base_dir.display()))?;
@@ -135,16 +141,24 @@ pub fn run(args: ChaosArgs) -> Result<()> {
     };
     if !quiet {
         for a in &actions {
-            eprintln!("coordfield chaos: {:?} agent {} at {:.1} s", a.kind, a.id, a.at_s);
+            note(format_args!("coordfield chaos: {:?} agent {} at {:.1} s", a.kind, a.id, a.at_s));
         }
     }
     if let Some(at) = args.kill_planner_at {
         if !quiet {
-            eprintln!("coordfield chaos: the planner dies at {at:.1} s");
+            note(format_args!("coordfield chaos: the planner dies at {at:.1} s"));
         }
         sc.planner.kill_at_s = Some(at);
     }
     let faulty = episode::run_supervised(&sc, specs, &out, &ProcessOptions::default(), &plan)?;
+    if faulty.chaos_fired.len() < actions.len() {
+        return Err(bad(format!(
+            "the {} s episode ended before {} of its {} faults could be injected; give it a longer --duration",
+            Num(sc.duration_s),
+            actions.len() - faulty.chaos_fired.len(),
+            actions.len()
+        )));
+    }
     let doc = ChaosDoc {
         run: RunReport::new(&sc, Mode::Process, false, &faulty, &out),
         chaos: ChaosFacts::new(&faulty, &baseline),
