@@ -77,8 +77,8 @@ impl MavlinkArgs {
         if !(self.mavlink_altitude.is_finite() && self.mavlink_altitude >= 0.0) {
             return Err(format!("--mavlink-altitude must be a non-negative number, got {}", self.mavlink_altitude));
         }
-        if !(self.mavlink_timeout_s.is_finite() && self.mavlink_timeout_s > 0.0) {
-            return Err(format!("--mavlink-timeout-s must be a positive number, got {}", self.mavlink_timeout_s));
+        if !(self.mavlink_timeout_s.is_finite() && self.mavlink_timeout_s > 0.0 && self.mavlink_timeout_s <= 3600.0) {
+            return Err(format!("--mavlink-timeout-s must be within (0, 3600] s, got {}", self.mavlink_timeout_s));
         }
         Ok(())
     }
@@ -406,7 +406,7 @@ pub fn collect_stats(out: &Path) -> serde_json::Value {
             if !(name.starts_with("mavlink-") && name.ends_with(".json")) {
                 continue;
             }
-            let Ok(s) = std::fs::read_to_string(e.path()) else { continue };
+            let Ok(s) = ipc_types::files::read_text_capped(&e.path(), "link statistics", 1 << 20) else { continue };
             let Ok(s) = serde_json::from_str::<LinkStats>(&s) else { continue };
             links += 1;
             total.add(&s);

@@ -16,14 +16,18 @@ mod code_shape;
 mod docs;
 mod e2e;
 mod figures;
+mod hostile;
 mod inproc;
+mod leftovers;
 mod mavlink;
 mod openai;
 mod parse;
 
-/// A `coordfield` command: the binary cargo built for this test run.
+/// A `coordfield` command: the binary cargo built for this test run, or `$COORDFIELD_BIN`
+/// when set (to show that a test fails on an older build:
+/// `COORDFIELD_BIN=/path/to/old/coordfield cargo test --release -p coordinator --test integration hostile`).
 fn coordfield() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_coordfield"))
+    Command::new(std::env::var_os("COORDFIELD_BIN").unwrap_or_else(|| env!("CARGO_BIN_EXE_coordfield").into()))
 }
 
 /// `coordfield ARGS --out OUT --json`, which must succeed; its JSON document.
