@@ -103,7 +103,8 @@ impl Agent {
     /// attractors of nearly equal pull. `None`: no commitment (no target last tick, it is
     /// gone, weighed out by the workload, or too far behind).
     fn committed(&self, obs: &Observation<'_>, attractors: &[Attractor], logs: &[f64], best: usize) -> Option<usize> {
-        let last = self.last.filter(|s| s.tick.checked_add(1) == Some(obs.tick) && s.target_task != ipc_types::NONE_ID)?;
+        let last =
+            self.last.filter(|s| s.tick.checked_add(1) == Some(obs.tick) && s.target_task != ipc_types::NONE_ID)?;
         let target = v2(last.target_pos[0], last.target_pos[1]);
         let i = attractors.iter().position(|a| a.task_id == last.target_task && (a.pos - target).norm() < 1.0)?;
         (logs[i].is_finite() && logs[i] >= logs[best] - self.params.commit_margin).then_some(i)

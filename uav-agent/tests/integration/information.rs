@@ -183,3 +183,45 @@ fn a_uav_whose_charge_will_not_carry_it_to_its_task_and_back_heads_to_the_neares
     assert_eq!(swapped.command.flags & command_flags::RETURNING, 0);
     assert_eq!(swapped.state.target_task, 3);
 }
+
+/// One UAV on Ash Street (y = 50), half-way between the last two open cells of a patrol
+/// area, 160 m apart on the same street, so that their pulls nearly cancel: the execution
+/// layer must take it to one and then the other (issue 14, item 3), not leave it sitting
+/// between them. It follows its setpoint exactly. (Before the commitment it oscillated
+/// about the middle, ±16 m, for the whole minute.)
+#[test]
+fn a_single_uav_between_the_last_two_cells_of_an_area_finishes_both() {
+    let mut sc = three_uavs();
+    sc.field.separation_m = 0.0;
+    // It must come within 25 m of a cell's centre to sweep it.
+    sc.fleet[0].sensing_radius = 25.0;
+    let city = Arc::new(City::generate(&sc.city, sc.seed));
+    let mut sut = Agent::new(0, &sc, Arc::clone(&city)).expect("agent");
+    // Cells of 40 m from (260, 30): bit 1 is centred on (320, 50), bit 5 on (480, 50).
+    let cells = (1u64 << 1) | (1u64 << 5);
+    let task = TaskWire {
+        pos: [400.0, 50.0],
+        radius: 100.0,
+        sigma: 100.0,
+        grid_origin: [260.0, 30.0],
+        cell_size: 40.0,
+        cells,
+        ..patrol_area(9, v2(400.0, 50.0))
+    };
+    let sensing = sc.fleet[0].sensing_radius;
+    let mut p = v2(401.0, 50.0);
+    assert_eq!(cells_within(&task, p, sensing), 0, "it starts out of reach of both cells");
+    let mut v = Vec2::zeros();
+    let mut finished_at = None;
+    for tick in 0..600u64 {
+        let d = sut.decide(&observe(&sc, tick, pose(0, uav_kind::PATROL, p, v), &[task], &[]));
+        v = v2(d.command.vel[0], d.command.vel[1]);
+        p += v * sc.tick_s;
+        if sut.beliefs().get(9).swept & cells == cells {
+            finished_at = Some(tick);
+            break;
+        }
+    }
+    let swept = sut.beliefs().get(9).swept & cells;
+    assert!(finished_at.is_some(), "after 60 s the UAV at {p:?} has swept {swept:#b} of {cells:#b}");
+}
