@@ -123,9 +123,19 @@ metrics! {
         label: "Jain index", short: Some("Jain (load balance)"),
         better: Better::Higher, kind: Kind::Share, decimals: 3, results_page: true,
     }
-    /// Share of UAV time spent serving (UUR).
+    /// Share of UAV time spent making progress on a compatible task (UUR).
     utilization: f64 {
         label: "utilization (UUR)", short: Some("UUR (utilization)"),
+        better: Better::Higher, kind: Kind::Share, decimals: 3, results_page: true,
+    }
+    /// The utilization ceiling: share of UAV time in which a task it could serve was live.
+    utilization_ceiling: f64 {
+        label: "utilization ceiling (work available)", short: None,
+        better: Better::Higher, kind: Kind::Share, decimals: 3, results_page: true,
+    }
+    /// The least UAV time the tasks asked for over the fleet's time.
+    demand_share: f64 {
+        label: "service demand / fleet time", short: None,
         better: Better::Higher, kind: Kind::Share, decimals: 3, results_page: true,
     }
     /// Mean time from release to first service (s).
@@ -143,7 +153,23 @@ metrics! {
         label: "tasks never served", short: None,
         better: Better::Lower, kind: Kind::Quantity, decimals: 2, results_page: true,
     }
-    /// Distance flown per completed task (m).
+    /// Patrol areas not completed (expired or live at the end).
+    unfinished_patrol: u64 {
+        label: "unfinished patrol areas", short: None,
+        better: Better::Lower, kind: Kind::Quantity, decimals: 2, results_page: true,
+    }
+    /// Inspections not completed.
+    unfinished_inspection: u64 {
+        label: "unfinished inspections", short: None,
+        better: Better::Lower, kind: Kind::Quantity, decimals: 2, results_page: true,
+    }
+    /// Tracking tasks not completed.
+    unfinished_tracking: u64 {
+        label: "unfinished tracking tasks", short: None,
+        better: Better::Lower, kind: Kind::Quantity, decimals: 2, results_page: true,
+    }
+    /// Distance flown per completed task (m; null when none completed, left out of the
+    /// bench statistics).
     distance_per_completed_task_m: f64 {
         label: "distance per completed task (m)", short: None,
         better: Better::Lower, kind: Kind::Quantity, decimals: 0, results_page: true,
@@ -198,7 +224,12 @@ impl Metrics {
             response_time_mean_s: s.response_time_mean_s,
             response_time_p95_s: s.response_time_p95_s,
             tasks_never_served: s.tasks_never_served,
-            distance_per_completed_task_m: s.distance_per_completed_task_m,
+            distance_per_completed_task_m: s.distance_per_completed_task_m.unwrap_or(f64::NAN),
+            utilization_ceiling: s.utilization_ceiling,
+            demand_share: s.demand_share,
+            unfinished_patrol: s.unfinished_patrol,
+            unfinished_inspection: s.unfinished_inspection,
+            unfinished_tracking: s.unfinished_tracking,
             min_separation_m: s.min_separation_m,
             building_incursions: s.building_incursions,
             battery_swaps: s.battery_swaps,

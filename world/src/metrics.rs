@@ -19,6 +19,8 @@ pub struct MetricsAccum {
     pub service_s: Vec<f64>,
     /// Per UAV: seconds alive.
     pub alive_s: Vec<f64>,
+    /// Per UAV: seconds alive while some live task it is able to serve existed.
+    pub work_s: Vec<f64>,
     /// Per UAV: metres flown.
     pub distance_m: Vec<f64>,
     pub min_separation_m: f64,
@@ -37,6 +39,8 @@ pub struct MetricsAccum {
     pub battery_swaps: u64,
     /// UAVs whose battery ran flat (must be 0 for a sane allocator).
     pub uavs_ran_flat: u64,
+    /// The least UAV time the released tasks ask for (s): the utilization ceiling's numerator.
+    pub demand_s: f64,
 }
 
 impl MetricsAccum {
@@ -45,6 +49,7 @@ impl MetricsAccum {
         Self {
             service_s: vec![0.0; n],
             alive_s: vec![0.0; n],
+            work_s: vec![0.0; n],
             distance_m: vec![0.0; n],
             min_separation_m: f64::INFINITY,
             ..Default::default()
@@ -67,7 +72,9 @@ pub struct Summary {
     pub response_time_mean_s: f64,
     pub response_time_p95_s: f64,
     pub tasks_never_served: u64,
-    pub distance_per_completed_task_m: f64,
+    /// Metres flown per completed task; `null` when no task completed (a distance per
+    /// nothing is not a number).
+    pub distance_per_completed_task_m: Option<f64>,
     pub min_separation_m: f64,
     pub building_incursions: u64,
     pub tasks_expired: u64,
@@ -83,6 +90,17 @@ pub struct Summary {
     /// UAVs whose battery ran flat.
     #[serde(default)]
     pub uavs_ran_flat: u64,
+    /// The utilization ceiling: mean over UAVs of the share of their alive time in which some
+    /// live task they are able to serve existed. UUR cannot exceed it, whatever the allocator.
+    pub utilization_ceiling: f64,
+    /// The least UAV time the released tasks asked for over the fleet's alive time, at most 1
+    /// (DESIGN.md §5's "total service demand / fleet time"). UUR far above it means UAVs
+    /// served redundantly; far below it, work was left undone.
+    pub demand_share: f64,
+    /// Tasks not completed (expired or live at the end), per type: patrol, inspection, tracking.
+    pub unfinished_patrol: u64,
+    pub unfinished_inspection: u64,
+    pub unfinished_tracking: u64,
 }
 
 /// Mean of `xs` (0 when empty).
@@ -121,7 +139,8 @@ pub fn jain(xs: &[f64]) -> f64 {
 impl MetricsAccum {
     /// Close the books: `never_served` tasks got no service at all; they are counted at the
     /// episode's end time for the response statistics (`end_waits` holds their waits).
-    pub fn summary(&self, duration_s: f64, never_served_waits: &[f64], live_at_end: u64) -> Summary {
+    /// `unfinished` counts the tasks not completed per type (patrol, inspection, tracking).
+    pub fn summary(&self, duration_s: f64, never_served_waits: &[f64], live_at_end: u64, unfinished: [u64; 3]) -> Summary {
         let released = self.tasks_released;
         let mut responses = self.response_times.clone();
         responses.extend_from_slice(never_served_waits);
@@ -144,11 +163,8 @@ impl MetricsAccum {
             response_time_mean_s: mean(&responses),
             response_time_p95_s: quantile(&responses, 0.95),
             tasks_never_served: never_served_waits.len() as u64,
-            distance_per_completed_task_m: if self.tasks_completed == 0 {
-                total_distance
-            } else {
-                total_distance / self.tasks_completed as f64
-            },
+            distance_per_completed_task_m: (self.tasks_completed > 0)
+                .then(|| total_distance / self.tasks_completed as f64),
             min_separation_m: if self.min_separation_m.is_finite() { self.min_separation_m } else { 0.0 },
             building_incursions: self.building_incursions,
             tasks_expired: self.tasks_expired,
@@ -160,6 +176,18 @@ impl MetricsAccum {
             nonfinite_values: self.nonfinite_values,
             battery_swaps: self.battery_swaps,
             uavs_ran_flat: self.uavs_ran_flat,
+            utilization_ceiling: {
+                let shares: Vec<f64> =
+                    self.work_s.iter().zip(&self.alive_s).filter(|(_, a)| **a > 0.0).map(|(w, a)| w / a).collect();
+                mean(&shares)
+            },
+            demand_share: {
+                let fleet_s: f64 = self.alive_s.iter().sum();
+                if fleet_s > 0.0 { (self.demand_s / fleet_s).min(1.0) } else { 0.0 }
+            },
+            unfinished_patrol: unfinished[0],
+            unfinished_inspection: unfinished[1],
+            unfinished_tracking: unfinished[2],
         }
     }
 }

@@ -11,7 +11,7 @@ use ipc_types::{
 };
 
 use crate::metrics::{MetricsAccum, Summary};
-use crate::task::{Entity, Origin, Status, Task, patrol_grid_for};
+use crate::task::{Entity, Origin, PatrolGrid, Status, Task, patrol_grid_for};
 use crate::traffic::Traffic;
 use citymap::city::City;
 use citymap::geom::{Vec2, finite, v2};
@@ -475,6 +475,23 @@ pub fn release_spec(state: &mut WorldState, env: &Env, spec: &TaskSpec, origin: 
         report_t: t,
     });
     state.metrics.tasks_released += 1;
+    state.metrics.demand_s += service_demand_s(sc, spec.kind, service_needed, patrol.as_ref());
+}
+
+/// The least UAV time task `kind` asks for (DESIGN.md §5, the utilization ceiling): its dwell
+/// or tracking time; for a patrol area, the cells it needs swept
+/// (`ceil(patrol_coverage · cells)`) crossed at the fastest capable UAV's top speed.
+fn service_demand_s(sc: &Scenario, kind: TaskType, service_needed: f64, patrol: Option<&PatrolGrid>) -> f64 {
+    match (kind, patrol) {
+        (TaskType::Patrol, Some(g)) => {
+            let cap = TaskType::Patrol.code() as usize;
+            let v = sc.fleet.iter().filter(|f| f.capability.as_array()[cap] > 0.0).map(|f| f.max_speed).fold(0.0, f64::max);
+            let needed = (sc.tasks.patrol_coverage * f64::from(g.cells.count_ones())).ceil();
+            if v > 0.0 { needed * g.cell / v } else { 0.0 }
+        }
+        (TaskType::Patrol, None) => 0.0,
+        _ => service_needed,
+    }
 }
 
 /// Pick the entity a spec's target names within its extent (seeded choice), or the nearest.
@@ -664,36 +681,36 @@ fn stage_service(state: &mut WorldState, env: &Env, dt: f64) {
         *s = false;
     }
     let WorldState { tasks, uavs, serving, metrics, .. } = state;
+    // Per UAV: some live task it is able to serve exists (the utilization ceiling).
+    let mut has_work = vec![false; uavs.len()];
     for task in tasks.iter_mut().filter(|t| t.status == Status::Live) {
         let cap = task.kind.code() as usize;
+        // DESIGN.md §5: a UAV covers (serves) a task only while it makes progress on it.
         let mut covered = false;
-        let mut hovering = false;
         for u in uavs.iter().filter(|u| u.status == uav_status::ALIVE && u.capability[cap] > 0.0) {
-            let d = (u.pos - task.pos).norm();
-            let inside = match task.kind {
-                TaskType::Patrol => d <= task.radius,
-                TaskType::Inspection => d <= task.radius,
-                TaskType::Tracking => d <= u.sensing,
+            has_work[u.id as usize] = true;
+            let serves = match (task.kind, task.patrol.as_mut()) {
+                (TaskType::Patrol, Some(g)) => {
+                    let before = g.swept;
+                    let moving = u.vel.norm() > params.hover_speed;
+                    let near = moving && near_unswept(g, u.pos, u.sensing);
+                    sweep(g, u.pos, u.sensing);
+                    near || g.swept != before
+                }
+                (TaskType::Patrol, None) => false,
+                (TaskType::Inspection, _) => {
+                    (u.pos - task.pos).norm() <= task.radius && u.vel.norm() <= params.hover_speed
+                }
+                (TaskType::Tracking, _) => (u.pos - task.pos).norm() <= u.sensing,
             };
-            if let (TaskType::Patrol, Some(g)) = (task.kind, task.patrol.as_mut()) {
-                sweep(g, u.pos, u.sensing);
-            }
-            if inside {
+            if serves {
                 covered = true;
                 serving[u.id as usize] = true;
-                if u.vel.norm() <= params.hover_speed {
-                    hovering = true;
-                }
             }
         }
         match task.kind {
             TaskType::Patrol => {}
-            TaskType::Inspection => {
-                if hovering {
-                    task.service_done += dt;
-                }
-            }
-            TaskType::Tracking => {
+            TaskType::Inspection | TaskType::Tracking => {
                 if covered {
                     task.service_done += dt;
                 }
@@ -711,9 +728,11 @@ fn stage_service(state: &mut WorldState, env: &Env, dt: f64) {
         task.covered = covered;
         task.urgency = task.compute_urgency(&params);
         task.sigma = (sigma0 * sigma0 + 2.0 * diffusion * task.unserved_s).sqrt();
-        metrics.ce_den += task.urgency;
+        // CE's weights are the broadcast urgency: the same whatever the allocator does.
+        let w = task.broadcast_urgency(&params, t_after);
+        metrics.ce_den += w;
         if covered {
-            metrics.ce_num += task.urgency;
+            metrics.ce_num += w;
         }
         if task.is_done(&params) {
             task.status = Status::Completed;
@@ -725,8 +744,27 @@ fn stage_service(state: &mut WorldState, env: &Env, dt: f64) {
             metrics.tasks_expired += 1;
         }
     }
+    for u in uavs.iter().filter(|u| u.counts_for_fleet_time() && has_work[u.id as usize]) {
+        metrics.work_s[u.id as usize] += dt;
+    }
     // Entities released by ended tasks go back to normal life.
     let _ = env;
+}
+
+/// Is some cell of the area that is not yet swept within `reach` of `p` (its nearest point,
+/// not its centre)? A patrol UAV makes progress (DESIGN.md §5) in the tick it sweeps a cell
+/// and while it flies (faster than hover speed) within `reach` of an unswept cell, about to
+/// sweep it; a UAV parked inside the area, or near a cell whose centre it never reaches,
+/// does not.
+fn near_unswept(g: &crate::task::PatrolGrid, p: Vec2, reach: f64) -> bool {
+    let n = ipc_types::PATROL_GRID;
+    let open = g.cells & !g.swept;
+    (0..n * n).filter(|b| open & (1u64 << b) != 0).any(|b| {
+        let c = crate::task::PatrolGrid::centre_of(g.origin, g.cell, b % n, b / n);
+        let dx = ((p.x - c.x).abs() - g.cell / 2.0).max(0.0);
+        let dy = ((p.y - c.y).abs() - g.cell / 2.0).max(0.0);
+        dx * dx + dy * dy <= reach * reach
+    })
 }
 
 /// Mark the patrol cells within `reach` of `p` as swept.
@@ -884,7 +922,15 @@ pub fn summary_of(state: &WorldState) -> Summary {
         .map(|t| (if t.status == Status::Live { state.t } else { t.end_t }) - t.release_t)
         .collect();
     let live = state.tasks.iter().filter(|t| t.status == Status::Live).count() as u64;
-    state.metrics.summary(state.t, &never, live)
+    let mut unfinished = [0u64; 3];
+    for t in state.tasks.iter().filter(|t| t.status != Status::Completed) {
+        unfinished[match t.kind {
+            TaskType::Patrol => 0,
+            TaskType::Inspection => 1,
+            TaskType::Tracking => 2,
+        }] += 1;
+    }
+    state.metrics.summary(state.t, &never, live, unfinished)
 }
 
 /// A compact fingerprint of the state (for determinism checks).

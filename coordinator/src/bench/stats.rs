@@ -35,8 +35,11 @@ pub struct Stats {
     pub max: f64,
 }
 
-/// The [`Stats`] of `xs` (one round: a CI of 0; none: NaN).
+/// The [`Stats`] of `xs` (one round: a CI of 0; none: NaN). NaN values (a metric that has
+/// no value in a round, such as the distance per completed task when none completed) are
+/// left out.
 pub fn stats(xs: &[f64]) -> Stats {
+    let xs: Vec<f64> = xs.iter().copied().filter(|x| !x.is_nan()).collect();
     let n = xs.len();
     if n == 0 {
         return Stats { mean: f64::NAN, ci95: f64::NAN, min: f64::NAN, max: f64::NAN };

@@ -130,7 +130,7 @@ fn the_same_seed_and_the_same_commands_give_the_same_episode() {
     let (prints_b, sut_b) = run_episode(short_scenario(7), 300);
     // The episode is not trivial: tasks appeared and UAVs flew.
     assert!(sut_a.tasks_released > 0, "{sut_a:?}");
-    assert!(sut_a.distance_per_completed_task_m > 0.0, "{sut_a:?}");
+    assert!(sut_a.min_separation_m > 0.0, "{sut_a:?}");
     assert_eq!(prints_a, prints_b);
     assert_eq!(sut_a, sut_b);
 }
@@ -383,7 +383,7 @@ fn a_capable_uav_hovering_within_the_service_radius_completes_an_inspection_afte
 }
 
 #[test]
-fn a_uav_passing_faster_than_hover_speed_covers_but_does_not_serve_an_inspection() {
+fn a_uav_passing_faster_than_hover_speed_neither_covers_nor_serves_an_inspection() {
     let (env, mut state) = start(quiet_scenario(2));
     // A street crossing: the street runs free along x through it.
     let at = loneliest_intersection(&state, &env.city);
@@ -393,15 +393,19 @@ fn a_uav_passing_faster_than_hover_speed_covers_but_does_not_serve_an_inspection
     assert!(speed > env.scenario.tasks.hover_speed);
     state.uavs[0].pos = centre - v2(25.0, 0.0);
     state.uavs[0].vel = v2(speed, 0.0);
-    for _ in 0..5 {
+    let mut closest = f64::INFINITY;
+    for _ in 0..40 {
         let mut cmds = hover_all(&state);
         cmds[0] = Some(v2(speed, 0.0));
         sim::step(&mut state, &env, &cmds);
+        closest = closest.min((state.uavs[0].pos - centre).norm());
     }
     let task = &state.tasks[sut];
-    assert!(task.covered_s > 0.0, "the UAV never came within the service radius");
+    assert!(closest < 5.0, "the UAV never passed over the task: {closest} m");
+    assert_eq!(task.covered_s, 0.0, "passing by is not progress (DESIGN.md §5)");
     assert_eq!(task.service_done, 0.0);
     assert_eq!(task.status, Status::Live);
+    assert_eq!(state.metrics.service_s[0], 0.0);
 }
 
 #[test]
@@ -490,6 +494,10 @@ fn a_patrol_task_completes_only_after_enough_of_its_cells_have_been_swept() {
     }
     assert_eq!(state.tasks[sut].status, Status::Live);
     assert!(state.tasks[sut].progress() < coverage);
+    // Parked among the cells it swept, it is not making progress: it does not cover the area
+    // (before issue 14 any capable UAV inside the disc did).
+    assert!(!state.tasks[sut].covered, "a parked UAV covered the area");
+    assert!(state.metrics.service_s[0] <= env.scenario.tick_s + 1e-9, "{} s of service", state.metrics.service_s[0]);
     // The tracking UAV (no patrol capability) visiting every cell sweeps nothing.
     let points: Vec<Vec2> = (0..ipc_types::PATROL_CELLS)
         .filter(|c| grid.cells & (1u64 << c) != 0)
@@ -741,4 +749,38 @@ fn a_task_row_whose_origin_holds_a_comma_and_a_quote_reads_back_from_tasks_csv()
     assert_eq!(header.len(), back[0].len(), "every row has the header's fields: {sut}");
     assert_eq!(&back[0][3], rows[0].origin, "{sut}");
     assert_eq!(&back[0][1], rows[0].kind);
+}
+
+#[test]
+fn an_episode_in_which_nothing_completed_has_no_distance_per_completed_task() {
+    let (env, mut state) = start(quiet_scenario(2));
+    release(&mut state, &env, &spec(TaskType::Inspection, Target::Point, v2(500.0, 500.0), 20.0, 600.0, 30.0));
+    for _ in 0..50 {
+        let cmds = toward_nearest_task(&state, 8.0);
+        sim::step(&mut state, &env, &cmds);
+    }
+    let sut = sim::summary(&state, &env);
+    assert_eq!(sut.tasks_completed, 0);
+    assert!(state.metrics.distance_m.iter().sum::<f64>() > 0.0, "the UAVs flew");
+    assert_eq!(sut.distance_per_completed_task_m, None, "not the whole distance: there is no task to divide by");
+    let json = serde_json::to_value(&sut).expect("json");
+    assert!(json["distance_per_completed_task_m"].is_null());
+    assert_eq!(sut.unfinished_inspection, 1);
+    assert_eq!(sut.unfinished_patrol + sut.unfinished_tracking, 0);
+}
+
+#[test]
+fn utilization_never_exceeds_its_ceiling_and_ce_weights_do_not_depend_on_service() {
+    let (_, served) = run_episode(short_scenario(3), 600);
+    assert!(served.utilization <= served.utilization_ceiling + 1e-12, "{served:?}");
+    assert!(served.utilization_ceiling <= 1.0 && served.demand_share <= 1.0);
+    // With nobody moving, the same tasks weigh the same in CE's denominator.
+    let (env, mut idle) = start(short_scenario(3));
+    let (env2, mut busy) = start(short_scenario(3));
+    for _ in 0..300 {
+        step_hovering(&mut idle, &env);
+        let cmds = toward_nearest_task(&busy, 8.0);
+        sim::step(&mut busy, &env2, &cmds);
+    }
+    assert_eq!(idle.metrics.ce_den.to_bits(), busy.metrics.ce_den.to_bits(), "CE weights moved with service");
 }
