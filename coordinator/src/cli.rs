@@ -29,6 +29,8 @@ pub enum Command {
     Map(commands::map::MapArgs),
     /// Many rounds of many algorithms, with confidence intervals.
     Bench(commands::bench::BenchArgs),
+    /// Equal tuning: the same search over each algorithm's declared parameters on the tuning seeds.
+    Tune(commands::tune::TuneArgs),
     /// A recorded run (its trace) as one self-contained HTML page that animates it.
     Replay(commands::replay::ReplayArgs),
     /// Fault injection: kill or hang agents mid-run, compare with the no-fault baseline.

@@ -17,12 +17,14 @@ pub mod figures;
 pub mod instructions;
 pub mod latency;
 pub mod output;
+pub mod params;
 pub mod planner;
 pub mod progress;
 pub mod replay;
 pub mod report;
 pub mod semantic;
 pub mod supervisor;
+pub mod tune;
 
 /// Parse the command line, run the command, and end as CONTRACT.md says: 0 success, 2 bad
 /// input, 1 internal failure ([`output::ending`]).

@@ -256,6 +256,9 @@ pub struct RunReport {
     /// `--mavlink` runs: the links' counters and what the world did with the poses.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub mavlink: Option<serde_json::Value>,
+    /// `--params`: the parameter file the run used.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub params: Option<String>,
 }
 
 impl RunReport {
@@ -296,6 +299,7 @@ impl RunReport {
             agents_rejoined: o.world.as_ref().map(|w| w.agents_rejoined),
             orphan_processes: o.orphan_processes,
             mavlink: None,
+            params: None,
         }
     }
 }

@@ -69,11 +69,12 @@ impl Rounds {
     }
 }
 
-/// Run every job of `queue` on `jobs` threads, a step of `progress` each; the outcomes come
-/// back in queue order. The first failure (or panic) of an episode stops the others and is
+/// Run every job of `queue` on `jobs` threads, a step of `progress` each, variant `v` on
+/// `bases[v]` (the scenario with that variant's parameters); the outcomes come back in queue
+/// order. The first failure (or panic) of an episode stops the others and is
 /// returned with the variant, round and seed it happened in.
 pub fn run_queue(
-    base: &Scenario,
+    bases: &[Scenario],
     variants: &[Variant],
     queue: &[Job],
     jobs: usize,
@@ -90,7 +91,7 @@ pub fn run_queue(
             let i = next.fetch_add(1, Ordering::SeqCst);
             let Some(job) = queue.get(i).copied() else { break };
             let variant = &variants[job.variant];
-            match run_caught(base, variant, job, mode, out) {
+            match run_caught(&bases[job.variant], variant, job, mode, out) {
                 Ok(o) => {
                     *slots[i].lock().unwrap_or_else(|e| e.into_inner()) = Some(o);
                     progress.step(format!("{} round {}", variant.name, job.round));

@@ -49,6 +49,10 @@ pub struct BenchDoc<'a> {
     pub duration_s: f64,
     pub timing_metrics: Vec<&'static str>,
     pub wall_time_s: f64,
+    /// With `--params`: per variant, the parameter file it ran with (`null`: the scenario's
+    /// own values).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub params: Option<Ordered<Option<String>>>,
 }
 
 /// The keys of the timing metrics (the `timing_metrics` of the document).
@@ -262,6 +266,15 @@ pub fn write_markdown(path: &Path, doc: &serde_json::Value, out: &Path) -> Resul
         doc["jobs"],
         doc["wall_time_s"].as_f64().unwrap_or(0.0)
     ));
+    if let Some(params) = doc["params"].as_object() {
+        let used: Vec<String> = params
+            .iter()
+            .map(|(v, p)| {
+                format!("{v}: {}", p.as_str().map_or_else(|| "the scenario's values".to_owned(), |p| format!("`{p}`")))
+            })
+            .collect();
+        md.push_str(&format!("Parameters (`--params`): {}.\n\n", used.join("; ")));
+    }
     md.push_str(&format!("## Mean ± 95% confidence interval over {rounds} rounds\n\n"));
     md.push_str(&results_table(algos, &names));
     md.push_str("\nBold: the best mean of the row (not a significance test; compare the intervals).\n\n");
@@ -349,8 +362,10 @@ mod tests {
             duration_s: 40.0,
             timing_metrics: timing_keys(),
             wall_time_s: 0.0,
+            params: None,
         };
         let text = serde_json::to_string(&doc).unwrap();
+        assert!(!text.contains("params"), "no params key without --params: {text}");
         assert!(
             text.starts_with(
                 r#"{"rounds":2,"algorithms":{"zeta":{"b":{"mean":1.0,"ci95":0.0,"min":1.0,"max":1.0}},"alpha":"#

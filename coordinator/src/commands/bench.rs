@@ -15,6 +15,7 @@ use crate::bench::report::{self, BenchDoc};
 use crate::bench::sweep::{self, SweepPlan};
 use crate::bench::{Selection, Variant, radio_variants, select_variants};
 use crate::output::{OutputArgs, bad};
+use crate::params::ParamsArg;
 use crate::progress::Progress;
 
 /// `coordfield bench`.
@@ -47,6 +48,10 @@ pub struct BenchArgs {
     /// corner, the planner killed at 200 s), and as the scenario is.
     #[arg(long, conflicts_with_all = ["algorithms", "ablation", "report_only", "sweep"])]
     pub radio: bool,
+    /// Parameters laid over the scenario (a file written by `coordfield tune`): one file for
+    /// every algorithm, or a folder with `<algorithm>.toml` for those it has.
+    #[arg(long, value_name = "FILE|DIR")]
+    pub params: Option<PathBuf>,
     /// Output folder (default `out/bench-<timestamp>`).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -83,6 +88,30 @@ impl BenchArgs {
         }
         select_variants(self.algorithms.as_ref(), self.ablation, &available_algorithms())
     }
+
+    /// The scenario of each variant: `base` with its algorithm's `--params`, and the file
+    /// each one used (for the document).
+    fn bases(&self, base: &Scenario, variants: &[Variant]) -> Result<(Vec<Scenario>, Vec<Option<String>>)> {
+        let Some(path) = &self.params else {
+            return Ok((vec![base.clone(); variants.len()], vec![None; variants.len()]));
+        };
+        let params = ParamsArg::open(path)?;
+        let mut bases = Vec::with_capacity(variants.len());
+        let mut used = Vec::with_capacity(variants.len());
+        for v in variants {
+            match params.for_algorithm(v.algorithm)? {
+                Some(applied) => {
+                    bases.push(applied.apply(base)?);
+                    used.push(Some(applied.path.display().to_string()));
+                }
+                None => {
+                    bases.push(base.clone());
+                    used.push(None);
+                }
+            }
+        }
+        Ok((bases, used))
+    }
 }
 
 /// Run the bench, the sweep, or rebuild the page.
@@ -111,6 +140,7 @@ fn run_bench(args: &BenchArgs) -> Result<()> {
     rounds.check()?;
     let variants = args.variants()?;
     let base = args.scenario.load()?;
+    let (bases, params_used) = args.bases(&base, &variants)?;
     let jobs = match args.mode {
         Mode::Process => {
             if args.jobs.is_some_and(|j| j > 1) {
@@ -139,7 +169,7 @@ fn run_bench(args: &BenchArgs) -> Result<()> {
         out.display()
     );
     let progress = Progress::new(queue.len() as u64, "bench", !args.output.json);
-    let outcomes = run_queue(&base, &variants, &queue, jobs, args.mode, &out, &progress);
+    let outcomes = run_queue(&bases, &variants, &queue, jobs, args.mode, &out, &progress);
     progress.finish();
     let outcomes = outcomes?;
     let (values, rounds_csv) = report::collect(&variants, &queue, &outcomes);
@@ -155,6 +185,10 @@ fn run_bench(args: &BenchArgs) -> Result<()> {
         duration_s: base.duration_s,
         timing_metrics: report::timing_keys(),
         wall_time_s: started.elapsed().as_secs_f64(),
+        params: args
+            .params
+            .is_some()
+            .then(|| report::Ordered(variants.iter().map(|v| v.name.clone()).zip(params_used).collect())),
     };
     write_file(&out.join("bench.json"), serde_json::to_string_pretty(&doc)? + "\n")?;
     write_file(&out.join("rounds.csv"), rounds_csv)?;
@@ -207,11 +241,12 @@ fn run_sweep(args: &BenchArgs) -> Result<()> {
         for &scale in &args.sweep_arrivals {
             let mut base = ScenarioArgs { uavs: Some(n), ..args.scenario.clone() }.load()?;
             base.events = base.events.scaled(scale);
+            let (bases, _) = args.bases(&base, &variants)?;
             scenario_name.clone_from(&base.name);
             duration = base.duration_s;
             let queue = rounds.queue(variants.len());
             progress.note(&format!("coordfield: sweep cell {n} UAVs, arrivals ×{scale}: {} episodes", queue.len()));
-            let outcomes = run_queue(&base, &variants, &queue, jobs.min(queue.len()), Mode::Inproc, &out, &progress);
+            let outcomes = run_queue(&bases, &variants, &queue, jobs.min(queue.len()), Mode::Inproc, &out, &progress);
             let outcomes = outcomes.inspect_err(|_| progress.finish())?;
             let (cell, rows) = sweep::cell(n, scale, &variants, &queue, &outcomes, args.rounds);
             cells.push(cell);

@@ -17,6 +17,7 @@ pub mod parse;
 pub mod parse_bench;
 pub mod replay;
 pub mod run;
+pub mod tune;
 pub mod world;
 
 /// Run the parsed command.
@@ -27,6 +28,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Parse(args) => parse::run(args),
         Command::ParseBench(args) => parse_bench::run(args),
         Command::Bench(args) => bench::run(args),
+        Command::Tune(args) => tune::run(args),
         Command::Replay(args) => replay::run(args),
         Command::Chaos(args) => chaos::run(args),
         Command::Latency(args) => latency::run(args),

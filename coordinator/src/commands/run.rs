@@ -10,6 +10,7 @@ use crate::args::{AlgorithmArg, Mode, ScenarioArgs};
 use crate::commands::parse::BackendName;
 use crate::episode::{self, Outcome, ProcessOptions};
 use crate::output::{Out, OutputArgs, bad};
+use crate::params::ParamsArg;
 use crate::report::RunReport;
 
 /// `coordfield run`.
@@ -26,6 +27,10 @@ pub struct RunArgs {
     /// Tick on the wall clock instead of lockstep (process mode).
     #[arg(long)]
     pub realtime: bool,
+    /// Parameters laid over the scenario (a file written by `coordfield tune`, or a folder
+    /// with `<algorithm>.toml`).
+    #[arg(long, value_name = "FILE|DIR")]
+    pub params: Option<PathBuf>,
     /// Output folder (default `out/run-<timestamp>`).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -51,7 +56,7 @@ pub struct RunArgs {
 
 /// Run one episode and report on it.
 pub fn run(mut args: RunArgs) -> Result<()> {
-    let mut sc = scenario_of(&mut args)?;
+    let (mut sc, params) = scenario_of(&mut args)?;
     let out = super::output_folder(args.out.as_deref(), "run")?;
     let specs = crate::instructions::resolve_instructions(&mut sc, &args.instructions, args.backend)?;
     if !args.output.json {
@@ -67,6 +72,7 @@ pub fn run(mut args: RunArgs) -> Result<()> {
     }
     let mut outcome = episode_of(&args, &sc, specs, &out)?;
     let mut report = RunReport::new(&sc, args.mode, args.realtime, &outcome, &out);
+    report.params = params;
     if args.mavlink.mavlink.is_some() {
         report.mavlink = Some(mavlink_summary(&out));
     }
@@ -83,14 +89,22 @@ pub fn run(mut args: RunArgs) -> Result<()> {
     args.output.print(&report, |out| print_human(out, &report))
 }
 
-/// The scenario with the command line's algorithm, the options checked against each other
-/// (`--mavlink` switches to real time).
-fn scenario_of(args: &mut RunArgs) -> Result<Scenario> {
+/// The scenario with the command line's algorithm and `--params` (and the file used), the
+/// options checked against each other (`--mavlink` switches to real time).
+fn scenario_of(args: &mut RunArgs) -> Result<(Scenario, Option<String>)> {
     let algorithm = args.algorithm.available()?;
     if args.realtime && args.mode == Mode::Inproc {
         return Err(bad("--realtime needs --mode process"));
     }
     let mut sc = args.scenario.load()?;
+    let mut used = None;
+    if let Some(path) = &args.params {
+        let Some(applied) = ParamsArg::open(path)?.for_algorithm(algorithm)? else {
+            return Err(bad(format!("--params {} has no {}.toml", path.display(), algorithm.name())));
+        };
+        sc = applied.apply(&sc)?;
+        used = Some(applied.path.display().to_string());
+    }
     sc.algorithm = algorithm;
     if args.mavlink.mavlink.is_some() || args.mavlink.pose_source == uav_agent::mavlink::PoseSource::Mavlink {
         if args.mode == Mode::Inproc {
@@ -99,7 +113,7 @@ fn scenario_of(args: &mut RunArgs) -> Result<Scenario> {
         args.mavlink.validate(sc.n_uavs()).map_err(bad)?;
         args.realtime = true; // vehicles live in wall-clock time
     }
-    Ok(sc)
+    Ok((sc, used))
 }
 
 /// The episode in the layout of `--mode`.

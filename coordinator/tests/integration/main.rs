@@ -20,6 +20,7 @@ mod inproc;
 mod mavlink;
 mod openai;
 mod parse;
+mod tune;
 
 /// A `coordfield` command: the binary cargo built for this test run.
 fn coordfield() -> Command {
