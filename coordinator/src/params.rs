@@ -188,7 +188,8 @@ fn line_of(text: &str, path: &str) -> Option<usize> {
 
 /// Read and parse the parameter file at `path`: bad input naming the file otherwise.
 pub fn read(path: &Path) -> Result<Params> {
-    let text = std::fs::read_to_string(path).map_err(|e| bad(format!("cannot read params {}: {e}", path.display())))?;
+    let limit = citymap::scenario::MAX_SCENARIO_BYTES as u64;
+    let text = ipc_types::files::read_text_capped(path, "params", limit).map_err(|e| bad(e.to_string()))?;
     Params::parse(&text).map_err(|e| bad(format!("params {}: {e}", path.display())))
 }
 

@@ -1,26 +1,36 @@
 //! Progress bars on stderr for long work, by `indicatif`: the episodes of a bench or a
 //! sweep, and the simulated time of a real-time run. A bar is drawn only when stderr is a
-//! terminal and the command was not given `--json`; piped stderr (a CI log) and JSON
-//! consumers see none.
+//! terminal and the command was not given `--json`; piped stderr (a CI log) gets a line per
+//! tenth of the steps instead (`[40/400] coordfield round 39`), and JSON consumers nothing.
 
 use std::borrow::Cow;
 use std::io::IsTerminal;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
-/// A bar of steps on stderr, or nothing.
+/// A bar of steps on stderr, a line per tenth of them, or nothing.
 #[derive(Debug, Clone)]
-pub struct Progress(ProgressBar);
+pub struct Progress(ProgressBar, Option<Arc<Lines>>);
+
+/// The lines of a [`Progress`] on a stderr that is not a terminal.
+#[derive(Debug)]
+pub struct Lines {
+    total: u64,
+    done: AtomicU64,
+}
 
 impl Progress {
     /// A bar of `total` steps labelled `what`, drawn when `show` and stderr is a terminal.
     pub fn new(total: u64, what: &str, show: bool) -> Self {
-        if !(show && std::io::stderr().is_terminal()) {
+        if !show {
             return Self::hidden();
+        }
+        if !std::io::stderr().is_terminal() {
+            return Self(ProgressBar::hidden(), Some(Arc::new(Lines { total, done: AtomicU64::new(0) })));
         }
         let bar = ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::stderr());
         let style = ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {msg} ({elapsed}, ~{eta} left)")
@@ -28,23 +38,31 @@ impl Progress {
             .unwrap_or_else(|_| ProgressStyle::default_bar());
         bar.set_style(style);
         bar.set_prefix(what.to_owned());
-        Self(bar)
+        Self(bar, None)
     }
 
     /// A bar that draws nothing.
     pub fn hidden() -> Self {
-        Self(ProgressBar::hidden())
+        Self(ProgressBar::hidden(), None)
     }
 
     /// One step done; `msg` says which.
     pub fn step(&self, msg: impl Into<Cow<'static, str>>) {
+        if let Some(lines) = &self.1 {
+            let done = lines.done.fetch_add(1, Ordering::Relaxed) + 1;
+            let total = lines.total.max(1);
+            if done * 10 / total != (done - 1) * 10 / total || done == total {
+                crate::output::note(format_args!("[{done}/{total}] {}", msg.into()));
+            }
+            return;
+        }
         self.0.set_message(msg);
         self.0.inc(1);
     }
 
     /// A log line: above the bar when one is drawn, else on stderr as it would be without.
     pub fn note(&self, line: &str) {
-        if self.0.is_hidden() { eprintln!("{line}") } else { self.0.println(line) }
+        if self.0.is_hidden() { crate::output::note(line) } else { self.0.println(line) }
     }
 
     /// Take the bar off the terminal.
@@ -52,7 +70,7 @@ impl Progress {
         self.0.finish_and_clear();
     }
 
-    /// Is nothing drawn?
+    /// Is no bar drawn (lines may still be written)?
     pub fn is_hidden(&self) -> bool {
         self.0.is_hidden()
     }

@@ -12,8 +12,10 @@ use citymap::scenario::{Algorithm, Scenario};
 use super::write_file;
 use crate::args::{AlgorithmArg, Override, ScenarioArgs, available_algorithms};
 use crate::bench::Variant;
-use crate::bench::queue::{Job, run_queue};
-use crate::output::{OutputArgs, bad};
+use crate::bench::queue::{Job, MAX_JOBS, run_queue};
+use crate::interrupt::Interrupted;
+use crate::outdir::OutDir;
+use crate::output::{OutputArgs, bad, note};
 use crate::progress::Progress;
 use crate::report::Metrics;
 use crate::tune::record::{Search, Trial, seeds_text};
@@ -141,12 +143,12 @@ pub fn run(args: TuneArgs) -> Result<()> {
     if k == 0 || k > MAX_TRIALS {
         return Err(bad(format!("--trials must be 1 to {MAX_TRIALS}, got {k}")));
     }
-    if args.jobs == Some(0) {
-        return Err(bad("--jobs must be at least 1"));
+    if args.jobs.is_some_and(|j| j == 0 || j > MAX_JOBS) {
+        return Err(bad(format!("--jobs must be 1 to {MAX_JOBS}, got {}", args.jobs.unwrap_or(0))));
     }
     let seeds = &args.seeds.0;
     if let Some(s) = seeds.iter().find(|s| BENCHMARK_SEEDS.contains(s)) {
-        eprintln!("coordfield: warning: tuning seed {s} is one of the benchmark seeds 101-150 (DESIGN.md §6)");
+        note(format_args!("coordfield: warning: tuning seed {s} is one of the benchmark seeds 101-150 (DESIGN.md §6)"));
     }
     let base = args.scenario.load()?;
     let algorithms = match args.algorithm {
@@ -154,7 +156,7 @@ pub fn run(args: TuneArgs) -> Result<()> {
         Some(Which::One(a)) => vec![AlgorithmArg(a).available()?],
     };
     let plans = algorithms.iter().map(|a| plan_of(*a, &args, &base, k)).collect::<Result<Vec<_>>>()?;
-    let out = super::output_folder(args.out.as_deref(), "tune")?;
+    let out = OutDir::claim(args.out.as_deref(), "tune")?;
     write_file(&out.join("scenario.toml"), base.to_toml())?;
 
     // One variant per (algorithm, trial), one job per (seed, variant): the bench's queue.
@@ -176,7 +178,7 @@ pub fn run(args: TuneArgs) -> Result<()> {
     let jobs = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
     let jobs = jobs.min(queue.len()).max(1);
     let names: Vec<&str> = algorithms.iter().map(|a| a.name()).collect();
-    eprintln!(
+    note(format_args!(
         "coordfield: tune {} with K = {k} trials on seeds {} ({} episodes), {} UAVs, {} s, {jobs} jobs -> {}",
         names.join(", "),
         seeds_text(seeds),
@@ -184,11 +186,21 @@ pub fn run(args: TuneArgs) -> Result<()> {
         base.n_uavs(),
         base.duration_s,
         out.display()
-    );
+    ));
     let progress = Progress::new(queue.len() as u64, "tune", !args.output.json);
-    let outcomes = run_queue(&bases, &variants, &queue, jobs, crate::args::Mode::Inproc, &out, &progress);
+    let ran = run_queue(&bases, &variants, &queue, jobs, crate::args::Mode::Inproc, &out, &progress);
     progress.finish();
-    let outcomes = outcomes?;
+    let ran = ran?;
+    if ran.interrupted {
+        // Keep what finished, as the bench does: one row per episode.
+        let (done, outcomes) = ran.finished(&queue);
+        let (_, rows) = crate::bench::report::collect(&variants, &done, &outcomes);
+        let path = out.join("episodes.csv");
+        write_file(&path, rows)?;
+        let kept = format!("{} of {} episodes finished, kept in {}", done.len(), queue.len(), path.display());
+        return Err(anyhow::Error::new(Interrupted).context(kept));
+    }
+    let outcomes = ran.complete()?;
 
     let command = command_line();
     let mut summary = serde_json::Map::new();
