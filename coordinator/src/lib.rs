@@ -19,6 +19,7 @@ pub mod interrupt;
 pub mod latency;
 pub mod outdir;
 pub mod output;
+pub mod params;
 pub mod planner;
 pub mod progress;
 pub mod replay;
@@ -26,6 +27,7 @@ pub mod report;
 pub mod runs;
 pub mod semantic;
 pub mod supervisor;
+pub mod tune;
 
 /// Parse the command line, run the command, and end as CONTRACT.md says: 0 success, 2 bad
 /// input, 1 internal failure, 130 interrupted ([`output::ending`]). First the standard

@@ -187,23 +187,39 @@ fn ctrl_c_stops_an_inproc_run_with_exit_130_even_when_sigint_was_ignored() {
     assert!(!out.join("summary.json").exists(), "an interrupted run wrote a summary");
 }
 
-#[test]
-fn ctrl_c_stops_a_bench_and_keeps_the_episodes_that_finished() {
-    let out = tmp("int-bench");
-    let mut child =
-        spawn_ignoring_sigint("bench --rounds 400 --algorithms coordfield --uavs 3 --duration 20 --jobs 1", &out);
+/// `words` (400 episodes, a progress line per tenth on the piped stderr) interrupted with
+/// Ctrl-C once 40 are done: it must end with exit 130, saying where it kept the finished
+/// episodes; the file `kept` (one row per finished episode) is returned.
+fn interrupted_after_forty_of_400(words: &str, out: &Path, kept: &str) -> String {
+    let mut child = spawn_ignoring_sigint(words, out);
     let lines = stderr_lines(&mut child);
     let mut seen = Vec::new();
     wait_for_line(&lines, "[40/400]", &mut seen);
     sigint(&child);
-    let o = wait_patiently(child, "bench");
+    let o = wait_patiently(child, words);
     seen.extend(lines.try_iter());
     assert_eq!(o.status.code(), Some(130), "{seen:?}");
     assert!(seen.iter().any(|l| l.contains("interrupted") && l.contains("kept in")), "{seen:?}");
-    let rows = std::fs::read_to_string(out.join("rounds.csv")).expect("the finished episodes' rounds.csv");
+    let rows = std::fs::read_to_string(out.join(kept)).unwrap_or_else(|e| panic!("the finished episodes' {kept}: {e}"));
     let n = rows.lines().count() - 1;
-    assert!((40..400).contains(&n), "{n} rounds kept");
+    assert!((40..400).contains(&n), "{n} episodes kept");
+    rows
+}
+
+#[test]
+fn ctrl_c_stops_a_bench_and_keeps_the_episodes_that_finished() {
+    let out = tmp("int-bench");
+    let words = "bench --rounds 400 --algorithms coordfield --uavs 3 --duration 20 --jobs 1";
+    interrupted_after_forty_of_400(words, &out, "rounds.csv");
     assert!(!out.join("bench.json").exists(), "an interrupted bench wrote its document");
+}
+
+#[test]
+fn ctrl_c_stops_a_tune_keeps_the_episodes_that_finished_and_writes_no_tuned_file() {
+    let out = tmp("int-tune");
+    let words = "tune --algorithm hungarian --trials 50 --keys planner.replan_s --uavs 3 --duration 20 --jobs 1";
+    interrupted_after_forty_of_400(words, &out, "episodes.csv");
+    assert!(!out.join("hungarian.toml").exists(), "an interrupted search wrote a tuned file");
 }
 
 /// The `latency-peer` child of process `parent`, with its run id.

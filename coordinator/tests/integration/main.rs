@@ -22,6 +22,7 @@ mod leftovers;
 mod mavlink;
 mod openai;
 mod parse;
+mod tune;
 
 /// A `coordfield` command: the binary cargo built for this test run, or `$COORDFIELD_BIN`
 /// when set (to show that a test fails on an older build:
