@@ -135,12 +135,12 @@ mod tests {
     fn trial_zero_is_the_defaults_of_the_scenario() {
         let space = space_of(Algorithm::Coordfield)
             .into_iter()
-            .filter(|d| d.key == "field.k" || d.key == "field.sigma")
+            .filter(|d| d.key == "field.sigma" || d.key == "field.idle_spread_m")
             .collect::<Vec<_>>();
         let mut sc = Scenario::builtin();
-        sc.field.k = 3.25;
+        sc.field.sigma = 162.5;
         let defaults = defaults_of(&space, &sc).unwrap();
-        assert_eq!(defaults, [3.25, sc.field.sigma]);
+        assert_eq!(defaults, [162.5, sc.field.idle_spread_m]);
         let sut = trials(&space, &defaults, 4, 1);
         assert_eq!(sut[0], defaults);
         assert_eq!(params_of(&space, &sut[0]).apply(&sc).unwrap(), sc, "trial 0 leaves the scenario as it is");

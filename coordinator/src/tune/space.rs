@@ -78,20 +78,30 @@ const fn dim(key: &'static str, lo: f64, hi: f64, scale: Scale, what: &'static s
     Dim { key, lo, hi, scale, what }
 }
 
-/// CoordField: the coordination field (`[field]`, DESIGN.md §3).
-const FIELD: [Dim; 12] = [
-    dim("field.k", 0.5, 8.0, Scale::Log, "attraction strength of F_task (1/s)"),
-    dim("field.nu", 0.02, 0.5, Scale::Log, "viscosity ν (1/s)"),
-    dim("field.kappa", 5.0, 150.0, Scale::Log, "pressure coefficient κ (m²/s²)"),
+/// CoordField: the keys of the field that decide which task a UAV goes for (DESIGN.md §3).
+/// The rest of `[field]` (`k`, `nu`, `kappa`, `density_h`, `r0`, `gamma_gain`,
+/// `separation_m`, `slow_radius`, `commit_margin`, `replan_ticks`) is the **shared execution
+/// layer**: every allocator's UAVs fly with it (fluid step, vortices, separation, capture),
+/// so tuning it for one algorithm alone would tilt the comparison (DESIGN.md §6). It is
+/// not tuned for anyone: [`SHARED_EXECUTION`].
+const FIELD: [Dim; 3] = [
     dim("field.sigma", 75.0, 300.0, Scale::Linear, "influence radius σ of a point task (m)"),
-    dim("field.r0", 10.0, 80.0, Scale::Linear, "vortex influence radius (m)"),
-    dim("field.gamma_gain", 100.0, 1600.0, Scale::Log, "circulation gain of Γ (m²/s)"),
-    dim("field.density_h", 15.0, 100.0, Scale::Linear, "smoothing length of the UAV density (m)"),
     dim("field.idle_spread_m", 100.0, 400.0, Scale::Linear, "idle UAVs spread to this spacing (m)"),
     dim("field.patrol_cell_weight", 0.05, 0.6, Scale::Log, "a sweep cell's share of its area's urgency"),
-    dim("field.separation_m", 3.0, 20.0, Scale::Linear, "neighbours closer than this push apart (m)"),
-    dim("field.slow_radius", 10.0, 80.0, Scale::Linear, "distance at which a UAV slows for its target (m)"),
-    dim("field.commit_margin", 0.0, 0.5, Scale::Linear, "anti-dither commitment to the dominant attractor"),
+];
+
+/// The keys of the shared execution layer, fixed at their defaults for every algorithm.
+pub const SHARED_EXECUTION: [&str; 10] = [
+    "field.k",
+    "field.nu",
+    "field.kappa",
+    "field.density_h",
+    "field.r0",
+    "field.gamma_gain",
+    "field.separation_m",
+    "field.slow_radius",
+    "field.commit_margin",
+    "field.replan_ticks",
 ];
 
 /// Every centralized planner (A*, ACO, GWO, WOA, Hungarian): when and how far it plans.
@@ -222,6 +232,19 @@ mod tests {
         assert_eq!(default_in(&builtin, "field.nope"), None);
         assert!(is_declared("planner.horizon_s") && is_declared("lloyd.reach_share"));
         assert!(!is_declared("tasks.aging_per_s") && !is_declared("seed"));
+    }
+
+    #[test]
+    fn no_algorithm_tunes_the_shared_execution_layer() {
+        for a in Algorithm::ALL {
+            for d in space_of(a) {
+                assert!(!SHARED_EXECUTION.contains(&d.key), "{} tunes the shared {}", a.name(), d.key);
+            }
+        }
+        let builtin = Scenario::builtin();
+        for key in SHARED_EXECUTION {
+            assert!(default_in(&builtin, key).is_some(), "{key} is not a scenario key");
+        }
     }
 
     #[test]
