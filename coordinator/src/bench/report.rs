@@ -278,6 +278,9 @@ pub fn write_markdown(path: &Path, doc: &serde_json::Value, out: &Path) -> Resul
     md.push_str(&format!("## Mean ± 95% confidence interval over {rounds} rounds\n\n"));
     md.push_str(&results_table(algos, &names));
     md.push_str("\nBold: the best mean of the row (not a significance test; compare the intervals).\n\n");
+    if !ablation && let Some(paired) = paired_section(out, &names) {
+        md.push_str(&paired);
+    }
     let (dir, stem) = page_dir(path, "results")?;
     let png = out.join("bench.png");
     if png.is_file() {
@@ -287,6 +290,73 @@ pub fn write_markdown(path: &Path, doc: &serde_json::Value, out: &Path) -> Resul
         md.push_str(&format!("![CR, CE, UUR and Jain per algorithm with 95% CIs]({name})\n\n"));
     }
     finish_page(md, path, dir, &stem)
+}
+
+/// The metrics of the headline: CoordField minus each baseline, paired by seed.
+pub const PAIRED_KEYS: [&str; 5] =
+    ["completion_rate", "coverage_efficiency", "load_balance_cv", "utilization", "response_time_mean_s"];
+
+/// The paired differences CoordField − each other variant (the same seeds) with their 95%
+/// CIs, from the `rounds.csv` of `out`; `None` without CoordField or without the file.
+pub fn paired_section(out: &Path, names: &[&String]) -> Option<String> {
+    let text = std::fs::read_to_string(out.join("rounds.csv")).ok()?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next()?.split(',').collect();
+    let col = |k: &str| header.iter().position(|h| *h == k);
+    let (algo, seed) = (col("algorithm")?, col("seed")?);
+    // Per variant: seed → the row's values.
+    let mut rows: std::collections::BTreeMap<&str, std::collections::BTreeMap<u64, Vec<&str>>> = Default::default();
+    for line in lines {
+        let cells: Vec<&str> = line.split(',').collect();
+        let (Some(a), Some(s)) = (cells.get(algo), cells.get(seed).and_then(|s| s.parse::<u64>().ok())) else {
+            continue;
+        };
+        rows.entry(a).or_default().insert(s, cells.clone());
+    }
+    let reference = rows.get("coordfield")?;
+    let others: Vec<&String> = names.iter().copied().filter(|n| n.as_str() != "coordfield").collect();
+    if others.is_empty() {
+        return None;
+    }
+    let mut md = String::from(
+        "## Paired differences: CoordField minus each baseline\n\n\
+         Mean of the per-seed difference (the same seeds for both) ± its 95% confidence interval. \
+         **Bold**: the interval excludes 0. The last word says who is better on that metric.\n\n",
+    );
+    md.push_str("| baseline |");
+    for k in PAIRED_KEYS {
+        let label = if k == "load_balance_cv" { Some("TLB (CV)") } else { Metric::by_key(k).and_then(|m| m.short) };
+        md.push_str(&format!(" Δ {} |", label.unwrap_or(k)));
+    }
+    md.push_str("\n|---|");
+    md.push_str(&"---|".repeat(PAIRED_KEYS.len()));
+    md.push('\n');
+    for b in others {
+        let Some(theirs) = rows.get(b.as_str()) else { continue };
+        md.push_str(&format!("| {b} |"));
+        for k in PAIRED_KEYS {
+            let (Some(c), Some(metric)) = (col(k), Metric::by_key(k)) else { continue };
+            let value = |r: &Vec<&str>| r.get(c).and_then(|v| v.parse::<f64>().ok()).unwrap_or(f64::NAN);
+            let (a, o): (Vec<f64>, Vec<f64>) =
+                reference.iter().filter_map(|(s, r)| theirs.get(s).map(|t| (value(r), value(t)))).unzip();
+            let d = super::stats::paired(&a, &o);
+            let significant = d.ci95.is_finite() && d.mean.abs() > d.ci95;
+            let better = match (d.mean > 0.0, metric.better) {
+                _ if !significant => "tie",
+                (true, Better::Higher) | (false, Better::Lower) => "CoordField",
+                _ => b.as_str(),
+            };
+            let cell = format!("{:+.3} ± {:.3}", d.mean, d.ci95);
+            if significant {
+                md.push_str(&format!(" **{cell}** {better} |"));
+            } else {
+                md.push_str(&format!(" {cell} {better} |"));
+            }
+        }
+        md.push('\n');
+    }
+    md.push('\n');
+    Some(md)
 }
 
 /// The head of a Markdown table: the `first` columns, then one per variant of `names`.
