@@ -1,0 +1,38 @@
+#!/bin/sh
+# Regenerate the tuned parameter files and every page of docs/results/ (issue 14), one
+# command per artefact, each timed. Run from the repository root on an otherwise idle
+# machine: `sh scripts/results.sh` (about an hour on 2 cores). Steps can be run alone:
+# `sh scripts/results.sh tune|results|ablation|scaling|radio`.
+#
+# Tuning uses seeds 1-8 of the default scenario only; every page reports seeds 101-150
+# (fewer rounds where the page says so), disjoint from them, and scenarios nobody tuned on.
+set -eu
+B=target/release/coordfield
+K=${K:-8}
+cargo build --release -p coordinator
+step() { what=$1; shift; echo "== $what: $*" >&2; start=$(date +%s); "$@"; echo "== $what took $(( $(date +%s) - start )) s" >&2; }
+only=${1:-}
+
+if [ -z "$only" ] || [ "$only" = tune ]; then
+  step "tune (K=$K)" $B tune --algorithm all --trials "$K" --seeds 1-8 --out tuned
+fi
+if [ -z "$only" ] || [ "$only" = results ]; then
+  step "results default" $B bench --rounds 50 --seed-base 101 --algorithms all --params tuned \
+    --out out/results-default --markdown docs/results/RESULTS.md
+  for sc in dense-city surge lossy-radio small-fleet; do
+    step "results $sc" $B bench --rounds 50 --seed-base 101 --algorithms all --params tuned \
+      --scenario "scenarios/$sc.toml" --out "out/results-$sc" --markdown "docs/results/RESULTS-$sc.md"
+  done
+fi
+if [ -z "$only" ] || [ "$only" = ablation ]; then
+  step ablation $B bench --rounds 20 --seed-base 101 --ablation --algorithms coordfield --params tuned \
+    --out out/ablation --markdown docs/results/ABLATION.md
+fi
+if [ -z "$only" ] || [ "$only" = scaling ]; then
+  step scaling $B bench --sweep --sweep-uavs 10,20,50 --sweep-arrivals 1,3 --rounds 4 --seed-base 101 \
+    --algorithms all --params tuned --out out/scaling --markdown docs/results/SCALING.md
+fi
+if [ -z "$only" ] || [ "$only" = radio ]; then
+  step radio $B bench --radio --rounds 10 --seed-base 101 --params tuned --out out/radio \
+    --markdown docs/results/RADIO.md
+fi
