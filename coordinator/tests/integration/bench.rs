@@ -79,6 +79,11 @@ fn the_same_seeds_give_the_same_document_with_every_algorithm_and_metric() {
         let metrics = algs.get(a).and_then(Value::as_object).unwrap_or_else(|| panic!("algorithm {a} missing"));
         for m in metric_keys() {
             let s = metrics.get(m).and_then(Value::as_object).unwrap_or_else(|| panic!("{a}: metric {m} missing"));
+            if m == "distance_per_completed_task_m" && s["mean"].is_null() {
+                // No round completed a task: no value, the same in both documents (below).
+                assert!(s.values().all(Value::is_null), "{a}.{m}: {s:?}");
+                continue;
+            }
             for k in ["mean", "ci95", "min", "max"] {
                 let v =
                     s.get(k).and_then(Value::as_f64).unwrap_or_else(|| panic!("{a}.{m}.{k} is not a number: {s:?}"));

@@ -21,7 +21,7 @@ fn the_same_short_scenario_run_twice_in_process_gives_identical_summaries() {
     let again = episode(3);
     assert_eq!(sut.ticks, 300);
     assert!(sut.tasks_released > 0, "{sut:?}");
-    assert!(sut.distance_per_completed_task_m.is_some_and(|d| d > 0.0), "{sut:?}");
+    assert!(sut.coverage_efficiency > 0.0, "{sut:?}");
     assert_eq!(sut, again);
 }
 
