@@ -47,6 +47,12 @@ pub struct Scenario {
     pub algorithm: Algorithm,
     #[serde(default)]
     pub planner: PlannerParams,
+    /// The CBBA baseline's auction.
+    #[serde(default)]
+    pub cbba: CbbaParams,
+    /// The Lloyd baseline's Voronoi cells and density.
+    #[serde(default)]
+    pub lloyd: LloydParams,
     /// Timed natural-language instructions.
     #[serde(default, rename = "instruction")]
     pub instructions: Vec<Instruction>,
@@ -114,18 +120,38 @@ impl Algorithm {
     }
 }
 
-/// When the centralized planner re-plans.
+/// The centralized planners: when they re-plan, their shared cost (horizon, hysteresis) and
+/// each metaheuristic's search parameters. `docs/guide/allocators.md` gives each key's
+/// meaning and a sensible tuning range.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PlannerParams {
-    /// Re-plan at least this often (s), and whenever the set of live tasks changes.
+    /// Re-plan at least this often (s), and whenever the set of plan items (live tasks and
+    /// patrol sectors with open cells) changes.
     pub replan_s: f64,
-    /// Horizon (s) of the waiting cost: leaving task j unserved costs `w_j · horizon`.
+    /// Horizon (s) of the waiting cost: leaving item j unserved costs `w_j · horizon`.
     pub horizon_s: f64,
-    /// Sweep cells per extra UAV a patrol area may take (its capacity).
-    pub patrol_cells_per_uav: u32,
-    /// Most UAVs one patrol area may take.
-    pub patrol_max_uavs: u32,
+    /// Hysteresis: seconds of travel taken off the cost of a UAV's current assignment, so
+    /// that a marginally cheaper alternative does not pull it away.
+    pub keep_s: f64,
+    /// ACO: ants per iteration.
+    pub aco_ants: u32,
+    /// ACO: iterations.
+    pub aco_iterations: u32,
+    /// ACO: pheromone exponent α.
+    pub aco_alpha: f64,
+    /// ACO: heuristic exponent β.
+    pub aco_beta: f64,
+    /// ACO: evaporation rate ρ.
+    pub aco_rho: f64,
+    /// GWO: pack size.
+    pub gwo_wolves: u32,
+    /// GWO: iterations.
+    pub gwo_iterations: u32,
+    /// WOA: pod size.
+    pub woa_whales: u32,
+    /// WOA: iterations.
+    pub woa_iterations: u32,
     /// Fault injection: the planner dies at this sim time (s) without a word; the UAVs keep
     /// their last assignment (`coordfield chaos --kill-planner-at`).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -134,7 +160,67 @@ pub struct PlannerParams {
 
 impl Default for PlannerParams {
     fn default() -> Self {
-        Self { replan_s: 5.0, horizon_s: 300.0, patrol_cells_per_uav: 12, patrol_max_uavs: 3, kill_at_s: None }
+        Self {
+            replan_s: 5.0,
+            horizon_s: 300.0,
+            keep_s: 15.0,
+            aco_ants: 20,
+            aco_iterations: 30,
+            aco_alpha: 1.0,
+            aco_beta: 2.0,
+            aco_rho: 0.1,
+            gwo_wolves: 20,
+            gwo_iterations: 40,
+            woa_whales: 20,
+            woa_iterations: 40,
+            kill_at_s: None,
+        }
+    }
+}
+
+/// The CBBA baseline's auction (Choi, Brunet & How 2009).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CbbaParams {
+    /// Most plan items (tasks, patrol sectors) in one agent's bundle.
+    pub bundle_len: u32,
+    /// Score discount λ per second of arrival time along the bundle's path.
+    pub discount_per_s: f64,
+}
+
+impl Default for CbbaParams {
+    fn default() -> Self {
+        Self { bundle_len: 3, discount_per_s: 0.98 }
+    }
+}
+
+/// The Lloyd baseline's Voronoi cells and density (Cortés et al. 2004).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LloydParams {
+    /// A UAV's Voronoi cell reaches this share of the radio range, clamped to
+    /// [`LloydParams::REACH_MIN_M`]..[`LloydParams::REACH_MAX_M`].
+    pub reach_share: f64,
+    /// σ (m) of a point task's density source, and the least σ of a patrol area's (half its
+    /// radius otherwise).
+    pub point_sigma_m: f64,
+}
+
+impl LloydParams {
+    /// Shortest reach of a Voronoi cell (m).
+    pub const REACH_MIN_M: f64 = 50.0;
+    /// Longest reach of a Voronoi cell (m).
+    pub const REACH_MAX_M: f64 = 200.0;
+
+    /// How far a cell reaches with a radio range of `comm_radius_m`.
+    pub fn reach_m(&self, comm_radius_m: f64) -> f64 {
+        (comm_radius_m * self.reach_share).clamp(Self::REACH_MIN_M, Self::REACH_MAX_M)
+    }
+}
+
+impl Default for LloydParams {
+    fn default() -> Self {
+        Self { reach_share: 0.4, point_sigma_m: 50.0 }
     }
 }
 
@@ -626,7 +712,23 @@ impl Checker<'_> {
     fn weight(&self, key: &str, v: f64) -> Result<(), ScenarioError> {
         if v > 0.0 && v <= 1.0 { Ok(()) } else { self.bad(key, format!("must be within (0, 1], got {v}")) }
     }
+
+    /// A number in `[lo, hi]`.
+    fn within(&self, key: &str, v: f64, lo: f64, hi: f64) -> Result<(), ScenarioError> {
+        if (lo..=hi).contains(&v) { Ok(()) } else { self.bad(key, format!("must be within [{lo}, {hi}], got {v}")) }
+    }
+
+    /// A count in `lo..=hi`.
+    fn count(&self, key: &str, v: u32, lo: u32, hi: u32) -> Result<(), ScenarioError> {
+        if (lo..=hi).contains(&v) { Ok(()) } else { self.bad(key, format!("must be within {lo}..={hi}, got {v}")) }
+    }
 }
+
+/// Most ants, wolves, whales or iterations of one metaheuristic search.
+pub const MAX_SEARCH_SIZE: u32 = 1000;
+
+/// Most items in one CBBA bundle (the bundle and the winning bids share a state's claims).
+pub const MAX_BUNDLE_LEN: u32 = 16;
 
 impl Scenario {
     /// The built-in default.
@@ -833,8 +935,36 @@ impl Scenario {
         check.positive("deadline_ms", self.lockstep.deadline_ms)?;
         check.positive("replan_s", self.planner.replan_s)?;
         check.positive("horizon_s", self.planner.horizon_s)?;
-        if self.planner.patrol_cells_per_uav == 0 || self.planner.patrol_max_uavs == 0 {
-            return check.bad("patrol_cells_per_uav", "planner capacities must be at least 1".into());
+        self.validate_allocators(check)
+    }
+
+    /// The allocators' tunable parameters: `[planner]` (hysteresis, the metaheuristics),
+    /// `[cbba]`, `[lloyd]`. The limits are what the code can run, wider than the tuning
+    /// ranges of `docs/guide/allocators.md`.
+    fn validate_allocators(&self, check: &Checker<'_>) -> Result<(), ScenarioError> {
+        let p = &self.planner;
+        check.within("keep_s", p.keep_s, 0.0, 3600.0)?;
+        for (k, v) in [
+            ("aco_ants", p.aco_ants),
+            ("aco_iterations", p.aco_iterations),
+            ("gwo_wolves", p.gwo_wolves),
+            ("gwo_iterations", p.gwo_iterations),
+            ("woa_whales", p.woa_whales),
+            ("woa_iterations", p.woa_iterations),
+        ] {
+            check.count(k, v, 1, MAX_SEARCH_SIZE)?;
+        }
+        check.within("aco_alpha", p.aco_alpha, 0.0, 10.0)?;
+        check.within("aco_beta", p.aco_beta, 0.0, 10.0)?;
+        check.weight("aco_rho", p.aco_rho)?;
+        check.count("bundle_len", self.cbba.bundle_len, 1, MAX_BUNDLE_LEN)?;
+        check.weight("discount_per_s", self.cbba.discount_per_s)?;
+        if !(self.lloyd.reach_share > 0.0 && self.lloyd.reach_share <= 10.0) {
+            return check.bad("reach_share", format!("must be within (0, 10], got {}", self.lloyd.reach_share));
+        }
+        if !(self.lloyd.point_sigma_m > 0.0 && self.lloyd.point_sigma_m <= 10_000.0) {
+            return check
+                .bad("point_sigma_m", format!("must be within (0, 10000] m, got {}", self.lloyd.point_sigma_m));
         }
         Ok(())
     }
@@ -992,6 +1122,62 @@ mod tests {
         // Its instructions are text for the semantic parser; none pins its tasks.
         assert!(sut.instructions.iter().all(|i| !i.text.is_empty() && i.tasks.is_empty()));
         assert!(sut.instructions.iter().any(|i| i.repeat_every_s.is_some()));
+    }
+
+    #[test]
+    fn the_allocators_parameters_parse_as_scenario_keys_with_todays_defaults() {
+        let sut = Scenario::builtin();
+        assert_eq!(sut.planner, PlannerParams::default());
+        assert_eq!((sut.planner.keep_s, sut.planner.aco_ants, sut.planner.gwo_iterations), (15.0, 20, 40));
+        assert_eq!((sut.cbba.bundle_len, sut.cbba.discount_per_s), (3, 0.98));
+        assert_eq!(sut.lloyd.reach_m(400.0), 160.0);
+        let text = format!(
+            "{DEFAULT_SCENARIO}\n[planner]\nkeep_s = 30.0\naco_ants = 7\naco_iterations = 9\naco_alpha = 1.5\n\
+             aco_beta = 3.0\naco_rho = 0.2\ngwo_wolves = 11\ngwo_iterations = 12\nwoa_whales = 13\n\
+             woa_iterations = 14\n[cbba]\nbundle_len = 5\ndiscount_per_s = 0.95\n[lloyd]\nreach_share = 0.1\n\
+             point_sigma_m = 80.0\n"
+        );
+        let sut = Scenario::parse(&text).expect("tuned keys");
+        let p = sut.planner;
+        assert_eq!(
+            (p.keep_s, p.aco_ants, p.aco_iterations, p.aco_alpha, p.aco_beta, p.aco_rho),
+            (30.0, 7, 9, 1.5, 3.0, 0.2)
+        );
+        assert_eq!((p.gwo_wolves, p.gwo_iterations, p.woa_whales, p.woa_iterations), (11, 12, 13, 14));
+        assert_eq!(sut.cbba, CbbaParams { bundle_len: 5, discount_per_s: 0.95 });
+        assert_eq!(sut.lloyd, LloydParams { reach_share: 0.1, point_sigma_m: 80.0 });
+        // The reach keeps today's clamp.
+        assert_eq!(sut.lloyd.reach_m(400.0), 50.0);
+        assert_eq!(Scenario::parse(&sut.to_toml()).expect("round trip"), sut);
+    }
+
+    #[test]
+    fn an_allocator_parameter_out_of_its_range_is_refused_with_its_key() {
+        for (section, line, key) in [
+            ("planner", "keep_s = -1.0", "keep_s"),
+            ("planner", "aco_ants = 0", "aco_ants"),
+            ("planner", "aco_iterations = 100000", "aco_iterations"),
+            ("planner", "aco_alpha = 11.0", "aco_alpha"),
+            ("planner", "aco_beta = -0.5", "aco_beta"),
+            ("planner", "aco_rho = 0.0", "aco_rho"),
+            ("planner", "gwo_wolves = 0", "gwo_wolves"),
+            ("planner", "gwo_iterations = 0", "gwo_iterations"),
+            ("planner", "woa_whales = 1001", "woa_whales"),
+            ("planner", "woa_iterations = 0", "woa_iterations"),
+            ("cbba", "bundle_len = 0", "bundle_len"),
+            ("cbba", "bundle_len = 17", "bundle_len"),
+            ("cbba", "discount_per_s = 1.5", "discount_per_s"),
+            ("cbba", "discount_per_s = 0.0", "discount_per_s"),
+            ("lloyd", "reach_share = 0.0", "reach_share"),
+            ("lloyd", "point_sigma_m = -3.0", "point_sigma_m"),
+        ] {
+            let text = format!("{DEFAULT_SCENARIO}\n[{section}]\n{line}\n");
+            let err = Scenario::parse(&text).expect_err(line).to_string();
+            assert!(err.contains(&format!("`{key}`")) && err.contains("must be within"), "{line}: {err}");
+            assert!(err.contains("line"), "{line}: {err}");
+        }
+        let gone = format!("{DEFAULT_SCENARIO}\n[planner]\npatrol_max_uavs = 3\n");
+        assert!(Scenario::parse(&gone).is_err(), "the old capacity keys are gone");
     }
 
     #[test]

@@ -96,8 +96,8 @@ fn geodesic_distance_field(bencher: divan::Bencher) {
 fn centralized_replan(bencher: divan::Bencher, name: &str) {
     let (sc, env, msg, _prev, _agents, station) = episode_at(200.0);
     let algorithm = Algorithm::from_name(name).expect("algorithm");
-    let Some(mut alloc) = allocator_for(algorithm) else { return };
-    let mut planner = Planner::new(&sc, Arc::clone(&env.city), allocator_for(algorithm).expect("alloc"));
+    let Some(mut alloc) = allocator_for(algorithm, &sc.planner) else { return };
+    let mut planner = Planner::new(&sc, Arc::clone(&env.city), allocator_for(algorithm, &sc.planner).expect("alloc"));
     let problem = planner.problem(&msg, &station);
     bencher.bench_local(|| divan::black_box(alloc.assign(&problem)));
 }

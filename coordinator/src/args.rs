@@ -155,7 +155,10 @@ impl ValueEnum for AlgorithmArg {
 
 /// Algorithms this build can run (a centralized one needs its allocator in `planner`).
 pub fn available_algorithms() -> Vec<Algorithm> {
-    Algorithm::ALL.into_iter().filter(|a| !a.is_centralized() || crate::planner::allocator_for(*a).is_some()).collect()
+    Algorithm::ALL
+        .into_iter()
+        .filter(|a| !a.is_centralized() || crate::planner::allocator_for(*a, &Default::default()).is_some())
+        .collect()
 }
 
 /// How the processes of an episode are laid out.

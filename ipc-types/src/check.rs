@@ -1,7 +1,7 @@
 //! Checks of what arrives from another process that need nothing but the wire layout: every
 //! reader of agent states (agents and the world) applies the same rules.
 
-use crate::{AgentState, PROTOCOL_VERSION};
+use crate::{AgentState, AssignmentMsg, MAX_UAVS, PROTOCOL_VERSION, sector};
 
 /// Why a message from another process was rejected.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -51,4 +51,40 @@ pub fn check_board_state(board: u32, s: &AgentState, n_uavs: usize) -> Result<()
         return Err(WireError::Impostor { id: s.id });
     }
     Ok(())
+}
+
+/// A plan from the ground station checked (version, number of entries, sector codes); the
+/// planner's hello (`plan_tick = u64::MAX`) passes too.
+pub fn check_assignment(a: &AssignmentMsg) -> Result<(), WireError> {
+    if a.version != PROTOCOL_VERSION {
+        return Err(WireError::Version { got: a.version });
+    }
+    if a.n_uavs as usize > MAX_UAVS {
+        return Err(WireError::OutOfRange { field: "n_uavs", value: f64::from(a.n_uavs) });
+    }
+    if let Some(bad) = a.sector_of[..a.n_uavs as usize].iter().find(|s| !sector::is_valid(**s)) {
+        return Err(WireError::BadCode { field: "sector", code: *bad });
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_assignment_with_a_sector_code_outside_the_grid_is_rejected() {
+        let mut sut = AssignmentMsg { n_uavs: 3, ..AssignmentMsg::EMPTY };
+        sut.sector_of[1] = 15;
+        assert_eq!(check_assignment(&sut), Ok(()));
+        sut.sector_of[2] = 16;
+        assert_eq!(check_assignment(&sut), Err(WireError::BadCode { field: "sector", code: 16 }));
+        // Entries beyond n_uavs are not read.
+        let beyond = AssignmentMsg { n_uavs: 2, ..sut };
+        assert_eq!(check_assignment(&beyond), Ok(()));
+        let old = AssignmentMsg { version: PROTOCOL_VERSION - 1, ..AssignmentMsg::EMPTY };
+        assert_eq!(check_assignment(&old), Err(WireError::Version { got: PROTOCOL_VERSION - 1 }));
+        let many = AssignmentMsg { n_uavs: MAX_UAVS as u32 + 1, ..AssignmentMsg::EMPTY };
+        assert!(matches!(check_assignment(&many), Err(WireError::OutOfRange { field: "n_uavs", .. })));
+    }
 }

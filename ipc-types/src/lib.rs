@@ -22,8 +22,11 @@ pub mod check;
 /// progress, no swept cells, a service-independent urgency), [`TickMsg::sightings`] carry
 /// each UAV's own sensing, [`AgentState`] carries mergeable belief summaries
 /// ([`SweepBelief`], [`ServiceBelief`]), [`UavPose`] the battery charge, and the ground
-/// station's view goes to the planner alone ([`StationMsg`]).
-pub const PROTOCOL_VERSION: u32 = 5;
+/// station's view goes to the planner alone ([`StationMsg`]); 6: one patrol problem for every
+/// allocator: patrol areas are allocated by [`sector`] (2 × 2 blocks of sweep cells), so
+/// [`AssignmentMsg::sector_of`] names each UAV's sector and [`Claim::sector`] the sector a
+/// CBBA bid is for.
+pub const PROTOCOL_VERSION: u32 = 6;
 
 /// The keys of a UAV's state blackboard (`state/<id>/<board>`): a ring of state slots written
 /// in turn by tick (`tick mod slots`), the ring's size, and the newest tick written. With a
@@ -83,6 +86,45 @@ pub const PATROL_GRID: usize = 8;
 pub const PATROL_CELLS: usize = PATROL_GRID * PATROL_GRID;
 /// "No id" in any `u32` id field.
 pub const NONE_ID: u32 = u32::MAX;
+
+/// The sectors of a patrol area: the 8 × 8 sweep grid cut into 4 × 4 blocks of 2 × 2 cells.
+/// Sector `s` is block `(s mod 4, s div 4)`; its cells are the area's cells in that block.
+/// The allocators (the planner, CBBA) hand out a patrol area sector by sector, so a sector
+/// index on the wire ([`AssignmentMsg::sector_of`], [`Claim::sector`]) means these cells.
+pub mod sector {
+    use super::PATROL_GRID;
+
+    /// Sweep cells per side of one sector.
+    pub const SIDE: usize = 2;
+    /// Sectors per side of the grid.
+    pub const PER_SIDE: usize = PATROL_GRID / SIDE;
+    /// Sectors of one area (some may hold no cell of it).
+    pub const COUNT: usize = PER_SIDE * PER_SIDE;
+    /// "The whole task": a point task, or a patrol area without a sector.
+    pub const NONE: u8 = u8::MAX;
+
+    /// The cell bits (`iy · PATROL_GRID + ix`) of sector `s`; 0 for an index out of range
+    /// (and for [`NONE`]).
+    pub const fn cells(s: u8) -> u64 {
+        let s = s as usize;
+        if s >= COUNT {
+            return 0;
+        }
+        let (bx, by) = (s % PER_SIDE, s / PER_SIDE);
+        let row = 0b11u64 << (bx * SIDE);
+        (row << (by * SIDE * PATROL_GRID)) | (row << ((by * SIDE + 1) * PATROL_GRID))
+    }
+
+    /// Is `s` a code the wire may carry (a sector or [`NONE`])?
+    pub const fn is_valid(s: u8) -> bool {
+        (s as usize) < COUNT || s == NONE
+    }
+
+    /// The sectors holding at least one cell of `cells`, in index order, with those cells.
+    pub fn split(cells: u64) -> impl Iterator<Item = (u8, u64)> {
+        (0..COUNT as u8).map(move |s| (s, cells & self::cells(s))).filter(|(_, c)| *c != 0)
+    }
+}
 
 /// UAV types (`UavPose::kind`, `AgentState::kind`).
 pub mod uav_kind {
@@ -329,12 +371,15 @@ pub struct Claim {
     pub dist: f64,
     /// 1 when the holder is serving the task (within its service radius).
     pub serving: u8,
-    pub _pad: [u8; 7],
+    /// The [`sector`] of a patrol task the claim is for ([`sector::NONE`]: the whole task).
+    pub sector: u8,
+    pub _pad: [u8; 6],
 }
 
 impl Claim {
     /// An unused slot.
-    pub const EMPTY: Self = Self { task: NONE_ID, holder: NONE_ID, tick: 0, dist: 0.0, serving: 0, _pad: [0; 7] };
+    pub const EMPTY: Self =
+        Self { task: NONE_ID, holder: NONE_ID, tick: 0, dist: 0.0, serving: 0, sector: sector::NONE, _pad: [0; 6] };
 }
 
 /// Most patrol-sweep summaries one state relays.
@@ -531,9 +576,10 @@ impl AgentCommand {
     }
 }
 
-/// A centralized baseline's plan: the task each UAV is to serve. Coordinator → agents and
-/// world. Only the centralized baselines use it; in `coordfield` mode nothing is published
-/// here.
+/// A centralized baseline's plan: the task each UAV is to serve and, for a patrol area, the
+/// sector of it. Coordinator → agents and world. Only the centralized baselines use it; in
+/// `coordfield` mode nothing is published here. Readers check it with
+/// [`check::check_assignment`].
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
 #[type_name("coordfield::AssignmentMsg")]
@@ -547,12 +593,20 @@ pub struct AssignmentMsg {
     pub compute_ns: u64,
     /// Task id per UAV ([`NONE_ID`] = no task).
     pub task_of: [u32; MAX_UAVS],
+    /// Sector per UAV of its patrol task ([`sector`]; [`sector::NONE`] = the whole task).
+    pub sector_of: [u8; MAX_UAVS],
 }
 
 impl AssignmentMsg {
     /// No assignment for anyone.
-    pub const EMPTY: Self =
-        Self { version: PROTOCOL_VERSION, n_uavs: 0, plan_tick: 0, compute_ns: 0, task_of: [NONE_ID; MAX_UAVS] };
+    pub const EMPTY: Self = Self {
+        version: PROTOCOL_VERSION,
+        n_uavs: 0,
+        plan_tick: 0,
+        compute_ns: 0,
+        task_of: [NONE_ID; MAX_UAVS],
+        sector_of: [sector::NONE; MAX_UAVS],
+    };
 }
 
 /// The service state of one live task as a centralized baseline's ground station sees it.
@@ -754,6 +808,25 @@ mod tests {
         assert!(big.agent_publishers > 200);
         assert!(big.max_nodes > big.agent_publishers);
         assert!(small.board_readers > 20);
+    }
+
+    #[test]
+    fn the_sectors_tile_the_sweep_grid_in_two_by_two_blocks() {
+        let mut all = 0u64;
+        for s in 0..sector::COUNT as u8 {
+            let sut = sector::cells(s);
+            assert_eq!(sut.count_ones(), 4, "sector {s}");
+            assert_eq!(all & sut, 0, "sector {s} overlaps another");
+            all |= sut;
+        }
+        assert_eq!(all, u64::MAX);
+        // Sector 5 is block (1, 1): cells (2..4, 2..4).
+        let five = [(2, 2), (3, 2), (2, 3), (3, 3)].iter().fold(0u64, |m, (x, y)| m | 1 << (y * PATROL_GRID + x));
+        assert_eq!(sector::cells(5), five);
+        assert_eq!(sector::cells(sector::NONE), 0);
+        assert!(sector::is_valid(15) && sector::is_valid(sector::NONE) && !sector::is_valid(16));
+        let split: Vec<(u8, u64)> = sector::split(1 | 1 << 9 | 1 << 63).collect();
+        assert_eq!(split, vec![(0, 1 | 1 << 9), (15, 1 << 63)]);
     }
 
     #[test]

@@ -16,7 +16,7 @@ use std::collections::VecDeque;
 
 use citymap::rng::hash_unit;
 use citymap::scenario::RadioParams;
-use ipc_types::NONE_ID;
+use ipc_types::{NONE_ID, sector};
 
 /// The sender id the ground station uses in the packet-loss hash (no UAV has it).
 pub const STATION_SENDER: u64 = u64::MAX;
@@ -26,25 +26,44 @@ pub fn heard_tick(tick: u64, radio: &RadioParams) -> Option<u64> {
     tick.checked_sub(1 + u64::from(radio.latency_ticks))
 }
 
+/// One UAV's assignment: a task and, for a patrol area, the sector of it to sweep first.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Assigned {
+    /// The task's id ([`NONE_ID`]: none).
+    pub task: u32,
+    /// Its [`sector`] ([`sector::NONE`]: the whole task).
+    pub sector: u8,
+}
+
+impl Assigned {
+    /// No assignment.
+    pub const NONE: Self = Self { task: NONE_ID, sector: sector::NONE };
+
+    /// The whole of task `task`.
+    pub const fn whole(task: u32) -> Self {
+        Self { task, sector: sector::NONE }
+    }
+}
+
 /// One UAV's receiver of the ground station's assignments.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Downlink {
-    /// Plans offered but not yet due: (plan tick, this UAV's task), oldest first.
-    pending: VecDeque<(u64, u32)>,
+    /// Plans offered but not yet due: (plan tick, this UAV's assignment), oldest first.
+    pending: VecDeque<(u64, Assigned)>,
     /// The assignment in force.
-    current: u32,
+    current: Assigned,
 }
 
 impl Default for Downlink {
     fn default() -> Self {
-        Self { pending: VecDeque::new(), current: NONE_ID }
+        Self { pending: VecDeque::new(), current: Assigned::NONE }
     }
 }
 
 impl Downlink {
     /// The plan made from tick `plan_tick` gives this UAV `task` (plans come in tick order;
     /// one older than the newest offered is ignored).
-    pub fn offer(&mut self, plan_tick: u64, task: u32) {
+    pub fn offer(&mut self, plan_tick: u64, task: Assigned) {
         if self.pending.back().is_none_or(|(t, _)| plan_tick > *t) {
             self.pending.push_back((plan_tick, task));
         }
@@ -53,7 +72,7 @@ impl Downlink {
     /// The assignment in force at `tick` for UAV `id` at `pos`: the newest plan that is due
     /// (`plan tick + 1 + assignment_latency_ticks ≤ tick`), if the station reaches the UAV and
     /// the message is not lost this tick; else the last one received.
-    pub fn receive(&mut self, tick: u64, id: u32, pos: [f64; 2], radio: &RadioParams, seed: u64) -> u32 {
+    pub fn receive(&mut self, tick: u64, id: u32, pos: [f64; 2], radio: &RadioParams, seed: u64) -> Assigned {
         let lag = 1 + u64::from(radio.assignment_latency_ticks);
         let mut due = None;
         while let Some(&(t, task)) = self.pending.front() {
@@ -80,7 +99,7 @@ impl Downlink {
     }
 
     /// The assignment in force.
-    pub fn current(&self) -> u32 {
+    pub fn current(&self) -> Assigned {
         self.current
     }
 }
@@ -103,8 +122,9 @@ mod tests {
         let mut sut = Downlink::default();
         let r = radio(0, 1000.0, 0.0);
         for k in 0..5 {
-            sut.offer(k, 10 + k as u32);
-            assert_eq!(sut.receive(k, 0, [500.0, 500.0], &r, 1), if k == 0 { NONE_ID } else { 10 + k as u32 - 1 });
+            sut.offer(k, Assigned { task: 10 + k as u32, sector: k as u8 });
+            let want = if k == 0 { Assigned::NONE } else { Assigned { task: 10 + k as u32 - 1, sector: k as u8 - 1 } };
+            assert_eq!(sut.receive(k, 0, [500.0, 500.0], &r, 1), want);
         }
     }
 
@@ -113,8 +133,8 @@ mod tests {
         let mut sut = Downlink::default();
         let r = radio(5, 1000.0, 0.0);
         for k in 0..20u64 {
-            sut.offer(k, 100 + k as u32);
-            let got = sut.receive(k, 0, [500.0, 500.0], &r, 1);
+            sut.offer(k, Assigned::whole(100 + k as u32));
+            let got = sut.receive(k, 0, [500.0, 500.0], &r, 1).task;
             let want = k.checked_sub(6).map_or(NONE_ID, |j| 100 + j as u32);
             assert_eq!(got, want, "tick {k}");
         }
@@ -124,12 +144,12 @@ mod tests {
     fn out_of_the_stations_range_a_uav_keeps_its_last_assignment() {
         let mut sut = Downlink::default();
         let r = radio(0, 600.0, 0.0);
-        sut.offer(0, 7);
-        assert_eq!(sut.receive(1, 0, [100.0, 100.0], &r, 1), 7);
-        sut.offer(1, 8);
-        sut.offer(2, 9);
-        assert_eq!(sut.receive(3, 0, [1000.0, 1000.0], &r, 1), 7, "707 m from the station: unheard");
-        assert_eq!(sut.receive(4, 0, [500.0, 500.0], &r, 1), 9, "back in range: the newest due plan");
+        sut.offer(0, Assigned::whole(7));
+        assert_eq!(sut.receive(1, 0, [100.0, 100.0], &r, 1).task, 7);
+        sut.offer(1, Assigned::whole(8));
+        sut.offer(2, Assigned::whole(9));
+        assert_eq!(sut.receive(3, 0, [1000.0, 1000.0], &r, 1).task, 7, "707 m from the station: unheard");
+        assert_eq!(sut.receive(4, 0, [500.0, 500.0], &r, 1).task, 9, "back in range: the newest due plan");
     }
 
     #[test]
@@ -139,8 +159,8 @@ mod tests {
             let mut sut = Downlink::default();
             let mut missed = 0;
             for k in 1..=2000u64 {
-                sut.offer(k - 1, k as u32);
-                if sut.receive(k, 3, [500.0, 500.0], &r, seed) != k as u32 {
+                sut.offer(k - 1, Assigned::whole(k as u32));
+                if sut.receive(k, 3, [500.0, 500.0], &r, seed).task != k as u32 {
                     missed += 1;
                 }
             }

@@ -466,13 +466,19 @@ impl<'a> Shell<'a> {
     /// The task the planner assigned this UAV for `tick` (centralized baselines; `None`
     /// otherwise): every plan received goes into the downlink, which applies the radio (the
     /// station's range and latency, packet loss) and otherwise keeps the last assignment.
-    fn assignment(&mut self, tick: u64, me: &UavPose) -> Option<u32> {
+    fn assignment(&mut self, tick: u64, me: &UavPose) -> Option<crate::radio::Assigned> {
         let sub = self.ports.assign_sub.as_ref()?;
         let id = self.args.id as usize;
         while let Ok(Some(a)) = sub.receive() {
-            // plan_tick = u64::MAX is the planner's hello.
-            if a.version == PROTOCOL_VERSION && a.plan_tick != u64::MAX {
-                self.downlink.offer(a.plan_tick, a.task_of.get(id).copied().unwrap_or(ipc_types::NONE_ID));
+            // plan_tick = u64::MAX is the planner's hello; a plan that fails the checks (another
+            // version, a sector code outside the grid) is dropped.
+            if ipc_types::check::check_assignment(&a).is_ok() && a.plan_tick != u64::MAX {
+                let mine = if id < a.n_uavs as usize {
+                    crate::radio::Assigned { task: a.task_of[id], sector: a.sector_of[id] }
+                } else {
+                    crate::radio::Assigned::NONE
+                };
+                self.downlink.offer(a.plan_tick, mine);
             }
         }
         let sc = &self.scenario;

@@ -195,8 +195,8 @@ impl<'e> Inproc<'e> {
         if outcome.replanned {
             self.plan_ms.push(p0.elapsed().as_secs_f64() * 1e3);
         }
-        for (d, task) in self.downlinks.iter_mut().zip(&outcome.task_of) {
-            d.offer(self.msg.tick, *task);
+        for ((d, task), sector) in self.downlinks.iter_mut().zip(&outcome.task_of).zip(&outcome.sector_of) {
+            d.offer(self.msg.tick, uav_agent::radio::Assigned { task: *task, sector: *sector });
         }
     }
 
@@ -231,7 +231,7 @@ fn allocator_of(scenario: &Scenario) -> Result<Option<Box<dyn crate::planner::Al
     if !scenario.algorithm.is_centralized() {
         return Ok(None);
     }
-    crate::planner::allocator_for(scenario.algorithm)
+    crate::planner::allocator_for(scenario.algorithm, &scenario.planner)
         .map(Some)
         .with_context(|| format!("algorithm {} is not built yet", scenario.algorithm.name()))
 }

@@ -79,6 +79,9 @@ pub(super) fn run(
                 for (slot, t) in m.task_of.iter_mut().zip(&outcome.task_of) {
                     *slot = *t;
                 }
+                for (slot, s) in m.sector_of.iter_mut().zip(&outcome.sector_of) {
+                    *slot = *s;
+                }
             })
             .context("planner publish")?;
             let _ = notifier.notify();

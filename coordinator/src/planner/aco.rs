@@ -14,19 +14,22 @@
 //!
 //! **Fitness** (minimised): [`Problem::objective`] of the plan, as GWO and WOA.
 //!
-//! **Parameters:** `α = 1`, `β = 2`, evaporation `ρ = 0.1`, 20 ants × 30 iterations,
-//! `τ0 = 1` on every (UAV, task or idle) pair. After each iteration every `τ` evaporates,
-//! `τ ← (1 − ρ) τ`, and the best-so-far plan deposits `ρ · 1` on each of its pairs.
+//! **Parameters** (scenario keys `[planner] aco_*`): `α = 1`, `β = 2`, evaporation
+//! `ρ = 0.1`, 20 ants × 30 iterations by default, `τ0 = 1` on every (UAV, task or idle)
+//! pair. After each iteration every `τ` evaporates, `τ ← (1 − ρ) τ`, and the best-so-far
+//! plan deposits `ρ · 1` on each of its pairs.
 //!
-//! **Initial best:** the greedy nearest-first plan ([`super::greedy::NearestFirst`]) is the
-//! initial best-so-far, so it deposits from the first iteration on (common practice; the
-//! colony never returns a plan worse than the greedy one).
+//! **Initial best (warm start):** the better of the greedy nearest-first plan
+//! ([`super::greedy::NearestFirst`]) and the previous plan repaired to feasibility
+//! ([`Problem::warm_start`]) is the initial best-so-far, so it deposits from the first
+//! iteration on (common practice; the colony never returns a plan worse than either).
 //!
 //! **Randomness:** one run generator per call from the seed and a fingerprint of the
 //! problem ([`super::gwo::run_rng`]); [`super::allocator_for`] uses [`DEFAULT_SEED`].
 
-use super::greedy::NearestFirst;
-use super::gwo::{Search, run_rng};
+use citymap::scenario::PlannerParams;
+
+use super::gwo::{Search, run_rng, seed_plans};
 use super::{Allocator, Problem};
 
 /// The seed of the allocator built by [`super::allocator_for`].
@@ -52,13 +55,30 @@ pub struct Aco {
     pub rho: f64,
     /// Start from the greedy plan as the best-so-far.
     pub seed_with_greedy: bool,
+    /// Start from the previous plan (when the problem has one) as the best-so-far.
+    pub warm_start: bool,
 }
 
 impl Aco {
-    /// The standard parameters (α = 1, β = 2, ρ = 0.1, 20 ants × 30 iterations,
-    /// greedy-seeded) with `seed`.
+    /// The standard parameters (α = 1, β = 2, ρ = 0.1, 20 ants × 30 iterations, greedy-
+    /// seeded and warm-started) with `seed`.
     pub fn new(seed: u64) -> Self {
-        Self { seed, ants: 20, iterations: 30, alpha: 1.0, beta: 2.0, rho: 0.1, seed_with_greedy: true }
+        Self::with_params(seed, &PlannerParams::default())
+    }
+
+    /// The parameters of `params` (`aco_ants`, `aco_iterations`, `aco_alpha`, `aco_beta`,
+    /// `aco_rho`), greedy-seeded and warm-started, with `seed`.
+    pub fn with_params(seed: u64, params: &PlannerParams) -> Self {
+        Self {
+            seed,
+            ants: params.aco_ants as usize,
+            iterations: params.aco_iterations as usize,
+            alpha: params.aco_alpha,
+            beta: params.aco_beta,
+            rho: params.aco_rho,
+            seed_with_greedy: true,
+            warm_start: true,
+        }
     }
 
     /// The search with its trace (`trace[0]`: the best after the first colony, greedy plan
@@ -93,15 +113,13 @@ impl Aco {
             .collect();
         let mut tau = vec![vec![1.0_f64; m + 1]; n];
 
-        let (mut best_plan, mut best_f) = if self.seed_with_greedy {
-            let mut plan = NearestFirst.assign(problem);
-            plan.resize(n, None);
-            problem.repair(&mut plan);
+        let (mut best_plan, mut best_f) = (vec![None; n], f64::INFINITY);
+        for plan in seed_plans(problem, self.seed_with_greedy, self.warm_start) {
             let f = problem.objective(&plan);
-            (plan, f)
-        } else {
-            (vec![None; n], f64::INFINITY)
-        };
+            if f < best_f {
+                (best_plan, best_f) = (plan, f);
+            }
+        }
         let mut trace = Vec::with_capacity(self.iterations);
         let mut weight = vec![vec![0.0; m + 1]; n];
         let mut order: Vec<usize> = (0..n).collect();
@@ -181,10 +199,12 @@ impl Allocator for Aco {
 mod tests {
     use super::*;
     use crate::planner::INFEASIBLE;
+    use crate::planner::greedy::NearestFirst;
     use crate::planner::tests::random_problem;
     use crate::planner::tests::{
         assert_empty_problems_give_plans_of_the_right_length, assert_feasible,
-        assert_feasible_with_incapable_uavs_and_shared_tasks, assert_same_seed_same_plan,
+        assert_feasible_with_incapable_uavs_and_shared_tasks, assert_never_worse_than_the_previous_plan,
+        assert_same_seed_same_plan,
     };
 
     #[test]
@@ -232,6 +252,14 @@ mod tests {
     #[test]
     fn the_same_seed_and_problem_give_the_same_plan() {
         assert_same_seed_same_plan(Aco::new);
+    }
+
+    #[test]
+    fn a_warm_started_colony_is_never_worse_than_the_previous_plan_on_an_unchanged_problem() {
+        assert_never_worse_than_the_previous_plan(|warm| {
+            let sut = Aco { warm_start: warm, ..Aco::new(5) };
+            move |p: &Problem| sut.search(p)
+        });
     }
 
     #[test]

@@ -1,6 +1,8 @@
 //! The paper's "A*" baseline: nearest-first greedy assignment on A* (grid shortest path)
-//! travel cost. Repeatedly gives the closest free capable UAV–task pair, urgency breaking
-//! ties, until no UAV or task slot is left.
+//! travel cost. Repeatedly gives the free capable UAV–item pair with the fewest seconds of
+//! the shared cost ([`Problem::seconds`]: flight over capability plus remaining service,
+//! less the keep-bonus of a UAV's current item), urgency breaking ties, until no UAV or item
+//! slot is left.
 
 use super::{Allocator, INFEASIBLE, Problem};
 
@@ -18,7 +20,7 @@ impl Allocator for NearestFirst {
         for u in 0..problem.uavs.len() {
             for t in 0..problem.tasks.len() {
                 if problem.cost(u, t) < INFEASIBLE {
-                    pairs.push((problem.travel_s[u][t], -problem.tasks[t].urgency, u, t));
+                    pairs.push((problem.seconds(u, t), -problem.tasks[t].urgency, u, t));
                 }
             }
         }
@@ -46,5 +48,17 @@ mod tests {
         problem.travel_s = vec![vec![5.0, 50.0], vec![6.0, 60.0], vec![70.0, 7.0]];
         let plan = NearestFirst.assign(&problem);
         assert_eq!(plan, vec![Some(0), None, Some(1)]);
+    }
+
+    #[test]
+    fn a_uav_keeps_its_current_item_when_another_is_only_marginally_nearer() {
+        let mut sut = random_problem(3, 1, 2);
+        sut.travel_s = vec![vec![20.0, 12.0]];
+        assert_eq!(NearestFirst.assign(&sut), vec![Some(1)]);
+        sut.current = vec![Some(0)];
+        sut.keep_s = 15.0;
+        assert_eq!(NearestFirst.assign(&sut), vec![Some(0)], "8 s nearer is within the keep-bonus");
+        sut.travel_s = vec![vec![40.0, 12.0]];
+        assert_eq!(NearestFirst.assign(&sut), vec![Some(1)], "28 s nearer is not");
     }
 }

@@ -12,22 +12,25 @@
 //! (capacity overflow and type mismatch would cost [`super::INFEASIBLE`], but repair has
 //! already removed them).
 //!
-//! **Parameters** (the standard ones): 20 wolves × 40 iterations; the α, β, δ leaders are the
+//! **Parameters** (the standard ones; scenario keys `[planner] gwo_wolves`, `gwo_iterations`):
+//! 20 wolves × 40 iterations by default; the α, β, δ leaders are the
 //! three best positions found so far; `a` decreases linearly from 2 to 0 over the iterations;
 //! per component and per leader `A = 2a·r1 − a`, `C = 2·r2` with fresh `r1, r2 ∈ [0, 1)`,
 //! `D = |C·X_L − X|`, `X_L' = X_L − A·D`, and the new position is `(X_α' + X_β' + X_δ')/3`,
 //! clamped to the search box.
 //!
-//! **Initial population:** uniform in the box, except that wolf 0 is the greedy
-//! nearest-first plan ([`super::greedy::NearestFirst`]) encoded at the cell centres
-//! (`x_u = t + 0.5`). Seeding a metaheuristic with a constructive solution is common
-//! practice; it means the search never returns a plan worse than the greedy one.
+//! **Initial population (warm start):** uniform in the box, except that wolf 0 is the greedy
+//! nearest-first plan ([`super::greedy::NearestFirst`]) and wolf 1 the previous plan repaired
+//! to feasibility ([`Problem::warm_start`], when the problem has one), both encoded at the
+//! cell centres (`x_u = t + 0.5`). Seeding a metaheuristic with constructive solutions is
+//! common practice; it means the search never returns a plan worse than either.
 //!
 //! **Randomness:** one [`Rng`] per call, derived from the allocator's seed and a fingerprint
 //! of the problem ([`run_rng`]), so `assign` is a pure function of (seed, problem). The
 //! allocator built by [`super::allocator_for`] uses [`DEFAULT_SEED`].
 
 use citymap::rng::{Rng, splitmix64};
+use citymap::scenario::PlannerParams;
 
 use super::greedy::NearestFirst;
 use super::{Allocator, Problem};
@@ -48,12 +51,27 @@ pub struct Gwo {
     pub iterations: usize,
     /// Put the greedy plan in the initial population.
     pub seed_with_greedy: bool,
+    /// Put the previous plan (when the problem has one) in the initial population.
+    pub warm_start: bool,
 }
 
 impl Gwo {
-    /// The standard parameters (20 wolves × 40 iterations, greedy-seeded) with `seed`.
+    /// The standard parameters (20 wolves × 40 iterations, greedy-seeded, warm-started) with
+    /// `seed`.
     pub fn new(seed: u64) -> Self {
-        Self { seed, wolves: 20, iterations: 40, seed_with_greedy: true }
+        Self::with_params(seed, &PlannerParams::default())
+    }
+
+    /// The parameters of `params` (`gwo_wolves`, `gwo_iterations`), greedy-seeded and
+    /// warm-started, with `seed`.
+    pub fn with_params(seed: u64, params: &PlannerParams) -> Self {
+        Self {
+            seed,
+            wolves: params.gwo_wolves as usize,
+            iterations: params.gwo_iterations as usize,
+            seed_with_greedy: true,
+            warm_start: true,
+        }
     }
 
     /// The search with its trace.
@@ -65,7 +83,8 @@ impl Gwo {
         }
         let mut rng = run_rng(self.seed, STREAM, problem);
         let space = Space::new(problem);
-        let mut pack = space.initial_population(problem, self.wolves.max(1), self.seed_with_greedy, &mut rng);
+        let seeds = seed_plans(problem, self.seed_with_greedy, self.warm_start);
+        let mut pack = space.initial_population(self.wolves.max(1), &seeds, &mut rng);
         let mut scores: Vec<f64> = pack.iter().map(|x| space.evaluate(problem, x).1).collect();
         // Leaders: (score, position), best first.
         let mut leaders: Vec<(f64, Vec<f64>)> = Vec::with_capacity(3);
@@ -193,27 +212,32 @@ impl Space {
         (plan, f)
     }
 
-    /// `size` uniform positions, the first one the greedy plan if `seed_with_greedy`.
-    pub fn initial_population(
-        &self,
-        problem: &Problem,
-        size: usize,
-        seed_with_greedy: bool,
-        rng: &mut Rng,
-    ) -> Vec<Vec<f64>> {
+    /// `size` positions: the plans of `seeds` first (as many as fit), then uniform ones.
+    pub fn initial_population(&self, size: usize, seeds: &[Vec<Option<usize>>], rng: &mut Rng) -> Vec<Vec<f64>> {
         (0..size)
-            .map(|i| {
-                if i == 0 && seed_with_greedy {
-                    let mut plan = NearestFirst.assign(problem);
-                    plan.resize(self.n, None);
-                    problem.repair(&mut plan);
-                    self.encode(&plan)
-                } else {
-                    (0..self.n).map(|_| rng.range(0.0, self.upper())).collect()
-                }
+            .map(|i| match seeds.get(i) {
+                Some(plan) => self.encode(plan),
+                None => (0..self.n).map(|_| rng.range(0.0, self.upper())).collect(),
             })
             .collect()
     }
+}
+
+/// The constructive plans a metaheuristic starts from, feasible: the greedy nearest-first
+/// plan if `greedy`, then the previous plan ([`Problem::warm_start`]) if `warm` and the
+/// problem has one.
+pub fn seed_plans(problem: &Problem, greedy: bool, warm: bool) -> Vec<Vec<Option<usize>>> {
+    let mut out = Vec::new();
+    if greedy {
+        let mut plan = NearestFirst.assign(problem);
+        plan.resize(problem.uavs.len(), None);
+        problem.repair(&mut plan);
+        out.push(plan);
+    }
+    if warm && !problem.current.is_empty() {
+        out.push(problem.warm_start());
+    }
+    out
 }
 
 /// The generator of one run: derived from the allocator's `seed`, a per-algorithm `stream`
@@ -229,13 +253,19 @@ pub fn run_rng(seed: u64, stream: u64, problem: &Problem) -> Rng {
     mix(problem.uavs.len() as u64);
     mix(problem.tasks.len() as u64);
     mix(problem.horizon_s.to_bits());
+    mix(problem.keep_s.to_bits());
     for u in &problem.uavs {
         mix(u64::from(u.id) << 1 | u64::from(u.alive));
     }
     for t in &problem.tasks {
-        mix(u64::from(t.id) << 8 | u64::from(t.kind));
+        mix(u64::from(t.id) << 16 | u64::from(t.sector) << 8 | u64::from(t.kind));
         mix(t.urgency.to_bits());
         mix(t.capacity as u64);
+        mix(t.service_s.to_bits());
+        mix(t.sweep_m.to_bits());
+    }
+    for c in &problem.current {
+        mix(c.map_or(u64::MAX, |t| t as u64));
     }
     for row in &problem.travel_s {
         for v in row {
@@ -251,8 +281,16 @@ mod tests {
     use crate::planner::tests::random_problem;
     use crate::planner::tests::{
         assert_empty_problems_give_plans_of_the_right_length, assert_feasible_with_incapable_uavs_and_shared_tasks,
-        assert_same_seed_same_plan,
+        assert_never_worse_than_the_previous_plan, assert_same_seed_same_plan,
     };
+
+    #[test]
+    fn a_warm_started_pack_is_never_worse_than_the_previous_plan_on_an_unchanged_problem() {
+        assert_never_worse_than_the_previous_plan(|warm| {
+            let sut = Gwo { warm_start: warm, ..Gwo::new(5) };
+            move |p: &Problem| sut.search(p)
+        });
+    }
 
     #[test]
     fn the_best_fitness_never_gets_worse_than_the_initial_pack_and_improves_somewhere() {

@@ -1,6 +1,9 @@
 //! The Hungarian algorithm (Kuhn–Munkres, O(n³), potentials form): the optimal assignment
-//! of the per-epoch problem, each task slot (a patrol area has several) to at most one UAV.
-//! It is optimal for one re-plan epoch, not for the whole dynamic run.
+//! of the per-epoch problem, each item slot (a point task, or one sector of a patrol area)
+//! to at most one UAV. It is optimal for one re-plan epoch, not for the whole dynamic run;
+//! the shared cost's hysteresis makes it the strongest centralized reference (DESIGN.md §6):
+//! the keep-bonus `keep_s` on each UAV's current item, the remaining service in the cost, and
+//! the broadcast urgency, which service does not consume ([`super`] has the cost).
 //!
 //! Kept by hand rather than `pathfinding::kuhn_munkres`: the per-epoch problem has exact
 //! ties (two UAVs of a type reaching two equally urgent tasks through a common waypoint
@@ -148,6 +151,24 @@ mod tests {
                 assert!((total - brute_force(&cost)).abs() < 1e-6, "n={n}: {total} vs {}", brute_force(&cost));
             }
         }
+    }
+
+    #[test]
+    fn the_keep_bonus_keeps_a_uav_on_its_current_item_when_an_alternative_is_marginally_cheaper() {
+        let mut sut = random_problem(4, 2, 3);
+        for t in sut.tasks.iter_mut() {
+            t.urgency = 0.5;
+        }
+        // UAV 0 serves item 0 (20 s away); item 2 is 6 s nearer. UAV 1 is far from both.
+        sut.travel_s = vec![vec![20.0, 90.0, 14.0], vec![80.0, 30.0, 85.0]];
+        assert_eq!(Hungarian.assign(&sut), vec![Some(2), Some(1)], "without hysteresis it hops");
+        sut.current = vec![Some(0), Some(1)];
+        sut.keep_s = 15.0;
+        assert_eq!(Hungarian.assign(&sut), vec![Some(0), Some(1)]);
+        // A much cheaper alternative still wins.
+        sut.travel_s[0][2] = 2.0;
+        sut.travel_s[0][0] = 60.0;
+        assert_eq!(Hungarian.assign(&sut)[0], Some(2));
     }
 
     #[test]

@@ -4,12 +4,23 @@
 //! see what its ground station integrates from telemetry (DESIGN.md §2); its assignments still
 //! obey the radio (the agents apply them only within the station's range, after its latency).
 //!
-//! The problem is the same for every centralized allocator: UAV `u` serving task `t` costs
-//! `w_t (T_ut − H)` (priority-weighted waiting: the task waits the travel time `T_ut`, a task
-//! left unserved costs `w_t H`), infinite when the UAV's type cannot serve the task. Travel
-//! times come from geodesic distances (one Dijkstra field per task on the building grid),
-//! the same distances the agents then fly. A patrol area may take several UAVs (its
-//! capacity); every other task takes one.
+//! **The plan items** are the same for every allocator, centralized or not (CBBA bids on the
+//! same items): a point task (inspection, tracking) is one item; a patrol area is one item per
+//! [`sector`] (a 2 × 2 block of its sweep cells) that still has open (unswept, as the station
+//! knows) cells. Every item takes one UAV, so a patrol area takes as many UAVs as it has open
+//! sectors. An area's broadcast urgency `w` is shared equally by its open sectors (`w / k`
+//! each, `k` of them), so the area's total value stays `w` however far it has been swept.
+//!
+//! **The shared cost** (`docs/guide/allocators.md`): UAV `u` on item `j` costs
+//! `w_j (S_uj − H)` with the seconds `S_uj = F_uj / c_u + R_j − keep·[j = current(u)]`:
+//! `F` the flight time (geodesic distance to a point task's anchor, or to the nearest open
+//! cell of a sector, at the UAV's top speed; for a sector plus the flight between its open
+//! cells), `R` the remaining service (an inspection's or a track's seconds left, by the
+//! station's progress; 0 for a sector, swept on sight), `c` the UAV's capability now (its
+//! type's, scaled by its charge), `keep` = `[planner] keep_s` for the UAV's current item
+//! (hysteresis), `H` = `horizon_s` (an item left unserved costs `w H`). `w` is the broadcast
+//! urgency, which service does not consume: a task in progress is never devalued. Infinite
+//! ([`INFEASIBLE`]) when the UAV's type cannot serve the item or cannot reach it.
 //!
 //! **Architecture invariant:** planning is pure (problem in, assignment out, seeded
 //! randomness only); the shell that runs it in its own thread lives in `episode.rs`.
@@ -27,10 +38,16 @@ use citymap::city::City;
 use citymap::geom::{Vec2, v2};
 use citymap::grid::DistanceField;
 use citymap::scenario::{Algorithm, PlannerParams, Scenario};
-use ipc_types::{NONE_ID, StationMsg, TaskService, TaskWire, TickMsg, pose_flags, task_kind, uav_status};
+use ipc_types::{
+    NONE_ID, PATROL_CELLS, PATROL_GRID, StationMsg, TaskService, TaskWire, TickMsg, pose_flags, sector, task_kind,
+    uav_status,
+};
 
 /// Cost of an impossible pairing.
 pub const INFEASIBLE: f64 = 1e12;
+
+/// A UAV's distance field is computed again once it has moved this far (m).
+const FIELD_STALE_M: f64 = 20.0;
 
 /// One UAV as the planner sees it.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -42,29 +59,56 @@ pub struct PlanUav {
     pub alive: bool,
 }
 
-/// One live task as the planner sees it.
+/// One plan item as the planner sees it: a point task, or one sector of a patrol area.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PlanTask {
+    /// The task's id.
     pub id: u32,
+    /// The patrol sector ([`sector::NONE`] for a point task).
+    pub sector: u8,
     pub kind: u8,
+    /// The item's share of the broadcast urgency (a patrol area's `w / k` per open sector).
     pub urgency: f64,
-    /// How many UAVs it may take.
+    /// How many UAVs it may take (1 for every item the planner builds).
     pub capacity: usize,
+    /// Service still needed (s): an inspection's dwell or a track's time left; 0 for a sector.
+    pub service_s: f64,
+    /// A sector: metres of flight between its open cells after reaching the first.
+    pub sweep_m: f64,
 }
 
-/// An assignment problem: UAVs × tasks with travel times.
+impl PlanTask {
+    /// A point task's item (tests and tools): one UAV, no service left.
+    pub fn point(id: u32, kind: u8, urgency: f64) -> Self {
+        Self { id, sector: sector::NONE, kind, urgency, capacity: 1, service_s: 0.0, sweep_m: 0.0 }
+    }
+
+    /// The (task, sector) pair that names this item from one plan to the next.
+    pub fn key(&self) -> (u32, u8) {
+        (self.id, self.sector)
+    }
+}
+
+/// An assignment problem: UAVs × plan items with travel times.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Problem {
     pub uavs: Vec<PlanUav>,
     pub tasks: Vec<PlanTask>,
-    /// `travel_s[u][t]`: seconds for UAV `u` to reach task `t` through free space.
+    /// `travel_s[u][t]`: seconds for UAV `u` to reach item `t` through free space.
     pub travel_s: Vec<Vec<f64>>,
     pub horizon_s: f64,
+    /// Hysteresis: seconds taken off the cost of each UAV's current item.
+    pub keep_s: f64,
+    /// Each UAV's item in the previous plan, if that item is still in the problem (the
+    /// keep-bonus goes to it; the metaheuristics start from it). Empty: no previous plan.
+    pub current: Vec<Option<usize>>,
 }
 
 impl Problem {
-    /// Cost of UAV `u` serving task `t` ([`INFEASIBLE`] when it cannot).
-    pub fn cost(&self, u: usize, t: usize) -> f64 {
+    /// The seconds term `S_ut` of the shared cost ([`INFEASIBLE`] when UAV `u` cannot serve
+    /// item `t`): flight (travel, and a sector's sweep) over capability, plus the remaining
+    /// service, less the keep-bonus.
+    pub fn seconds(&self, u: usize, t: usize) -> f64 {
         let uav = &self.uavs[u];
         let task = &self.tasks[t];
         let cap = uav.capability.get(task.kind as usize).copied().unwrap_or(0.0);
@@ -72,7 +116,17 @@ impl Problem {
         if !uav.alive || cap <= 0.0 || !travel.is_finite() {
             return INFEASIBLE;
         }
-        task.urgency * (travel / cap - self.horizon_s)
+        let keep = if self.current.get(u).copied().flatten() == Some(t) { self.keep_s } else { 0.0 };
+        (travel + task.sweep_m / uav.speed.max(0.1)) / cap + task.service_s - keep
+    }
+
+    /// Cost of UAV `u` serving item `t`: `w_t (S_ut − H)` ([`INFEASIBLE`] when it cannot).
+    pub fn cost(&self, u: usize, t: usize) -> f64 {
+        let s = self.seconds(u, t);
+        if s >= INFEASIBLE {
+            return INFEASIBLE;
+        }
+        self.tasks[t].urgency * (s - self.horizon_s)
     }
 
     /// Total cost of an assignment (`plan[u]` = task index or `None`); capacity overflow
@@ -118,6 +172,15 @@ impl Problem {
             }
         }
     }
+
+    /// The previous plan ([`Problem::current`]) repaired to feasibility: the warm start of
+    /// the metaheuristics.
+    pub fn warm_start(&self) -> Vec<Option<usize>> {
+        let mut plan = self.current.clone();
+        plan.resize(self.uavs.len(), None);
+        self.repair(&mut plan);
+        plan
+    }
 }
 
 /// A way to solve a [`Problem`].
@@ -128,32 +191,36 @@ pub trait Allocator: Send {
     fn assign(&mut self, problem: &Problem) -> Vec<Option<usize>>;
 }
 
-/// The allocator of a centralized algorithm (`None` for decentralized ones and for
-/// algorithms not built yet). The metaheuristics use fixed seeds (`aco::DEFAULT_SEED`,
-/// ...); each run mixes the seed with a fingerprint of its problem, so a plan depends only
-/// on the problem.
-pub fn allocator_for(algorithm: Algorithm) -> Option<Box<dyn Allocator>> {
+/// The allocator of a centralized algorithm with the search parameters of `params` (`None`
+/// for decentralized ones). The metaheuristics use fixed seeds (`aco::DEFAULT_SEED`, ...);
+/// each run mixes the seed with a fingerprint of its problem, so a plan depends only on the
+/// problem.
+pub fn allocator_for(algorithm: Algorithm, params: &PlannerParams) -> Option<Box<dyn Allocator>> {
     match algorithm {
         Algorithm::Hungarian => Some(Box::new(hungarian::Hungarian)),
         Algorithm::Astar => Some(Box::new(greedy::NearestFirst)),
-        Algorithm::Aco => Some(Box::new(aco::Aco::new(aco::DEFAULT_SEED))),
-        Algorithm::Gwo => Some(Box::new(gwo::Gwo::new(gwo::DEFAULT_SEED))),
-        Algorithm::Woa => Some(Box::new(woa::Woa::new(woa::DEFAULT_SEED))),
+        Algorithm::Aco => Some(Box::new(aco::Aco::with_params(aco::DEFAULT_SEED, params))),
+        Algorithm::Gwo => Some(Box::new(gwo::Gwo::with_params(gwo::DEFAULT_SEED, params))),
+        Algorithm::Woa => Some(Box::new(woa::Woa::with_params(woa::DEFAULT_SEED, params))),
         _ => None,
     }
 }
 
-/// The planning agent: re-plans when the live task set changes or every `replan_s`.
+/// The planning agent: re-plans when the set of plan items changes or every `replan_s`.
 pub struct Planner {
     allocator: Box<dyn Allocator>,
     params: PlannerParams,
     city: Arc<City>,
     speeds: Vec<f64>,
     capabilities: Vec<[f64; 3]>,
-    fields: HashMap<u32, (Vec2, DistanceField)>,
-    last_tasks: Vec<u32>,
+    /// Geodesic distances from each UAV, and where it was when they were computed.
+    fields: Vec<Option<(Vec2, DistanceField)>>,
+    /// The free point of each sweep cell, by patrol task (found once per task).
+    cell_points: HashMap<u32, [Option<Vec2>; PATROL_CELLS]>,
+    last_items: Vec<(u32, u8)>,
     last_plan_t: f64,
-    current: Vec<u32>,
+    /// Each UAV's (task, sector) in the last plan.
+    current: Vec<(u32, u8)>,
 }
 
 impl std::fmt::Debug for Planner {
@@ -167,6 +234,8 @@ impl std::fmt::Debug for Planner {
 pub struct PlanOutcome {
     /// Task id per UAV (`NONE_ID` for none).
     pub task_of: Vec<u32>,
+    /// Sector per UAV of its patrol task ([`sector::NONE`]: the whole task, or none).
+    pub sector_of: Vec<u8>,
     /// Whether it re-planned at this tick (else it confirmed the last plan).
     pub replanned: bool,
 }
@@ -181,39 +250,18 @@ impl Planner {
             city,
             speeds: types.iter().map(|f| f.max_speed).collect(),
             capabilities: types.iter().map(|f| f.capability.as_array()).collect(),
-            fields: HashMap::new(),
-            last_tasks: Vec::new(),
+            fields: vec![None; types.len()],
+            cell_points: HashMap::new(),
+            last_items: Vec::new(),
             last_plan_t: f64::NEG_INFINITY,
-            current: vec![NONE_ID; types.len()],
+            current: vec![(NONE_ID, sector::NONE); types.len()],
         }
     }
 
-    fn field(&mut self, task: &TaskWire) -> &DistanceField {
-        let anchor = v2(task.pos[0], task.pos[1]);
-        let stale = self.fields.get(&task.id).is_none_or(|(a, _)| (a - anchor).norm() > 20.0);
-        if stale {
-            let f = DistanceField::compute(&self.city.grid, anchor);
-            self.fields.insert(task.id, (anchor, f));
-        }
-        &self.fields[&task.id].1
-    }
-
-    /// The assignment problem of one tick, with the ground station's view `station` of the
-    /// tasks' service (matched by task id; a task it does not list counts as unserved).
-    pub fn problem(&mut self, msg: &TickMsg, station: &StationMsg) -> Problem {
+    /// The UAVs of tick `msg` as the planner sees them.
+    fn uavs(&self, msg: &TickMsg) -> Vec<PlanUav> {
         let n = (msg.n_uavs as usize).min(self.speeds.len());
-        let tasks: Vec<TaskWire> = msg.tasks[..(msg.n_tasks as usize).min(ipc_types::MAX_TASKS)].to_vec();
-        let known = &station.tasks[..(station.n_tasks as usize).min(ipc_types::MAX_TASKS)];
-        let service_of = |t: &TaskWire| -> TaskService {
-            known.iter().find(|s| s.id == t.id).copied().unwrap_or(TaskService {
-                id: t.id,
-                urgency: t.urgency,
-                ..TaskService::EMPTY
-            })
-        };
-        let live: Vec<u32> = tasks.iter().map(|t| t.id).collect();
-        self.fields.retain(|id, _| live.contains(id));
-        let uavs: Vec<PlanUav> = (0..n)
+        (0..n)
             .map(|i| {
                 let p = msg.uavs[i];
                 PlanUav {
@@ -228,52 +276,112 @@ impl Planner {
                     alive: p.status == uav_status::ALIVE && p.id as usize == i,
                 }
             })
-            .collect();
-        let mut travel_s = vec![vec![f64::INFINITY; tasks.len()]; uavs.len()];
+            .collect()
+    }
+
+    /// The plan items of tick `msg` with the station's view `station` (a task the station
+    /// does not list counts as unserved), each with the points a UAV may reach it at: a point
+    /// task's anchor, a sector's open cells.
+    fn items(&mut self, msg: &TickMsg, station: &StationMsg) -> Vec<(PlanTask, Vec<Vec2>)> {
+        let tasks = &msg.tasks[..(msg.n_tasks as usize).min(ipc_types::MAX_TASKS)];
+        let known = &station.tasks[..(station.n_tasks as usize).min(ipc_types::MAX_TASKS)];
+        self.cell_points.retain(|id, _| tasks.iter().any(|t| t.id == *id));
+        let mut out = Vec::new();
+        for t in tasks {
+            let seen = known.iter().find(|s| s.id == t.id).copied().unwrap_or(TaskService::EMPTY);
+            let w = if t.urgency.is_finite() { t.urgency.max(1e-6) } else { 1e-6 };
+            if t.kind == task_kind::PATROL {
+                let open: Vec<(u8, u64)> = sector::split(t.cells & !seen.swept).collect();
+                let share = w / open.len().max(1) as f64;
+                for (s, cells) in open {
+                    let points: Vec<Vec2> =
+                        (0..PATROL_CELLS).filter(|c| cells & (1u64 << c) != 0).map(|c| self.cell_point(t, c)).collect();
+                    let sweep_m = (cells.count_ones() as f64 - 1.0) * t.cell_size.max(0.0);
+                    let item = PlanTask { sector: s, urgency: share, sweep_m, ..PlanTask::point(t.id, t.kind, 0.0) };
+                    out.push((item, points));
+                }
+            } else {
+                let left = if t.service_s.is_finite() { t.service_s.max(0.0) } else { 0.0 };
+                let progress = if seen.progress.is_finite() { seen.progress.clamp(0.0, 1.0) } else { 0.0 };
+                let item = PlanTask { service_s: left * (1.0 - progress), ..PlanTask::point(t.id, t.kind, w) };
+                out.push((item, vec![v2(t.pos[0], t.pos[1])]));
+            }
+        }
+        out
+    }
+
+    /// The free point of sweep cell `cell` of patrol task `task` (cached per task).
+    fn cell_point(&mut self, task: &TaskWire, cell: usize) -> Vec2 {
+        let points = self.cell_points.entry(task.id).or_insert([None; PATROL_CELLS]);
+        if let Some(q) = points[cell] {
+            return q;
+        }
+        let (ix, iy) = (cell % PATROL_GRID, cell / PATROL_GRID);
+        let c = v2(task.grid_origin[0], task.grid_origin[1])
+            + v2((ix as f64 + 0.5) * task.cell_size, (iy as f64 + 0.5) * task.cell_size);
+        let q = self.city.grid.nearest_free(c).unwrap_or_else(|| self.city.nearest_free(c));
+        points[cell] = Some(q);
+        q
+    }
+
+    /// The geodesic distance field from UAV `u` at `pos`, computed again once it has moved
+    /// [`FIELD_STALE_M`].
+    fn field_of(&mut self, u: usize, pos: Vec2) -> &DistanceField {
+        if self.fields[u].as_ref().is_some_and(|(at, _)| (at - pos).norm() > FIELD_STALE_M) {
+            self.fields[u] = None;
+        }
+        let grid = &self.city.grid;
+        &self.fields[u].get_or_insert_with(|| (pos, DistanceField::compute(grid, pos))).1
+    }
+
+    /// The assignment problem of one tick, with the ground station's view `station` of the
+    /// tasks' service (matched by task id; a task it does not list counts as unserved).
+    pub fn problem(&mut self, msg: &TickMsg, station: &StationMsg) -> Problem {
+        let items = self.items(msg, station);
+        self.problem_of(msg, items)
+    }
+
+    fn problem_of(&mut self, msg: &TickMsg, items: Vec<(PlanTask, Vec<Vec2>)>) -> Problem {
+        let uavs = self.uavs(msg);
+        let mut travel_s = vec![vec![f64::INFINITY; items.len()]; uavs.len()];
         let city = Arc::clone(&self.city);
-        for (t, task) in tasks.iter().enumerate() {
-            let field = self.field(task);
-            for (u, uav) in uavs.iter().enumerate() {
-                let d = field.distance(&city.grid, uav.pos);
+        for (u, uav) in uavs.iter().enumerate() {
+            if !uav.alive {
+                continue;
+            }
+            let field = self.field_of(u, uav.pos);
+            for (t, (_, points)) in items.iter().enumerate() {
+                let d = points.iter().map(|q| field.distance(&city.grid, *q)).fold(f64::INFINITY, f64::min);
                 travel_s[u][t] = d / uav.speed.max(0.1);
             }
         }
-        let params = self.params;
-        let plan_tasks = tasks
-            .iter()
-            .map(|t| (t, service_of(t)))
-            .map(|(t, seen)| PlanTask {
-                id: t.id,
-                kind: t.kind,
-                urgency: seen.urgency.max(1e-6),
-                capacity: if t.kind == task_kind::PATROL {
-                    let open = (t.cells & !seen.swept).count_ones();
-                    (open.div_ceil(params.patrol_cells_per_uav) as usize).clamp(1, params.patrol_max_uavs as usize)
-                } else {
-                    1
-                },
-            })
+        let tasks: Vec<PlanTask> = items.into_iter().map(|(t, _)| t).collect();
+        let current = (0..uavs.len())
+            .map(|u| self.current.get(u).and_then(|key| tasks.iter().position(|t| t.key() == *key)))
             .collect();
-        Problem { uavs, tasks: plan_tasks, travel_s, horizon_s: params.horizon_s }
+        Problem { uavs, tasks, travel_s, horizon_s: self.params.horizon_s, keep_s: self.params.keep_s, current }
     }
 
-    /// Plan for tick `msg` if due (task set changed or `replan_s` elapsed).
+    /// Plan for tick `msg` if due (the set of plan items changed or `replan_s` elapsed).
     pub fn on_tick(&mut self, msg: &TickMsg, station: &StationMsg) -> PlanOutcome {
-        let live: Vec<u32> =
-            msg.tasks[..(msg.n_tasks as usize).min(ipc_types::MAX_TASKS)].iter().map(|t| t.id).collect();
-        let due = live != self.last_tasks || msg.sim_time >= self.last_plan_t + self.params.replan_s - 1e-9;
-        if !due {
-            return PlanOutcome { task_of: self.current.clone(), replanned: false };
+        let items = self.items(msg, station);
+        let keys: Vec<(u32, u8)> = items.iter().map(|(t, _)| t.key()).collect();
+        let due = keys != self.last_items || msg.sim_time >= self.last_plan_t + self.params.replan_s - 1e-9;
+        if due {
+            let problem = self.problem_of(msg, items);
+            let mut plan = self.allocator.assign(&problem);
+            plan.resize(problem.uavs.len(), None);
+            problem.repair(&mut plan);
+            self.current = plan.iter().map(|t| t.map_or((NONE_ID, sector::NONE), |t| problem.tasks[t].key())).collect();
+            self.current.resize(self.speeds.len(), (NONE_ID, sector::NONE));
+            self.last_items = keys;
+            self.last_plan_t = msg.sim_time;
         }
-        let problem = self.problem(msg, station);
-        let mut plan = self.allocator.assign(&problem);
-        plan.resize(problem.uavs.len(), None);
-        problem.repair(&mut plan);
-        self.current = plan.iter().map(|t| t.map_or(NONE_ID, |t| problem.tasks[t].id)).collect();
-        self.current.resize(self.speeds.len(), NONE_ID);
-        self.last_tasks = live;
-        self.last_plan_t = msg.sim_time;
-        PlanOutcome { task_of: self.current.clone(), replanned: true }
+        PlanOutcome {
+            task_of: self.current.iter().map(|(t, _)| *t).collect(),
+            sector_of: self.current.iter().map(|(_, s)| *s).collect(),
+            replanned: due,
+        }
     }
 }
 
@@ -287,10 +395,9 @@ pub(crate) mod tests {
         let uavs = (0..n)
             .map(|i| PlanUav { id: i as u32, pos: v2(0.0, 0.0), speed: 10.0, capability: [1.0, 1.0, 1.0], alive: true })
             .collect();
-        let tasks =
-            (0..m).map(|j| PlanTask { id: j as u32, kind: 2, urgency: rng.range(0.25, 1.0), capacity: 1 }).collect();
+        let tasks = (0..m).map(|j| PlanTask::point(j as u32, 2, rng.range(0.25, 1.0))).collect();
         let travel_s = (0..n).map(|_| (0..m).map(|_| rng.range(1.0, 100.0)).collect()).collect();
-        Problem { uavs, tasks, travel_s, horizon_s: 300.0 }
+        Problem { uavs, tasks, travel_s, horizon_s: 300.0, keep_s: 0.0, current: Vec::new() }
     }
 
     /// Every pair feasible, no task over its capacity, one entry per UAV.
@@ -335,11 +442,170 @@ pub(crate) mod tests {
         assert_eq!(make(42).assign(&problem), first);
     }
 
+    /// A warm-started search (`make(true)`) never returns a plan costlier than the previous
+    /// plan on the same problem, with or without the keep-bonus; and a cold one
+    /// (`make(false)`) does somewhere, so it is the warm start that holds the line. The
+    /// previous plan is the per-epoch optimum (Hungarian), which the greedy seed rarely is.
+    pub fn assert_never_worse_than_the_previous_plan<S: Fn(&Problem) -> gwo::Search>(make: impl Fn(bool) -> S) {
+        let mut cold_worse = 0;
+        for seed in 0..6 {
+            let mut problem = random_problem(seed, 20, 40);
+            problem.current = hungarian::Hungarian.assign(&problem);
+            for keep in [0.0, 15.0] {
+                problem.keep_s = keep;
+                let previous = problem.objective(&problem.warm_start());
+                let warm = make(true)(&problem);
+                assert_feasible(&problem, &warm.plan);
+                assert_eq!(warm.best, problem.objective(&warm.plan));
+                assert!(warm.best <= previous + 1e-9, "seed {seed}, keep {keep}: {} > {previous}", warm.best);
+                if make(false)(&problem).best > previous + 1e-9 {
+                    cold_worse += 1;
+                }
+            }
+        }
+        assert!(cold_worse >= 1, "the cold search matched the previous plan everywhere: the check shows nothing");
+    }
+
     /// Empty fleets and empty task sets give plans of the fleet's length.
     pub fn assert_empty_problems_give_plans_of_the_right_length(sut: &mut dyn Allocator) {
         assert_eq!(sut.assign(&random_problem(1, 0, 5)), Vec::<Option<usize>>::new());
         assert_eq!(sut.assign(&random_problem(1, 4, 0)), vec![None; 4]);
         assert_eq!(sut.assign(&random_problem(1, 0, 0)), Vec::<Option<usize>>::new());
+    }
+
+    /// The built-in scenario's city and a tick at `t` with `tasks` live and UAV `i` at
+    /// `at[i]` (every UAV of the fleet; those not listed are lost).
+    fn world_at(t: f64, tasks: &[TaskWire], at: &[Vec2]) -> (Scenario, Arc<City>, Box<TickMsg>) {
+        let sc = Scenario::builtin();
+        let city = Arc::new(City::generate(&sc.city, sc.seed));
+        let mut msg = Box::new(TickMsg::EMPTY);
+        msg.sim_time = t;
+        msg.n_uavs = sc.n_uavs() as u32;
+        for (i, f) in sc.uav_types().iter().enumerate() {
+            let pos = at.get(i).map(|p| city.nearest_free(*p));
+            msg.uavs[i] = ipc_types::UavPose {
+                id: i as u32,
+                kind: f.kind.code(),
+                status: if pos.is_some() { uav_status::ALIVE } else { uav_status::LOST },
+                pos: pos.map_or([0.0; 2], |p| [p.x, p.y]),
+                charge: 1.0,
+                ..ipc_types::UavPose::EMPTY
+            };
+        }
+        msg.n_tasks = tasks.len() as u32;
+        msg.tasks[..tasks.len()].copy_from_slice(tasks);
+        (sc, city, msg)
+    }
+
+    /// A patrol area over the north-west quadrant, urgency `w`.
+    fn patrol_area(id: u32, w: f64) -> TaskWire {
+        let g = world::task::PatrolGrid::new(v2(250.0, 750.0), 250.0);
+        TaskWire {
+            id,
+            kind: task_kind::PATROL,
+            pos: [250.0, 750.0],
+            radius: 250.0,
+            urgency: w,
+            grid_origin: [g.origin.x, g.origin.y],
+            cell_size: g.cell,
+            cells: g.cells,
+            ..TaskWire::EMPTY
+        }
+    }
+
+    /// Ten patrol UAVs around the north-west quadrant (the ten tracking UAVs are lost).
+    fn patrol_uavs_near_the_north_west() -> Vec<Vec2> {
+        (0..10).map(|i| v2(100.0 + 35.0 * i as f64, 600.0 + 25.0 * (i % 4) as f64)).collect()
+    }
+
+    #[test]
+    fn a_patrol_area_with_many_open_cells_takes_more_than_three_free_uavs_one_per_sector() {
+        let area = patrol_area(7, 0.5);
+        let (sc, city, msg) = world_at(10.0, &[area], &patrol_uavs_near_the_north_west());
+        for algorithm in [Algorithm::Hungarian, Algorithm::Astar, Algorithm::Aco, Algorithm::Gwo, Algorithm::Woa] {
+            let alloc = allocator_for(algorithm, &sc.planner).expect("centralized");
+            let mut sut = Planner::new(&sc, Arc::clone(&city), alloc);
+            let out = sut.on_tick(&msg, &StationMsg::EMPTY);
+            let on: Vec<u8> = (0..10).filter(|&u| out.task_of[u] == 7).map(|u| out.sector_of[u]).collect();
+            assert!(on.len() > 3, "{}: {} UAVs on the area", algorithm.name(), on.len());
+            let mut distinct = on.clone();
+            distinct.sort_unstable();
+            distinct.dedup();
+            assert_eq!(distinct.len(), on.len(), "{}: one UAV per sector, got {on:?}", algorithm.name());
+            assert!(on.iter().all(|s| sector::cells(*s) & area.cells != 0));
+        }
+    }
+
+    #[test]
+    fn the_stations_swept_cells_close_sectors_and_the_open_ones_share_the_areas_urgency() {
+        let area = patrol_area(7, 0.6);
+        let (sc, city, msg) = world_at(10.0, &[area], &patrol_uavs_near_the_north_west());
+        let mut station = Box::new(StationMsg::EMPTY);
+        station.n_tasks = 1;
+        // Everything swept but one cell of sector 5 and the cells of sector 10.
+        let first5 = 1u64 << (sector::cells(5) & area.cells).trailing_zeros();
+        let open = first5 | (sector::cells(10) & area.cells);
+        assert_eq!(open.count_ones(), 5);
+        station.tasks[0] = TaskService { id: 7, swept: area.cells & !open, urgency: 0.01, ..TaskService::EMPTY };
+        let mut sut = Planner::new(&sc, city, allocator_for(Algorithm::Hungarian, &sc.planner).expect("hungarian"));
+        let problem = sut.problem(&msg, &station);
+        let keys: Vec<(u32, u8)> = problem.tasks.iter().map(PlanTask::key).collect();
+        assert_eq!(keys, vec![(7, 5), (7, 10)]);
+        for item in &problem.tasks {
+            assert!((item.urgency - 0.3).abs() < 1e-12, "the broadcast 0.6 over two sectors: {}", item.urgency);
+        }
+        assert_eq!(problem.tasks[0].sweep_m, 0.0, "one open cell: no flight inside the sector");
+        assert!((problem.tasks[1].sweep_m - 3.0 * area.cell_size).abs() < 1e-9);
+        // The travel goes to the nearest open cell, not to the area's centre.
+        let u = 0;
+        let field = DistanceField::compute(&sut.city.grid, problem.uavs[u].pos);
+        let cell = first5.trailing_zeros() as usize;
+        let q = sut.cell_point(&area, cell);
+        let expect = field.distance(&sut.city.grid, q) / problem.uavs[u].speed;
+        assert!((problem.travel_s[u][0] - expect).abs() < 1e-9, "{} vs {expect}", problem.travel_s[u][0]);
+    }
+
+    #[test]
+    fn a_task_in_progress_keeps_its_broadcast_urgency_and_only_its_remaining_service_counts() {
+        let inspect = TaskWire {
+            id: 3,
+            kind: task_kind::INSPECTION,
+            pos: [500.0, 500.0],
+            radius: 30.0,
+            urgency: 0.8,
+            service_s: 40.0,
+            ..TaskWire::EMPTY
+        };
+        let (sc, city, msg) = world_at(10.0, &[inspect], &patrol_uavs_near_the_north_west());
+        let mut station = Box::new(StationMsg::EMPTY);
+        station.n_tasks = 1;
+        // The station's own urgency is consumed by service; the planner must not use it.
+        station.tasks[0] = TaskService { id: 3, progress: 0.75, urgency: 0.2, ..TaskService::EMPTY };
+        let mut sut = Planner::new(&sc, city, allocator_for(Algorithm::Hungarian, &sc.planner).expect("hungarian"));
+        let problem = sut.problem(&msg, &station);
+        assert_eq!(problem.tasks.len(), 1);
+        assert_eq!(problem.tasks[0].urgency, 0.8);
+        assert!((problem.tasks[0].service_s - 10.0).abs() < 1e-9);
+        let fresh = sut.problem(&msg, &StationMsg::EMPTY);
+        assert!(problem.cost(0, 0) < fresh.cost(0, 0), "a task 75 % done is cheaper to finish");
+    }
+
+    #[test]
+    fn the_previous_plan_is_each_uavs_current_item_in_the_next_problem() {
+        let area = patrol_area(7, 0.5);
+        let (sc, city, mut msg) = world_at(10.0, &[area], &patrol_uavs_near_the_north_west());
+        let mut sut = Planner::new(&sc, city, allocator_for(Algorithm::Hungarian, &sc.planner).expect("hungarian"));
+        let first = sut.on_tick(&msg, &StationMsg::EMPTY);
+        assert!(first.replanned);
+        msg.sim_time += 1.0;
+        assert!(!sut.on_tick(&msg, &StationMsg::EMPTY).replanned, "same items, before replan_s");
+        let problem = sut.problem(&msg, &StationMsg::EMPTY);
+        assert_eq!(problem.keep_s, 15.0);
+        for u in 0..10 {
+            let key = problem.current[u].map(|t| problem.tasks[t].key());
+            assert_eq!(key, Some((first.task_of[u], first.sector_of[u])), "UAV {u}");
+        }
+        assert!(problem.current[10..].iter().all(Option::is_none));
     }
 
     #[test]

@@ -5,21 +5,25 @@
 //! `x_u` floored to a task index (`m` = idle), the decoded plan repaired with
 //! [`Problem::repair`] and scored with [`Problem::objective`] (minimised).
 //!
-//! **Parameters** (the standard ones): 20 whales × 40 iterations; `X*` is the best position
+//! **Parameters** (the standard ones; scenario keys `[planner] woa_whales`, `woa_iterations`):
+//! 20 whales × 40 iterations by default; `X*` is the best position
 //! found so far; `a` decreases linearly from 2 to 0; per whale and iteration
 //! `A = 2a·r1 − a`, `C = 2·r2`, `p ∈ [0, 1)`, `l ∈ [−1, 1]` (fresh uniform draws), spiral
 //! constant `b = 1`. With `p < 0.5`: if `|A| < 1` encircling, `X ← X* − A·|C·X* − X|`,
 //! else search, `X ← X_rand − A·|C·X_rand − X|` around a random whale; with `p ≥ 0.5` the
 //! bubble-net spiral `X ← |X* − X|·e^{bl}·cos(2πl) + X*`. Positions are clamped to the box.
 //!
-//! **Initial population:** uniform in the box, whale 0 the greedy nearest-first plan
-//! ([`super::greedy::NearestFirst`]) encoded at cell centres (common practice; the search
-//! never returns a plan worse than the greedy one).
+//! **Initial population (warm start):** uniform in the box, whale 0 the greedy nearest-first
+//! plan ([`super::greedy::NearestFirst`]) and whale 1 the previous plan repaired to
+//! feasibility ([`Problem::warm_start`], when the problem has one), encoded at cell centres
+//! (common practice; the search never returns a plan worse than either).
 //!
 //! **Randomness:** one run generator per call from the seed and a fingerprint of the
 //! problem ([`super::gwo::run_rng`]); [`super::allocator_for`] uses [`DEFAULT_SEED`].
 
-use super::gwo::{Search, Space, run_rng};
+use citymap::scenario::PlannerParams;
+
+use super::gwo::{Search, Space, run_rng, seed_plans};
 use super::{Allocator, Problem};
 
 /// The seed of the allocator built by [`super::allocator_for`].
@@ -40,12 +44,27 @@ pub struct Woa {
     pub iterations: usize,
     /// Put the greedy plan in the initial population.
     pub seed_with_greedy: bool,
+    /// Put the previous plan (when the problem has one) in the initial population.
+    pub warm_start: bool,
 }
 
 impl Woa {
-    /// The standard parameters (20 whales × 40 iterations, greedy-seeded) with `seed`.
+    /// The standard parameters (20 whales × 40 iterations, greedy-seeded, warm-started) with
+    /// `seed`.
     pub fn new(seed: u64) -> Self {
-        Self { seed, whales: 20, iterations: 40, seed_with_greedy: true }
+        Self::with_params(seed, &PlannerParams::default())
+    }
+
+    /// The parameters of `params` (`woa_whales`, `woa_iterations`), greedy-seeded and
+    /// warm-started, with `seed`.
+    pub fn with_params(seed: u64, params: &PlannerParams) -> Self {
+        Self {
+            seed,
+            whales: params.woa_whales as usize,
+            iterations: params.woa_iterations as usize,
+            seed_with_greedy: true,
+            warm_start: true,
+        }
     }
 
     /// The search with its trace.
@@ -58,7 +77,8 @@ impl Woa {
         let mut rng = run_rng(self.seed, STREAM, problem);
         let space = Space::new(problem);
         let size = self.whales.max(1);
-        let mut pod = space.initial_population(problem, size, self.seed_with_greedy, &mut rng);
+        let seeds = seed_plans(problem, self.seed_with_greedy, self.warm_start);
+        let mut pod = space.initial_population(size, &seeds, &mut rng);
         let mut best_x = pod[0].clone();
         let mut best_f = f64::INFINITY;
         for x in &pod {
@@ -121,8 +141,16 @@ mod tests {
     use crate::planner::tests::random_problem;
     use crate::planner::tests::{
         assert_empty_problems_give_plans_of_the_right_length, assert_feasible_with_incapable_uavs_and_shared_tasks,
-        assert_same_seed_same_plan,
+        assert_never_worse_than_the_previous_plan, assert_same_seed_same_plan,
     };
+
+    #[test]
+    fn a_warm_started_pod_is_never_worse_than_the_previous_plan_on_an_unchanged_problem() {
+        assert_never_worse_than_the_previous_plan(|warm| {
+            let sut = Woa { warm_start: warm, ..Woa::new(5) };
+            move |p: &Problem| sut.search(p)
+        });
+    }
 
     #[test]
     fn the_best_fitness_never_gets_worse_than_the_initial_pod_and_improves_somewhere() {

@@ -8,11 +8,11 @@
 //! applies.
 
 use citymap::geom::{Vec2, finite, v2};
-use citymap::scenario::Algorithm;
-use ipc_types::{AgentState, Claim, MAX_CLAIMS, NONE_ID, TaskWire, task_kind};
+use citymap::scenario::{Algorithm, LloydParams, Scenario};
+use ipc_types::{AgentState, Claim, MAX_CLAIMS, NONE_ID, TaskWire, sector, task_kind};
 
 use super::claims::ClaimTable;
-use super::{Agent, Observation};
+use super::{Agent, Assigned, Observation};
 use crate::cbba::{Cbba, CbbaTask};
 
 /// The tasks a UAV turns into attractors.
@@ -20,8 +20,9 @@ use crate::cbba::{Cbba, CbbaTask};
 pub(super) enum Focus {
     /// Every live task (CoordField).
     Every,
-    /// This one task (`NONE_ID`: none): the one the planner assigned, or the bundle's first.
-    Only(u32),
+    /// This one task (`NONE_ID`: none) and, for a patrol area, the sector of it to sweep
+    /// first: the one the planner assigned, or the bundle's first.
+    Only(Assigned),
     /// No task: the one attractor is the centroid of the UAV's Voronoi cell (Lloyd).
     Centroid,
 }
@@ -31,8 +32,21 @@ impl Focus {
     pub(super) fn includes(self, task: &TaskWire) -> bool {
         match self {
             Focus::Every => true,
-            Focus::Only(id) => task.id == id && id != NONE_ID,
+            Focus::Only(a) => task.id == a.task && a.task != NONE_ID,
             Focus::Centroid => false,
+        }
+    }
+
+    /// The sweep cells of patrol area `task` (its `cells`, those believed open) that become
+    /// attractors: the open cells of the assigned sector, or, once the UAV believes that
+    /// sector swept (or it has none), every open cell of the area.
+    pub(super) fn patrol_cells(self, task: &TaskWire) -> u64 {
+        match self {
+            Focus::Only(a) if a.sector != sector::NONE => {
+                let mine = task.cells & sector::cells(a.sector);
+                if mine != 0 { mine } else { task.cells }
+            }
+            _ => task.cells,
         }
     }
 }
@@ -48,18 +62,19 @@ pub(super) enum Allocation {
     /// CBBA: the first task of its bundle; the claims published are its winning-bid beliefs.
     Cbba { cbba: Cbba, claims: Vec<Claim> },
     /// Lloyd: the φ-weighted centroid of its Voronoi cell and the tick it was computed at.
-    Lloyd { centroid: Option<(u64, Vec2)> },
+    Lloyd { centroid: Option<(u64, Vec2)>, params: LloydParams },
 }
 
 impl Allocation {
-    pub(super) fn new(algorithm: Algorithm, id: u32) -> Self {
-        match algorithm {
+    /// The allocation of `scenario`'s algorithm for agent `id`, with its parameters.
+    pub(super) fn new(scenario: &Scenario, id: u32) -> Self {
+        match scenario.algorithm {
             Algorithm::Coordfield => Allocation::Field(ClaimTable::new(id)),
             Algorithm::Astar | Algorithm::Aco | Algorithm::Gwo | Algorithm::Woa | Algorithm::Hungarian => {
                 Allocation::FollowPlan
             }
-            Algorithm::Cbba => Allocation::Cbba { cbba: Cbba::default(), claims: Vec::new() },
-            Algorithm::Lloyd => Allocation::Lloyd { centroid: None },
+            Algorithm::Cbba => Allocation::Cbba { cbba: Cbba::new(scenario.cbba), claims: Vec::new() },
+            Algorithm::Lloyd => Allocation::Lloyd { centroid: None, params: scenario.lloyd },
         }
     }
 
@@ -67,8 +82,10 @@ impl Allocation {
     pub(super) fn focus(&self, obs: &Observation<'_>) -> Focus {
         match self {
             Allocation::Field(_) => Focus::Every,
-            Allocation::FollowPlan => Focus::Only(obs.assignment.unwrap_or(NONE_ID)),
-            Allocation::Cbba { cbba, .. } => Focus::Only(cbba.current().unwrap_or(NONE_ID)),
+            Allocation::FollowPlan => Focus::Only(obs.assignment.unwrap_or(Assigned::NONE)),
+            Allocation::Cbba { cbba, .. } => {
+                Focus::Only(cbba.current().map_or(Assigned::NONE, |(task, sector)| Assigned { task, sector }))
+            }
             Allocation::Lloyd { .. } => Focus::Centroid,
         }
     }
@@ -106,30 +123,16 @@ impl Allocation {
 impl Agent {
     /// Take in what the neighbours published at tick − 1, before the stages: CoordField
     /// merges the claims relayed to it; CBBA runs one round of consensus and bundle building
-    /// over every task (value `urgency · capability`, reach time = geodesic distance / v_max).
-    /// Reads the neighbours' claims and the tasks; writes the allocation's memory.
+    /// over the plan items ([`Agent::cbba_items`]). Reads the neighbours' claims and the
+    /// tasks; writes the allocation's memory.
     pub(super) fn hear(&mut self, obs: &Observation<'_>, p: Vec2) {
+        let view = match &self.allocation {
+            Allocation::Cbba { .. } => self.cbba_items(obs, p),
+            _ => Vec::new(),
+        };
         match &mut self.allocation {
             Allocation::Field(table) => table.merge(obs.tick, obs.neighbours),
             Allocation::Cbba { cbba, claims } => {
-                let view: Vec<CbbaTask> = obs
-                    .tasks
-                    .iter()
-                    .map(|t| {
-                        let q = v2(t.pos[0], t.pos[1]);
-                        let value = if t.urgency.is_finite() {
-                            t.urgency.max(0.0) * self.capability.can_serve(t.kind)
-                        } else {
-                            0.0
-                        };
-                        CbbaTask {
-                            id: t.id,
-                            value,
-                            pos: t.pos,
-                            reach_s: self.distances.distance(p, q) / self.limits.max_speed,
-                        }
-                    })
-                    .collect();
                 let heard: Vec<&[Claim]> =
                     obs.neighbours.iter().map(|k| &k.claims[..(k.n_claims as usize).min(MAX_CLAIMS)]).collect();
                 *claims = cbba.step(self.id, obs.tick, self.limits.max_speed, &view, &heard);
@@ -138,13 +141,45 @@ impl Agent {
         }
     }
 
+    /// CBBA's plan items as this agent believes them: a point task is one item (value
+    /// `urgency · capability`, reached at its anchor); a patrol area is one item per sector
+    /// holding cells it believes open (value `urgency / k · capability` for `k` such
+    /// sectors, reached at its open cell nearest the agent). Reach time = geodesic distance
+    /// / v_max.
+    fn cbba_items(&mut self, obs: &Observation<'_>, p: Vec2) -> Vec<CbbaTask> {
+        let mut view = Vec::with_capacity(obs.tasks.len());
+        for t in obs.tasks {
+            let cap = self.capability.can_serve(t.kind);
+            let w = if t.urgency.is_finite() { t.urgency.max(0.0) } else { 0.0 };
+            if t.kind == task_kind::PATROL {
+                let open: Vec<(u8, u64)> = sector::split(t.cells).collect();
+                let share = w / open.len().max(1) as f64;
+                for (s, cells) in open {
+                    let mut nearest = (f64::INFINITY, t.pos);
+                    self.distances.patrol_cells(t, cells, p, |q, d| {
+                        if d < nearest.0 {
+                            nearest = (d, [q.x, q.y]);
+                        }
+                    });
+                    let reach_s = nearest.0 / self.limits.max_speed;
+                    view.push(CbbaTask { sector: s, ..CbbaTask::point(t.id, share * cap, nearest.1, reach_s) });
+                }
+            } else {
+                let reach_s = self.distances.distance(p, v2(t.pos[0], t.pos[1])) / self.limits.max_speed;
+                view.push(CbbaTask::point(t.id, w * cap, t.pos, reach_s));
+            }
+        }
+        view
+    }
+
     /// Lloyd: the φ-weighted centroid of this UAV's Voronoi cell among the neighbours it
-    /// hears, renewed every `2 · replan_ticks` ticks. The density has one source per task this
-    /// type can serve, sharp (σ ≤ 50 m) so that a cell holding a point task pulls its UAV
-    /// onto it; a patrol area spreads over half its radius. `None` for the other allocations
-    /// and for a cell without free space.
+    /// hears, renewed every `2 · replan_ticks` ticks, over free space within
+    /// [`LloydParams::reach_m`] of the radio range. The density has one source per task this
+    /// type can serve, sharp (σ = `[lloyd] point_sigma_m`) so that a cell holding a point
+    /// task pulls its UAV onto it; a patrol area spreads over half its radius (at least
+    /// `point_sigma_m`). `None` for the other allocations and for a cell without free space.
     pub(super) fn centroid(&mut self, obs: &Observation<'_>, p: Vec2) -> Option<Vec2> {
-        let Allocation::Lloyd { centroid } = &mut self.allocation else { return None };
+        let Allocation::Lloyd { centroid, params } = &mut self.allocation else { return None };
         let due = centroid.is_none_or(|(t, _)| obs.tick >= t + 2 * u64::from(self.params.replan_ticks));
         if due {
             let sources: Vec<(Vec2, f64, f64)> = obs
@@ -152,14 +187,18 @@ impl Agent {
                 .iter()
                 .filter(|t| self.capability.can_serve(t.kind) > 0.0 && t.urgency.is_finite() && t.urgency > 0.0)
                 .map(|t| {
-                    let s = if t.kind == task_kind::PATROL { (t.radius * 0.5).max(50.0) } else { 50.0 };
+                    let s = if t.kind == task_kind::PATROL {
+                        (t.radius * 0.5).max(params.point_sigma_m)
+                    } else {
+                        params.point_sigma_m
+                    };
                     (v2(t.pos[0], t.pos[1]), t.urgency * self.capability.can_serve(t.kind), s)
                 })
                 .filter(|(q, _, _)| finite(*q))
                 .collect();
             let others: Vec<Vec2> =
                 obs.neighbours.iter().map(|k| v2(k.pos[0], k.pos[1])).filter(|q| finite(*q)).collect();
-            let reach = (self.comm_radius * 0.4).clamp(50.0, 200.0);
+            let reach = params.reach_m(self.comm_radius);
             *centroid = crate::lloyd::weighted_centroid(&self.city, p, &others, &sources, reach).map(|c| (obs.tick, c));
         }
         centroid.map(|(_, c)| c)

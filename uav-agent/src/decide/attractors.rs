@@ -32,7 +32,10 @@ impl Agent {
     ///   `min(own sensing radius, task radius)`);
     /// * a **patrol area** decomposes into the sweep cells this agent believes unswept (the
     ///   believed view's `cells` of the 8 × 8 grid), each an attractor at the free point
-    ///   nearest its centre with weight `urgency · capability · patrol_cell_weight`;
+    ///   nearest its centre with weight `urgency · capability · patrol_cell_weight`; under an
+    ///   assignment or a CBBA bundle naming a sector, only that sector's open cells, until the
+    ///   UAV believes them swept and then every open cell of the area
+    ///   ([`Focus::patrol_cells`]);
     /// * σ_j comes from the broadcast (`σ_j² = σ² + 2·D·age`);
     /// * a **moving target is led** (see [`Agent::measure_and_lead`]).
     ///
@@ -77,7 +80,7 @@ impl Agent {
             }
             focus => {
                 for task in obs.tasks.iter().filter(|t| focus.includes(t)) {
-                    self.map_task(task, p, &mut attractors);
+                    self.map_task(task, focus.patrol_cells(task), p, &mut attractors);
                 }
                 self.measure_and_lead(p, &mut attractors);
             }
@@ -86,8 +89,9 @@ impl Agent {
     }
 
     /// The attractors of one task (none when this type cannot serve it), appended to
-    /// `attractors`. A point task's distance is left `NaN` for [`Agent::measure_and_lead`].
-    fn map_task(&mut self, task: &TaskWire, p: Vec2, attractors: &mut Vec<Attractor>) {
+    /// `attractors`; a patrol area's are its sweep cells in `open`. A point task's distance is
+    /// left `NaN` for [`Agent::measure_and_lead`].
+    fn map_task(&mut self, task: &TaskWire, open: u64, p: Vec2, attractors: &mut Vec<Attractor>) {
         let cap = self.capability.can_serve(task.kind);
         if cap <= 0.0 || !(task.urgency.is_finite() && task.urgency > 0.0) {
             return;
@@ -99,7 +103,7 @@ impl Agent {
         }
         if task.kind == task_kind::PATROL {
             let weight = task.urgency * cap * self.params.patrol_cell_weight;
-            self.distances.patrol_cells(task, task.cells, p, |q, dist| {
+            self.distances.patrol_cells(task, open, p, |q, dist| {
                 attractors.push(Attractor {
                     task_id: task.id,
                     kind: task.kind,

@@ -81,7 +81,8 @@ impl ClaimTable {
                     tick,
                     dist: state.target_dist,
                     serving,
-                    _pad: [0; 7],
+                    sector: ipc_types::sector::NONE,
+                    _pad: [0; 6],
                 };
                 n = 1;
             }

@@ -58,6 +58,7 @@ use ipc_types::{
 
 use crate::beliefs::{Beliefs, Senses};
 use crate::execute::Limits;
+pub use crate::radio::Assigned;
 use allocation::Allocation;
 use attractors::Attractor;
 use distances::Distances;
@@ -77,9 +78,10 @@ pub struct Observation<'a> {
     pub sightings: &'a [Sighting],
     /// Neighbour states it heard (of tick − 1 − the radio latency; see [`select_neighbours`]).
     pub neighbours: &'a [AgentState],
-    /// Centralized baselines only: the task the planner assigned to this UAV (`NONE_ID` for
-    /// none), from the newest plan of an earlier tick. `None` in decentralized modes.
-    pub assignment: Option<u32>,
+    /// Centralized baselines only: the task (and patrol sector) the planner assigned to this
+    /// UAV ([`Assigned::NONE`] for none), from the newest plan of an earlier tick. `None` in
+    /// decentralized modes.
+    pub assignment: Option<Assigned>,
 }
 
 /// What the agent publishes after deciding.
@@ -199,7 +201,7 @@ impl Agent {
             comm_radius: scenario.radio.comm_radius_m,
             scratch: Scratch::default(),
             last: None,
-            allocation: Allocation::new(scenario.algorithm, id),
+            allocation: Allocation::new(scenario, id),
             capability0: f.capability.as_array(),
             beliefs: Beliefs::default(),
             energy: Energy::new(f, scenario, pads),

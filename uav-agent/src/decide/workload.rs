@@ -44,7 +44,8 @@ impl Agent {
                     tick: obs.tick,
                     dist: my_dist,
                     serving: u8::from(i_serve),
-                    _pad: [0; 7],
+                    sector: ipc_types::sector::NONE,
+                    _pad: [0; 6],
                 };
                 if table.beaten(&mine) {
                     a.weight = 0.0;

@@ -7,9 +7,11 @@ use std::sync::Arc;
 use citymap::city::City;
 use citymap::geom::{Vec2, v2};
 use citymap::scenario::Scenario;
-use ipc_types::{AgentState, NONE_ID, TaskWire, UavPose, command_flags, task_kind, uav_kind, uav_status};
+use ipc_types::{AgentState, NONE_ID, TaskWire, UavPose, command_flags, uav_kind, uav_status};
 use uav_agent::beliefs::cells_within;
 use uav_agent::decide::{Agent, Observation, select_neighbours};
+
+use super::patrol_area;
 
 /// The built-in scenario with three UAVs (ids 0 and 1 patrol, 2 tracking) and no battery.
 fn three_uavs() -> Scenario {
@@ -52,24 +54,6 @@ fn observe<'a>(
         sightings: &[],
         neighbours,
         assignment: None,
-    }
-}
-
-/// A patrol area of 8 × 8 cells of 37.5 m around `centre`, as the broadcast gives it.
-fn patrol_area(id: u32, centre: Vec2) -> TaskWire {
-    TaskWire {
-        id,
-        kind: task_kind::PATROL,
-        pos: [centre.x, centre.y],
-        radius: 150.0,
-        sigma: 150.0,
-        urgency: 0.5,
-        service_s: 0.0,
-        grid_origin: [centre.x - 150.0, centre.y - 150.0],
-        cell_size: 37.5,
-        cells: u64::MAX,
-        deadline: 600.0,
-        ..TaskWire::EMPTY
     }
 }
 
