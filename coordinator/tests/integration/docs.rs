@@ -306,3 +306,51 @@ fn a_missing_file_a_missing_anchor_and_a_link_out_of_the_repo_are_each_reported(
         ]
     );
 }
+
+/// The rows `| `section.key` | default | [lo, hi] |` of the allocators guide's tables.
+fn allocator_key_rows(text: &str) -> Vec<(String, String, String, String)> {
+    text.lines()
+        .filter_map(|l| {
+            let cells: Vec<&str> = l.trim().trim_matches('|').split('|').map(str::trim).collect();
+            let [key, default, range] = cells.as_slice() else { return None };
+            let key = key.strip_prefix('`')?.strip_suffix('`')?;
+            let (section, name) = key.split_once('.')?;
+            Some((section.to_owned(), name.to_owned(), (*default).to_owned(), (*range).to_owned()))
+        })
+        .collect()
+}
+
+#[test]
+fn every_allocator_key_of_the_guide_has_the_scenarios_default_and_a_valid_range() {
+    use citymap::scenario::Scenario;
+    let rows = allocator_key_rows(&read(&workspace_root().join("docs/guide/allocators.md")));
+    let builtin = Scenario::builtin();
+    let doc = serde_json::to_value(&builtin).expect("scenario as JSON");
+    let mut keys = std::collections::BTreeSet::new();
+    for (section, name, default, range) in &rows {
+        let key = format!("{section}.{name}");
+        let value = &doc[section.as_str()][name.as_str()];
+        let want: f64 = default.parse().unwrap_or_else(|_| panic!("{key}: default {default:?} is not a number"));
+        assert_eq!(value.as_f64(), Some(want), "{key}: the guide says {default}, the built-in scenario {value}");
+        let (lo, hi) = range
+            .strip_prefix('[')
+            .and_then(|r| r.strip_suffix(']'))
+            .and_then(|r| r.split_once(", "))
+            .unwrap_or_else(|| panic!("{key}: range {range:?} is not [lo, hi]"));
+        let (lo, hi): (f64, f64) = (lo.parse().expect("lo"), hi.parse().expect("hi"));
+        assert!(lo < hi && (lo..=hi).contains(&want), "{key}: default {want} outside [{lo}, {hi}]");
+        for end in [lo, hi] {
+            let mut tuned = doc.clone();
+            tuned[section.as_str()][name.as_str()] =
+                if value.is_u64() { serde_json::json!(end as u64) } else { serde_json::json!(end) };
+            let sut: Scenario = serde_json::from_value(tuned).unwrap_or_else(|e| panic!("{key} = {end}: {e}"));
+            sut.validate(None).unwrap_or_else(|e| panic!("{key} = {end} is in the guide's range but refused: {e}"));
+        }
+        keys.insert(key);
+    }
+    // The keys PARAMS-14 names for every algorithm are all in the guide.
+    for k in ["planner.keep_s", "planner.aco_rho", "planner.woa_iterations", "cbba.bundle_len", "lloyd.point_sigma_m"] {
+        assert!(keys.contains(k), "{k} has no row in docs/guide/allocators.md");
+    }
+    assert!(keys.len() >= 25, "only {} key rows found: is the table parser broken?", keys.len());
+}
