@@ -19,7 +19,7 @@ fi
 if [ -z "$only" ] || [ "$only" = results ]; then
   step "results default" $B bench --rounds 50 --seed-base 101 --algorithms all --params tuned \
     --out out/results-default --markdown docs/results/RESULTS.md
-  for sc in dense-city surge lossy-radio small-fleet; do
+  for sc in small-fleet lossy-radio dense-city surge; do
     step "results $sc" $B bench --rounds 50 --seed-base 101 --algorithms all --params tuned \
       --scenario "scenarios/$sc.toml" --out "out/results-$sc" --markdown "docs/results/RESULTS-$sc.md"
   done

@@ -140,7 +140,13 @@ impl MetricsAccum {
     /// Close the books: `never_served` tasks got no service at all; they are counted at the
     /// episode's end time for the response statistics (`end_waits` holds their waits).
     /// `unfinished` counts the tasks not completed per type (patrol, inspection, tracking).
-    pub fn summary(&self, duration_s: f64, never_served_waits: &[f64], live_at_end: u64, unfinished: [u64; 3]) -> Summary {
+    pub fn summary(
+        &self,
+        duration_s: f64,
+        never_served_waits: &[f64],
+        live_at_end: u64,
+        unfinished: [u64; 3],
+    ) -> Summary {
         let released = self.tasks_released;
         let mut responses = self.response_times.clone();
         responses.extend_from_slice(never_served_waits);

@@ -485,7 +485,8 @@ fn service_demand_s(sc: &Scenario, kind: TaskType, service_needed: f64, patrol: 
     match (kind, patrol) {
         (TaskType::Patrol, Some(g)) => {
             let cap = TaskType::Patrol.code() as usize;
-            let v = sc.fleet.iter().filter(|f| f.capability.as_array()[cap] > 0.0).map(|f| f.max_speed).fold(0.0, f64::max);
+            let v =
+                sc.fleet.iter().filter(|f| f.capability.as_array()[cap] > 0.0).map(|f| f.max_speed).fold(0.0, f64::max);
             let needed = (sc.tasks.patrol_coverage * f64::from(g.cells.count_ones())).ceil();
             if v > 0.0 { needed * g.cell / v } else { 0.0 }
         }
