@@ -104,13 +104,14 @@ impl Ran {
     }
 }
 
-/// Run every job of `queue` on `jobs` threads, a step of `progress` each; the outcomes come back in queue order. The
-/// first failure (or panic) of an episode stops the others and is returned with the
+/// Run every job of `queue` on `jobs` threads, a step of `progress` each, variant `v` on
+/// `bases[v]` (the scenario with that variant's parameters); the outcomes come back in queue
+/// order. The first failure (or panic) of an episode stops the others and is returned with the
 /// variant, round and seed it happened in. Ctrl-C stops the workers too (the running
 /// episodes stop at their next tick), and the episodes that finished come back in a [`Ran`]
 /// marked `interrupted`.
 pub fn run_queue(
-    base: &Scenario,
+    bases: &[Scenario],
     variants: &[Variant],
     queue: &[Job],
     jobs: usize,
@@ -127,7 +128,7 @@ pub fn run_queue(
             let i = next.fetch_add(1, Ordering::SeqCst);
             let Some(job) = queue.get(i).copied() else { break };
             let variant = &variants[job.variant];
-            match run_caught(base, variant, job, mode, out) {
+            match run_caught(&bases[job.variant], variant, job, mode, out) {
                 Ok(o) => {
                     *slots[i].lock().unwrap_or_else(|e| e.into_inner()) = Some(o);
                     progress.step(format!("{} round {}", variant.name, job.round));
