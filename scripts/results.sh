@@ -29,7 +29,7 @@ if [ -z "$only" ] || [ "$only" = ablation ]; then
     --out out/ablation --markdown docs/results/ABLATION.md
 fi
 if [ -z "$only" ] || [ "$only" = scaling ]; then
-  step scaling $B bench --sweep --sweep-uavs 10,20,50 --sweep-arrivals 1,3 --rounds 4 --seed-base 101 \
+  step scaling $B bench --sweep --sweep-uavs 10,20,50 --sweep-arrivals 1,3 --rounds 2 --seed-base 101 \
     --algorithms all --params tuned --out out/scaling --markdown docs/results/SCALING.md
 fi
 if [ -z "$only" ] || [ "$only" = radio ]; then

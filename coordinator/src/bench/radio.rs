@@ -46,6 +46,26 @@ pub fn write_radio_page(
         out.display(),
         path.display()
     ));
+    if let Some(params) = &doc.params {
+        // Every case runs with its algorithm's file: name it once per algorithm.
+        let files: Vec<String> = params
+            .0
+            .iter()
+            .filter(|(v, _)| !v.contains('/'))
+            .map(|(v, f)| {
+                format!(
+                    "{v}: {}",
+                    f.as_deref().map_or_else(|| "the scenario's values".to_owned(), |f| format!("`{f}`"))
+                )
+            })
+            .collect();
+        md.push_str(&format!(
+            "Parameters (`--params`, every case with its algorithm's file): {}.
+
+",
+            files.join("; ")
+        ));
+    }
     md.push_str(&format!(
         "Machine: {}. Scenario `{}`, {} UAVs, {} s per episode, seeds {}..={}; {:.0} s wall for the whole run.\n\n",
         machine_line(),
