@@ -682,14 +682,18 @@ fn stage_service(state: &mut WorldState, env: &Env, dt: f64) {
         *s = false;
     }
     let WorldState { tasks, uavs, serving, metrics, .. } = state;
-    // Per UAV: some live task it is able to serve exists (the utilization ceiling).
-    let mut has_work = vec![false; uavs.len()];
+    // The utilization ceiling: time in which some live task the UAV is able to serve exists
+    // (counted before service can end a task this tick).
+    for u in uavs.iter().filter(|u| u.status == uav_status::ALIVE && u.counts_for_fleet_time()) {
+        if tasks.iter().any(|t| t.status == Status::Live && u.capability[t.kind.code() as usize] > 0.0) {
+            metrics.work_s[u.id as usize] += dt;
+        }
+    }
     for task in tasks.iter_mut().filter(|t| t.status == Status::Live) {
         let cap = task.kind.code() as usize;
         // DESIGN.md §5: a UAV covers (serves) a task only while it makes progress on it.
         let mut covered = false;
         for u in uavs.iter().filter(|u| u.status == uav_status::ALIVE && u.capability[cap] > 0.0) {
-            has_work[u.id as usize] = true;
             let serves = match (task.kind, task.patrol.as_mut()) {
                 (TaskType::Patrol, Some(g)) => {
                     let before = g.swept;
@@ -744,9 +748,6 @@ fn stage_service(state: &mut WorldState, env: &Env, dt: f64) {
             task.end_t = t_after;
             metrics.tasks_expired += 1;
         }
-    }
-    for u in uavs.iter().filter(|u| u.counts_for_fleet_time() && has_work[u.id as usize]) {
-        metrics.work_s[u.id as usize] += dt;
     }
     // Entities released by ended tasks go back to normal life.
     let _ = env;
