@@ -25,6 +25,8 @@ pub struct Cli {
 pub enum Command {
     /// Run one episode: the world process plus one process per UAV (or all in one process).
     Run(commands::run::RunArgs),
+    /// Run some of a run's agents on this host, for a world on another (`run --listen`).
+    Agents(commands::agents::AgentsArgs),
     /// The semantic module alone: an instruction to task tuples.
     Parse(commands::parse::ParseArgs),
     /// The semantic module's accuracy on a labeled dataset (TPA).

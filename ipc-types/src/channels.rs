@@ -65,6 +65,9 @@ pub enum ChannelError {
     /// Every board number of a UAV is taken ([`crate::MAX_BOARDS_PER_UAV`] incarnations).
     #[error("UAV {id} has used up its {} state boards", crate::MAX_BOARDS_PER_UAV)]
     NoFreeBoard { id: u32 },
+    /// A gateway's mirror board already exists (another gateway, or a local agent, made it).
+    #[error("state board {board} of UAV {id} already exists")]
+    BoardExists { id: u32, board: u16 },
     /// A UAV's state blackboard already has its one writer: the agent that created it.
     #[error("the state board of UAV {id} already has a writer (the agent that created it)")]
     BoardTaken { id: u32 },
@@ -185,27 +188,46 @@ impl RunConfig {
     /// board's number and the board.
     pub fn create_state_board(&self, node: &Node<Svc>, id: u32) -> Result<(u16, Board), ChannelError> {
         for board in 0..crate::MAX_BOARDS_PER_UAV {
-            let name = self.names.state_board_of(id, board);
-            let err = |e: &dyn Debug| ChannelError::Service { name: name.clone(), reason: format!("{e:?}") };
-            let service_name = ServiceName::new(&name).map_err(|e| err(&e))?;
-            let slots = self.limits.state_slots.clamp(board_key::MIN_SLOTS, board_key::MAX_SLOTS);
-            let mut creator = node
-                .service_builder(&service_name)
-                .blackboard_creator::<u32>()
-                .max_readers(self.limits.board_readers)
-                .max_nodes(self.limits.max_nodes)
-                .add::<u64>(board_key::NEWEST_TICK, NO_TICK)
-                .add::<u32>(board_key::SLOTS, slots);
-            for i in 0..slots {
-                creator = creator.add::<AgentState>(board_key::slot_key(i), AgentState::unwritten(id));
-            }
-            match creator.create() {
-                Ok(b) => return Ok((board, b)),
-                Err(BlackboardCreateError::AlreadyExists | BlackboardCreateError::IsBeingCreatedByAnotherInstance) => {}
-                Err(e) => return Err(err(&e)),
+            match self.try_create_board(node, id, board)? {
+                Some(b) => return Ok((board, b)),
+                None => continue,
             }
         }
         Err(ChannelError::NoFreeBoard { id })
+    }
+
+    /// Create state blackboard `board` of UAV `id` itself: a gateway's mirror of a board
+    /// whose agent runs on another host ([`ChannelError::BoardExists`] when it exists).
+    pub fn create_state_board_numbered(&self, node: &Node<Svc>, id: u32, board: u16) -> Result<Board, ChannelError> {
+        if board >= crate::MAX_BOARDS_PER_UAV {
+            return Err(ChannelError::NoFreeBoard { id });
+        }
+        self.try_create_board(node, id, board)?.ok_or(ChannelError::BoardExists { id, board })
+    }
+
+    /// Create board `board` of UAV `id`; `None` when it exists (or is being created).
+    fn try_create_board(&self, node: &Node<Svc>, id: u32, board: u16) -> Result<Option<Board>, ChannelError> {
+        let name = self.names.state_board_of(id, board);
+        let err = |e: &dyn Debug| ChannelError::Service { name: name.clone(), reason: format!("{e:?}") };
+        let service_name = ServiceName::new(&name).map_err(|e| err(&e))?;
+        let slots = self.limits.state_slots.clamp(board_key::MIN_SLOTS, board_key::MAX_SLOTS);
+        let mut creator = node
+            .service_builder(&service_name)
+            .blackboard_creator::<u32>()
+            .max_readers(self.limits.board_readers)
+            .max_nodes(self.limits.max_nodes)
+            .add::<u64>(board_key::NEWEST_TICK, NO_TICK)
+            .add::<u32>(board_key::SLOTS, slots);
+        for i in 0..slots {
+            creator = creator.add::<AgentState>(board_key::slot_key(i), AgentState::unwritten(id));
+        }
+        match creator.create() {
+            Ok(b) => Ok(Some(b)),
+            Err(BlackboardCreateError::AlreadyExists | BlackboardCreateError::IsBeingCreatedByAnotherInstance) => {
+                Ok(None)
+            }
+            Err(e) => Err(err(&e)),
+        }
     }
 
     /// Open state blackboard `board` of UAV `id` ([`ChannelError::NoBoard`] while its agent

@@ -13,6 +13,7 @@ use iceoryx2::prelude::ZeroCopySend;
 pub mod channels;
 pub mod check;
 pub mod files;
+pub mod net;
 
 /// Bumped whenever any payload below, or the set of services, changes its layout or meaning.
 /// 2: agent states travel on sharded services (`agent-state/<shard>`); 3: [`AgentCommand`]
@@ -176,7 +177,7 @@ pub mod pose_flags {
 
 /// One UAV's true pose, as the world's sensors give it to that UAV's agent.
 #[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[type_name("coordfield::UavPose")]
 pub struct UavPose {
     pub id: u32,
@@ -215,7 +216,7 @@ impl UavPose {
 /// knows without watching the swarm (DESIGN.md §2, the information rule). No service state:
 /// which cells are swept, how far a service has got and who serves what stay in the world.
 #[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[type_name("coordfield::TaskWire")]
 pub struct TaskWire {
     pub id: u32,
@@ -283,7 +284,7 @@ pub const MAX_SIGHTINGS_PER_UAV: usize = 4;
 /// "UAV `uav`'s own sensors see the target of tracking task `task` at `pos`": each UAV's own
 /// sensing, within its sensing radius. An agent reads only its own sightings.
 #[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[type_name("coordfield::Sighting")]
 pub struct Sighting {
     pub uav: u32,
@@ -305,7 +306,7 @@ pub mod tick_flags {
 
 /// The world's tick: time, the live tasks and every UAV's own pose. World → agents.
 #[repr(C)]
-#[derive(Clone, Copy, Debug, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[type_name("coordfield::TickMsg")]
 pub struct TickMsg {
     pub version: u32,
@@ -363,7 +364,7 @@ pub const MAX_CLAIMS: usize = 32;
 /// the workload information agents relay to each other, hop by hop, so that a task held by a
 /// UAV out of radio range still shows as held.
 #[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[type_name("coordfield::Claim")]
 pub struct Claim {
     pub task: u32,
@@ -389,7 +390,7 @@ pub const MAX_SWEEPS: usize = 32;
 /// "These cells of patrol task `task` are swept, as far as I know": OR-merged by every
 /// receiver, so beliefs of a patrol area's sweep converge across the radio graph hop by hop.
 #[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[type_name("coordfield::SweepBelief")]
 pub struct SweepBelief {
     pub task: u32,
@@ -416,7 +417,7 @@ pub mod service_flags {
 /// `target_t`, as far as I know": `done_s` merges by maximum (service only grows), the target
 /// by latest time.
 #[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[type_name("coordfield::ServiceBelief")]
 pub struct ServiceBelief {
     pub task: u32,
@@ -448,7 +449,7 @@ pub mod state_flags {
 /// What each agent tells its neighbours (and the world) about itself after deciding tick
 /// `tick`. Agent → agents, world.
 #[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[type_name("coordfield::AgentState")]
 pub struct AgentState {
     pub version: u32,
@@ -506,7 +507,7 @@ pub mod command_flags {
 
 /// The velocity an agent wants its UAV to fly during tick `tick`. Agent → world.
 #[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[type_name("coordfield::AgentCommand")]
 pub struct AgentCommand {
     pub version: u32,
@@ -582,7 +583,7 @@ impl AgentCommand {
 /// `coordfield` mode nothing is published here. Readers check it with
 /// [`check::check_assignment`].
 #[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[type_name("coordfield::AssignmentMsg")]
 pub struct AssignmentMsg {
     pub version: u32,

@@ -8,6 +8,7 @@ use anyhow::{Context, Result};
 use crate::cli::{Cli, Command};
 
 pub mod agent;
+pub mod agents;
 pub mod bench;
 pub mod chaos;
 pub mod clean;
@@ -25,6 +26,7 @@ pub mod world;
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Run(args) => run::run(args),
+        Command::Agents(args) => agents::run(args),
         Command::Map(args) => map::run(args),
         Command::Parse(args) => parse::run(args),
         Command::ParseBench(args) => parse_bench::run(args),

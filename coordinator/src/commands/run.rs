@@ -54,6 +54,45 @@ pub struct RunArgs {
     pub no_figures: bool,
     #[command(flatten)]
     pub supervision: crate::supervisor::SupervisionArgs,
+    #[command(flatten)]
+    pub network: NetworkArgs,
+}
+
+/// Agents on other hosts (`coordfield agents --connect` there; docs/guide/hosts.md).
+#[derive(Debug, Clone, clap::Args)]
+pub struct NetworkArgs {
+    /// Listen for agents hosts at this Zenoh endpoint (`tcp/0.0.0.0:7447`).
+    #[arg(long, value_name = "ENDPOINT", requires = "remote_uavs")]
+    pub listen: Option<String>,
+    /// The UAVs whose agents run on other hosts, `A-B`: not started here, waited for.
+    #[arg(long, value_name = "A-B", requires = "listen")]
+    pub remote_uavs: Option<String>,
+    /// The run id (default: a fresh one), so that other hosts can be told it beforehand.
+    #[arg(long)]
+    pub run_id: Option<String>,
+    /// Give up an agents host that sends nothing for this long (ms): its UAVs are lost.
+    #[arg(long, default_value_t = 1500)]
+    pub host_timeout_ms: u64,
+}
+
+impl NetworkArgs {
+    /// The remote agents these options declare, checked against a fleet of `n` UAVs.
+    fn remote(&self, n: usize) -> Result<Option<episode::RemoteAgents>> {
+        let (Some(listen), Some(uavs)) = (&self.listen, &self.remote_uavs) else { return Ok(None) };
+        gateway::net::check_endpoint(listen).map_err(|e| bad(format!("--listen: {e}")))?;
+        let uavs = gateway::parse_range(uavs).map_err(|e| bad(format!("--remote-uavs: {e}")))?;
+        if *uavs.end() as usize >= n {
+            return Err(bad(format!("--remote-uavs {}-{} is outside the fleet of {n}", uavs.start(), uavs.end())));
+        }
+        if !(100..=600_000).contains(&self.host_timeout_ms) {
+            return Err(bad(format!("--host-timeout-ms must be 100 to 600000, got {}", self.host_timeout_ms)));
+        }
+        Ok(Some(episode::RemoteAgents {
+            listen: listen.clone(),
+            uavs,
+            host_timeout: std::time::Duration::from_millis(self.host_timeout_ms),
+        }))
+    }
 }
 
 /// Run one episode and report on it.
@@ -120,6 +159,19 @@ fn scenario_of(args: &mut RunArgs) -> Result<(Scenario, Option<String>)> {
     if let Some((id, _)) = args.supervision.agent_faults.iter().find(|(id, _)| *id as usize >= sc.n_uavs()) {
         return Err(bad(format!("--agent-fault names agent {id}, but the run has {}", sc.n_uavs())));
     }
+    if args.mode == Mode::Inproc && (args.network.listen.is_some() || args.network.run_id.is_some()) {
+        return Err(bad("--listen and --run-id need --mode process"));
+    }
+    if let Some(id) = &args.network.run_id {
+        ipc_types::channels::RunConfig::new(id, 1).map_err(|e| bad(format!("--run-id: {e}")))?;
+    }
+    if let Some(remote) = args.network.remote(sc.n_uavs())?
+        && let Some((id, _)) = args.supervision.agent_faults.iter().find(|(id, _)| remote.uavs.contains(id))
+    {
+        return Err(bad(format!(
+            "--agent-fault names agent {id}, which runs on another host (give it to `agents` there)"
+        )));
+    }
     if args.mode == Mode::Inproc && !args.supervision.agent_faults.is_empty() {
         return Err(bad("--agent-fault needs --mode process (it is a misbehaving agent process)"));
     }
@@ -138,7 +190,12 @@ fn episode_of(args: &RunArgs, sc: &Scenario, specs: Vec<world::sim::Pending>, ou
             if args.mavlink.mavlink.is_some() {
                 agent_args.extend(["--mavlink-out".to_owned(), out.display().to_string()]);
             }
-            let opts = ProcessOptions { realtime: args.realtime, agent_args };
+            let opts = ProcessOptions {
+                realtime: args.realtime,
+                agent_args,
+                run_id: args.network.run_id.clone(),
+                remote: args.network.remote(sc.n_uavs())?,
+            };
             let plan = episode::SupervisionPlan {
                 policy: args.supervision.policy(),
                 faults: args.supervision.agent_faults.clone(),

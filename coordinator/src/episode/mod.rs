@@ -4,7 +4,7 @@
 use std::collections::VecDeque;
 use std::path::Path;
 use std::sync::Arc;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
 use citymap::geom::{Vec2, v2};
@@ -19,8 +19,10 @@ use world::sim::{self, Env, Pending, WorldState};
 use crate::supervisor::{RestartPolicy, SupervisionReport};
 
 mod planner_loop;
+mod remote;
 mod supervised;
 
+pub use remote::{HostEnd, HostOutcome, HostRun, Setup, join, run_host};
 pub use supervised::{run_process, run_supervised};
 
 /// What one episode produced.
@@ -251,6 +253,22 @@ pub struct ProcessOptions {
     pub realtime: bool,
     /// Extra arguments for every agent process (the `--mavlink*` options).
     pub agent_args: Vec<String>,
+    /// The run id to use (`run --run-id`); a fresh one when `None`.
+    pub run_id: Option<String>,
+    /// Agents on other hosts (`run --listen --remote-uavs`): not started here, reached
+    /// through the hub gateway.
+    pub remote: Option<RemoteAgents>,
+}
+
+/// The agents of a run that other hosts run (`coordfield agents --connect` there).
+#[derive(Debug, Clone)]
+pub struct RemoteAgents {
+    /// Where the hub listens (`tcp/0.0.0.0:7447`).
+    pub listen: String,
+    /// The UAVs whose agents run elsewhere.
+    pub uavs: std::ops::RangeInclusive<u32>,
+    /// A host silent this long is given up: its UAVs are lost like dead agents.
+    pub host_timeout: Duration,
 }
 
 /// What the supervisor does to an agent in a chaos plan.

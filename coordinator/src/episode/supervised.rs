@@ -49,7 +49,7 @@ pub fn run_supervised(
     let started = Instant::now();
     // From here to the wipe, an interrupt waits for this function to clean up.
     let _critical = crate::interrupt::Critical::enter();
-    let files = RunFiles::prepare(scenario, out)?;
+    let files = RunFiles::prepare(scenario, out, opts.run_id.as_deref())?;
     let mut report = SupervisionReport::default();
     let result = supervise(scenario, specs, &files, opts, plan, &mut report);
     // Whatever happened, the run's shared memory goes, and then its lease.
@@ -81,29 +81,29 @@ pub fn run_supervised(
 
 /// The files of a run, written before any child starts.
 #[derive(Debug)]
-struct RunFiles {
+pub(super) struct RunFiles {
     /// This executable: the world and the agents are it, run with the hidden `world` and
     /// `agent` subcommands (one binary to build and ship, always of one version).
-    me: PathBuf,
-    run_id: String,
+    pub(super) me: PathBuf,
+    pub(super) run_id: String,
     /// The prefix of every shared-memory file of the run.
-    prefix: String,
-    out: PathBuf,
-    logs: PathBuf,
-    scenario: PathBuf,
+    pub(super) prefix: String,
+    pub(super) out: PathBuf,
+    pub(super) logs: PathBuf,
+    pub(super) scenario: PathBuf,
     /// Held for the life of the run: it tells a sweep that the run is alive.
-    lease: crate::runs::Lease,
+    pub(super) lease: crate::runs::Lease,
 }
 
 impl RunFiles {
-    /// A fresh run id and its lease (after the sweep of dead runs' leftovers); `out/logs/`,
+    /// A fresh run id (or `run_id`) and its lease (after the sweep of dead runs' leftovers); `out/logs/`,
     /// `out/scenario.toml` and `out/run-id` written, and what an earlier run in the same
     /// folder left of the world's outputs removed, so that nothing of it can pass for this
     /// run's.
-    fn prepare(scenario: &Scenario, out: &Path) -> Result<Self> {
+    pub(super) fn prepare(scenario: &Scenario, out: &Path, run_id: Option<&str>) -> Result<Self> {
         let me = std::env::current_exe().context("cannot locate the coordfield executable")?;
         super::raise_fd_limit(scenario.n_uavs());
-        let run_id = super::new_run_id();
+        let run_id = run_id.map_or_else(super::new_run_id, str::to_owned);
         let lease = crate::runs::Lease::take(&run_id, out)?;
         let prefix = RunConfig::file_prefix(&run_id);
         for stale in [WORLD_RESULT, world::shell::TRACE_FILE, "trajectories.csv", "tasks.csv"] {
@@ -120,7 +120,7 @@ impl RunFiles {
     }
 
     /// The arguments every child gets, then `extra`.
-    fn common_args(&self, extra: &[String]) -> Vec<String> {
+    pub(super) fn common_args(&self, extra: &[String]) -> Vec<String> {
         let mut a = vec![
             "--run-id".to_owned(),
             self.run_id.clone(),
@@ -157,6 +157,10 @@ fn supervise(
         let spec_pub = publish_specs(&rc, &node, &specs)?;
         let planner = PlannerThread::start(scenario, &files.run_id)?;
         let tick_sub = channels::subscriber(&rc.tick(&node)?, &rc.names.tick)?;
+        let hub = match &opts.remote {
+            Some(remote) => Some(super::remote::start_hub(scenario, files, opts, remote)?),
+            None => None,
+        };
         let mut sup = spawn_children(files, n, opts, plan)?;
         let mut health = Health::new(sup.children.len(), n, plan);
         let ports = Ports { tick_sub: &tick_sub, spec_pub: &spec_pub, rc: &rc };
@@ -167,6 +171,9 @@ fn supervise(
         sup.kill_hung();
         sup.shutdown(Duration::from_secs(3));
         health.on_shut_down(&sup, plan);
+        if let Some(hub) = hub {
+            super::remote::stop_hub(hub, &files.out)?;
+        }
         let world_end = world_end.and_then(|()| health.no_agent_failed(&sup));
         (world_end, planner.stop(), health.fired)
     };
@@ -245,7 +252,21 @@ fn spawn_children(files: &RunFiles, n: usize, opts: &ProcessOptions, plan: &Supe
         world_args.push("--realtime".to_owned());
     }
     sup.spawn(Role::World, &files.me, &world_args, &files.logs.join("world.log"))?;
-    for i in 0..n as u32 {
+    let remote = opts.remote.as_ref().map(|r| r.uavs.clone());
+    let local = (0..n as u32).filter(|i| !remote.as_ref().is_some_and(|r| r.contains(i)));
+    spawn_agents(&mut sup, files, local, opts, plan)?;
+    Ok(sup)
+}
+
+/// Start one agent per id of `ids` (each with its injected fault, if any).
+pub(super) fn spawn_agents(
+    sup: &mut Supervisor,
+    files: &RunFiles,
+    ids: impl Iterator<Item = u32>,
+    opts: &ProcessOptions,
+    plan: &SupervisionPlan,
+) -> Result<()> {
+    for i in ids {
         let mut agent_args = vec!["agent".to_owned()];
         agent_args.extend(files.common_args(&["--id".to_owned(), i.to_string()]));
         agent_args.extend_from_slice(&opts.agent_args);
@@ -261,7 +282,7 @@ fn spawn_children(files: &RunFiles, n: usize, opts: &ProcessOptions, plan: &Supe
             .collect();
         sup.spawn_with(Role::Agent(i), &files.me, &agent_args, &fault, &files.logs.join(format!("agent-{i}.log")))?;
     }
-    Ok(sup)
+    Ok(())
 }
 
 /// The ports the health loop reads and keeps connected.
@@ -281,7 +302,7 @@ enum Watched {
 
 /// What the supervisor knows of its children while the episode runs.
 #[derive(Debug)]
-struct Health {
+pub(super) struct Health {
     /// Per child: when its current process started, and whether it has flown its UAV yet.
     started_at: Vec<Instant>,
     seen_alive: Vec<bool>,
@@ -290,7 +311,9 @@ struct Health {
     /// Per UAV: its status in the newest tick.
     statuses: Vec<u8>,
     /// The newest tick and its sim time.
-    seen: Option<(u64, f64)>,
+    pub(super) seen: Option<(u64, f64)>,
+    /// The world's stop tick has been seen.
+    pub(super) stopped: bool,
     /// The chaos plan, and whether each action has fired.
     chaos: Vec<(ChaosAction, bool)>,
     fired: Vec<ChaosFired>,
@@ -340,13 +363,14 @@ fn watch(
 }
 
 impl Health {
-    fn new(children: usize, n_uavs: usize, plan: &SupervisionPlan) -> Self {
+    pub(super) fn new(children: usize, n_uavs: usize, plan: &SupervisionPlan) -> Self {
         Self {
             started_at: vec![Instant::now(); children],
             seen_alive: vec![false; children],
             pending: Vec::new(),
             statuses: vec![uav_status::ALIVE; n_uavs],
             seen: None,
+            stopped: false,
             chaos: plan.chaos.iter().map(|a| (*a, false)).collect(),
             fired: Vec::new(),
             failed: Vec::new(),
@@ -355,7 +379,7 @@ impl Health {
 
     /// After the shutdown: an agent without an injected fault that exited with an error code
     /// of its own (not by the supervisor's signals) failed too.
-    fn on_shut_down(&mut self, sup: &Supervisor, plan: &SupervisionPlan) {
+    pub(super) fn on_shut_down(&mut self, sup: &Supervisor, plan: &SupervisionPlan) {
         for c in &sup.children {
             let (Role::Agent(id), Some(status)) = (c.role, c.exit) else { continue };
             let own_error = status.code().is_some_and(|code| code != 0);
@@ -371,7 +395,7 @@ impl Health {
 
     /// `Err` naming the agents that failed without an injected fault, with the last line of
     /// the first one's log: the run's results cannot be trusted.
-    fn no_agent_failed(&self, sup: &Supervisor) -> Result<()> {
+    pub(super) fn no_agent_failed(&self, sup: &Supervisor) -> Result<()> {
         let Some((first, status)) = self.failed.first() else { return Ok(()) };
         let ids: Vec<String> = self.failed.iter().map(|(id, _)| id.to_string()).collect();
         let last = sup.log_tail(Role::Agent(*first), 1);
@@ -384,10 +408,12 @@ impl Health {
     }
 
     /// Take every tick published since the last look: the newest tick and the UAVs' status.
-    fn read_ticks(&mut self, tick_sub: &channels::Sub<TickMsg>) {
+    pub(super) fn read_ticks(&mut self, tick_sub: &channels::Sub<TickMsg>) {
         while let Ok(Some(sample)) = tick_sub.receive() {
             let m: &TickMsg = &sample;
-            if m.version == ipc_types::PROTOCOL_VERSION && m.flags & ipc_types::tick_flags::STOP == 0 {
+            if m.version == ipc_types::PROTOCOL_VERSION && m.flags & ipc_types::tick_flags::STOP != 0 {
+                self.stopped = true;
+            } else if m.version == ipc_types::PROTOCOL_VERSION {
                 self.seen = Some((m.tick, m.sim_time));
                 for (s, u) in self.statuses.iter_mut().zip(&m.uavs) {
                     *s = u.status;
@@ -398,7 +424,7 @@ impl Health {
 
     /// Agents that ended without the world's stop tick: count the crash, sweep the dead
     /// nodes, schedule a restart if the policy allows one.
-    fn on_ended(
+    pub(super) fn on_ended(
         &mut self,
         sup: &Supervisor,
         ended: &[(Role, std::process::ExitStatus)],
@@ -430,7 +456,7 @@ impl Health {
     }
 
     /// Signal the agents whose chaos action is due at sim time `t` (tick `tick`).
-    fn fire_chaos(&mut self, sup: &Supervisor, tick: u64, t: f64) {
+    pub(super) fn fire_chaos(&mut self, sup: &Supervisor, tick: u64, t: f64) {
         for (a, fired) in self.chaos.iter_mut().filter(|(a, f)| !*f && t >= a.at_s) {
             let sig = match a.kind {
                 ChaosKind::Kill => libc::SIGKILL,
@@ -444,7 +470,7 @@ impl Health {
 
     /// Health from the world's per-tick deadline: an agent whose process is alive but whose
     /// UAV the world put on hold (or gave up) is hung; it is killed when it may be replaced.
-    fn judge_hangs(&mut self, sup: &mut Supervisor, plan: &SupervisionPlan, report: &mut SupervisionReport) {
+    pub(super) fn judge_hangs(&mut self, sup: &mut Supervisor, plan: &SupervisionPlan, report: &mut SupervisionReport) {
         for (i, &st) in self.statuses.iter().enumerate() {
             let Some(idx) = sup.index_of(Role::Agent(i as u32)) else { continue };
             let c = &mut sup.children[idx];
@@ -477,7 +503,12 @@ impl Health {
     /// Start the replacements that are due. A replacement starts once the delay has passed
     /// *and* the world has given the UAV up: it then rejoins a lost UAV, never races its dead
     /// predecessor for a live one.
-    fn restart_due(&mut self, sup: &mut Supervisor, now: Instant, report: &mut SupervisionReport) -> Result<()> {
+    pub(super) fn restart_due(
+        &mut self,
+        sup: &mut Supervisor,
+        now: Instant,
+        report: &mut SupervisionReport,
+    ) -> Result<()> {
         let lost = |idx: usize| match sup.children[idx].role {
             Role::Agent(i) => self.statuses.get(i as usize) == Some(&uav_status::LOST),
             Role::World => false,
@@ -497,7 +528,7 @@ impl Health {
 
 /// After the shutdown: wait up to 2 s for every process of the run to be gone, count the
 /// orphans, sweep the dead nodes.
-fn wait_for_children_gone(run_id: &str, rc: &RunConfig, report: &mut SupervisionReport) {
+pub(super) fn wait_for_children_gone(run_id: &str, rc: &RunConfig, report: &mut SupervisionReport) {
     let t_wait = Instant::now();
     while !supervisor::processes_of_run(run_id).is_empty() && t_wait.elapsed() < Duration::from_secs(2) {
         std::thread::sleep(Duration::from_millis(20));
