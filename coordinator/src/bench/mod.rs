@@ -14,10 +14,12 @@
 //! - [`queue`]: the episodes of the rounds, the checks of rounds, jobs and seeds, the workers.
 //! - [`report`]: the JSON document, the CSVs, the terminal table, the results page, the chart.
 //! - [`sweep`]: the scaling sweep's cells and page.
+//! - [`shard`]: a bench spread over machines: the shares, the manifest, the merge's checks.
 
 pub mod queue;
 pub mod radio;
 pub mod report;
+pub mod shard;
 pub mod stats;
 pub mod sweep;
 pub mod variants;

@@ -63,6 +63,17 @@ pub fn timing_keys() -> Vec<&'static str> {
 /// The values of every round per variant and metric, and `rounds.csv` (one row per variant
 /// and round, in that order), from the outcomes of `queue`.
 pub fn collect(variants: &[Variant], queue: &[Job], outcomes: &[Outcome]) -> (RoundValues, String) {
+    collect_values(variants, queue, &episode_values(outcomes))
+}
+
+/// Per outcome, the values of [`METRICS`] (what `rounds.csv` and every statistic are made of).
+pub fn episode_values(outcomes: &[Outcome]) -> Vec<Vec<f64>> {
+    outcomes.iter().map(|o| Metrics::of(o).values()).collect()
+}
+
+/// [`collect`] from each job's metric values ([`episode_values`], or the rows of the shards
+/// of a merge).
+pub fn collect_values(variants: &[Variant], queue: &[Job], episodes: &[Vec<f64>]) -> (RoundValues, String) {
     let mut values: RoundValues = vec![vec![Vec::new(); METRICS.len()]; variants.len()];
     let header: Vec<&str> = ["algorithm", "round", "seed"].into_iter().chain(METRICS.iter().map(|m| m.key)).collect();
     let mut rows = Vec::with_capacity(queue.len());
@@ -70,7 +81,7 @@ pub fn collect(variants: &[Variant], queue: &[Job], outcomes: &[Outcome]) -> (Ro
     order.sort_by_key(|&i| (queue[i].variant, queue[i].round));
     for i in order {
         let job = queue[i];
-        let vals = Metrics::of(&outcomes[i]).values();
+        let vals = &episodes[i];
         for (m, v) in vals.iter().enumerate() {
             values[job.variant][m].push(*v);
         }

@@ -1,21 +1,24 @@
 //! `coordfield bench` (CONTRACT.md): R rounds × a set of algorithms, the mean and 95%
 //! confidence interval of every metric per algorithm ([`crate::bench`]); `--sweep` runs it at
-//! every (fleet size, arrival scale); `--report-only` rebuilds the results page.
+//! every (fleet size, arrival scale); `--report-only` rebuilds the results page; `--shard K/N`
+//! runs a share of the episodes and `--merge` joins the shards ([`crate::bench::shard`]) into
+//! what the whole run writes ([`write_results`], the same for both).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use citymap::scenario::{Num, Scenario};
 
 use super::write_file;
 use crate::args::{Mode, Override, ScenarioArgs, available_algorithms};
 use crate::bench::queue::{Rounds, run_queue};
 use crate::bench::report::{self, BenchDoc};
+use crate::bench::shard::{self, Manifest, Part, Setup, Shard, VariantSetup};
 use crate::bench::sweep::{self, SweepPlan};
 use crate::bench::{Selection, Variant, radio_variants, select_variants};
 use crate::interrupt::Interrupted;
-use crate::outdir::{OutDir, check_output_file};
+use crate::outdir::{OutDir, check_output_file, same_file};
 use crate::output::{OutputArgs, bad, note};
 use crate::params::ParamsArg;
 use crate::progress::Progress;
@@ -77,6 +80,17 @@ pub struct BenchArgs {
     /// Arrival scales of the sweep: factors on the scenario's emergent-event rates.
     #[arg(long, value_delimiter = ',', default_value = "1,3")]
     pub sweep_arrivals: Vec<f64>,
+    /// Run only shard K of N: the K-th contiguous block of the episodes (round-major, each on
+    /// its round's seed); writes its `rounds.csv` and `shard.json` to `--out` for `--merge`.
+    #[arg(long, value_name = "K/N", conflicts_with_all = ["markdown", "report_only", "sweep"])]
+    pub shard: Option<Shard>,
+    /// Run nothing: join the `--out` folders of shards 1/N … N/N of one bench into the
+    /// documents, chart and pages of the whole run (in `--out`, `--markdown`).
+    #[arg(long, value_name = "DIR", num_args = 1.., conflicts_with_all = [
+        "shard", "rounds", "algorithms", "scenario", "uavs", "duration", "seed_base", "mode", "jobs",
+        "ablation", "radio", "params", "report_only", "sweep", "sweep_uavs", "sweep_arrivals",
+    ])]
+    pub merge: Option<Vec<PathBuf>>,
 }
 
 impl BenchArgs {
@@ -114,6 +128,39 @@ impl BenchArgs {
         }
         Ok((bases, used))
     }
+
+    /// What the documents say about this bench, and what its shards must agree on.
+    fn setup(
+        &self,
+        base: &Scenario,
+        bases: &[Scenario],
+        variants: &[Variant],
+        params_used: Vec<Option<String>>,
+    ) -> Setup {
+        Setup {
+            shards: self.shard.map_or(1, |s| s.n),
+            coordfield: env!("CARGO_PKG_VERSION").to_owned(),
+            protocol: ipc_types::PROTOCOL_VERSION,
+            scenario: base.name.clone(),
+            scenario_fingerprint: shard::fingerprint(&base.to_toml()),
+            uavs: base.n_uavs(),
+            duration_s: base.duration_s,
+            rounds: self.rounds,
+            seed_base: self.seed_base,
+            mode: self.mode.name().to_owned(),
+            radio: self.radio,
+            variants: variants
+                .iter()
+                .zip(bases)
+                .map(|(v, b)| VariantSetup {
+                    name: v.name.clone(),
+                    scenario_fingerprint: shard::fingerprint(&b.to_toml()),
+                })
+                .collect(),
+            params: self.params.is_some().then_some(params_used),
+            metrics: shard::metric_keys(),
+        }
+    }
 }
 
 /// Run the bench, the sweep, or rebuild the page.
@@ -121,6 +168,9 @@ pub fn run(args: BenchArgs) -> Result<()> {
     args.scenario.refuse("bench", &[Override::Seed], "round r runs seed --seed-base + r")?;
     if args.sweep {
         return run_sweep(&args);
+    }
+    if let Some(dirs) = &args.merge {
+        return run_merge(&args, dirs);
     }
     if args.report_only {
         let (Some(out), Some(md)) = (&args.out, &args.markdown) else {
@@ -139,7 +189,8 @@ pub fn run(args: BenchArgs) -> Result<()> {
     run_bench(&args)
 }
 
-/// The bench: every episode, then the documents, the chart, the page and the table.
+/// The bench (or its `--shard`): every episode, then the documents, the chart, the page and
+/// the table (or the shard's rows and manifest).
 fn run_bench(args: &BenchArgs) -> Result<()> {
     let started = Instant::now();
     let rounds = args.rounds();
@@ -147,6 +198,15 @@ fn run_bench(args: &BenchArgs) -> Result<()> {
     let variants = args.variants()?;
     let base = args.scenario.load()?;
     let (bases, params_used) = args.bases(&base, &variants)?;
+    let setup = args.setup(&base, &bases, &variants, params_used);
+    let whole = rounds.queue(variants.len());
+    let share = match args.shard {
+        None => 0..whole.len(),
+        Some(s) => s.share(whole.len()).ok_or_else(|| {
+            bad(format!("--shard {s}: the bench has {} episodes, fewer than {} shards", whole.len(), s.n))
+        })?,
+    };
+    let queue = &whole[share.clone()];
     let jobs = match args.mode {
         Mode::Process => {
             if args.jobs.is_some_and(|j| j > 1) {
@@ -161,14 +221,21 @@ fn run_bench(args: &BenchArgs) -> Result<()> {
         check_output_file(md, "--markdown", &[])?;
     }
     write_file(&out.join("scenario.toml"), base.to_toml())?;
-    let queue = rounds.queue(variants.len());
+    // A manifest left by an earlier shard in this folder would no longer match its rows.
+    let stale = out.join(shard::MANIFEST);
+    if stale.exists() {
+        std::fs::remove_file(&stale).with_context(|| format!("cannot remove {}", stale.display()))?;
+    }
     let jobs = jobs.min(queue.len()).max(1);
     let names: Vec<&str> = variants.iter().map(|v| v.name.as_str()).collect();
+    let which = match args.shard {
+        Some(s) => format!("shard {s}: episodes {}..={} of {}", share.start + 1, share.end, whole.len()),
+        None => format!("{} episodes", queue.len()),
+    };
     note(format_args!(
-        "coordfield: bench of {} × {} rounds ({} episodes; seeds {}..={}), {} UAVs, {} s, mode {}, {} jobs -> {}",
+        "coordfield: bench of {} × {} rounds ({which}; seeds {}..={}), {} UAVs, {} s, mode {}, {} jobs -> {}",
         names.join(", "),
         args.rounds,
-        queue.len(),
         args.seed_base,
         rounds.last_seed(),
         base.n_uavs(),
@@ -178,59 +245,201 @@ fn run_bench(args: &BenchArgs) -> Result<()> {
         out.display()
     ));
     let progress = Progress::new(queue.len() as u64, "bench", !args.output.json);
-    let ran = run_queue(&bases, &variants, &queue, jobs, args.mode, &out, &progress);
+    let ran = run_queue(&bases, &variants, queue, jobs, args.mode, &out, &progress);
     progress.finish();
     let ran = ran?;
     if ran.interrupted {
         // Keep what finished: its rows, as a complete bench would write them.
-        let (done, outcomes) = ran.finished(&queue);
+        let (done, outcomes) = ran.finished(queue);
         let (_, rounds_csv) = report::collect(&variants, &done, &outcomes);
         let path = out.join("rounds.csv");
         write_file(&path, rounds_csv)?;
         let kept = format!("{} of {} episodes finished, kept in {}", done.len(), queue.len(), path.display());
         return Err(anyhow::Error::new(Interrupted).context(kept));
     }
-    let outcomes = ran.complete()?;
-    let (values, rounds_csv) = report::collect(&variants, &queue, &outcomes);
-    let table = report::summarise(&values);
-    let doc = BenchDoc {
-        rounds: args.rounds,
-        algorithms: report::algorithms_of(&variants, &table, |_| true),
-        seed_base: args.seed_base,
-        uavs: base.n_uavs(),
-        mode: args.mode.name(),
+    let values = report::episode_values(&ran.complete()?);
+    let wall_time_s = started.elapsed().as_secs_f64();
+    let Some(shard) = args.shard else {
+        let done = Finished { setup: &setup, variants: &variants, values: &values, jobs, wall_time_s };
+        return write_results(&out, &done, args.markdown.as_deref(), &args.output);
+    };
+    // A shard: its rows, as the whole run writes them, and the manifest.
+    let (_, rounds_csv) = report::collect_values(&variants, queue, &values);
+    write_file(&out.join("rounds.csv"), rounds_csv)?;
+    let manifest = Manifest {
+        format: shard::FORMAT.to_owned(),
+        shard: shard.k,
+        episodes: [share.start, share.end],
         jobs,
-        scenario: &base.name,
-        duration_s: base.duration_s,
+        wall_time_s,
+        bench: setup,
+    };
+    write_file(&out.join(shard::MANIFEST), serde_json::to_string_pretty(&manifest)? + "\n")?;
+    args.output.print(&manifest, |o| {
+        o.line(format_args!(
+            "shard {shard} of the bench: {} of {} episodes in {} (rounds.csv, {}, {wall_time_s:.1} s wall); \
+             join the shards with coordfield bench --merge DIR...",
+            queue.len(),
+            whole.len(),
+            out.display(),
+            shard::MANIFEST
+        ))
+    })
+}
+
+/// A bench whose every episode has run, here or in shards: what its documents are made of.
+struct Finished<'a> {
+    setup: &'a Setup,
+    variants: &'a [Variant],
+    /// Per episode of the whole queue, in queue order: the values of the metrics.
+    values: &'a [Vec<f64>],
+    jobs: usize,
+    wall_time_s: f64,
+}
+
+/// The documents of a bench, the same whether it ran whole or in shards: `bench.json`,
+/// `rounds.csv`, `summary.csv`, the chart, the `--markdown` page (the radio page for
+/// `--radio`) and the table or the document on stdout.
+fn write_results(out: &Path, done: &Finished<'_>, markdown: Option<&Path>, output: &OutputArgs) -> Result<()> {
+    let (setup, variants) = (done.setup, done.variants);
+    let queue = Rounds { rounds: setup.rounds, seed_base: setup.seed_base, jobs: None }.queue(variants.len());
+    let (values, rounds_csv) = report::collect_values(variants, &queue, done.values);
+    let table = report::summarise(&values);
+    let mode = <Mode as clap::ValueEnum>::from_str(&setup.mode, false).map_err(|e| bad(format!("mode {e}")))?;
+    let doc = BenchDoc {
+        rounds: setup.rounds,
+        algorithms: report::algorithms_of(variants, &table, |_| true),
+        seed_base: setup.seed_base,
+        uavs: setup.uavs,
+        mode: mode.name(),
+        jobs: done.jobs,
+        scenario: &setup.scenario,
+        duration_s: setup.duration_s,
         timing_metrics: report::timing_keys(),
-        wall_time_s: started.elapsed().as_secs_f64(),
-        params: args
+        wall_time_s: done.wall_time_s,
+        params: setup
             .params
-            .is_some()
-            .then(|| report::Ordered(variants.iter().map(|v| v.name.clone()).zip(params_used).collect())),
+            .clone()
+            .map(|used| report::Ordered(variants.iter().map(|v| v.name.clone()).zip(used).collect())),
     };
     write_file(&out.join("bench.json"), serde_json::to_string_pretty(&doc)? + "\n")?;
     write_file(&out.join("rounds.csv"), rounds_csv)?;
-    write_file(&out.join("summary.csv"), report::summary_csv(&variants, &table, args.rounds))?;
-    report::chart(&out.join("bench"), &chart_title(args, &base), &variants, &table)?;
-    match &args.markdown {
-        Some(md) if args.radio => crate::bench::radio::write_radio_page(md, &variants, &values, &doc, &out)?,
-        Some(md) => report::write_markdown(md, &serde_json::to_value(&doc)?, &out)?,
+    write_file(&out.join("summary.csv"), report::summary_csv(variants, &table, setup.rounds))?;
+    report::chart(&out.join("bench"), &chart_title(setup), variants, &table)?;
+    match markdown {
+        Some(md) if setup.radio => crate::bench::radio::write_radio_page(md, variants, &values, &doc, out)?,
+        Some(md) => report::write_markdown(md, &serde_json::to_value(&doc)?, out)?,
         None => {}
     }
-    args.output.print(&doc, |o| report::print_table(o, &doc, &variants, &table, &out))
+    output.print(&doc, |o| report::print_table(o, &doc, variants, &table, out))
 }
 
-fn chart_title(args: &BenchArgs, base: &Scenario) -> String {
+fn chart_title(setup: &Setup) -> String {
     format!(
         "CoordField bench — scenario {}, {} rounds, seed base {} ({} UAVs, {} s, {})",
-        base.name,
-        args.rounds,
-        args.seed_base,
-        base.n_uavs(),
-        base.duration_s,
-        args.mode.name()
+        setup.scenario, setup.rounds, setup.seed_base, setup.uavs, setup.duration_s, setup.mode
     )
+}
+
+/// Most bytes of a shard's `rounds.csv` read by `--merge` (100 000 rounds of a dozen variants).
+const MAX_SHARD_ROWS_BYTES: u64 = 1 << 30;
+
+/// `bench --merge DIR...`: the shards' rows, checked to be one bench's every episode once,
+/// into the documents of the whole run.
+fn run_merge(args: &BenchArgs, dirs: &[PathBuf]) -> Result<()> {
+    if let Some(out) = &args.out
+        && let Some(dir) = dirs.iter().find(|d| same_file(out, d))
+    {
+        return Err(bad(format!(
+            "--out {} is the shard {}: its rows would be overwritten",
+            out.display(),
+            dir.display()
+        )));
+    }
+    let mut parts: Vec<Part> = Vec::with_capacity(dirs.len());
+    for dir in dirs {
+        let manifest = read_manifest(dir)?;
+        if let Some(first) = parts.first()
+            && let Some(diff) = shard::difference(&first.manifest.bench, &manifest.bench)
+        {
+            return Err(bad(format!(
+                "--merge {}: a shard of another bench than {} ({diff})",
+                dir.display(),
+                first.dir
+            )));
+        }
+        let path = dir.join("rounds.csv");
+        let text = ipc_types::files::read_text_capped(&path, "shard rows", MAX_SHARD_ROWS_BYTES)
+            .map_err(|e| bad(format!("--merge {}: {e}", dir.display())))?;
+        let rows =
+            shard::parse_rows(&text, &manifest.bench).map_err(|e| bad(format!("--merge {}: {e}", path.display())))?;
+        parts.push(Part { dir: dir.display().to_string(), manifest, rows });
+    }
+    let Some((first, setup)) = parts.first().map(|p| (p.dir.clone(), p.manifest.bench.clone())) else {
+        return Err(bad("--merge needs the output folders of the shards"));
+    };
+    let variants = shard::variants_of(&setup)
+        .ok_or_else(|| bad(format!("--merge {first}: the manifest names a variant this build does not have")))?;
+    let scenario_path = Path::new(&first).join("scenario.toml");
+    let scenario = ipc_types::files::read_text_capped(&scenario_path, "scenario", super::MAX_DOCUMENT_BYTES)
+        .map_err(|e| bad(format!("--merge {first}: {e}")))?;
+    if shard::fingerprint(&scenario) != setup.scenario_fingerprint {
+        return Err(bad(format!("--merge {first}: its scenario.toml is not the scenario its shard ran")));
+    }
+    let jobs = parts.iter().map(|p| p.manifest.jobs).max().unwrap_or(1);
+    let wall_time_s = parts.iter().map(|p| p.manifest.wall_time_s).sum();
+    let values = shard::assemble(parts, setup.rounds * variants.len()).map_err(|e| bad(format!("--merge: {e}")))?;
+    let out = OutDir::claim(args.out.as_deref(), "bench")?;
+    if let Some(md) = &args.markdown {
+        check_output_file(md, "--markdown", &[])?;
+    }
+    note(format_args!(
+        "coordfield: merging {} shards of a bench of {} episodes -> {}",
+        dirs.len(),
+        values.len(),
+        out.display()
+    ));
+    write_file(&out.join("scenario.toml"), scenario)?;
+    let done = Finished { setup: &setup, variants: &variants, values: &values, jobs, wall_time_s };
+    write_results(&out, &done, args.markdown.as_deref(), &args.output)
+}
+
+/// The manifest of the shard output folder `dir`; a folder that has none, or one that is not
+/// a shard's, is bad input naming the folder.
+fn read_manifest(dir: &Path) -> Result<Manifest> {
+    if !dir.is_dir() {
+        return Err(bad(format!("--merge {}: no such folder", dir.display())));
+    }
+    let path = dir.join(shard::MANIFEST);
+    if !path.is_file() {
+        return Err(bad(format!(
+            "--merge {}: not a shard output (no {}; write one with coordfield bench --shard K/N --out DIR)",
+            dir.display(),
+            shard::MANIFEST
+        )));
+    }
+    let text = ipc_types::files::read_text_capped(&path, "shard manifest", super::MAX_DOCUMENT_BYTES)
+        .map_err(|e| bad(format!("--merge {}: {e}", dir.display())))?;
+    let manifest: Manifest = serde_json::from_str(&text).map_err(|e| {
+        bad(format!("--merge {}: {} is not a bench shard manifest: {e}", dir.display(), shard::MANIFEST))
+    })?;
+    let (k, n) = (manifest.shard, manifest.bench.shards);
+    if manifest.format != shard::FORMAT || n == 0 || k == 0 || k > n {
+        return Err(bad(format!(
+            "--merge {}: {} is not a bench shard manifest (format {:?}, shard {k}/{n})",
+            dir.display(),
+            shard::MANIFEST,
+            manifest.format
+        )));
+    }
+    if manifest.bench.metrics != shard::metric_keys() {
+        return Err(bad(format!(
+            "--merge {}: written by coordfield {} with other metrics than this build's",
+            dir.display(),
+            manifest.bench.coordfield
+        )));
+    }
+    Ok(manifest)
 }
 
 /// `bench --sweep`: the bench at every (fleet size, arrival scale).
