@@ -1,15 +1,13 @@
 //! What the integration tests of several crates share, defined once: the workspace root, the
 //! short and quiet scenario fixtures, fresh output folders, the JSON document of a command,
-//! and what a run left behind (processes, iceoryx2 files); fake hosts for multi-host tests
-//! ([`netns`]).
+//! and what a run left behind (processes, iceoryx2 files). Fake hosts for multi-host tests
+//! are `coordinator::netns` (the `latency` command uses them too).
 //!
 //! The `coordfield` binary itself is not found here: the tests that run it are integration
 //! tests of the `coordinator` package, where cargo builds it first and names it in
 //! `CARGO_BIN_EXE_coordfield` (`coordinator/tests/integration/main.rs`). A library cannot
 //! know that path, and guessing it from `target/<profile>/` would run a stale binary
 //! whenever only this package is tested.
-
-pub mod netns;
 
 use std::collections::HashSet;
 use std::path::{Path, PathBuf};

@@ -8,7 +8,7 @@ use std::process::{Child, Stdio};
 use std::time::{Duration, Instant};
 
 use super::*;
-use crate::fresh_dir;
+use test_support::fresh_dir;
 
 /// A TCP server: `python3 -c SERVER ADDR PORT GREETING` answers every connection with GREETING.
 const SERVER: &str = r#"

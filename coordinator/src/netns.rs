@@ -26,7 +26,7 @@
 //!
 //! ```no_run
 //! // (the `coordfield` arguments are illustrative: issue 17 defines them)
-//! use test_support::netns::{Hosts, netns_or_skip};
+//! use coordinator::netns::{Hosts, netns_or_skip};
 //!
 //! if netns_or_skip("agents_on_other_hosts_reach_the_hub") {
 //!     let sut = Hosts::create("agents", 3).expect("fake hosts");
