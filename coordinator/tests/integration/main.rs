@@ -17,6 +17,7 @@ mod docs;
 mod e2e;
 mod figures;
 mod hostile;
+mod hosts;
 mod inproc;
 mod leftovers;
 mod mavlink;
