@@ -15,7 +15,6 @@ use std::ops::RangeInclusive;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc;
-use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use iceoryx2::prelude::{CallbackProgression, Node, NodeState};
@@ -95,7 +94,7 @@ pub fn connect(
 #[derive(Debug)]
 pub struct Host {
     stop: Arc<AtomicBool>,
-    threads: Vec<(&'static str, JoinHandle<Result<(), GatewayError>>)>,
+    threads: Vec<crate::hub::Thread>,
     stats: Arc<Stats>,
     /// Milliseconds since `started` at which the last downlink frame came.
     last_down_ms: Arc<AtomicU64>,

@@ -47,17 +47,20 @@ pub struct HubConfig {
 #[derive(Debug)]
 pub struct Hub {
     stop: Arc<AtomicBool>,
-    threads: Vec<(&'static str, JoinHandle<Result<(), GatewayError>>)>,
+    threads: Vec<Thread>,
     stats: Arc<Stats>,
     _answering: Answering,
     _session: Arc<Session>,
 }
 
+/// A gateway thread and its name.
+pub(crate) type Thread = (&'static str, JoinHandle<Result<(), GatewayError>>);
+
 /// Spawn `f` as thread `name`; it reports on `ready` once its ports are open.
 pub(crate) fn spawn_thread(
     name: &'static str,
     f: impl FnOnce(mpsc::Sender<Result<(), GatewayError>>) -> Result<(), GatewayError> + Send + 'static,
-) -> Result<(&'static str, JoinHandle<Result<(), GatewayError>>), GatewayError> {
+) -> Result<Thread, GatewayError> {
     let (tx, rx) = mpsc::channel();
     let handle = std::thread::Builder::new()
         .name(format!("gateway-{name}"))
@@ -81,7 +84,7 @@ pub(crate) fn spawn_thread(
 }
 
 /// Join the threads; the first error wins.
-pub(crate) fn join_all(threads: Vec<(&'static str, JoinHandle<Result<(), GatewayError>>)>) -> Result<(), GatewayError> {
+pub(crate) fn join_all(threads: Vec<Thread>) -> Result<(), GatewayError> {
     let mut first = Ok(());
     for (name, t) in threads {
         let r = t.join().unwrap_or(Err(GatewayError::Thread(name)));
@@ -408,6 +411,7 @@ impl Up<'_> {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)] // tests may panic on purpose
 mod tests {
     use super::*;
 

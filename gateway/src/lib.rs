@@ -63,10 +63,15 @@ pub enum GatewayError {
     Frame(#[from] FrameError),
 }
 
-/// `a-b` (or `a`) as an inclusive range of UAV ids.
+/// `A..B`, `A..=B`, `A-B` or `A` as an inclusive range of UAV ids (`4..7` is UAVs 4, 5, 6
+/// and 7, as CONTRACT.md writes it).
 pub fn parse_range(text: &str) -> Result<RangeInclusive<u32>, String> {
-    let bad = || format!("{text:?} is not a UAV range like 10-19 or 7");
-    let (a, b) = text.split_once('-').unwrap_or((text, text));
+    let bad = || format!("{text:?} is not a UAV range like 4..7, 4-7 or 7");
+    let (a, b) = text
+        .split_once("..=")
+        .or_else(|| text.split_once(".."))
+        .or_else(|| text.split_once('-'))
+        .unwrap_or((text, text));
     let (a, b) = (a.trim().parse::<u32>().map_err(|_| bad())?, b.trim().parse::<u32>().map_err(|_| bad())?);
     if a > b {
         return Err(format!("UAV range {text:?} is empty (the first id is above the last)"));
@@ -80,6 +85,7 @@ pub fn host_id(uavs: &RangeInclusive<u32>) -> u32 {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)] // tests may panic on purpose
 mod tests {
     use super::*;
 
@@ -87,7 +93,9 @@ mod tests {
     fn uav_ranges_parse_and_bad_ones_name_the_text() {
         assert_eq!(parse_range("10-19"), Ok(10..=19));
         assert_eq!(parse_range("7"), Ok(7..=7));
-        for bad in ["", "a-b", "3-", "-4", "1-2-3"] {
+        assert_eq!(parse_range("4..7"), Ok(4..=7), "inclusive, as CONTRACT.md writes it");
+        assert_eq!(parse_range("4..=7"), Ok(4..=7));
+        for bad in ["", "a-b", "3-", "-4", "1-2-3", "1...3", "..4"] {
             assert!(parse_range(bad).unwrap_err().contains(&format!("{bad:?}")), "{bad}");
         }
         assert!(parse_range("9-3").unwrap_err().contains("empty"));

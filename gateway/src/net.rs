@@ -103,8 +103,29 @@ impl core::fmt::Debug for Session {
     }
 }
 
+/// A Zenoh error as one line: without the source locations Zenoh appends (`… at /path.rs:61.`).
+fn reason(e: impl core::fmt::Display) -> String {
+    let text = e.to_string();
+    let mut out = String::with_capacity(text.len());
+    let mut rest = text.as_str();
+    while let Some(at) = rest.find(" at /") {
+        out.push_str(&rest[..at]);
+        let after = &rest[at..];
+        rest = match after.find(".rs:") {
+            Some(rs) => {
+                let tail = &after[rs + 4..];
+                let digits = tail.find(|c: char| !c.is_ascii_digit()).unwrap_or(tail.len());
+                tail[digits..].strip_prefix('.').unwrap_or(&tail[digits..])
+            }
+            None => "",
+        };
+    }
+    out.push_str(rest);
+    out.trim_end().to_owned()
+}
+
 fn set(config: &mut zenoh::Config, key: &'static str, value: &str) -> Result<(), NetError> {
-    config.insert_json5(key, value).map_err(|e| NetError::Config { key, reason: e.to_string() })
+    config.insert_json5(key, value).map_err(|e| NetError::Config { key, reason: reason(&e) })
 }
 
 impl Session {
@@ -138,7 +159,7 @@ impl Session {
         }
         let inner = zenoh::open(config)
             .wait()
-            .map_err(|e| NetError::Open { endpoint: endpoint.to_owned(), reason: e.to_string() })?;
+            .map_err(|e| NetError::Open { endpoint: endpoint.to_owned(), reason: reason(&e) })?;
         Ok(Self { inner })
     }
 
@@ -150,7 +171,7 @@ impl Session {
             .congestion_control(CongestionControl::Block)
             .express(true)
             .wait()
-            .map_err(|e| NetError::Declare { what: "a publisher", key: key.to_owned(), reason: e.to_string() })?;
+            .map_err(|e| NetError::Declare { what: "a publisher", key: key.to_owned(), reason: reason(&e) })?;
         Ok(Publisher { inner, key: key.to_owned() })
     }
 
@@ -159,7 +180,7 @@ impl Session {
         let inner = self.inner.declare_subscriber(key.to_owned()).wait().map_err(|e| NetError::Declare {
             what: "a subscriber",
             key: key.to_owned(),
-            reason: e.to_string(),
+            reason: reason(&e),
         })?;
         Ok(Subscriber { inner })
     }
@@ -183,7 +204,7 @@ impl Session {
                 };
             })
             .wait()
-            .map_err(|e| NetError::Declare { what: "a queryable", key: key.to_owned(), reason: e.to_string() })?;
+            .map_err(|e| NetError::Declare { what: "a queryable", key: key.to_owned(), reason: reason(&e) })?;
         Ok(Answering { _inner: inner })
     }
 
@@ -219,10 +240,7 @@ impl core::fmt::Debug for Publisher {
 impl Publisher {
     /// Put one frame (blocks while the link's queue is full).
     pub fn put(&self, frame: &[u8]) -> Result<(), NetError> {
-        self.inner
-            .put(frame.to_vec())
-            .wait()
-            .map_err(|e| NetError::Put { key: self.key.clone(), reason: e.to_string() })
+        self.inner.put(frame.to_vec()).wait().map_err(|e| NetError::Put { key: self.key.clone(), reason: reason(&e) })
     }
 }
 
@@ -310,8 +328,21 @@ pub fn ping(
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)] // tests may panic on purpose
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_zenoh_error_loses_its_source_locations() {
+        let raw = "Can not create a new TCP listener bound to tcp/127.0.0.1:7463: [127.0.0.1:7463: Address \
+                   already in use (os error 98) at /root/.cargo/registry/src/x/zenoh-link-tcp-1.10.2/src/tcp.rs:61.] \
+                   at /root/.cargo/registry/src/x/zenoh-1.10.2/src/net/runtime/orchestrator.rs:1234.";
+        assert_eq!(
+            reason(raw),
+            "Can not create a new TCP listener bound to tcp/127.0.0.1:7463: [127.0.0.1:7463: Address already in \
+             use (os error 98)]"
+        );
+    }
 
     #[test]
     fn endpoints_other_than_tcp_or_udp_host_port_are_refused_by_name() {
