@@ -452,6 +452,36 @@ mod tests {
     }
 
     #[test]
+    fn no_garbage_frame_panics_the_reader() {
+        // A seeded linear congruential stream: frames that start right and then go wrong.
+        let mut x = 0x2545_f491_4f6c_dd1du64;
+        let mut next = move || {
+            x = x.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            (x >> 33) as u8
+        };
+        let mut w = FrameWriter::default();
+        w.begin(FrameHeader { kind: frame_kind::DOWN, host: 0, seq: 1 });
+        w.state(1, &sample_state(2));
+        w.tick(&TickMsg::EMPTY);
+        let good = w.bytes().to_vec();
+        let mut tick = TickMsg::EMPTY;
+        for round in 0..2_000 {
+            let mut bytes = good.clone();
+            let flips = 1 + round % 8;
+            for _ in 0..flips {
+                let at = (usize::from(next()) << 8 | usize::from(next())) % bytes.len();
+                bytes[at] = next();
+            }
+            bytes.truncate(bytes.len() - usize::from(next()) % 16);
+            if let Ok((_, records)) = parse(&bytes) {
+                for r in records {
+                    let _ = (r.state(), r.command(), r.assignment(), r.heartbeat(), r.tick_into(&mut tick));
+                }
+            }
+        }
+    }
+
+    #[test]
     fn a_heartbeat_says_which_agents_are_live() {
         let mut sut = Heartbeat::new(4, 9);
         sut.set_live(5);

@@ -245,3 +245,53 @@ fn a_host_cut_off_mid_run_has_its_uavs_lost_the_others_fly_on_and_it_rejoins_whe
     }
     assert_nothing_left(&sut);
 }
+
+/// `coordfield ARGS`: its exit code and stderr.
+fn fails(args: &[&str]) -> (Option<i32>, String) {
+    let out = super::coordfield().args(args).output().expect("spawn coordfield");
+    (out.status.code(), String::from_utf8_lossy(&out.stderr).into_owned())
+}
+
+#[test]
+fn bad_network_options_are_refused_on_one_line_naming_the_option() {
+    for (args, names) in [
+        (&["agents", "--connect", "127.0.0.1:7447", "--run-id", "r1", "--uavs", "1-2"][..], "--connect"),
+        (&["agents", "--connect", "tcp/127.0.0.1:7447", "--run-id", "r_1", "--uavs", "1-2"][..], "--run-id"),
+        (&["agents", "--connect", "tcp/127.0.0.1:7447", "--run-id", "r1", "--uavs", "5..2"][..], "--uavs"),
+        (
+            &["agents", "--connect", "tcp/127.0.0.1:7447", "--run-id", "r1", "--uavs", "1-2", "--hub-timeout-s", "0"][..],
+            "--hub-timeout-s",
+        ),
+        (&["run", "--uavs", "6", "--listen", "tcp/0.0.0.0:7447", "--remote-uavs", "4..9"][..], "--remote-uavs"),
+        (&["run", "--uavs", "6", "--listen", "tcp:7447", "--remote-uavs", "4..5"][..], "--listen"),
+        (&["run", "--mode", "inproc", "--listen", "tcp/0.0.0.0:7447", "--remote-uavs", "4..5"][..], "--listen"),
+    ] {
+        let (code, stderr) = fails(args);
+        assert_eq!(code, Some(2), "{args:?}: {stderr}");
+        assert_eq!(stderr.trim().lines().count(), 1, "{args:?}: one line: {stderr}");
+        assert!(stderr.contains(names), "{args:?} must name {names}: {stderr}");
+    }
+}
+
+#[test]
+fn an_agents_host_with_no_hub_gives_up_after_its_connect_timeout_naming_the_endpoint() {
+    let dir = test_support::fresh_dir("hosts-no-hub");
+    let out = dir.join("agents");
+    let (code, stderr) = fails(&[
+        "agents",
+        "--connect",
+        "tcp/127.0.0.1:9",
+        "--run-id",
+        "rnobody",
+        "--uavs",
+        "0..1",
+        "--connect-timeout-s",
+        "1",
+        "--out",
+        &out.display().to_string(),
+        "--json",
+    ]);
+    assert_eq!(code, Some(2), "{stderr}");
+    assert!(stderr.contains("no hub of run rnobody answered at tcp/127.0.0.1:9"), "{stderr}");
+    assert!(!out.exists(), "nothing is written for a run never joined");
+}
