@@ -151,10 +151,19 @@ impl Host {
     }
 
     /// Stop both threads; the final counters.
-    pub fn stop(self) -> Result<StatsSnapshot, GatewayError> {
+    pub fn stop(mut self) -> Result<StatsSnapshot, GatewayError> {
         self.stop.store(true, Ordering::SeqCst);
-        join_all(self.threads)?;
+        join_all(std::mem::take(&mut self.threads))?;
         Ok(self.stats.snapshot())
+    }
+}
+
+impl Drop for Host {
+    /// A gateway dropped without [`Host::stop`] (an error or Ctrl-C unwinding the run) still
+    /// stops its threads, so that their iceoryx2 nodes close before the run's files go.
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::SeqCst);
+        let _ = join_all(std::mem::take(&mut self.threads));
     }
 }
 

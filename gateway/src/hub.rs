@@ -131,10 +131,19 @@ impl Hub {
     }
 
     /// Stop both threads (their proxies and mirrors go with them); the final counters.
-    pub fn stop(self) -> Result<StatsSnapshot, GatewayError> {
+    pub fn stop(mut self) -> Result<StatsSnapshot, GatewayError> {
         self.stop.store(true, Ordering::SeqCst);
-        join_all(self.threads)?;
+        join_all(std::mem::take(&mut self.threads))?;
         Ok(self.stats.snapshot())
+    }
+}
+
+impl Drop for Hub {
+    /// A gateway dropped without [`Hub::stop`] (an error or Ctrl-C unwinding the run) still
+    /// stops its threads, so that their iceoryx2 nodes close before the run's files go.
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::SeqCst);
+        let _ = join_all(std::mem::take(&mut self.threads));
     }
 }
 
