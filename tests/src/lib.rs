@@ -1,6 +1,7 @@
 //! What the integration tests of several crates share, defined once: the workspace root, the
 //! short and quiet scenario fixtures, fresh output folders, the JSON document of a command,
-//! and what a run left behind (processes, iceoryx2 files).
+//! and what a run left behind (processes, iceoryx2 files). Fake hosts for multi-host tests
+//! are `coordinator::netns` (the `latency` command uses them too).
 //!
 //! The `coordfield` binary itself is not found here: the tests that run it are integration
 //! tests of the `coordinator` package, where cargo builds it first and names it in
