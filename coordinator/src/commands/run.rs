@@ -159,6 +159,9 @@ fn scenario_of(args: &mut RunArgs) -> Result<(Scenario, Option<String>)> {
     if let Some((id, _)) = args.supervision.agent_faults.iter().find(|(id, _)| *id as usize >= sc.n_uavs()) {
         return Err(bad(format!("--agent-fault names agent {id}, but the run has {}", sc.n_uavs())));
     }
+    if args.network.listen.is_some() && args.mavlink.mavlink.is_some() {
+        return Err(bad("--mavlink with --listen is not supported: an agents host has no MAVLink options yet"));
+    }
     if args.mode == Mode::Inproc && (args.network.listen.is_some() || args.network.run_id.is_some()) {
         return Err(bad("--listen and --run-id need --mode process"));
     }
