@@ -48,6 +48,12 @@ pub enum Command {
     /// The peer process of `latency`'s raw ping-pong.
     #[command(hide = true)]
     LatencyPeer(commands::latency_peer::PeerArgs),
+    /// The echo end of `latency --across-namespaces`' raw Zenoh round trip.
+    #[command(hide = true)]
+    ZenohEcho(commands::zenoh_peer::EchoArgs),
+    /// The ping end of `latency --across-namespaces`' raw Zenoh round trip.
+    #[command(hide = true)]
+    ZenohPing(commands::zenoh_peer::PingArgs),
     /// The world process of a run (started by `run`; also the `world` binary).
     #[command(hide = true)]
     World(commands::world::WorldArgs),
@@ -59,7 +65,14 @@ pub enum Command {
 impl Command {
     /// The hidden child processes a supervisor starts: they keep the default signal actions.
     pub fn is_child(&self) -> bool {
-        matches!(self, Command::World(_) | Command::Agent(_) | Command::LatencyPeer(_))
+        matches!(
+            self,
+            Command::World(_)
+                | Command::Agent(_)
+                | Command::LatencyPeer(_)
+                | Command::ZenohEcho(_)
+                | Command::ZenohPing(_)
+        )
     }
 }
 

@@ -15,8 +15,8 @@
 //! The handler is installed by [`install`] for every user-facing command, whatever the
 //! signal disposition it inherited: a command started in the background of a
 //! non-interactive shell inherits SIGINT *ignored*, and would otherwise run to its end.
-//! The hidden `world`, `agent` and `latency-peer` child processes keep the default actions
-//! (their supervisor stops them).
+//! The hidden `world`, `agent`, `latency-peer`, `zenoh-echo` and `zenoh-ping` child
+//! processes keep the default actions (their supervisor stops them).
 
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::time::{Duration, Instant};

@@ -17,6 +17,7 @@ pub mod figures;
 pub mod instructions;
 pub mod interrupt;
 pub mod latency;
+pub mod latency_across;
 pub mod netns;
 pub mod outdir;
 pub mod output;

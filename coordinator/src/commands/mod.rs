@@ -21,6 +21,7 @@ pub mod replay;
 pub mod run;
 pub mod tune;
 pub mod world;
+pub mod zenoh_peer;
 
 /// Run the parsed command.
 pub fn run(cli: Cli) -> Result<()> {
@@ -37,6 +38,8 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Latency(args) => latency::run(args),
         Command::Clean(args) => clean::run(args),
         Command::LatencyPeer(args) => latency_peer::run(args),
+        Command::ZenohEcho(args) => zenoh_peer::echo(args),
+        Command::ZenohPing(args) => zenoh_peer::ping(args),
         Command::World(args) => world::run(args),
         Command::Agent(args) => agent::run(args),
     }

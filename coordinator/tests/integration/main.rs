@@ -19,6 +19,7 @@ mod figures;
 mod hostile;
 mod hosts;
 mod inproc;
+mod latency;
 mod leftovers;
 mod mavlink;
 mod openai;
