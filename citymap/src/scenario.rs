@@ -165,6 +165,9 @@ pub struct PlannerParams {
     pub woa_whales: u32,
     /// WOA: iterations.
     pub woa_iterations: u32,
+    /// The planner assigns only UAVs whose telemetry reached the ground station within this
+    /// many seconds (s); one heard longer ago is presumed gone (out of range, lost, flat).
+    pub telemetry_horizon_s: f64,
     /// Fault injection: the planner dies at this sim time (s) without a word; the UAVs keep
     /// their last assignment (`coordfield chaos --kill-planner-at`).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -186,6 +189,7 @@ impl Default for PlannerParams {
             gwo_iterations: 40,
             woa_whales: 20,
             woa_iterations: 40,
+            telemetry_horizon_s: 10.0,
             kill_at_s: None,
         }
     }
@@ -496,6 +500,10 @@ pub struct RadioParams {
     /// An assignment reaches a UAV this many ticks after the tick it was planned from (the
     /// plan of tick k is used at tick k + 1 + `assignment_latency_ticks`).
     pub assignment_latency_ticks: u32,
+    /// The uplink: a UAV within `station_range_m` of the station sends its state (telemetry,
+    /// completion reports) to the ground station, where it arrives this many ticks later (the
+    /// state of tick k arrives at tick k + 1 + `uplink_latency_ticks`), minus the radio's loss.
+    pub uplink_latency_ticks: u32,
 }
 
 /// Longest radio latency a scenario may ask for (ticks); the state boards keep this many
@@ -511,11 +519,18 @@ impl Default for RadioParams {
             station: [500.0, 500.0],
             station_range_m: 1000.0,
             assignment_latency_ticks: 0,
+            uplink_latency_ticks: 5,
         }
     }
 }
 
 impl RadioParams {
+    /// The longest a state waits on its board before its last reader takes it: the
+    /// neighbours' latency or the uplink's, whichever is longer (ticks).
+    pub fn longest_latency_ticks(&self) -> u32 {
+        self.latency_ticks.max(self.uplink_latency_ticks)
+    }
+
     /// Can a UAV at `p` hear the ground station?
     pub fn station_reaches(&self, p: [f64; 2]) -> bool {
         let (dx, dy) = (p[0] - self.station[0], p[1] - self.station[1]);
@@ -936,7 +951,11 @@ impl Scenario {
         let (r, check) = (&self.radio, root.within("radio"));
         check.positive("comm_radius_m", r.comm_radius_m)?;
         check.unit("packet_loss", r.packet_loss)?;
-        for (key, v) in [("latency_ticks", r.latency_ticks), ("assignment_latency_ticks", r.assignment_latency_ticks)] {
+        for (key, v) in [
+            ("latency_ticks", r.latency_ticks),
+            ("assignment_latency_ticks", r.assignment_latency_ticks),
+            ("uplink_latency_ticks", r.uplink_latency_ticks),
+        ] {
             if v > MAX_LATENCY_TICKS {
                 return check.bad(key, format!("must be at most {MAX_LATENCY_TICKS} ticks, got {v}"));
             }
@@ -1149,6 +1168,7 @@ impl Scenario {
         let check = &root.within("planner");
         check.positive("replan_s", self.planner.replan_s)?;
         check.positive("horizon_s", self.planner.horizon_s)?;
+        check.range("telemetry_horizon_s", self.planner.telemetry_horizon_s, 0.0, 86_400.0)?;
         if let Some(k) = self.planner.kill_at_s {
             check.non_negative("kill_at_s", k)?;
         }

@@ -155,7 +155,7 @@ fn task_data(trace: &Trace, size: f32, scene_dt: f64) -> Value {
         for e in &f.events {
             match e {
                 TaskEvent::Released { id, kind, radius, .. } => meta.push((*id, *kind, f.t, f64::INFINITY, *radius)),
-                TaskEvent::Completed { id } | TaskEvent::Expired { id } => {
+                TaskEvent::Completed { id } | TaskEvent::Expired { id } | TaskEvent::Withdrawn { id } => {
                     if let Some(m) = meta.iter_mut().find(|m| m.0 == *id) {
                         m.3 = f.t;
                     }

@@ -194,6 +194,22 @@ metrics! {
         label: "UAVs run flat", short: None,
         better: Better::Lower, kind: Kind::Quantity, decimals: 2, results_page: true,
     }
+    /// Mean time from a task's true completion to its removal from the broadcast (s): the
+    /// completion report's way to the ground station.
+    report_delay_s: f64 {
+        label: "report delay (s)", short: None,
+        better: Better::Lower, kind: Kind::Quantity, decimals: 2, results_page: true,
+    }
+    /// Tasks removed from the broadcast on a report while not complete (not completed).
+    reported_unfinished: u64 {
+        label: "reported while unfinished", short: None,
+        better: Better::Lower, kind: Kind::Quantity, decimals: 2, results_page: true,
+    }
+    /// Completed tasks whose report never reached the ground station.
+    reports_never_arrived: u64 {
+        label: "completions never reported", short: None,
+        better: Better::Lower, kind: Kind::Quantity, decimals: 2, results_page: true,
+    }
     /// Wall time of the episode (s).
     wall_time_s: f64 {
         label: "episode wall time (s)", short: Some("episode wall (s)"),
@@ -234,6 +250,9 @@ impl Metrics {
             building_incursions: s.building_incursions,
             battery_swaps: s.battery_swaps,
             uavs_ran_flat: s.uavs_ran_flat,
+            report_delay_s: s.report_delay_s,
+            reported_unfinished: s.reported_unfinished,
+            reports_never_arrived: s.reports_never_arrived,
             wall_time_s: o.wall_time_s,
             plan_ms_mean: world::metrics::mean(&o.plan_ms),
             decision_us_mean: o.decision_us_mean,

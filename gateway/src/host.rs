@@ -2,8 +2,9 @@
 //! --connect`).
 //!
 //! Two threads. *Down*: take each downlink frame; write its states to mirror boards (UAVs
-//! of other hosts only), make sure every board the tick names has a mirror, publish its
-//! plans, then publish the tick and wake the agents. *Up*: wake on the agents' command
+//! of other hosts only), its slices (this host's own UAVs only) to the host's slices
+//! blackboard, publish its plans and this host's UAVs' statuses (`fleet`, for the host's
+//! supervisor), then publish the tick and wake the agents. *Up*: wake on the agents' command
 //! event; for each command of tick k read the agent's own state of k from its board and put
 //! both, state first, in one uplink frame; a hello goes as it is. Every
 //! [`HEARTBEAT_EVERY`] the frame also carries which of the host's agents have a live node.
@@ -20,7 +21,7 @@ use std::time::{Duration, Instant};
 use iceoryx2::prelude::{CallbackProgression, Node, NodeState};
 use ipc_types::channels::{self, RunConfig, Svc};
 use ipc_types::net::{self, FrameHeader, FrameWriter, Heartbeat, frame_kind, tag};
-use ipc_types::{AssignmentMsg, NO_BOARD, PROTOCOL_VERSION, TickMsg, uav_status};
+use ipc_types::{AgentSlice, AssignmentMsg, FleetEntry, FleetMsg, PROTOCOL_VERSION, TickMsg, uav_status};
 
 use crate::boards::{Mirrors, Readers};
 use crate::hub::{join_all, spawn_thread};
@@ -198,6 +199,9 @@ fn down(
         true => Some(channels::publisher(&rc.assignment(&node)?, &rc.names.assignment)?),
         false => None,
     };
+    let fleet_pub = channels::publisher(&rc.fleet(&node)?, &rc.names.fleet)?;
+    let slices = rc.create_slices(&node, cfg.n_uavs)?;
+    let slice_writer = channels::SliceWriter::new(&slices, cfg.uavs.clone().filter(|id| (*id as usize) < cfg.n_uavs))?;
     let sub = session.subscriber(&Keys::for_run(&cfg.run_id).down)?;
     // Board 0 of every other UAV, which its first incarnation writes: an agent opens these
     // before it says hello, and the hub sends no tick before every agent said hello.
@@ -208,6 +212,7 @@ fn down(
     let _ = ready.send(Ok(()));
     let mut tick = Box::new(TickMsg::EMPTY);
     let mut plans: Vec<AssignmentMsg> = Vec::new();
+    let mut fleet = Box::new(FleetMsg::EMPTY);
     while !stop.load(Ordering::SeqCst) {
         let Some(frame) = sub.recv_timeout(Duration::from_millis(20)) else { continue };
 
@@ -216,7 +221,8 @@ fn down(
         Stats::add(&stats.bytes_in, frame.bytes.len() as u64);
         let ok = match net::parse(&frame.bytes) {
             Ok((h, records)) if h.kind == frame_kind::DOWN => {
-                apply_down(cfg, &rc, &node, &mut mirrors, &records, &mut tick, &mut plans, stats)
+                let mut down = Down { cfg, rc: &rc, node: &node, mirrors: &mut mirrors, slices: &slice_writer, stats };
+                down.apply(&records, &mut tick, &mut plans, &mut fleet)
             }
             _ => false,
         };
@@ -229,15 +235,19 @@ fn down(
                 let _ = channels::send_copy(p, a);
             }
         }
+        let in_service = fleet
+            .entries()
+            .iter()
+            .filter(|u| cfg.uavs.contains(&u.id) && matches!(u.status, uav_status::ALIVE | uav_status::HOLDING))
+            .count();
+        let f: &FleetMsg = &fleet;
+        channels::send_with(&fleet_pub, |slot| {
+            slot.write(*f);
+        })?;
         let t: &TickMsg = &tick;
         channels::send_with(&tick_pub, |slot| {
             slot.write(*t);
         })?;
-        let n = (t.n_uavs as usize).min(cfg.n_uavs);
-        let in_service = t.uavs[..n]
-            .iter()
-            .filter(|u| cfg.uavs.contains(&u.id) && matches!(u.status, uav_status::ALIVE | uav_status::HOLDING))
-            .count();
         clock.due.in_service.store(in_service as u64, Ordering::Relaxed);
         clock.due.at_ns.store(clock.since_start_ns(), Ordering::Relaxed);
         clock.due.tick.store(t.tick, Ordering::Release);
@@ -247,54 +257,74 @@ fn down(
     Ok(())
 }
 
-/// Take in one downlink frame: states to mirrors (other hosts' UAVs only), a mirror for
-/// every board the tick names, plans kept for publishing, the tick decoded into `tick`.
-/// False when the frame has no valid tick.
-#[allow(clippy::too_many_arguments)]
-fn apply_down(
-    cfg: &HostConfig,
-    rc: &RunConfig,
-    node: &Node<Svc>,
-    mirrors: &mut Mirrors,
-    records: &[net::Record<'_>],
-    tick: &mut TickMsg,
-    plans: &mut Vec<AssignmentMsg>,
-    stats: &Stats,
-) -> bool {
-    let Some(t) = records.iter().find(|r| r.tag == tag::TICK) else { return false };
-    if t.tick_into(tick).is_err() || tick.version != PROTOCOL_VERSION {
-        return false;
-    }
-    let mine = |id: u32| cfg.uavs.contains(&id);
-    for r in records {
-        let ok = match r.tag {
-            tag::TICK => true,
-            tag::STATE => match r.state() {
-                Ok((board, s)) if (s.id as usize) < cfg.n_uavs => {
-                    mine(s.id) || mirrors.write(rc, node, board, &s).is_ok()
-                }
+/// What the down thread writes a downlink frame into.
+struct Down<'a> {
+    cfg: &'a HostConfig,
+    rc: &'a RunConfig,
+    node: &'a Node<Svc>,
+    mirrors: &'a mut Mirrors,
+    slices: &'a channels::SliceWriter,
+    stats: &'a Stats,
+}
+
+impl Down<'_> {
+    /// Take in one downlink frame: states to mirrors (other hosts' UAVs only), this host's
+    /// UAVs' slices to the slices blackboard (and their statuses into `fleet`), plans kept
+    /// for publishing, the tick decoded into `tick`. False when the frame has no valid tick.
+    fn apply(
+        &mut self,
+        records: &[net::Record<'_>],
+        tick: &mut TickMsg,
+        plans: &mut Vec<AssignmentMsg>,
+        fleet: &mut FleetMsg,
+    ) -> bool {
+        let Some(t) = records.iter().find(|r| r.tag == tag::TICK) else { return false };
+        if t.tick_into(tick).is_err() || tick.version != PROTOCOL_VERSION {
+            return false;
+        }
+        let (cfg, stats) = (self.cfg, self.stats);
+        let mine = |id: u32| cfg.uavs.contains(&id);
+        *fleet = FleetMsg { tick: tick.tick, n_uavs: 0, ..FleetMsg::EMPTY };
+        for r in records {
+            let ok = match r.tag {
+                tag::TICK => true,
+                tag::STATE => match r.state() {
+                    Ok((board, s)) if (s.id as usize) < cfg.n_uavs => {
+                        mine(s.id) || self.mirrors.write(self.rc, self.node, board, &s).is_ok()
+                    }
+                    _ => false,
+                },
+                tag::SLICE => match r.slice() {
+                    Ok(sl) if mine(sl.me.id) && sl.version == PROTOCOL_VERSION && sl.tick == tick.tick => {
+                        self.note_status(fleet, &sl);
+                        self.slices.write(&sl)
+                    }
+                    _ => false,
+                },
+                tag::ASSIGNMENT => match r.assignment() {
+                    Ok(a) => {
+                        plans.push(a);
+                        true
+                    }
+                    Err(_) => false,
+                },
                 _ => false,
-            },
-            tag::ASSIGNMENT => match r.assignment() {
-                Ok(a) => {
-                    plans.push(a);
-                    true
-                }
-                Err(_) => false,
-            },
-            _ => false,
-        };
-        if !ok {
-            Stats::add(&stats.rejected, 1);
+            };
+            if !ok {
+                Stats::add(&stats.rejected, 1);
+            }
+        }
+        true
+    }
+
+    /// This host's UAV of `slice`, in the host's fleet view.
+    fn note_status(&self, fleet: &mut FleetMsg, slice: &AgentSlice) {
+        let k = fleet.n_uavs as usize;
+        if k < fleet.uavs.len() {
+            fleet.uavs[k] = FleetEntry { id: slice.me.id, status: slice.me.status, ..FleetEntry::EMPTY };
+            fleet.n_uavs += 1;
         }
     }
-    let n = (tick.n_uavs as usize).min(cfg.n_uavs);
-    for (id, pose) in (0u32..).zip(&tick.uavs[..n]) {
-        if !mine(id) && pose.board != NO_BOARD && mirrors.ensure(rc, node, id, pose.board).is_err() {
-            Stats::add(&stats.rejected, 1);
-        }
-    }
-    true
 }
 
 /// The up thread: this host's agents' states and commands, and its heartbeat.

@@ -2,7 +2,8 @@
 //!
 //! Two threads. *Down*: wake on each tick the world publishes; put one downlink frame with
 //! any new plans, the state of the tick before of every UAV whose board it can read (local
-//! agents' boards and the remote ones' mirrors), then the tick. *Up*: take the hosts'
+//! agents' boards and the remote ones' mirrors; which boards, the world's `fleet` view
+//! says), the remote UAVs' own slices of the tick, then the tick. *Up*: take the hosts'
 //! uplink frames; an agent's hello makes (or renews) its proxy and its mirror board, its
 //! state goes to the mirror, its command out through the proxy; a heartbeat that no longer
 //! lists an agent, or a host silent for longer than the host timeout, drops proxies.
@@ -18,7 +19,7 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::Node;
 use ipc_types::channels::{self, RunConfig, Svc};
 use ipc_types::net::{self, FrameHeader, FrameWriter, frame_kind, tag};
-use ipc_types::{AgentCommand, NO_BOARD, PROTOCOL_VERSION, ServiceNames, TickMsg};
+use ipc_types::{AgentCommand, FleetMsg, NO_BOARD, PROTOCOL_VERSION, ServiceNames, TickMsg};
 
 use crate::boards::{Mirrors, Readers};
 use crate::net::{Answering, Keys, Role, Session};
@@ -185,7 +186,11 @@ fn down(
     let rc = RunConfig::new(&cfg.run_id, cfg.n_uavs)?.with_latency(cfg.latency_ticks);
     let node = rc.node(crate::DOWN_NODE)?;
     let tick_sub = channels::subscriber(&rc.tick(&node)?, &rc.names.tick)?;
+    let fleet_sub = channels::subscriber(&rc.fleet(&node)?, &rc.names.fleet)?;
     let listener = channels::listener(&rc.tick_event(&node)?, &rc.names.tick_event)?;
+    // The remote UAVs' slices: the world creates the blackboard before its first tick (and
+    // after the hub starts), so it is opened with the first tick.
+    let mut slices: Option<(channels::Slices, Vec<channels::SliceReader>)> = None;
     let assign_sub = match cfg.centralized {
         true => Some(channels::subscriber(&rc.assignment(&node)?, &rc.names.assignment)?),
         false => None,
@@ -195,6 +200,7 @@ fn down(
     let mut readers = Readers::new(cfg.n_uavs);
     let mut w = FrameWriter::default();
     let mut seq = 0u64;
+    let mut fleet = Box::new(FleetMsg::EMPTY);
     while !stop.load(Ordering::SeqCst) {
         let _ = listener.timed_wait(|_| {}, Duration::from_millis(10));
         while let Ok(Some(sample)) = tick_sub.receive() {
@@ -203,19 +209,33 @@ fn down(
                 Stats::add(&stats.rejected, 1);
                 continue;
             }
+            // The world publishes the fleet's view of a tick before the tick.
+            while let Ok(Some(f)) = fleet_sub.receive() {
+                if f.version == PROTOCOL_VERSION && f.tick <= m.tick {
+                    *fleet = *f;
+                }
+            }
             w.begin(FrameHeader { kind: frame_kind::DOWN, host: 0, seq });
             if let Some(sub) = &assign_sub {
                 while let Ok(Some(a)) = sub.receive() {
                     w.assignment(&a);
                 }
             }
-            let n = (m.n_uavs as usize).min(cfg.n_uavs);
-            for (id, pose) in (0u32..).zip(&m.uavs[..n]) {
-                readers.follow(&rc, &node, id, pose.board);
+            for u in fleet.entries().iter().filter(|u| (u.id as usize) < cfg.n_uavs) {
+                readers.follow(&rc, &node, u.id, u.board);
                 if let Some(prev) = m.tick.checked_sub(1)
-                    && let Some((board, s)) = readers.state_of(id, prev)
+                    && let Some((board, s)) = readers.state_of(u.id, prev)
                 {
                     w.state(board, &s);
+                }
+            }
+            if slices.is_none() {
+                slices = Some(open_slices(&rc, &node, cfg)?);
+            }
+            for r in slices.iter().flat_map(|(_, readers)| readers) {
+                let sl = r.get();
+                if sl.tick == m.tick {
+                    w.slice(&sl);
                 }
             }
             w.tick(m);
@@ -227,6 +247,23 @@ fn down(
         }
     }
     Ok(())
+}
+
+/// Open the world's slices blackboard, and a reader of each remote UAV's entry (the world
+/// created it before publishing its first tick).
+fn open_slices(
+    rc: &RunConfig,
+    node: &Node<Svc>,
+    cfg: &HubConfig,
+) -> Result<(channels::Slices, Vec<channels::SliceReader>), GatewayError> {
+    let slices = rc.open_slices(node)?;
+    let readers = cfg
+        .remote
+        .clone()
+        .filter(|id| (*id as usize) < cfg.n_uavs)
+        .map(|id| channels::SliceReader::new(&slices, id))
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok((slices, readers))
 }
 
 /// A remote agent as the world's host sees it: a node named like the agent, its command

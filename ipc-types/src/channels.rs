@@ -19,8 +19,8 @@ use iceoryx2::service::port_factory::{
 };
 
 use crate::{
-    AgentCommand, AgentState, AssignmentMsg, NO_TICK, ServiceLimits, ServiceNames, StationMsg, TaskSpecMsg, TickMsg,
-    board_key,
+    AgentCommand, AgentSlice, AgentState, AssignmentMsg, FleetMsg, NO_TICK, ServiceLimits, ServiceNames, StationMsg,
+    TaskSpecMsg, TickMsg, board_key,
 };
 
 /// The iceoryx2 service flavour every process uses (inter-process, single-threaded ports).
@@ -277,10 +277,56 @@ impl RunConfig {
         self.pubsub(node, &self.names.assignment, 2, l.tick_subscribers, l.tick_buffer + 2, 0)
     }
 
-    /// The ground station's view of the tasks' service (world → the centralized planner only).
+    /// The telemetry that reached the ground station (world → the centralized planner only).
     pub fn station(&self, node: &Node<Svc>) -> Result<ps_factory::PortFactory<Svc, StationMsg, ()>, ChannelError> {
         let l = &self.limits;
         self.pubsub(node, &self.names.station, 2, 4, l.tick_buffer + 2, 0)
+    }
+
+    /// Every UAV's status and board (world → supervisor and hub only; no agent opens it).
+    pub fn fleet(&self, node: &Node<Svc>) -> Result<ps_factory::PortFactory<Svc, FleetMsg, ()>, ChannelError> {
+        let l = &self.limits;
+        self.pubsub(node, &self.names.fleet, 2, 4, l.tick_buffer, 0)
+    }
+
+    /// Create the agents' slices blackboard (key = UAV id, one entry per UAV of the run):
+    /// the world does, or on an agents host its gateway ([`ChannelError::Service`] when it
+    /// exists already).
+    pub fn create_slices(&self, node: &Node<Svc>, n_uavs: usize) -> Result<Slices, ChannelError> {
+        let name = &self.names.slices;
+        let err = |e: &dyn Debug| ChannelError::Service { name: name.clone(), reason: format!("{e:?}") };
+        let service_name = ServiceName::new(name).map_err(|e| err(&e))?;
+        let mut creator = node
+            .service_builder(&service_name)
+            .blackboard_creator::<u32>()
+            .max_readers(self.limits.board_readers)
+            .max_nodes(self.limits.max_nodes);
+        for id in 0..n_uavs as u32 {
+            creator = creator.add::<AgentSlice>(id, AgentSlice::unwritten(id));
+        }
+        creator.create().map_err(|e| err(&e))
+    }
+
+    /// Open the agents' slices blackboard ([`ChannelError::NoBoard`] while the world has not
+    /// created it yet).
+    pub fn open_slices(&self, node: &Node<Svc>) -> Result<Slices, ChannelError> {
+        let name = self.names.slices.clone();
+        let err = |e: &dyn Debug| ChannelError::Service { name: name.clone(), reason: format!("{e:?}") };
+        let service_name = ServiceName::new(&name).map_err(|e| err(&e))?;
+        match node
+            .service_builder(&service_name)
+            .blackboard_opener::<u32>()
+            .max_readers(self.limits.board_readers)
+            .max_nodes(self.limits.max_nodes)
+            .open()
+        {
+            Ok(b) => Ok(b),
+            Err(BlackboardOpenError::DoesNotExist) => Err(ChannelError::NoBoard { name, reason: "it does not exist" }),
+            Err(BlackboardOpenError::ServiceInCorruptedState | BlackboardOpenError::HangsInCreation) => {
+                Err(ChannelError::NoBoard { name, reason: "it is being created or was left half-made" })
+            }
+            Err(e) => Err(err(&e)),
+        }
     }
 
     /// The event that wakes agents when a tick is published.
@@ -296,6 +342,86 @@ impl RunConfig {
 
 /// A UAV's state blackboard (see [`crate::board_key`]).
 pub type Board = board_factory::PortFactory<Svc, u32>;
+
+/// The agents' slices blackboard (key = UAV id, value [`AgentSlice`]).
+pub type Slices = board_factory::PortFactory<Svc, u32>;
+
+/// The one writer of the slices blackboard (the world, or an agents host's gateway): one
+/// entry per UAV.
+pub struct SliceWriter {
+    /// The ids written, sorted, and their entries in the same order.
+    ids: Vec<u32>,
+    entries: Vec<EntryHandleMut<Svc, u32, AgentSlice>>,
+}
+
+impl SliceWriter {
+    /// Become the writer of the entries `ids` of `slices`.
+    pub fn new(slices: &Slices, ids: impl IntoIterator<Item = u32>) -> Result<Self, ChannelError> {
+        let port = |e: &dyn Debug| ChannelError::Port {
+            port: "blackboard writer",
+            name: "slices".to_owned(),
+            reason: format!("{e:?}"),
+        };
+        let writer = slices.writer_builder().create().map_err(|e| port(&e))?;
+        let mut ids: Vec<u32> = ids.into_iter().collect();
+        ids.sort_unstable();
+        ids.dedup();
+        let entries =
+            ids.iter().map(|id| writer.entry::<AgentSlice>(id).map_err(|e| port(&e))).collect::<Result<Vec<_>, _>>()?;
+        Ok(Self { ids, entries })
+    }
+
+    /// Write `slice` into the entry of `slice.me.id` (one this writer holds; for another id
+    /// nothing is written and `false` returned).
+    pub fn write(&self, slice: &AgentSlice) -> bool {
+        match self.ids.binary_search(&slice.me.id) {
+            Ok(i) => {
+                self.entries[i].update_with_copy(*slice);
+                true
+            }
+            Err(_) => false,
+        }
+    }
+}
+
+/// A reader of one agent's own entry of the slices blackboard: an agent opens its own key
+/// and no other.
+pub struct SliceReader {
+    /// The UAV whose slice this is.
+    pub id: u32,
+    entry: EntryHandle<Svc, u32, AgentSlice>,
+}
+
+impl SliceReader {
+    /// Read the entry of UAV `id`.
+    pub fn new(slices: &Slices, id: u32) -> Result<Self, ChannelError> {
+        let port = |e: &dyn Debug| ChannelError::Port {
+            port: "blackboard reader",
+            name: format!("slice {id}"),
+            reason: format!("{e:?}"),
+        };
+        let reader = slices.reader_builder().create().map_err(|e| port(&e))?;
+        let entry = reader.entry::<AgentSlice>(&id).map_err(|e| port(&e))?;
+        Ok(Self { id, entry })
+    }
+
+    /// The newest slice written (check its `tick`).
+    pub fn get(&self) -> AgentSlice {
+        *self.entry.get()
+    }
+}
+
+impl Debug for SliceWriter {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("SliceWriter").field("entries", &self.entries.len()).finish()
+    }
+}
+
+impl Debug for SliceReader {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("SliceReader").field("id", &self.id).finish_non_exhaustive()
+    }
+}
 
 /// The one writer of a UAV's state blackboard: its agent.
 pub struct BoardWriter {
@@ -381,6 +507,63 @@ impl BoardReader {
     /// one (check its `tick`). Whatever the writer put there: validate before use.
     pub fn slot_of(&self, tick: u64) -> AgentState {
         *self.slots[board_key::slot(tick, self.slots.len() as u32) as usize].get()
+    }
+}
+
+/// Readers of the state boards of a run's UAVs, opened on demand and kept: one board per UAV,
+/// the one last asked for (a restarted agent's new board replaces its predecessor's).
+pub struct BoardCache {
+    readers: Vec<Option<(u16, BoardReader)>>,
+}
+
+impl BoardCache {
+    /// No board open, for a run of `n_uavs`.
+    pub fn new(n_uavs: usize) -> Self {
+        Self { readers: (0..n_uavs).map(|_| None).collect() }
+    }
+
+    /// Is a board of UAV `id` open?
+    pub fn is_open(&self, id: u32) -> bool {
+        self.readers.get(id as usize).is_some_and(Option::is_some)
+    }
+
+    /// The reader of board `board` of UAV `id`: the open one, or one opened now (one try; a
+    /// board that cannot be opened yet is tried again at the next call). `None` for an id
+    /// outside the run or [`crate::NO_BOARD`].
+    pub fn reader(&mut self, rc: &RunConfig, node: &Node<Svc>, id: u32, board: u16) -> Option<&BoardReader> {
+        if board == crate::NO_BOARD {
+            return None;
+        }
+        let slot = self.readers.get_mut(id as usize)?;
+        if slot.as_ref().is_none_or(|(b, _)| *b != board) {
+            let r = rc.open_state_board(node, id, board).and_then(|b| BoardReader::new(&b, id)).ok()?;
+            *slot = Some((board, r));
+        }
+        slot.as_ref().map(|(_, r)| r)
+    }
+
+    /// UAV `id`'s state of `tick` from board `board`, if it was written there and passes
+    /// [`crate::check::check_board_state`] (`Err` for one that does not: the writer lied).
+    pub fn state(
+        &mut self,
+        rc: &RunConfig,
+        node: &Node<Svc>,
+        id: u32,
+        board: u16,
+        tick: u64,
+    ) -> Option<Result<AgentState, crate::check::WireError>> {
+        let n = self.readers.len();
+        let st = self.reader(rc, node, id, board)?.slot_of(tick);
+        if st.tick != tick {
+            return None;
+        }
+        Some(crate::check::check_board_state(id, &st, n).map(|()| st))
+    }
+}
+
+impl Debug for BoardCache {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("BoardCache").field("open", &self.readers.iter().flatten().count()).finish()
     }
 }
 

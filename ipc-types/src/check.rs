@@ -36,7 +36,8 @@ pub fn check_state(s: &AgentState, n_uavs: usize) -> Result<(), WireError> {
     }
     let finite = s.pos.iter().chain(&s.vel).chain(&s.capability).all(|v| v.is_finite())
         && s.gamma.is_finite()
-        && s.phi.is_finite();
+        && s.phi.is_finite()
+        && s.charge.is_finite();
     if !finite {
         return Err(WireError::NonFinite { field: "state" });
     }

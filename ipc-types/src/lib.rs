@@ -27,8 +27,14 @@ pub mod net;
 /// station's view goes to the planner alone ([`StationMsg`]); 6: one patrol problem for every
 /// allocator: patrol areas are allocated by [`sector`] (2 × 2 blocks of sweep cells), so
 /// [`AssignmentMsg::sector_of`] names each UAV's sector and [`Claim::sector`] the sector a
-/// CBBA bid is for.
-pub const PROTOCOL_VERSION: u32 = 6;
+/// CBBA bid is for; 7: the information rule closed on both sides (issue 22): [`TickMsg`] is
+/// the operator's broadcast alone, each agent's own pose, sightings and the neighbour states
+/// the radio delivers to it come in its own [`AgentSlice`] (blackboard `slices`, key = UAV
+/// id), every UAV's status and board go to the supervisor and the hub only ([`FleetMsg`]),
+/// [`AgentState`] carries the UAV's charge and its completion reports, and the planner's
+/// [`StationMsg`] lists the telemetry that reached the ground station ([`Arrival`]), not the
+/// world's truth.
+pub const PROTOCOL_VERSION: u32 = 7;
 
 /// The keys of a UAV's state blackboard (`state/<id>/<board>`): a ring of state slots written
 /// in turn by tick (`tick mod slots`), the ring's size, and the newest tick written. With a
@@ -275,14 +281,11 @@ impl TaskWire {
     };
 }
 
-/// Most sightings one tick carries (all UAVs together).
-pub const MAX_SIGHTINGS: usize = 256;
-
 /// Most sightings of one UAV in one tick (the nearest targets first).
 pub const MAX_SIGHTINGS_PER_UAV: usize = 4;
 
 /// "UAV `uav`'s own sensors see the target of tracking task `task` at `pos`": each UAV's own
-/// sensing, within its sensing radius. An agent reads only its own sightings.
+/// sensing, within its sensing radius. It travels in that UAV's [`AgentSlice`] only.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[type_name("coordfield::Sighting")]
@@ -304,7 +307,9 @@ pub mod tick_flags {
     pub const STOP: u32 = 1;
 }
 
-/// The world's tick: time, the live tasks and every UAV's own pose. World → agents.
+/// The world's tick: time and the operator's task broadcast, the same for every reader.
+/// World → agents, supervisor, planner, hub. It carries nothing of any UAV: each agent's own
+/// pose and sightings come in its [`AgentSlice`], the fleet's statuses in [`FleetMsg`].
 #[repr(C)]
 #[derive(Clone, Copy, Debug, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[type_name("coordfield::TickMsg")]
@@ -317,25 +322,10 @@ pub struct TickMsg {
     pub dt: f64,
     /// Wall-clock nanoseconds (since the Unix epoch) when the world published this tick.
     pub sent_ns: u64,
+    /// The fleet's size (operator knowledge: how many UAVs were launched).
     pub n_uavs: u32,
     pub n_tasks: u32,
-    /// Valid entries of `sightings`, sorted by UAV id.
-    pub n_sightings: u32,
-    /// Sightings that did not fit (`MAX_SIGHTINGS` or `MAX_SIGHTINGS_PER_UAV`).
-    pub sightings_dropped: u32,
-    pub uavs: [UavPose; MAX_UAVS],
     pub tasks: [TaskWire; MAX_TASKS],
-    pub sightings: [Sighting; MAX_SIGHTINGS],
-}
-
-impl TickMsg {
-    /// The sightings of UAV `id` (a slice of the sorted table).
-    pub fn sightings_of(&self, id: u32) -> &[Sighting] {
-        let all = &self.sightings[..(self.n_sightings as usize).min(MAX_SIGHTINGS)];
-        let lo = all.partition_point(|s| s.uav < id);
-        let hi = all.partition_point(|s| s.uav <= id);
-        &all[lo..hi]
-    }
 }
 
 impl TickMsg {
@@ -349,12 +339,133 @@ impl TickMsg {
         sent_ns: 0,
         n_uavs: 0,
         n_tasks: 0,
-        n_sightings: 0,
-        sightings_dropped: 0,
-        uavs: [UavPose::EMPTY; MAX_UAVS],
         tasks: [TaskWire::EMPTY; MAX_TASKS],
-        sightings: [Sighting::EMPTY; MAX_SIGHTINGS],
     };
+
+    /// The valid entries of `tasks`.
+    pub fn live_tasks(&self) -> &[TaskWire] {
+        &self.tasks[..(self.n_tasks as usize).min(MAX_TASKS)]
+    }
+}
+
+/// Most neighbour states the radio delivers to one agent in one tick (the nearest senders
+/// first; the rest are counted in [`AgentSlice::heard_dropped`]).
+pub const MAX_HEARD: usize = 64;
+
+/// "Read the state of tick `tick` that UAV `id` wrote on its board `board`": one delivery of
+/// the radio. The world decides it from the sender's and the receiver's *true* positions, so
+/// a sender that lies about its position reaches nobody beyond its true range.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
+#[type_name("coordfield::Heard")]
+pub struct Heard {
+    pub id: u32,
+    /// The sender's state board ([`NO_BOARD`] when the world does not know it yet).
+    pub board: u16,
+    pub _pad: u16,
+}
+
+impl Heard {
+    /// An unused slot.
+    pub const EMPTY: Self = Self { id: NONE_ID, board: NO_BOARD, _pad: 0 };
+}
+
+/// What the world tells one agent, and only that agent, each tick: its UAV's own pose,
+/// charge and status, its own sightings, and which neighbour states the radio delivers to it.
+/// World → agent `me.id` (blackboard `slices`, key = the UAV id). Written before the tick of
+/// the same number is published.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
+#[type_name("coordfield::AgentSlice")]
+pub struct AgentSlice {
+    pub version: u32,
+    pub n_sightings: u32,
+    /// The tick this slice belongs to ([`NO_TICK`] before the first).
+    pub tick: u64,
+    /// The UAV's own true pose, as its own sensors give it.
+    pub me: UavPose,
+    /// Sightings of this UAV that did not fit ([`MAX_SIGHTINGS_PER_UAV`]).
+    pub sightings_dropped: u32,
+    pub n_heard: u32,
+    /// Deliveries beyond [`MAX_HEARD`] (the farthest senders).
+    pub heard_dropped: u32,
+    pub _pad: u32,
+    /// The tick whose states `heard` names (tick − 1 − the radio latency; [`NO_TICK`] before
+    /// any).
+    pub heard_tick: u64,
+    pub sightings: [Sighting; MAX_SIGHTINGS_PER_UAV],
+    /// The senders whose states of `heard_tick` reach this UAV, nearest first.
+    pub heard: [Heard; MAX_HEARD],
+}
+
+impl AgentSlice {
+    /// The value of an unwritten slice of UAV `id`.
+    pub const fn unwritten(id: u32) -> Self {
+        Self {
+            version: PROTOCOL_VERSION,
+            n_sightings: 0,
+            tick: NO_TICK,
+            me: UavPose { id, ..UavPose::EMPTY },
+            sightings_dropped: 0,
+            n_heard: 0,
+            heard_dropped: 0,
+            _pad: 0,
+            heard_tick: NO_TICK,
+            sightings: [Sighting::EMPTY; MAX_SIGHTINGS_PER_UAV],
+            heard: [Heard::EMPTY; MAX_HEARD],
+        }
+    }
+
+    /// The valid sightings.
+    pub fn sightings(&self) -> &[Sighting] {
+        &self.sightings[..(self.n_sightings as usize).min(MAX_SIGHTINGS_PER_UAV)]
+    }
+
+    /// The valid deliveries.
+    pub fn heard(&self) -> &[Heard] {
+        &self.heard[..(self.n_heard as usize).min(MAX_HEARD)]
+    }
+}
+
+/// One UAV's standing, for the supervisor and the hub.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
+#[type_name("coordfield::FleetEntry")]
+pub struct FleetEntry {
+    pub id: u32,
+    /// [`uav_status`].
+    pub status: u8,
+    pub _pad: u8,
+    /// The state board its agent writes, as its hello told the world ([`NO_BOARD`] before).
+    pub board: u16,
+}
+
+impl FleetEntry {
+    /// An unused slot.
+    pub const EMPTY: Self = Self { id: NONE_ID, status: uav_status::LOST, _pad: 0, board: NO_BOARD };
+}
+
+/// Every UAV's status and state board at tick `tick`. World → the supervisor (health,
+/// restarts) and the hub gateway (which boards to forward) only: **no agent opens this
+/// service** (the information rule), and no allocator reads it.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
+#[type_name("coordfield::FleetMsg")]
+pub struct FleetMsg {
+    pub version: u32,
+    pub n_uavs: u32,
+    pub tick: u64,
+    pub uavs: [FleetEntry; MAX_UAVS],
+}
+
+impl FleetMsg {
+    /// Nothing known.
+    pub const EMPTY: Self = Self { version: PROTOCOL_VERSION, n_uavs: 0, tick: 0, uavs: [FleetEntry::EMPTY; MAX_UAVS] };
+
+    /// The valid entries.
+    pub fn entries(&self) -> &[FleetEntry] {
+        &self.uavs[..(self.n_uavs as usize).min(MAX_UAVS)]
+    }
 }
 
 /// Most claims an agent relays in one state message.
@@ -444,7 +555,12 @@ pub mod state_flags {
     pub const SERVING: u8 = 2;
     /// The UAV rests on a charging pad, its battery being swapped (the pad is taken).
     pub const DOCKED: u8 = 4;
+    /// The UAV is heading to a pad to charge (its capability is zero until it has charged).
+    pub const RETURNING: u8 = 8;
 }
+
+/// Most completion reports one state relays.
+pub const MAX_REPORTS: usize = 32;
 
 /// What each agent tells its neighbours (and the world) about itself after deciding tick
 /// `tick`. Agent → agents, world.
@@ -476,6 +592,8 @@ pub struct AgentState {
     pub gamma: f64,
     /// Local potential `φ(x_i)` the agent sampled.
     pub phi: f64,
+    /// Battery charge as a share of capacity, `[0, 1]`, as the UAV's own gauge reads it.
+    pub charge: f64,
     /// Wall-clock nanoseconds when published (latency measurement).
     pub sent_ns: u64,
     /// Number of valid entries in `claims`.
@@ -484,13 +602,18 @@ pub struct AgentState {
     pub n_sweeps: u32,
     /// Number of valid entries in `service`.
     pub n_service: u32,
-    pub _pad2: u32,
+    /// Number of valid entries in `reports`.
+    pub n_reports: u32,
     /// Claims this agent knows of (its own first), relayed to its neighbours.
     pub claims: [Claim; MAX_CLAIMS],
     /// What this agent believes of the patrol areas' sweep (its own sensing and gossip).
     pub sweeps: [SweepBelief; MAX_SWEEPS],
     /// What this agent believes of the inspections' and tracks' service and targets.
     pub service: [ServiceBelief; MAX_SERVICE],
+    /// Completion reports: the tasks this agent believes complete (its own judgement or a
+    /// report it heard), relayed hop by hop until a UAV within the ground station's range
+    /// sends them to the operator (DESIGN.md §2, *completion is a report*).
+    pub reports: [u32; MAX_REPORTS],
 }
 
 /// Bits of [`AgentCommand::flags`].
@@ -548,14 +671,16 @@ impl AgentState {
             capability_score: 0.0,
             gamma: 0.0,
             phi: 0.0,
+            charge: 0.0,
             sent_ns: 0,
             n_claims: 0,
             n_sweeps: 0,
             n_service: 0,
-            _pad2: 0,
+            n_reports: 0,
             claims: [Claim::EMPTY; MAX_CLAIMS],
             sweeps: [SweepBelief::EMPTY; MAX_SWEEPS],
             service: [ServiceBelief::EMPTY; MAX_SERVICE],
+            reports: [NONE_ID; MAX_REPORTS],
         }
     }
 }
@@ -611,44 +736,48 @@ impl AssignmentMsg {
     };
 }
 
-/// The service state of one live task as a centralized baseline's ground station sees it.
+/// "The state of tick `tick` that UAV `id` wrote on its board `board` reached the ground
+/// station": one delivery of the uplink (within the station's range, after its latency,
+/// minus the radio's loss).
 #[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
-#[type_name("coordfield::TaskService")]
-pub struct TaskService {
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
+#[type_name("coordfield::Arrival")]
+pub struct Arrival {
     pub id: u32,
-    pub _pad: u32,
-    /// Service delivered so far, in `[0, 1]`.
-    pub progress: f64,
-    /// Urgency including what service consumed and the aging while unserved.
-    pub urgency: f64,
-    /// Patrol only: bit set when that cell has been swept.
-    pub swept: u64,
+    pub board: u16,
+    pub _pad: u16,
+    /// The tick the state was written (sent).
+    pub tick: u64,
 }
 
-impl TaskService {
+impl Arrival {
     /// An unused slot.
-    pub const EMPTY: Self = Self { id: NONE_ID, _pad: 0, progress: 0.0, urgency: 0.0, swept: 0 };
+    pub const EMPTY: Self = Self { id: NONE_ID, board: NO_BOARD, _pad: 0, tick: NO_TICK };
 }
 
-/// The ground station's view of every live task's service, for tick `tick`. World → the
-/// centralized baselines' planner only: a centralized system may see what its ground
-/// station integrates from telemetry. No agent opens this service (the information rule).
+/// The telemetry that reached the ground station at tick `tick`: which UAV states arrived
+/// (the planner reads them from their boards). World → the centralized baselines' planner
+/// only. It names states, never the world's truth: what the planner knows of a UAV or a task
+/// is what these states say (DESIGN.md §2). No agent opens this service.
 #[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[type_name("coordfield::StationMsg")]
 pub struct StationMsg {
     pub version: u32,
-    pub n_tasks: u32,
+    pub n_arrivals: u32,
     pub tick: u64,
-    /// Entries in the order of the tick's `tasks`.
-    pub tasks: [TaskService; MAX_TASKS],
+    pub arrivals: [Arrival; MAX_UAVS],
 }
 
 impl StationMsg {
-    /// Nothing known.
+    /// Nothing heard.
     pub const EMPTY: Self =
-        Self { version: PROTOCOL_VERSION, n_tasks: 0, tick: 0, tasks: [TaskService::EMPTY; MAX_TASKS] };
+        Self { version: PROTOCOL_VERSION, n_arrivals: 0, tick: 0, arrivals: [Arrival::EMPTY; MAX_UAVS] };
+
+    /// The valid entries.
+    pub fn arrivals(&self) -> &[Arrival] {
+        &self.arrivals[..(self.n_arrivals as usize).min(MAX_UAVS)]
+    }
 }
 
 /// A task to create, from a parsed instruction. Coordinator → world.
@@ -691,8 +820,12 @@ pub struct ServiceNames {
     pub command_event: String,
     pub task_spec: String,
     pub assignment: String,
-    /// The ground station's service view, for the centralized planner only.
+    /// The telemetry that reached the ground station, for the centralized planner only.
     pub station: String,
+    /// Each agent's own slice (blackboard, key = UAV id): world → that agent.
+    pub slices: String,
+    /// Every UAV's status and board: world → supervisor and hub only.
+    pub fleet: String,
 }
 
 impl ServiceNames {
@@ -708,6 +841,8 @@ impl ServiceNames {
             task_spec: format!("{base}/task-spec"),
             assignment: format!("{base}/assignment"),
             station: format!("{base}/station"),
+            slices: format!("{base}/slices"),
+            fleet: format!("{base}/fleet"),
         }
     }
 
@@ -751,7 +886,8 @@ pub struct ServiceLimits {
     /// History (and buffer) of the task-spec service, so a world that connects late still
     /// receives every spec.
     pub spec_history: usize,
-    /// State slots per UAV board ([`board_key::slots_for_latency`] of the radio latency).
+    /// State slots per UAV board ([`board_key::slots_for_latency`] of the longest radio
+    /// latency: the neighbours' or the uplink's).
     pub state_slots: u32,
 }
 
@@ -773,7 +909,9 @@ impl ServiceLimits {
         }
     }
 
-    /// The same limits for a radio latency of `latency_ticks` (the boards' ring of slots).
+    /// The same limits for a radio latency of `latency_ticks` (the boards' ring of slots):
+    /// the longer of the neighbour latency and the uplink latency, since a state is read up
+    /// to that many ticks after it was written.
     pub fn with_latency(self, latency_ticks: u32) -> Self {
         Self { state_slots: board_key::slots_for_latency(latency_ticks), ..self }
     }
@@ -795,6 +933,8 @@ mod tests {
             &sut.task_spec,
             &sut.assignment,
             &sut.station,
+            &sut.slices,
+            &sut.fleet,
         ] {
             assert!(name.starts_with("cf/r42/"), "{name}");
         }

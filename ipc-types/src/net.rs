@@ -10,14 +10,14 @@
 //!
 //! A record's bytes are the payload's own `#[repr(C)]` bytes, so both ends must be built from
 //! the same layout: the version in the header (and in every payload) rejects any other. The
-//! two big payloads travel compact: a [`TickMsg`] or an [`AgentState`] is sent as its fixed
-//! head and the used part of each of its tables only (the rest of a table is never read), and
-//! is rebuilt on an empty value. Every payload is `bytemuck::Pod` (no padding, every bit
+//! big payloads travel compact: a [`TickMsg`], an [`AgentSlice`] or an [`AgentState`] is sent
+//! as its fixed head and the used part of each of its tables only (the rest of a table is
+//! never read), and is rebuilt on an empty value. Every payload is `bytemuck::Pod` (no padding, every bit
 //! pattern valid), so turning bytes back into a payload is a checked copy, never a cast.
 //!
 //! **Order is the protocol.** A host sends each agent's state of tick k in the same frame as,
-//! and before, its command of k; the hub sends the states of tick k − 1 in the same frame as,
-//! and before, tick k. So whoever holds a command or a tick also holds the states it depends
+//! and before, its command of k; the hub sends the states of tick k − 1 and the host's own
+//! agents' slices of tick k in the same frame as, and before, tick k. So whoever holds a command or a tick also holds the states it depends
 //! on, across hosts exactly as within one (ARCHITECTURE.md, "the tick and the channels").
 
 use core::mem::{offset_of, size_of};
@@ -25,8 +25,9 @@ use core::mem::{offset_of, size_of};
 use bytemuck::Pod;
 
 use crate::{
-    AgentCommand, AgentState, AssignmentMsg, Claim, MAX_CLAIMS, MAX_SERVICE, MAX_SIGHTINGS, MAX_SWEEPS, MAX_TASKS,
-    MAX_UAVS, PROTOCOL_VERSION, ServiceBelief, Sighting, SweepBelief, TaskWire, TickMsg, UavPose,
+    AgentCommand, AgentSlice, AgentState, AssignmentMsg, Claim, Heard, MAX_CLAIMS, MAX_HEARD, MAX_REPORTS, MAX_SERVICE,
+    MAX_SIGHTINGS_PER_UAV, MAX_SWEEPS, MAX_TASKS, MAX_UAVS, PROTOCOL_VERSION, ServiceBelief, Sighting, SweepBelief,
+    TaskWire, TickMsg,
 };
 
 /// The first four bytes of every frame.
@@ -58,6 +59,8 @@ pub mod tag {
     pub const ASSIGNMENT: u8 = 4;
     /// A host's heartbeat: a [`super::Heartbeat`].
     pub const HEARTBEAT: u8 = 5;
+    /// An [`crate::AgentSlice`], compact: one of the host's own agents' slices.
+    pub const SLICE: u8 = 6;
 }
 
 /// A host's heartbeat: which of its UAVs have a live agent process now.
@@ -163,26 +166,25 @@ impl FrameWriter {
         self.records += 1;
     }
 
-    /// A tick: its head and its used poses, tasks and sightings.
+    /// A tick: its head and its used tasks.
     pub fn tick(&mut self, m: &TickMsg) {
-        let head = &bytemuck::bytes_of(m)[..offset_of!(TickMsg, uavs)];
-        let (u, t, s) = tick_counts(m);
-        self.record(
-            tag::TICK,
-            &[
-                head,
-                bytemuck::cast_slice(&m.uavs[..u]),
-                bytemuck::cast_slice(&m.tasks[..t]),
-                bytemuck::cast_slice(&m.sightings[..s]),
-            ],
-        );
+        let head = &bytemuck::bytes_of(m)[..offset_of!(TickMsg, tasks)];
+        let t = (m.n_tasks as usize).min(MAX_TASKS);
+        self.record(tag::TICK, &[head, bytemuck::cast_slice(&m.tasks[..t])]);
+    }
+
+    /// One agent's slice: its head and its used sightings and deliveries.
+    pub fn slice(&mut self, m: &AgentSlice) {
+        let head = &bytemuck::bytes_of(m)[..offset_of!(AgentSlice, sightings)];
+        let (s, h) = ((m.n_sightings as usize).min(MAX_SIGHTINGS_PER_UAV), (m.n_heard as usize).min(MAX_HEARD));
+        self.record(tag::SLICE, &[head, bytemuck::cast_slice(&m.sightings[..s]), bytemuck::cast_slice(&m.heard[..h])]);
     }
 
     /// An agent state read from (or for) state board `board` of its UAV: the board number,
-    /// the state's head and its used claims, sweeps and service beliefs.
+    /// the state's head and its used claims, sweeps, service beliefs and reports.
     pub fn state(&mut self, board: u16, s: &AgentState) {
         let head = &bytemuck::bytes_of(s)[..offset_of!(AgentState, claims)];
-        let (c, w, v) = state_counts(s);
+        let (c, w, v, r) = state_counts(s);
         self.record(
             tag::STATE,
             &[
@@ -191,6 +193,7 @@ impl FrameWriter {
                 bytemuck::cast_slice(&s.claims[..c]),
                 bytemuck::cast_slice(&s.sweeps[..w]),
                 bytemuck::cast_slice(&s.service[..v]),
+                bytemuck::cast_slice(&s.reports[..r]),
             ],
         );
     }
@@ -211,21 +214,13 @@ impl FrameWriter {
     }
 }
 
-/// The counts of a tick's tables, capped at their capacities.
-fn tick_counts(m: &TickMsg) -> (usize, usize, usize) {
-    (
-        (m.n_uavs as usize).min(MAX_UAVS),
-        (m.n_tasks as usize).min(MAX_TASKS),
-        (m.n_sightings as usize).min(MAX_SIGHTINGS),
-    )
-}
-
 /// The counts of a state's tables, capped at their capacities.
-fn state_counts(s: &AgentState) -> (usize, usize, usize) {
+fn state_counts(s: &AgentState) -> (usize, usize, usize, usize) {
     (
         (s.n_claims as usize).min(MAX_CLAIMS),
         (s.n_sweeps as usize).min(MAX_SWEEPS),
         (s.n_service as usize).min(MAX_SERVICE),
+        (s.n_reports as usize).min(MAX_REPORTS),
     )
 }
 
@@ -299,21 +294,36 @@ fn check_count(tag: u8, count: u32, max: usize) -> Result<usize, FrameError> {
 impl Record<'_> {
     /// A [`tag::TICK`] record, written into `out` (whose unused table entries are left empty).
     pub fn tick_into(&self, out: &mut TickMsg) -> Result<(), FrameError> {
-        let head_len = offset_of!(TickMsg, uavs);
+        let head_len = offset_of!(TickMsg, tasks);
         let head = self.bytes.get(..head_len).ok_or(FrameError::BadRecord { tag: self.tag, len: self.bytes.len() })?;
         *out = TickMsg::EMPTY;
         bytemuck::bytes_of_mut(out)[..head_len].copy_from_slice(head);
-        let u = check_count(self.tag, out.n_uavs, MAX_UAVS)?;
+        if out.n_uavs as usize > MAX_UAVS {
+            return Err(FrameError::Count { tag: self.tag, count: out.n_uavs as usize, max: MAX_UAVS });
+        }
         let t = check_count(self.tag, out.n_tasks, MAX_TASKS)?;
-        let s = check_count(self.tag, out.n_sightings, MAX_SIGHTINGS)?;
-        let want = head_len + u * size_of::<UavPose>() + t * size_of::<TaskWire>() + s * size_of::<Sighting>();
-        if self.bytes.len() != want {
+        if self.bytes.len() != head_len + t * size_of::<TaskWire>() {
             return Err(FrameError::BadRecord { tag: self.tag, len: self.bytes.len() });
         }
         let mut at = head_len;
-        table(self, &mut at, &mut out.uavs, u)?;
-        table(self, &mut at, &mut out.tasks, t)?;
-        table(self, &mut at, &mut out.sightings, s)
+        table(self, &mut at, &mut out.tasks, t)
+    }
+
+    /// A [`tag::SLICE`] record.
+    pub fn slice(&self) -> Result<AgentSlice, FrameError> {
+        let head_len = offset_of!(AgentSlice, sightings);
+        let head = self.bytes.get(..head_len).ok_or(FrameError::BadRecord { tag: self.tag, len: self.bytes.len() })?;
+        let mut out = AgentSlice::unwritten(0);
+        bytemuck::bytes_of_mut(&mut out)[..head_len].copy_from_slice(head);
+        let s = check_count(self.tag, out.n_sightings, MAX_SIGHTINGS_PER_UAV)?;
+        let h = check_count(self.tag, out.n_heard, MAX_HEARD)?;
+        if self.bytes.len() != head_len + s * size_of::<Sighting>() + h * size_of::<Heard>() {
+            return Err(FrameError::BadRecord { tag: self.tag, len: self.bytes.len() });
+        }
+        let mut at = head_len;
+        table(self, &mut at, &mut out.sightings, s)?;
+        table(self, &mut at, &mut out.heard, h)?;
+        Ok(out)
     }
 
     /// A [`tag::STATE`] record: the board number and the state.
@@ -336,7 +346,12 @@ impl Record<'_> {
         let c = check_count(self.tag, out.n_claims, MAX_CLAIMS)?;
         let w = check_count(self.tag, out.n_sweeps, MAX_SWEEPS)?;
         let v = check_count(self.tag, out.n_service, MAX_SERVICE)?;
-        let want = head_len + c * size_of::<Claim>() + w * size_of::<SweepBelief>() + v * size_of::<ServiceBelief>();
+        let r = check_count(self.tag, out.n_reports, MAX_REPORTS)?;
+        let want = head_len
+            + c * size_of::<Claim>()
+            + w * size_of::<SweepBelief>()
+            + v * size_of::<ServiceBelief>()
+            + r * size_of::<u32>();
         if self.bytes.len() != want {
             return Err(FrameError::BadRecord { tag: self.tag, len: self.bytes.len() });
         }
@@ -344,6 +359,7 @@ impl Record<'_> {
         table(self, &mut at, &mut out.claims, c)?;
         table(self, &mut at, &mut out.sweeps, w)?;
         table(self, &mut at, &mut out.service, v)?;
+        table(self, &mut at, &mut out.reports, r)?;
         Ok(out)
     }
 
@@ -377,6 +393,9 @@ mod tests {
         s.claims[1].dist = 99.5;
         s.n_service = 1;
         s.service[0].done_s = 3.25;
+        s.n_reports = 2;
+        s.reports[..2].copy_from_slice(&[4, 9]);
+        s.charge = 0.75;
         s
     }
 
@@ -390,19 +409,27 @@ mod tests {
         let mut tick = TickMsg::EMPTY;
         tick.tick = 42;
         tick.n_uavs = 3;
-        tick.uavs[2].pos = [1.0, 2.0];
         tick.n_tasks = 1;
         tick.tasks[0].radius = 30.0;
+        let mut slice = AgentSlice::unwritten(2);
+        slice.tick = 42;
+        slice.me.pos = [1.0, 2.0];
+        slice.n_sightings = 1;
+        slice.sightings[0].task = 3;
+        slice.n_heard = 2;
+        slice.heard[1] = Heard { id: 1, board: 4, _pad: 0 };
         sut.state(3, &state);
         sut.command(&cmd);
+        sut.slice(&slice);
         sut.tick(&tick);
         let (header, records) = parse(sut.bytes()).expect("a frame");
         assert_eq!(header, FrameHeader { kind: frame_kind::UP, host: 3, seq: 9 });
-        assert_eq!(records.len(), 3);
+        assert_eq!(records.len(), 4);
         assert_eq!(records[0].state().expect("state"), (3, state));
         assert_eq!(records[1].command().expect("command"), cmd);
+        assert_eq!(records[2].slice().expect("slice"), slice);
         let mut back = TickMsg::EMPTY;
-        records[2].tick_into(&mut back).expect("tick");
+        records[3].tick_into(&mut back).expect("tick");
         assert_eq!(bytemuck::bytes_of(&back), bytemuck::bytes_of(&tick));
     }
 
@@ -412,8 +439,12 @@ mod tests {
         sut.begin(FrameHeader { kind: frame_kind::DOWN, host: 0, seq: 0 });
         let mut tick = TickMsg::EMPTY;
         tick.n_uavs = 20;
+        tick.n_tasks = 10;
         sut.tick(&tick);
         assert!(sut.bytes().len() < size_of::<TickMsg>() / 4, "{} bytes", sut.bytes().len());
+        sut.begin(FrameHeader { kind: frame_kind::DOWN, host: 0, seq: 0 });
+        sut.slice(&AgentSlice { n_heard: 5, ..AgentSlice::unwritten(1) });
+        assert!(sut.bytes().len() < size_of::<AgentSlice>() / 2, "{} bytes", sut.bytes().len());
     }
 
     #[test]
@@ -462,7 +493,8 @@ mod tests {
         let mut w = FrameWriter::default();
         w.begin(FrameHeader { kind: frame_kind::DOWN, host: 0, seq: 1 });
         w.state(1, &sample_state(2));
-        w.tick(&TickMsg::EMPTY);
+        w.slice(&AgentSlice { n_heard: 3, n_sightings: 1, ..AgentSlice::unwritten(2) });
+        w.tick(&TickMsg { n_tasks: 2, ..TickMsg::EMPTY });
         let good = w.bytes().to_vec();
         let mut tick = TickMsg::EMPTY;
         for round in 0..2_000 {
@@ -475,7 +507,7 @@ mod tests {
             bytes.truncate(bytes.len() - usize::from(next()) % 16);
             if let Ok((_, records)) = parse(&bytes) {
                 for r in records {
-                    let _ = (r.state(), r.command(), r.assignment(), r.heartbeat(), r.tick_into(&mut tick));
+                    let _ = (r.state(), r.command(), r.assignment(), r.heartbeat(), r.tick_into(&mut tick), r.slice());
                 }
             }
         }

@@ -13,20 +13,28 @@
 //!   positions by latest time. These merges are commutative, associative and idempotent, so
 //!   beliefs converge across the radio graph hop by hop, whatever the order of hearing.
 //!
-//! A state carries at most [`MAX_SWEEPS`] and [`MAX_SERVICE`] summaries. Past that, the
-//! agent's own target goes first and the rest take turns: a window rotating by tick over the
-//! others, so every belief is relayed at least once every `⌈n / capacity⌉` ticks (slower
-//! convergence, never a belief that can no longer spread).
+//! **Completion is a report.** Once an agent believes a task complete (its believed sweep
+//! reaches the scenario's `patrol_coverage`, or its believed service the task's `service_s`:
+//! the world's own completion rule, applied to the belief), or hears a neighbour report it,
+//! it drops the task from its view at once and reports it: the task's id goes into its
+//! state's `reports`, which every receiver merges by union and relays in turn, until a UAV
+//! within the ground station's range sends it to the operator, who then removes the task from
+//! the broadcast. Reports are forgotten with the task.
+//!
+//! A state carries at most [`MAX_SWEEPS`], [`MAX_SERVICE`] and [`MAX_REPORTS`] summaries.
+//! Past that, the agent's own target goes first and the rest take turns: a window rotating by
+//! tick over the others, so every belief is relayed at least once every `⌈n / capacity⌉`
+//! ticks (slower convergence, never a belief that can no longer spread).
 //!
 //! **Architecture invariant:** pure. Nothing here does I/O; the world never reads beliefs to
 //! decide anything.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 
 use citymap::geom::{Vec2, finite, v2};
 use ipc_types::{
-    AgentState, MAX_SERVICE, MAX_SWEEPS, PATROL_GRID, ServiceBelief, Sighting, SweepBelief, TaskWire, service_flags,
-    task_kind,
+    AgentState, MAX_REPORTS, MAX_SERVICE, MAX_SWEEPS, NONE_ID, PATROL_GRID, ServiceBelief, Sighting, SweepBelief,
+    TaskWire, service_flags, task_kind,
 };
 
 /// Longest a believed target position is extrapolated along its velocity (s).
@@ -68,12 +76,37 @@ pub struct Senses {
 }
 
 /// Every belief of one agent, by task id.
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct Beliefs {
     tasks: BTreeMap<u32, Belief>,
+    /// The tasks believed complete (own judgement or a heard report), reported onward.
+    done: BTreeSet<u32>,
+    /// The share of an area's cells that completes it (the scenario's `patrol_coverage`).
+    coverage: f64,
+}
+
+impl Default for Beliefs {
+    fn default() -> Self {
+        Self::new(citymap::scenario::TaskParams::default().patrol_coverage)
+    }
 }
 
 impl Beliefs {
+    /// No belief yet; an area is complete once `patrol_coverage` of its cells are swept.
+    pub fn new(patrol_coverage: f64) -> Self {
+        Self { tasks: BTreeMap::new(), done: BTreeSet::new(), coverage: patrol_coverage }
+    }
+
+    /// Is task `id` believed complete (so dropped, and reported)?
+    pub fn is_done(&self, id: u32) -> bool {
+        self.done.contains(&id)
+    }
+
+    /// The tasks believed complete, by id.
+    pub fn done(&self) -> impl Iterator<Item = u32> + '_ {
+        self.done.iter().copied()
+    }
+
     /// The belief of task `id` (empty if nothing is known).
     pub fn get(&self, id: u32) -> Belief {
         self.tasks.get(&id).copied().unwrap_or_default()
@@ -89,15 +122,43 @@ impl Beliefs {
         self.tasks.is_empty()
     }
 
-    /// One tick's update, in order: forget tasks the broadcast no longer lists (completed or
-    /// expired), merge the neighbours' summaries (their states of an earlier tick), then add
-    /// this UAV's own sensing at this tick.
+    /// One tick's update, in order: forget tasks the broadcast no longer lists (removed on a
+    /// report, or expired), merge the neighbours' summaries and reports (their states of an
+    /// earlier tick), add this UAV's own sensing at this tick, then judge which tasks are
+    /// complete ([`Self::judge`]).
     pub fn update(&mut self, tasks: &[TaskWire], neighbours: &[AgentState], me: &Senses, sightings: &[Sighting]) {
+        self.hear(tasks, neighbours);
+        self.sense(tasks, me, sightings);
+        self.judge(tasks);
+    }
+
+    /// Forget the tasks the broadcast no longer lists, then merge `states` (what the ground
+    /// station's telemetry brings the planner, or what an agent hears).
+    pub fn hear(&mut self, tasks: &[TaskWire], states: &[AgentState]) {
         self.tasks.retain(|id, _| tasks.iter().any(|t| t.id == *id));
-        for k in neighbours {
+        self.done.retain(|id| tasks.iter().any(|t| t.id == *id));
+        for k in states {
             self.merge(tasks, k);
         }
-        self.sense(tasks, me, sightings);
+    }
+
+    /// Mark complete every broadcast task whose belief meets the world's completion rule: an
+    /// area with `patrol_coverage` of its cells swept, a service task with its `service_s`
+    /// delivered (the same tolerance as the world's).
+    pub fn judge(&mut self, tasks: &[TaskWire]) {
+        for task in tasks {
+            if self.done.contains(&task.id) {
+                continue;
+            }
+            let complete = if task.kind == task_kind::PATROL {
+                self.progress(task) >= self.coverage - 1e-9
+            } else {
+                self.get(task.id).done_s >= task.service_s - 1e-9
+            };
+            if complete {
+                self.done.insert(task.id);
+            }
+        }
     }
 
     /// Merge one neighbour's summaries (only for tasks that are live in the broadcast, with
@@ -105,6 +166,11 @@ impl Beliefs {
     /// dropped).
     pub fn merge(&mut self, tasks: &[TaskWire], k: &AgentState) {
         let live = |id: u32| tasks.iter().find(|t| t.id == id);
+        for &r in &k.reports[..(k.n_reports as usize).min(MAX_REPORTS)] {
+            if live(r).is_some() {
+                self.done.insert(r);
+            }
+        }
         for s in &k.sweeps[..(k.n_sweeps as usize).min(MAX_SWEEPS)] {
             if let Some(task) = live(s.task).filter(|t| t.kind == task_kind::PATROL) {
                 self.tasks.entry(s.task).or_default().swept |= s.swept & task.cells;
@@ -222,6 +288,10 @@ impl Beliefs {
             };
         }
         state.n_service = picked.len() as u32;
+        let done: Vec<u32> = self.done.iter().copied().collect();
+        let picked = rotate(&done, NONE_ID, tick, MAX_REPORTS);
+        state.reports[..picked.len()].copy_from_slice(&picked);
+        state.n_reports = picked.len() as u32;
     }
 }
 
@@ -407,6 +477,30 @@ mod tests {
         sut.sense(&[task], &Senses { capability: [0.0, 1.0, 0.8], ..senses(v2(60.0, 50.0)) }, &[seen]);
         assert_eq!(sut.target_at(&task, 11.0).0, v2(50.0, 52.0), "own sighting at t = 10 beats the report");
         assert!(sut.get(4).done_s > 0.0, "a tracking UAV that sees the target serves it");
+    }
+
+    #[test]
+    fn a_task_is_believed_complete_by_the_worlds_rule_and_a_heard_report_completes_it_too() {
+        let tasks = [patrol(1), inspection(2), inspection(3)];
+        let mut sut = Beliefs::new(0.5);
+        let mut k = AgentState::unwritten(4);
+        k.sweeps[0] = SweepBelief { task: 1, _pad: 0, swept: u64::MAX >> 32 };
+        k.service[0] = ServiceBelief { task: 2, done_s: 29.9, ..ServiceBelief::EMPTY };
+        k.reports[0] = 3;
+        k.reports[1] = 99;
+        (k.n_sweeps, k.n_service, k.n_reports) = (1, 1, 2);
+        sut.update(&tasks, &[k], &senses(v2(900.0, 900.0)), &[]);
+        assert!(sut.is_done(1), "half the cells swept, with coverage 0.5");
+        assert!(!sut.is_done(2), "29.9 s of 30");
+        assert!(sut.is_done(3), "a neighbour reported it");
+        assert!(!sut.is_done(99), "a report of a task not in the broadcast is dropped");
+        sut.update(&tasks, &[], &senses(v2(110.0, 100.0)), &[]);
+        assert!(sut.is_done(2), "its own last 0.1 s of dwell finishes it");
+        let mut st = AgentState::unwritten(0);
+        sut.publish(&mut st, 0, NONE_ID);
+        assert_eq!(&st.reports[..st.n_reports as usize], [1, 2, 3]);
+        sut.update(&tasks[1..], &[], &senses(v2(900.0, 900.0)), &[]);
+        assert_eq!(sut.done().collect::<Vec<_>>(), [2, 3], "forgotten once the broadcast drops it");
     }
 
     #[test]

@@ -2,8 +2,10 @@
 //! which of a centralized ground station's assignments reach it.
 //!
 //! Neighbour states: at tick k an agent hears the states its neighbours wrote at tick
-//! `k − 1 − latency_ticks`, from within `comm_radius_m`, minus a seeded packet loss
-//! ([`crate::decide::select_neighbours`] applies it). Assignments: the plan made from tick
+//! `k − 1 − latency_ticks` ([`heard_tick`]); which neighbours, the world's radio stage
+//! decides from their true positions (range, seeded loss) and names in the agent's slice
+//! (`world::radio`), so an agent never judges range from what others say of themselves.
+//! Assignments: the plan made from tick
 //! `j` reaches the UAV at tick `j + 1 + assignment_latency_ticks`, but only if the UAV is
 //! within `station_range_m` of the station at that tick and the message is not lost; a UAV
 //! that hears nothing keeps its last assignment, as a real one would, and so it does when the

@@ -1,8 +1,13 @@
 //! The `uav-agent` process: the IPC shell around [`crate::decide::Agent`].
 //!
-//! Loop: sleep on the tick event; take the newest tick; read the neighbours' states of the
-//! previous tick from their state boards; decide; write this UAV's state to its own board,
-//! publish the command, then wake the world.
+//! Loop: sleep on the tick event; take the newest tick (the operator's broadcast) and this
+//! UAV's own slice of it (its pose, its sightings, and which neighbour states the radio
+//! delivers to it); read those states, and only those, from their state boards; decide;
+//! write this UAV's state to its own board, publish the command, then wake the world.
+//!
+//! **Architecture invariant:** an agent opens its own entry of the `slices` blackboard and no
+//! other, never `fleet` or `station`: what it knows of another UAV is what that UAV's state
+//! says, when the radio delivered it.
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -15,14 +20,13 @@ use citymap::scenario::Scenario;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::Node;
-use ipc_types::channels::{self, BoardReader, BoardWriter, RunConfig, Svc};
-use ipc_types::check::check_board_state;
+use ipc_types::channels::{self, BoardCache, BoardWriter, RunConfig, SliceReader, Svc};
 use ipc_types::{
-    AgentCommand, AgentState, MAX_TASKS, MAX_UAVS, PROTOCOL_VERSION, ServiceNames, TaskWire, TickMsg, UavPose,
-    tick_flags, uav_status,
+    AgentCommand, AgentSlice, AgentState, Heard, MAX_TASKS, PROTOCOL_VERSION, ServiceNames, TaskWire, TickMsg, UavPose,
+    tick_flags,
 };
 
-use crate::decide::{Agent, Observation, select_neighbours};
+use crate::decide::{Agent, Observation, heard_states};
 
 /// Command-line options of the `uav-agent` process.
 #[derive(Debug, Clone, clap::Parser)]
@@ -107,36 +111,30 @@ pub struct AgentStats {
     pub rejected_states: u64,
 }
 
-/// The state boards of the other UAVs, read at each tick.
+/// The state boards of the other UAVs, opened as the radio first delivers them (and at
+/// start-up, board 0 of every UAV, which every first incarnation writes).
 #[derive(Debug)]
 pub struct Neighbours {
-    n: usize,
     me: u32,
-    /// Per UAV id: the board number open and its reader (`None` for this agent's own UAV and
-    /// for boards not open yet).
-    readers: Vec<Option<(u16, BoardReader)>>,
+    boards: BoardCache,
     heard: Vec<AgentState>,
 }
 
 impl Neighbours {
     /// No board open yet, for agent `me` of a swarm of `n`.
     pub fn new(n: usize, me: u32) -> Self {
-        Self { n, me, readers: (0..n).map(|_| None).collect(), heard: Vec::with_capacity(n) }
+        Self { me, boards: BoardCache::new(n), heard: Vec::with_capacity(n.min(ipc_types::MAX_HEARD)) }
     }
 
     /// At start-up: open board 0 of every other UAV (what every first incarnation creates),
     /// retrying those that do not exist yet until all are open or `stop()` says so (a tick
-    /// arrived: the run is under way, and [`Self::sync`] follows the boards the tick names).
-    pub fn open_first_boards(&mut self, rc: &RunConfig, node: &Node<Svc>, mut stop: impl FnMut() -> bool) {
+    /// arrived: the run is under way, and [`Self::read`] opens the boards the radio names).
+    pub fn open_first_boards(&mut self, rc: &RunConfig, node: &Node<Svc>, n: usize, mut stop: impl FnMut() -> bool) {
         loop {
             let mut missing = false;
-            for (id, slot) in (0u32..).zip(self.readers.iter_mut()) {
-                if id == self.me || slot.is_some() {
-                    continue;
-                }
-                match rc.open_state_board(node, id, 0).and_then(|b| BoardReader::new(&b, id)) {
-                    Ok(r) => *slot = Some((0, r)),
-                    Err(_) => missing = true,
+            for id in (0..n as u32).filter(|id| *id != self.me) {
+                if !self.boards.is_open(id) && self.boards.reader(rc, node, id, 0).is_none() {
+                    missing = true;
                 }
             }
             if !missing || stop() {
@@ -146,53 +144,35 @@ impl Neighbours {
         }
     }
 
-    /// Follow the boards the newest tick names (`boards[id]`): open those not open yet or
-    /// replaced by a restarted agent's new board. One try each; a failure is retried at the
-    /// next tick.
-    pub fn sync(&mut self, rc: &RunConfig, node: &Node<Svc>, boards: &[u16]) {
-        for ((id, slot), &want) in (0u32..).zip(self.readers.iter_mut()).zip(boards) {
-            if id == self.me || want == ipc_types::NO_BOARD || slot.as_ref().is_some_and(|(b, _)| *b == want) {
-                continue;
-            }
-            if let Ok(r) = rc.open_state_board(node, id, want).and_then(|b| BoardReader::new(&b, id)) {
-                *slot = Some((want, r));
-            }
-        }
-    }
-
-    /// The neighbours' states of tick `heard` (the tick the radio delivers now, see
-    /// [`crate::radio::heard_tick`]) that are well-formed and speak for their own board,
-    /// timing each one's age and the whole read for `stats`.
-    pub fn read(&mut self, heard: Option<u64>, stats: &mut AgentStats) -> &[AgentState] {
+    /// The states of tick `heard_tick` the radio delivered (`delivered`, from this agent's
+    /// slice) that are well-formed and speak for their own board, timing each one's age and
+    /// the whole read for `stats`. No other board is read.
+    pub fn read(
+        &mut self,
+        rc: &RunConfig,
+        node: &Node<Svc>,
+        heard_tick: u64,
+        delivered: &[Heard],
+        stats: &mut AgentStats,
+    ) -> &[AgentState] {
         self.heard.clear();
-        let Some(prev) = heard else { return &self.heard };
+        if heard_tick == ipc_types::NO_TICK {
+            return &self.heard;
+        }
         let t0 = Instant::now();
         let now = channels::wall_ns();
-        for board in self.readers.iter().flatten().map(|(_, r)| r) {
-            let st = board.slot_of(prev);
-            if st.tick != prev {
-                continue;
+        for h in delivered.iter().filter(|h| h.id != self.me) {
+            match self.boards.state(rc, node, h.id, h.board, heard_tick) {
+                None => {}
+                Some(Err(_)) => stats.rejected_states += 1,
+                Some(Ok(st)) => {
+                    stats.agent_to_agent.record(now.saturating_sub(st.sent_ns));
+                    self.heard.push(st);
+                }
             }
-            if check_board_state(board.id, &st, self.n).is_err() {
-                stats.rejected_states += 1;
-                continue;
-            }
-            stats.agent_to_agent.record(now.saturating_sub(st.sent_ns));
-            self.heard.push(st);
         }
         stats.neighbour_read.record(t0.elapsed().as_nanos() as u64);
         &self.heard
-    }
-
-    /// True when every UAV in `flying` has written a state of `tick` or later (a UAV whose
-    /// board is not open counts as not done).
-    pub fn all_wrote(&self, flying: &[u32], tick: u64) -> bool {
-        flying.iter().all(|&j| {
-            self.readers
-                .get(j as usize)
-                .and_then(Option::as_ref)
-                .is_some_and(|(_, r)| r.newest_tick() != ipc_types::NO_TICK && r.newest_tick() >= tick)
-        })
     }
 }
 
@@ -217,6 +197,9 @@ pub fn run(args: &AgentArgs) -> Result<()> {
 /// The agent's ends of the run's services (fields in the reverse order of opening, so that
 /// they close in the reverse order too).
 struct Ports {
+    /// This UAV's own entry of the slices blackboard.
+    slice: SliceReader,
+    _slices: channels::Slices,
     /// Centralized baselines only: the planner's assignments.
     assign_sub: Option<channels::Sub<ipc_types::AssignmentMsg>>,
     cmd_notifier: Notifier<Svc>,
@@ -231,13 +214,14 @@ struct Ports {
     rc: RunConfig,
 }
 
-/// The newest tick, copied out of shared memory field by field (only what the agent uses).
+/// The newest tick, copied out of shared memory field by field (only what the agent uses),
+/// and this UAV's own slice of it.
 #[derive(Clone, Copy, Debug)]
 struct FreshTick {
     tick: u64,
     sim_time: f64,
     dt: f64,
-    me: UavPose,
+    slice: AgentSlice,
 }
 
 /// What [`Shell::receive_tick`] found.
@@ -265,13 +249,7 @@ struct Shell<'a> {
     last_cmd: Option<(u64, [f64; 2])>,
     stats: AgentStats,
     decided: u64,
-    /// The state board number of each UAV, as the newest tick names them.
-    board_nos: Vec<u16>,
-    /// The other UAVs flying at the current tick (their agents are expected to answer it).
-    flying: Vec<u32>,
     tasks: Vec<TaskWire>,
-    /// This UAV's own sightings in the newest tick.
-    sightings: Vec<ipc_types::Sighting>,
     last_tick: Option<u64>,
     last_heard: Instant,
     last_hello: Instant,
@@ -304,7 +282,7 @@ impl<'a> Shell<'a> {
         let Some(agent) = Agent::new(args.id, &scenario, city) else {
             bail!("agent id {} has no fleet entry", args.id);
         };
-        let rc = RunConfig::new(&args.run_id, n)?.with_latency(scenario.radio.latency_ticks);
+        let rc = RunConfig::new(&args.run_id, n)?.with_latency(scenario.radio.longest_latency_ticks());
         let node = rc.node(&ServiceNames::agent_node(args.id))?;
         let names = rc.names.clone();
         let tick_sub = channels::subscriber(&rc.tick(&node)?, &names.tick)?;
@@ -314,9 +292,11 @@ impl<'a> Shell<'a> {
         let board_writer = BoardWriter::new(&my_board, args.id)?;
         let mut neighbours = Neighbours::new(n, args.id);
         let startup_deadline = Instant::now() + idle_timeout(args)?;
-        neighbours.open_first_boards(&rc, &node, || {
+        neighbours.open_first_boards(&rc, &node, n, || {
             Instant::now() > startup_deadline || tick_sub.has_samples().unwrap_or(false)
         });
+        let slices = open_slices(&rc, &node, startup_deadline)?;
+        let slice = SliceReader::new(&slices, args.id)?;
         let cmd_pub = channels::publisher(&rc.agent_command(&node)?, &names.agent_command)?;
         let cmd_notifier = channels::notifier(&rc.command_event(&node)?, &names.command_event)?;
         let assign_sub = if scenario.algorithm.is_centralized() {
@@ -329,6 +309,8 @@ impl<'a> Shell<'a> {
             None => None,
         };
         let ports = Ports {
+            slice,
+            _slices: slices,
             assign_sub,
             cmd_notifier,
             cmd_pub,
@@ -352,10 +334,7 @@ impl<'a> Shell<'a> {
             last_cmd: None,
             stats: AgentStats { id: args.id, ..Default::default() },
             decided: 0,
-            board_nos: Vec::with_capacity(n),
-            flying: Vec::with_capacity(n),
             tasks: Vec::with_capacity(MAX_TASKS),
-            sightings: Vec::with_capacity(ipc_types::MAX_SIGHTINGS_PER_UAV),
             last_tick: None,
             last_heard: Instant::now(),
             last_hello: Instant::now() - Duration::from_secs(1),
@@ -385,10 +364,11 @@ impl<'a> Shell<'a> {
         Ok(())
     }
 
-    /// Drain the tick channel: the newest tick after the last one taken that names this UAV
-    /// (its tasks, the UAVs flying and the boards are kept), or the world's stop.
+    /// Drain the tick channel: the newest tick after the last one taken (its broadcast is
+    /// kept), with this UAV's own slice of the same tick, or the world's stop. A tick whose
+    /// slice is already newer (this agent fell behind) is skipped for the next one.
     fn receive_tick(&mut self) -> Result<Received> {
-        let (id, n) = (self.args.id, self.n);
+        let id = self.args.id;
         let mut fresh = Received::Nothing;
         loop {
             let sample = match self.ports.tick_sub.receive() {
@@ -406,19 +386,15 @@ impl<'a> Shell<'a> {
             if self.last_tick.is_some_and(|t| msg.tick <= t) {
                 continue;
             }
-            let me = msg.uavs.get(id as usize).copied();
-            let Some(me) = me.filter(|m| m.id == id) else { continue };
+            // The world writes every slice of tick k before it publishes tick k.
+            let slice = self.ports.slice.get();
+            if slice.version != PROTOCOL_VERSION || slice.me.id != id || slice.tick != msg.tick {
+                continue;
+            }
             self.tasks.clear();
-            self.tasks.extend_from_slice(&msg.tasks[..(msg.n_tasks as usize).min(MAX_TASKS)]);
-            self.sightings.clear();
-            self.sightings.extend_from_slice(msg.sightings_of(id));
+            self.tasks.extend_from_slice(msg.live_tasks());
             self.stats.world_to_agent.record(channels::wall_ns().saturating_sub(msg.sent_ns));
-            let uavs = &msg.uavs[..n.min(MAX_UAVS)];
-            self.board_nos.clear();
-            self.board_nos.extend(uavs.iter().map(|u| u.board));
-            self.flying.clear();
-            self.flying.extend(uavs.iter().filter(|u| u.status == uav_status::ALIVE && u.id != id).map(|u| u.id));
-            fresh = Received::Tick(FreshTick { tick: msg.tick, sim_time: msg.sim_time, dt: msg.dt, me });
+            fresh = Received::Tick(FreshTick { tick: msg.tick, sim_time: msg.sim_time, dt: msg.dt, slice });
         }
         Ok(fresh)
     }
@@ -440,13 +416,12 @@ impl<'a> Shell<'a> {
     /// taken over again, unless its vehicle is gone), and never again for a crashing or
     /// hanging fault.
     fn take_tick(&mut self, fresh: &FreshTick) -> Result<Option<UavPose>> {
-        let mut me = fresh.me;
+        let mut me = fresh.slice.me;
         if let Some(l) = self.link.as_mut() {
             l.observe(&mut me, Instant::now());
         }
         self.last_heard = Instant::now();
         self.last_tick = Some(fresh.tick);
-        self.neighbours.sync(&self.ports.rc, &self.ports.node, &self.board_nos);
         if me.status == ipc_types::uav_status::FLAT {
             // Its battery ran flat: it has landed for good; nothing to decide or send.
             return Ok(None);
@@ -497,24 +472,25 @@ impl<'a> Shell<'a> {
         Some(self.downlink.receive(tick, self.args.id, me.pos, &sc.radio, sc.seed))
     }
 
-    /// Decide the tick from the neighbours' states of the tick before, then send: the state
-    /// to this UAV's board first, then the command (or a fault's misbehaviour); wake the world
-    /// when this agent is, as far as it can see, the last of the tick.
+    /// Decide the tick from the neighbour states the radio delivered, then send: the state to
+    /// this UAV's board first, then the command (or a fault's misbehaviour), then wake the
+    /// world.
     fn decide_and_send(&mut self, fresh: &FreshTick, me: UavPose) -> Result<()> {
         let tick = fresh.tick;
         self.decided += 1;
         let t0 = Instant::now();
         let assignment = self.assignment(tick, &me);
-        let sc = &self.scenario;
-        let heard = self.neighbours.read(crate::radio::heard_tick(tick, &sc.radio), &mut self.stats);
-        let neighbours_heard = select_neighbours(heard, &me, tick, &sc.radio, sc.seed);
+        let slice = &fresh.slice;
+        let delivered =
+            self.neighbours.read(&self.ports.rc, &self.ports.node, slice.heard_tick, slice.heard(), &mut self.stats);
+        let neighbours_heard = heard_states(delivered, self.args.id, tick, &self.scenario.radio);
         let obs = Observation {
             tick,
             sim_time: fresh.sim_time,
             dt: fresh.dt,
             me,
             tasks: &self.tasks,
-            sightings: &self.sightings,
+            sightings: slice.sightings(),
             neighbours: &neighbours_heard,
             assignment,
         };
@@ -525,7 +501,7 @@ impl<'a> Shell<'a> {
         }
         self.last_cmd = Some((tick, decision.command.vel));
         decision.command.decision_ns = took;
-        let honest = match self.args.fault {
+        match self.args.fault {
             Some(f) if self.decided > f.after => {
                 for m in misbehave(f.kind, &decision, self.n, tick) {
                     match m {
@@ -533,23 +509,17 @@ impl<'a> Shell<'a> {
                         Outgoing::Command(c) => self.send_command(c)?,
                     };
                 }
-                false
             }
             _ => {
                 // State first, then command: once the world holds every command of tick k,
                 // every state of tick k is published.
                 self.send_state(decision.state);
                 self.send_command(decision.command)?;
-                true
             }
-        };
-        // Wake the world only when this agent is (as far as it can see) the last of the tick:
-        // every other flying UAV's state for this tick is already written. States are written
-        // before commands are sent, so the last agent to look always sees them all; a
-        // spurious extra wake-up is harmless, and the world also wakes on its own every few ms.
-        if !honest || self.neighbours.all_wrote(&self.flying, tick) {
-            let _ = self.ports.cmd_notifier.notify();
         }
+        // An agent cannot know whether it is the last of the tick (it knows nothing of the
+        // others but what the radio brings), so every agent wakes the world.
+        let _ = self.ports.cmd_notifier.notify();
         Ok(())
     }
 
@@ -594,6 +564,20 @@ fn misbehave(kind: FaultKind, decision: &crate::decide::Decision, n: usize, tick
                 _ => return vec![Outgoing::State(Box::new(impostor)), Outgoing::Command(c), Outgoing::Command(c)],
             }
             vec![Outgoing::State(Box::new(impostor)), Outgoing::Command(c)]
+        }
+    }
+}
+
+/// Open the slices blackboard, which the world creates when it starts: retried until
+/// `deadline`.
+fn open_slices(rc: &RunConfig, node: &Node<Svc>, deadline: Instant) -> Result<channels::Slices> {
+    loop {
+        match rc.open_slices(node) {
+            Ok(s) => return Ok(s),
+            Err(channels::ChannelError::NoBoard { .. }) if Instant::now() < deadline => {
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            Err(e) => return Err(e).context("the world's slices of this run"),
         }
     }
 }

@@ -8,6 +8,7 @@
 
 pub mod external;
 pub mod metrics;
+pub mod radio;
 pub mod shell;
 pub mod sim;
 pub mod table;

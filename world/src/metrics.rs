@@ -101,6 +101,54 @@ pub struct Summary {
     pub unfinished_patrol: u64,
     pub unfinished_inspection: u64,
     pub unfinished_tracking: u64,
+    /// Mean time (s) from a task's true completion to its removal from the broadcast: a
+    /// completion report reaching the ground station, or (no report came) its deadline, or
+    /// the episode's end for one still broadcast then. 0 when nothing completed.
+    #[serde(default)]
+    pub report_delay_s: f64,
+    /// Tasks removed from the broadcast on a completion report while they were not complete
+    /// (counted as not completed).
+    #[serde(default)]
+    pub reported_unfinished: u64,
+    /// Completed tasks whose report never reached the ground station (they left the
+    /// broadcast at their deadline, or were still broadcast at the end).
+    #[serde(default)]
+    pub reports_never_arrived: u64,
+}
+
+/// What the completion reports came to, from every task's (status, end time, removal time,
+/// removed by a report).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ReportBook {
+    pub report_delay_s: f64,
+    pub reported_unfinished: u64,
+    pub reports_never_arrived: u64,
+}
+
+impl ReportBook {
+    /// The book of `tasks` (status, end time, removal time, removed by a report) at time
+    /// `now` (the episode's end so far). A completed task removed at its deadline, or not
+    /// removed by `now`, had no report; its delay runs to that time.
+    pub fn of(tasks: impl IntoIterator<Item = (crate::task::Status, f64, Option<f64>, bool)>, now: f64) -> Self {
+        use crate::task::Status;
+        let mut delays = Vec::new();
+        let mut book = Self::default();
+        for (status, end_t, removed, reported) in tasks {
+            match status {
+                Status::Completed => {
+                    let until = removed.unwrap_or(now);
+                    delays.push((until - end_t).max(0.0));
+                    if !reported {
+                        book.reports_never_arrived += 1;
+                    }
+                }
+                Status::Withdrawn => book.reported_unfinished += 1,
+                Status::Live | Status::Expired => {}
+            }
+        }
+        book.report_delay_s = mean(&delays);
+        book
+    }
 }
 
 /// Mean of `xs` (0 when empty).
@@ -146,6 +194,7 @@ impl MetricsAccum {
         never_served_waits: &[f64],
         live_at_end: u64,
         unfinished: [u64; 3],
+        reports: ReportBook,
     ) -> Summary {
         let released = self.tasks_released;
         let mut responses = self.response_times.clone();
@@ -194,6 +243,9 @@ impl MetricsAccum {
             unfinished_patrol: unfinished[0],
             unfinished_inspection: unfinished[1],
             unfinished_tracking: unfinished[2],
+            report_delay_s: reports.report_delay_s,
+            reported_unfinished: reports.reported_unfinished,
+            reports_never_arrived: reports.reports_never_arrived,
         }
     }
 }

@@ -14,7 +14,8 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
 use ipc_types::channels::{self, RunConfig};
 use ipc_types::{
-    AgentCommand, AssignmentMsg, ServiceNames, StationMsg, TaskSpecMsg, TickMsg, command_flags, uav_status,
+    AgentCommand, AgentSlice, AssignmentMsg, FleetMsg, NO_BOARD, ServiceNames, StationMsg, TaskSpecMsg, TickMsg,
+    command_flags, state_flags, uav_status,
 };
 use serde::Serialize;
 
@@ -330,9 +331,12 @@ impl Watch {
         }
     }
 
-    /// Read every UAV's state of tick `k` from its board: check it, remember its target task.
-    /// A board whose agent has not written tick `k` (dead, late, lost) is skipped.
-    fn read_states(&mut self, boards: &Boards, k: u64) {
+    /// Read every UAV's state of tick `k` from its board: check it, remember its target task,
+    /// and send it up to the ground station ([`sim::send_uplink`]: those the station reaches
+    /// arrive with their completion reports after the uplink latency). A board whose agent has
+    /// not written tick `k` (dead, late, lost) is skipped.
+    fn read_states(&mut self, boards: &Boards, k: u64, state: &mut WorldState, env: &Env) {
+        let mut sent: Vec<(u32, Vec<u32>)> = Vec::new();
         for board in boards.readers.iter().flatten().filter_map(|(_, r)| r.as_ref()) {
             let s = board.slot_of(k);
             if s.tick != k {
@@ -341,11 +345,17 @@ impl Watch {
             match ipc_types::check::check_board_state(board.id, &s, self.n) {
                 Ok(()) => {
                     self.last_target[s.id as usize] = (s.target_task != ipc_types::NONE_ID).then_some(s.target_task);
+                    if s.flags & state_flags::ACTIVE != 0 {
+                        let n = (s.n_reports as usize).min(ipc_types::MAX_REPORTS);
+                        sent.push((s.id, s.reports[..n].to_vec()));
+                    }
                 }
                 Err(ipc_types::check::WireError::Impostor { .. }) => self.ipc.impostor_states += 1,
                 Err(_) => self.ipc.bad_states += 1,
             }
         }
+        sent.sort_by_key(|(id, _)| *id);
+        sim::send_uplink(state, env, sent.iter().map(|(id, r)| (*id, r.as_slice())));
     }
 
     /// After a step: note the UAVs the staleness rule put on hold or gave up, and the
@@ -448,9 +458,14 @@ pub fn run(args: &WorldArgs) -> Result<()> {
 /// they close in the reverse order too).
 struct Ports {
     /// Centralized baselines only: the planner's plans (the world waits for each tick's),
-    /// and the ground station's view of the tasks' service, for the planner alone.
+    /// and the telemetry that reached the ground station, for the planner alone.
     assign_sub: Option<channels::Sub<AssignmentMsg>>,
     station_pub: Option<channels::Pub<StationMsg>>,
+    /// Every UAV's status and board, for the supervisor and the hub.
+    fleet_pub: channels::Pub<FleetMsg>,
+    /// Each agent's own slice (this process is the one writer).
+    slice_writer: channels::SliceWriter,
+    _slices: channels::Slices,
     spec_sub: channels::Sub<TaskSpecMsg>,
     cmd_listener: Listener<channels::Svc>,
     cmd_sub: channels::Sub<AgentCommand>,
@@ -463,7 +478,8 @@ struct Ports {
 impl Ports {
     /// Open the world's node and ports of run `run_id`.
     fn open(run_id: &str, env: &Env) -> Result<Self> {
-        let rc = RunConfig::new(run_id, env.scenario.n_uavs())?.with_latency(env.scenario.radio.latency_ticks);
+        let rc =
+            RunConfig::new(run_id, env.scenario.n_uavs())?.with_latency(env.scenario.radio.longest_latency_ticks());
         let node = rc.node(ServiceNames::WORLD_NODE)?;
         let names = rc.names.clone();
         let tick_pub = channels::publisher(&rc.tick(&node)?, &names.tick)?;
@@ -471,6 +487,10 @@ impl Ports {
         let cmd_sub = channels::subscriber(&rc.agent_command(&node)?, &names.agent_command)?;
         let cmd_listener = channels::listener(&rc.command_event(&node)?, &names.command_event)?;
         let spec_sub = channels::subscriber(&rc.task_spec(&node)?, &names.task_spec)?;
+        let n = env.scenario.n_uavs();
+        let slices = rc.create_slices(&node, n)?;
+        let slice_writer = channels::SliceWriter::new(&slices, 0..n as u32)?;
+        let fleet_pub = channels::publisher(&rc.fleet(&node)?, &names.fleet)?;
         let (assign_sub, station_pub) = if env.scenario.algorithm.is_centralized() {
             (
                 Some(channels::subscriber(&rc.assignment(&node)?, &names.assignment)?),
@@ -479,7 +499,20 @@ impl Ports {
         } else {
             (None, None)
         };
-        Ok(Self { assign_sub, station_pub, spec_sub, cmd_listener, cmd_sub, tick_notifier, tick_pub, node, rc })
+        Ok(Self {
+            assign_sub,
+            station_pub,
+            fleet_pub,
+            slice_writer,
+            _slices: slices,
+            spec_sub,
+            cmd_listener,
+            cmd_sub,
+            tick_notifier,
+            tick_pub,
+            node,
+            rc,
+        })
     }
 }
 
@@ -519,6 +552,9 @@ struct Episode<'e> {
     /// Scratch: UAV statuses before the step, and the UAVs still waited for.
     before: Vec<u8>,
     waiting: Vec<u32>,
+    /// Scratch: each UAV's board number (from its hello), for the slices and the station.
+    boards_of: Vec<u16>,
+    slice: Box<AgentSlice>,
 }
 
 impl<'e> Episode<'e> {
@@ -539,6 +575,8 @@ impl<'e> Episode<'e> {
             timing: Timing { tick_us: Vec::with_capacity(env.scenario.n_ticks() as usize), ..Timing::default() },
             before: Vec::with_capacity(n),
             waiting: Vec::with_capacity(n),
+            boards_of: vec![NO_BOARD; n],
+            slice: Box::new(AgentSlice::unwritten(0)),
         }
     }
 
@@ -568,16 +606,32 @@ impl<'e> Episode<'e> {
         Ok(())
     }
 
-    /// Publish the current tick (after following the state boards agents named since), wake
-    /// the agents, and clear what the last tick collected.
+    /// Publish the current tick (after following the state boards agents named since): each
+    /// agent's own slice, the fleet's statuses, for a centralized baseline the telemetry that
+    /// reached the ground station, then the tick itself; wake the agents, and clear what the
+    /// last tick collected.
     fn publish(&mut self, ports: &Ports) -> Result<()> {
         self.boards.sync(&ports.rc, &ports.node, &self.watch.board_of, Instant::now());
-        if let Some(p) = &ports.station_pub {
-            // Before the tick, so that the planner has it when the tick arrives.
-            channels::send_with(p, |slot| sim::fill_station(&self.state, slot.write(StationMsg::EMPTY)))
-                .map_err(|e| anyhow::anyhow!("cannot publish the station view: {e}"))?;
+        for (b, known) in self.boards_of.iter_mut().zip(&self.watch.board_of) {
+            *b = known.unwrap_or(NO_BOARD);
         }
-        publish_tick(&ports.tick_pub, &self.state, self.env, &self.watch.board_of, false)?;
+        // Slices, fleet and station before the tick: whoever holds tick k holds them too.
+        for id in 0..self.state.uavs.len() as u32 {
+            if sim::fill_slice(&self.state, self.env, id, &self.boards_of, &mut self.slice) {
+                ports.slice_writer.write(&self.slice);
+            }
+        }
+        channels::send_with(&ports.fleet_pub, |slot| {
+            sim::fill_fleet(&self.state, &self.boards_of, slot.write(FleetMsg::EMPTY));
+        })
+        .map_err(|e| anyhow::anyhow!("cannot publish the fleet's statuses: {e}"))?;
+        if let Some(p) = &ports.station_pub {
+            channels::send_with(p, |slot| {
+                sim::fill_station(&self.state, &self.boards_of, slot.write(StationMsg::EMPTY));
+            })
+            .map_err(|e| anyhow::anyhow!("cannot publish the station's telemetry: {e}"))?;
+        }
+        publish_tick(&ports.tick_pub, &self.state, self.env, false)?;
         let _ = ports.tick_notifier.notify();
         self.cmds.iter_mut().for_each(|c| *c = None);
         self.watch.tick_max_decision_ns = 0;
@@ -724,7 +778,7 @@ impl<'e> Episode<'e> {
     /// poses, step the simulation with the collected commands and note who was lost.
     fn step(&mut self, t0: Instant) {
         let k = self.state.tick;
-        self.watch.read_states(&self.boards, k);
+        self.watch.read_states(&self.boards, k, &mut self.state, self.env);
         for (i, c) in self.cmds.iter().enumerate() {
             if c.is_some() {
                 self.watch.last_answer[i] = Some(k);
@@ -747,7 +801,7 @@ impl<'e> Episode<'e> {
     /// Tell the agents to stop (twice: a slow one may miss the first wake-up).
     fn stop_agents(&self, ports: &Ports) -> Result<()> {
         for _ in 0..2 {
-            publish_tick(&ports.tick_pub, &self.state, self.env, &self.watch.board_of, true)?;
+            publish_tick(&ports.tick_pub, &self.state, self.env, true)?;
             let _ = ports.tick_notifier.notify();
             std::thread::sleep(Duration::from_millis(20));
         }
@@ -819,19 +873,10 @@ fn nap(listener: &Listener<channels::Svc>, d: Duration) {
     let _ = listener.timed_wait(|_| {}, d.max(Duration::from_micros(20)));
 }
 
-fn publish_tick(
-    publisher: &channels::Pub<TickMsg>,
-    state: &WorldState,
-    env: &Env,
-    board_of: &[Option<u16>],
-    stop: bool,
-) -> Result<()> {
+fn publish_tick(publisher: &channels::Pub<TickMsg>, state: &WorldState, env: &Env, stop: bool) -> Result<()> {
     channels::send_with(publisher, |slot| {
         let msg = slot.write(TickMsg::EMPTY);
         sim::fill_tick(state, env, stop, msg);
-        for (pose, board) in msg.uavs.iter_mut().zip(board_of) {
-            pose.board = board.unwrap_or(ipc_types::NO_BOARD);
-        }
         msg.sent_ns = channels::wall_ns();
     })
     .map_err(|e| anyhow::anyhow!("cannot publish tick: {e}"))?;

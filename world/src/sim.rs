@@ -6,11 +6,12 @@
 //! give the same episode, bit for bit.
 
 use ipc_types::{
-    MAX_SIGHTINGS, MAX_SIGHTINGS_PER_UAV, MAX_TASKS, MAX_UAVS, Sighting, StationMsg, TickMsg, UavPose, pose_flags,
-    tick_flags, uav_status,
+    AgentSlice, Arrival, FleetEntry, FleetMsg, Heard, MAX_SIGHTINGS_PER_UAV, MAX_TASKS, MAX_UAVS, NO_BOARD, NO_TICK,
+    Sighting, StationMsg, TickMsg, UavPose, pose_flags, tick_flags, uav_status,
 };
 
-use crate::metrics::{MetricsAccum, Summary};
+use crate::metrics::{MetricsAccum, ReportBook, Summary};
+use crate::radio::Radio;
 use crate::task::{Entity, Origin, PatrolGrid, Status, Task, patrol_grid_for};
 use crate::traffic::Traffic;
 use citymap::city::City;
@@ -112,6 +113,9 @@ pub struct WorldState {
     pub metrics: MetricsAccum,
     /// Per UAV: serving a task at the last tick.
     pub serving: Vec<bool>,
+    /// The radio: neighbour deliveries to come, the uplink in flight, what reached the
+    /// ground station at this tick.
+    pub radio: Radio,
 }
 
 /// Stream labels of the generators (changing one subsystem's draws never shifts another's).
@@ -170,6 +174,7 @@ pub fn init(env: &Env) -> WorldState {
         rng_bind: Rng::stream(sc.seed, stream::BIND),
         metrics: MetricsAccum::new(n),
         serving: vec![false; n],
+        radio: Radio::default(),
     }
 }
 
@@ -258,10 +263,25 @@ pub fn report_returning(state: &mut WorldState, id: u32, returning: bool) {
     }
 }
 
+/// The agents' states of the current tick, sent to the ground station: each UAV `id` that
+/// wrote one, with the completion reports it carries. Those whose sender the station reaches
+/// (its true position now, the uplink's loss) arrive `1 + uplink_latency_ticks` ticks later
+/// ([`crate::radio`]). The shells call this once per tick, before [`step`], with the states
+/// the agents wrote for it.
+pub fn send_uplink<'a>(state: &mut WorldState, env: &Env, sent: impl IntoIterator<Item = (u32, &'a [u32])>) {
+    let (radio, seed, tick) = (&env.scenario.radio, env.scenario.seed, state.tick);
+    for (id, reports) in sent {
+        if let Some(u) = state.uavs.get(id as usize).filter(|u| u.in_service()) {
+            state.radio.send_up(radio, seed, tick, id, u.pos, reports);
+        }
+    }
+}
+
 /// Advance the episode by one tick. `commands[i]` is UAV i's desired velocity for this tick,
 /// `None` when its agent sent nothing.
 pub fn step(state: &mut WorldState, env: &Env, commands: &[Option<Vec2>]) {
     let dt = env.scenario.tick_s;
+    stage_radio(state, env);
     let desired = stage_commands(state, env, commands);
     stage_kinematics(state, env, &desired, dt);
     stage_battery(state, env, dt);
@@ -273,6 +293,38 @@ pub fn step(state: &mut WorldState, env: &Env, commands: &[Option<Vec2>]) {
     stage_accounting(state, dt);
     state.tick += 1;
     state.t = state.tick as f64 * dt;
+    stage_uplink(state, env);
+}
+
+/// Stage 0: the radio decides, from the true positions the agents decided this tick from, who
+/// hears whose state of this tick (and when).
+fn stage_radio(state: &mut WorldState, env: &Env) {
+    let pos: Vec<Vec2> = state.uavs.iter().map(|u| u.pos).collect();
+    let on: Vec<bool> = state.uavs.iter().map(Uav::in_service).collect();
+    state.radio.deliver(&env.scenario.radio, env.scenario.seed, state.tick, &pos, &on);
+}
+
+/// Last stage, as the next tick begins: the uplink's states due now arrive at the ground
+/// station, and the operator removes every task they report complete from the broadcast
+/// (a task that was not complete is withdrawn, not completed); a completed task whose report
+/// never came leaves the broadcast at its deadline.
+fn stage_uplink(state: &mut WorldState, env: &Env) {
+    let t = state.t;
+    for id in state.radio.arrive(state.tick) {
+        let Some(task) = state.tasks.get_mut(id as usize).filter(|t| t.in_broadcast()) else { continue };
+        if task.status == Status::Live {
+            task.status = Status::Withdrawn;
+            task.end_t = t;
+        }
+        task.removed_t = Some(t);
+        task.reported = true;
+    }
+    let _ = env;
+    for task in state.tasks.iter_mut().filter(|k| k.status == Status::Completed && k.removed_t.is_none()) {
+        if t >= task.deadline_t - 1e-9 {
+            task.removed_t = Some(t);
+        }
+    }
 }
 
 /// Stage 1: validate commands (quarantine NaN and absurd values), apply the staleness policy.
@@ -410,8 +462,9 @@ fn stage_release(state: &mut WorldState, env: &Env) {
     }
 }
 
-fn live_count(state: &WorldState) -> usize {
-    state.tasks.iter().filter(|t| t.status == Status::Live).count()
+/// Tasks in the operator's broadcast (live, or complete and not yet reported).
+fn broadcast_count(state: &WorldState) -> usize {
+    state.tasks.iter().filter(|t| t.in_broadcast()).count()
 }
 
 /// Create a live task from a spec, binding it to a matching entity of the world near its
@@ -419,7 +472,7 @@ fn live_count(state: &WorldState) -> usize {
 pub fn release_spec(state: &mut WorldState, env: &Env, spec: &TaskSpec, origin: Origin) {
     let sc = &env.scenario;
     let params = &sc.tasks;
-    if live_count(state) >= params.max_live.min(MAX_TASKS) {
+    if broadcast_count(state) >= params.max_live.min(MAX_TASKS) {
         return;
     }
     let t = state.t;
@@ -473,6 +526,8 @@ pub fn release_spec(state: &mut WorldState, env: &Env, spec: &TaskSpec, origin: 
         report_pos: pos,
         report_vel: Vec2::zeros(),
         report_t: t,
+        removed_t: None,
+        reported: false,
     });
     state.metrics.tasks_released += 1;
     state.metrics.demand_s += service_demand_s(sc, spec.kind, service_needed, patrol.as_ref());
@@ -499,7 +554,7 @@ fn service_demand_s(sc: &Scenario, kind: TaskType, service_needed: f64, patrol: 
 fn bind_entity(state: &mut WorldState, env: &Env, spec: &TaskSpec, anchor: Vec2, until: f64) -> (Entity, Vec2) {
     let city = &env.city;
     let extent = spec.radius.max(20.0);
-    let taken = |state: &WorldState, e: Entity| state.tasks.iter().any(|t| t.status == Status::Live && t.entity == e);
+    let taken = |state: &WorldState, e: Entity| state.tasks.iter().any(|t| t.in_broadcast() && t.entity == e);
     match spec.target {
         Target::Vehicle => {
             let ids: Vec<u32> = state
@@ -643,10 +698,11 @@ fn stage_events(state: &mut WorldState, env: &Env, dt: f64) {
     }
 }
 
-/// Stage 5: tasks bound to moving entities follow them.
+/// Stage 5: tasks bound to moving entities follow them (while the operator broadcasts them:
+/// its ground sensor keeps reporting a completed task's target until the report arrives).
 fn stage_follow_entities(state: &mut WorldState, env: &Env, dt: f64) {
     for i in 0..state.tasks.len() {
-        if state.tasks[i].status != Status::Live {
+        if !state.tasks[i].in_broadcast() {
             continue;
         }
         let now = match state.tasks[i].entity {
@@ -746,6 +802,7 @@ fn stage_service(state: &mut WorldState, env: &Env, dt: f64) {
         } else if t_after >= task.deadline_t - 1e-9 {
             task.status = Status::Expired;
             task.end_t = t_after;
+            task.removed_t = Some(t_after);
             metrics.tasks_expired += 1;
         }
     }
@@ -816,37 +873,19 @@ fn stage_accounting(state: &mut WorldState, dt: f64) {
 }
 
 /// Fill the tick message for the current state (tick `state.tick`, before it is stepped):
-/// every UAV's own pose and charge, the operator's broadcast of the live tasks, and each UAV's
-/// own sightings. Nothing of the tasks' service state goes in (the information rule).
+/// the operator's broadcast of the tasks it believes live, and nothing of any UAV (the
+/// information rule: each agent's own pose comes in its [`AgentSlice`]).
 pub fn fill_tick(state: &WorldState, env: &Env, stop: bool, msg: &mut TickMsg) {
     msg.version = ipc_types::PROTOCOL_VERSION;
     msg.flags = if stop { tick_flags::STOP } else { 0 };
     msg.tick = state.tick;
     msg.sim_time = state.t;
     msg.dt = env.scenario.tick_s;
-    let n = state.uavs.len().min(MAX_UAVS);
-    msg.n_uavs = n as u32;
-    let hover = env.scenario.tasks.hover_speed;
-    let pad_r = env.scenario.charging.pad_radius_m;
-    for (slot, u) in msg.uavs.iter_mut().zip(&state.uavs) {
-        let at_pad = u.vel.norm() <= hover && env.pads.iter().any(|p| (p - u.pos).norm() <= pad_r);
-        let flags = if at_pad { pose_flags::AT_PAD } else { 0 } | if u.returning { pose_flags::RETURNING } else { 0 };
-        *slot = UavPose {
-            id: u.id,
-            kind: u.kind.code(),
-            status: u.status,
-            board: ipc_types::NO_BOARD,
-            flags,
-            _pad: 0,
-            pos: [u.pos.x, u.pos.y],
-            vel: [u.vel.x, u.vel.y],
-            charge: u.charge(),
-        };
-    }
+    msg.n_uavs = state.uavs.len().min(MAX_UAVS) as u32;
     let params = env.scenario.tasks;
     let (sigma0, diffusion) = (env.scenario.field.sigma, env.scenario.field.sigma_diffusion);
     let mut k = 0;
-    for task in state.tasks.iter().filter(|t| t.status == Status::Live) {
+    for task in state.tasks.iter().filter(|t| t.in_broadcast()) {
         if k >= MAX_TASKS {
             break;
         }
@@ -854,54 +893,107 @@ pub fn fill_tick(state: &WorldState, env: &Env, stop: bool, msg: &mut TickMsg) {
         k += 1;
     }
     msg.n_tasks = k as u32;
-    fill_sightings(state, msg);
 }
 
-/// Each UAV's own sightings: live tracking targets within its sensing radius, nearest first,
-/// at most [`MAX_SIGHTINGS_PER_UAV`] per UAV and [`MAX_SIGHTINGS`] in all (the rest counted
-/// in `sightings_dropped`), sorted by UAV id.
-fn fill_sightings(state: &WorldState, msg: &mut TickMsg) {
-    let mut k = 0;
-    let mut dropped = 0u32;
-    let mut mine: Vec<(f64, Sighting)> = Vec::new();
-    for u in state.uavs.iter().filter(|u| u.status == uav_status::ALIVE || u.status == uav_status::HOLDING) {
-        mine.clear();
-        for task in state.tasks.iter().filter(|t| t.status == Status::Live && t.kind == TaskType::Tracking) {
-            let d = (task.pos - u.pos).norm();
-            if d <= u.sensing {
-                let s =
-                    Sighting { uav: u.id, task: task.id, pos: [task.pos.x, task.pos.y], vel: [task.vel.x, task.vel.y] };
-                mine.push((d, s));
-            }
-        }
-        mine.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.task.cmp(&b.1.task)));
-        for (i, (_, s)) in mine.iter().enumerate() {
-            if i >= MAX_SIGHTINGS_PER_UAV || k >= MAX_SIGHTINGS {
-                dropped += 1;
-                continue;
-            }
-            msg.sightings[k] = *s;
-            k += 1;
-        }
+/// UAV `u`'s own true pose, charge, status and pad flags, as its own sensors give it.
+fn pose_of(u: &Uav, env: &Env) -> UavPose {
+    let hover = env.scenario.tasks.hover_speed;
+    let pad_r = env.scenario.charging.pad_radius_m;
+    let at_pad = u.vel.norm() <= hover && env.pads.iter().any(|p| (p - u.pos).norm() <= pad_r);
+    let flags = if at_pad { pose_flags::AT_PAD } else { 0 } | if u.returning { pose_flags::RETURNING } else { 0 };
+    UavPose {
+        id: u.id,
+        kind: u.kind.code(),
+        status: u.status,
+        board: NO_BOARD,
+        flags,
+        _pad: 0,
+        pos: [u.pos.x, u.pos.y],
+        vel: [u.vel.x, u.vel.y],
+        charge: u.charge(),
     }
-    msg.n_sightings = k as u32;
-    msg.sightings_dropped = dropped;
 }
 
-/// The ground station's view of the live tasks' service, in the tick's task order
-/// (centralized baselines only; no agent receives it).
-pub fn fill_station(state: &WorldState, msg: &mut StationMsg) {
+/// Fill UAV `id`'s own slice for the current tick: its own pose, charge and status, its own
+/// sightings, and the neighbour states the radio delivers to it now (with their senders'
+/// boards from `boards`, by UAV id; [`NO_BOARD`] where it has none). Nothing of another UAV
+/// goes in but the ids the radio chose. `false` when the UAV does not exist.
+pub fn fill_slice(state: &WorldState, env: &Env, id: u32, boards: &[u16], slice: &mut AgentSlice) -> bool {
+    let Some(u) = state.uavs.get(id as usize) else { return false };
+    *slice = AgentSlice::unwritten(id);
+    slice.tick = state.tick;
+    slice.me = pose_of(u, env);
+    let (n, dropped) = sightings_of(state, u, &mut slice.sightings);
+    slice.n_sightings = n as u32;
+    slice.sightings_dropped = dropped;
+    if let Some(d) = state.radio.heard_at(state.tick) {
+        slice.heard_tick = d.sent;
+        let senders = d.to(id as usize);
+        for (slot, &j) in slice.heard.iter_mut().zip(senders) {
+            *slot = Heard { id: j, board: boards.get(j as usize).copied().unwrap_or(NO_BOARD), _pad: 0 };
+        }
+        slice.n_heard = senders.len().min(ipc_types::MAX_HEARD) as u32;
+        slice.heard_dropped = d.dropped_at(id as usize);
+    } else {
+        slice.heard_tick = NO_TICK;
+    }
+    true
+}
+
+/// UAV `u`'s own sightings: the broadcast tracking tasks whose target lies within its sensing
+/// radius, nearest first, at most [`MAX_SIGHTINGS_PER_UAV`] (written into `out`); returns how
+/// many, and how many more did not fit. A UAV out of service sees nothing.
+fn sightings_of(state: &WorldState, u: &Uav, out: &mut [Sighting; MAX_SIGHTINGS_PER_UAV]) -> (usize, u32) {
+    if !u.in_service() {
+        return (0, 0);
+    }
+    let mut mine: Vec<(f64, Sighting)> = state
+        .tasks
+        .iter()
+        .filter(|t| t.in_broadcast() && t.kind == TaskType::Tracking)
+        .filter_map(|task| {
+            let d = (task.pos - u.pos).norm();
+            (d <= u.sensing).then(|| {
+                (d, Sighting { uav: u.id, task: task.id, pos: [task.pos.x, task.pos.y], vel: [task.vel.x, task.vel.y] })
+            })
+        })
+        .collect();
+    mine.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.task.cmp(&b.1.task)));
+    for (slot, (_, s)) in out.iter_mut().zip(&mine) {
+        *slot = *s;
+    }
+    let n = mine.len().min(MAX_SIGHTINGS_PER_UAV);
+    (n, (mine.len() - n) as u32)
+}
+
+/// Every UAV's status and board (`boards` by UAV id), for the supervisor and the hub only.
+pub fn fill_fleet(state: &WorldState, boards: &[u16], msg: &mut FleetMsg) {
+    msg.version = ipc_types::PROTOCOL_VERSION;
+    msg.tick = state.tick;
+    let n = state.uavs.len().min(MAX_UAVS);
+    msg.n_uavs = n as u32;
+    for (slot, u) in msg.uavs.iter_mut().zip(&state.uavs) {
+        let board = boards.get(u.id as usize).copied().unwrap_or(NO_BOARD);
+        *slot = FleetEntry { id: u.id, status: u.status, _pad: 0, board };
+    }
+}
+
+/// The telemetry that reached the ground station at the current tick: which UAVs' states of
+/// which ticks (the centralized planner reads them from the boards in `boards`). What the
+/// world knows of the UAVs and the tasks does not go in.
+pub fn fill_station(state: &WorldState, boards: &[u16], msg: &mut StationMsg) {
     msg.version = ipc_types::PROTOCOL_VERSION;
     msg.tick = state.tick;
     let mut k = 0;
-    for task in state.tasks.iter().filter(|t| t.status == Status::Live) {
-        if k >= MAX_TASKS {
+    for a in &state.radio.arrived {
+        if k >= MAX_UAVS {
             break;
         }
-        msg.tasks[k] = task.to_service();
+        let board = boards.get(a.id as usize).copied().unwrap_or(NO_BOARD);
+        msg.arrivals[k] = Arrival { id: a.id, board, _pad: 0, tick: a.sent };
         k += 1;
     }
-    msg.n_tasks = k as u32;
+    msg.n_arrivals = k as u32;
 }
 
 /// True once the episode has run its duration.
@@ -924,6 +1016,7 @@ pub fn summary_of(state: &WorldState) -> Summary {
         .map(|t| (if t.status == Status::Live { state.t } else { t.end_t }) - t.release_t)
         .collect();
     let live = state.tasks.iter().filter(|t| t.status == Status::Live).count() as u64;
+    let reports = ReportBook::of(state.tasks.iter().map(|t| (t.status, t.end_t, t.removed_t, t.reported)), state.t);
     let mut unfinished = [0u64; 3];
     for t in state.tasks.iter().filter(|t| t.status != Status::Completed) {
         unfinished[match t.kind {
@@ -932,7 +1025,7 @@ pub fn summary_of(state: &WorldState) -> Summary {
             TaskType::Tracking => 2,
         }] += 1;
     }
-    state.metrics.summary(state.t, &never, live, unfinished)
+    state.metrics.summary(state.t, &never, live, unfinished, reports)
 }
 
 /// A compact fingerprint of the state (for determinism checks).

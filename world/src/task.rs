@@ -37,8 +37,13 @@ pub enum Origin {
 #[serde(rename_all = "snake_case")]
 pub enum Status {
     Live,
+    /// Its required service was delivered (the world's truth, for the metrics). The operator
+    /// keeps broadcasting it until a completion report reaches the ground station.
     Completed,
     Expired,
+    /// Removed from the broadcast on a completion report while it was not complete: it counts
+    /// as not completed (`reported_unfinished`).
+    Withdrawn,
 }
 
 /// The sweep grid of a patrol area.
@@ -116,9 +121,19 @@ pub struct Task {
     pub report_pos: Vec2,
     pub report_vel: Vec2,
     pub report_t: f64,
+    /// When the task left the operator's broadcast (a completion report arrived, or its
+    /// deadline passed); `None` while it is broadcast.
+    pub removed_t: Option<f64>,
+    /// A completion report removed it (not its deadline).
+    pub reported: bool,
 }
 
 impl Task {
+    /// Is the task in the operator's broadcast? Live, or complete but not yet reported.
+    pub fn in_broadcast(&self) -> bool {
+        self.removed_t.is_none() && matches!(self.status, Status::Live | Status::Completed)
+    }
+
     /// Service progress in `[0, 1]`.
     pub fn progress(&self) -> f64 {
         match &self.patrol {
@@ -179,17 +194,6 @@ impl Task {
             w.cells = g.cells;
         }
         w
-    }
-
-    /// The ground station's view of this task's service (centralized baselines only).
-    pub fn to_service(&self) -> ipc_types::TaskService {
-        ipc_types::TaskService {
-            id: self.id,
-            _pad: 0,
-            progress: self.progress(),
-            urgency: self.urgency,
-            swept: self.patrol.map_or(0, |g| g.swept),
-        }
     }
 }
 
@@ -261,6 +265,8 @@ mod tests {
             report_pos: v2(0.0, 0.0),
             report_vel: v2(0.0, 0.0),
             report_t: 0.0,
+            removed_t: None,
+            reported: false,
         };
         let w0 = sut.compute_urgency(&params);
         sut.unserved_s = 50.0;

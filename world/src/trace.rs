@@ -5,11 +5,11 @@
 //! record into bytes and [`Trace::decode`] reads them back. Writing and reading files is the
 //! shells' job (`shell::write_trace`, the coordinator).
 //!
-//! # File format, version 1
+//! # File format, version 2
 //!
 //! ```text
 //! magic    8 bytes  "CFTRACE\n"
-//! version  u16 LE   FORMAT_VERSION (1)
+//! version  u16 LE   FORMAT_VERSION (2; version 1, without the `Withdrawn` event, is read too)
 //! records  …        each: len u32 LE · crc32 u32 LE (IEEE, of the payload) · payload (len bytes)
 //! ```
 //!
@@ -20,7 +20,7 @@
 //! UAV's pose and velocity, and the task lifecycle events since the previous one) and one
 //! `Scene` record every [`Header::scene_every_ticks`] ticks (vehicles, pedestrians, traffic
 //! light aspects, the live tasks, the metrics so far), in time order. A reader rejects a
-//! file that does not start with the magic bytes, a version other than its own, a record
+//! file that does not start with the magic bytes, a version it does not read, a record
 //! that is cut short, fails its checksum or does not decode, and a file without its `End`
 //! record; each error names what is wrong and where.
 
@@ -35,8 +35,10 @@ use crate::traffic::Signal;
 
 /// The first eight bytes of every trace file.
 pub const MAGIC: [u8; 8] = *b"CFTRACE\n";
-/// The format version this build writes and reads.
-pub const FORMAT_VERSION: u16 = 1;
+/// The format version this build writes (and the newest it reads).
+pub const FORMAT_VERSION: u16 = 2;
+/// The oldest format version this build reads (version 2 only added an event).
+pub const OLDEST_FORMAT_VERSION: u16 = 1;
 /// Largest trace file read (bytes): 600 s of 200 UAVs take about 40 MB.
 pub const MAX_TRACE_BYTES: u64 = 2 << 30;
 /// Scene frames (entities, tasks, metrics) once per this many simulated seconds.
@@ -49,7 +51,9 @@ pub enum TraceError {
     #[error("not a CoordField trace: it does not start with the magic bytes \"CFTRACE\\n\"")]
     NotATrace,
     /// Written by a build with another format version.
-    #[error("trace format version {found} is not supported (this build reads version {FORMAT_VERSION})")]
+    #[error(
+        "trace format version {found} is not supported (this build reads versions {OLDEST_FORMAT_VERSION} to {FORMAT_VERSION})"
+    )]
     UnsupportedVersion { found: u16 },
     /// The file ends inside the version field, a record's frame or a record's payload.
     #[error("truncated trace: {what} at byte {offset} needs {needed} bytes but only {available} remain")]
@@ -160,6 +164,10 @@ pub enum TaskEvent {
         id: u32,
     },
     Expired {
+        id: u32,
+    },
+    /// Removed from the broadcast on a completion report while it was not complete.
+    Withdrawn {
         id: u32,
     },
 }
@@ -299,7 +307,7 @@ impl Trace {
             })
         };
         let version = u16::from_le_bytes([take(at, 2, "the format version")?[0], bytes[at + 1]]);
-        if version != FORMAT_VERSION {
+        if !(OLDEST_FORMAT_VERSION..=FORMAT_VERSION).contains(&version) {
             return Err(TraceError::UnsupportedVersion { found: version });
         }
         at += 2;
@@ -472,6 +480,7 @@ impl Recorder {
                 match task.status {
                     Status::Completed => events.push(TaskEvent::Completed { id: task.id }),
                     Status::Expired => events.push(TaskEvent::Expired { id: task.id }),
+                    Status::Withdrawn => events.push(TaskEvent::Withdrawn { id: task.id }),
                     Status::Live => {}
                 }
             }

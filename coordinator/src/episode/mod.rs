@@ -9,8 +9,8 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result};
 use citymap::geom::{Vec2, v2};
 use citymap::scenario::Scenario;
-use ipc_types::{AgentState, MAX_TASKS, StationMsg, TickMsg};
-use uav_agent::decide::{Agent, Observation, select_neighbours};
+use ipc_types::{AgentSlice, AgentState, MAX_REPORTS, TickMsg, state_flags};
+use uav_agent::decide::{Agent, Observation, heard_states};
 use uav_agent::radio::Downlink;
 use world::metrics::{Summary, quantile};
 use world::shell::WorldResult;
@@ -93,19 +93,22 @@ pub fn run_inproc(scenario: &Scenario, specs: Vec<Pending>, out: Option<&Path>) 
 
 /// An in-process episode: the world, every agent and, for a centralized baseline, the
 /// planner in one loop, in the order the processes keep in lockstep (agents decide tick k
-/// from the states the radio delivers, the planner plans from tick k, the world steps).
+/// from their own slices and the states the radio delivers, their states go up to the ground
+/// station, the planner plans from tick k and its telemetry, the world steps).
 struct Inproc<'e> {
     env: &'e Env,
     state: WorldState,
     agents: Vec<Agent>,
     msg: Box<TickMsg>,
-    /// The agents' states of the last `latency_ticks + 1` ticks, oldest first.
+    slice: Box<AgentSlice>,
+    /// The agents' states (indexed by UAV id) of the last ticks, oldest first: what the
+    /// neighbour radio and the uplink deliver late.
     history: VecDeque<(u64, Vec<AgentState>)>,
     cmds: Vec<Option<Vec2>>,
-    /// Centralized baselines: the planner (until it dies), the ground station's view, and
-    /// each UAV's receiver of its assignments.
+    /// Centralized baselines: the planner (until it dies), its ground station's telemetry,
+    /// and each UAV's receiver of its assignments.
     planner: Option<crate::planner::Planner>,
-    station: Box<StationMsg>,
+    telemetry: crate::planner::telemetry::Telemetry,
     downlinks: Vec<Downlink>,
     tick_us: Vec<f64>,
     decision_us: Vec<f64>,
@@ -127,10 +130,11 @@ impl<'e> Inproc<'e> {
             state,
             agents,
             msg: Box::new(TickMsg::EMPTY),
+            slice: Box::new(AgentSlice::unwritten(0)),
             history: VecDeque::new(),
             cmds: vec![None; n],
             planner,
-            station: Box::new(StationMsg::EMPTY),
+            telemetry: crate::planner::telemetry::Telemetry::new(scenario),
             downlinks: vec![Downlink::default(); n],
             tick_us: Vec::new(),
             decision_us: Vec::new(),
@@ -138,22 +142,24 @@ impl<'e> Inproc<'e> {
         })
     }
 
-    /// Every agent decides the current tick from the neighbour states the radio delivers
-    /// (those of tick k − 1 − latency) and, for a centralized baseline, the assignment its
-    /// downlink holds.
+    /// Every agent decides the current tick from its own slice (its pose and sightings, and
+    /// which neighbour states of tick k − 1 − latency the radio delivers to it) and, for a
+    /// centralized baseline, the assignment its downlink holds; then their states go up to
+    /// the ground station.
     fn decide(&mut self) {
         let sc = &self.env.scenario;
         sim::fill_tick(&self.state, self.env, false, &mut self.msg);
         let msg = &*self.msg;
-        let tasks = &msg.tasks[..(msg.n_tasks as usize).min(MAX_TASKS)];
-        let heard_tick = uav_agent::radio::heard_tick(msg.tick, &sc.radio);
-        let heard: &[AgentState] =
-            self.history.iter().find(|(t, _)| Some(*t) == heard_tick).map_or(&[], |(_, states)| states.as_slice());
+        let tasks = msg.live_tasks();
         let mut next = Vec::with_capacity(self.agents.len());
         let centralized = self.planner_ran();
         for (i, agent) in self.agents.iter_mut().enumerate() {
-            let me = msg.uavs[i];
-            let neighbours = select_neighbours(heard.iter(), &me, msg.tick, &sc.radio, sc.seed);
+            sim::fill_slice(&self.state, self.env, i as u32, &[], &mut self.slice);
+            let slice = &*self.slice;
+            let me = slice.me;
+            let sent = states_of(&self.history, slice.heard_tick);
+            let delivered = slice.heard().iter().filter_map(|h| sent.get(h.id as usize));
+            let neighbours = heard_states(delivered, me.id, msg.tick, &sc.radio);
             let assignment =
                 centralized.then(|| self.downlinks[i].receive(msg.tick, me.id, me.pos, &sc.radio, sc.seed));
             let obs = Observation {
@@ -162,7 +168,7 @@ impl<'e> Inproc<'e> {
                 dt: msg.dt,
                 me,
                 tasks,
-                sightings: msg.sightings_of(me.id),
+                sightings: slice.sightings(),
                 neighbours: &neighbours,
                 assignment,
             };
@@ -174,8 +180,17 @@ impl<'e> Inproc<'e> {
             let returning = decision.command.flags & ipc_types::command_flags::RETURNING != 0;
             sim::report_returning(&mut self.state, i as u32, returning);
         }
+        let up = next.iter().filter(|s| s.flags & state_flags::ACTIVE != 0);
+        sim::send_uplink(
+            &mut self.state,
+            self.env,
+            up.map(|s| (s.id, &s.reports[..(s.n_reports as usize).min(MAX_REPORTS)])),
+        );
         self.history.push_back((msg.tick, next));
-        while self.history.len() > sc.radio.latency_ticks as usize + 1 {
+        // Neighbours read tick k − 1 − latency before this push; the planner reads the uplink's
+        // tick k − 1 − uplink latency after it.
+        let keep = (sc.radio.latency_ticks as usize + 1).max(sc.radio.uplink_latency_ticks as usize + 2);
+        while self.history.len() > keep {
             self.history.pop_front();
         }
     }
@@ -193,9 +208,18 @@ impl<'e> Inproc<'e> {
             self.planner = None;
         }
         let Some(p) = self.planner.as_mut() else { return };
-        sim::fill_station(&self.state, &mut self.station);
+        // The states that reached the ground station at this tick, read from what was sent.
+        let arrived: Vec<AgentState> = self
+            .state
+            .radio
+            .arrived
+            .iter()
+            .filter_map(|a| states_of(&self.history, a.sent).get(a.id as usize).copied())
+            .filter(|s| s.flags & state_flags::ACTIVE != 0)
+            .collect();
+        self.telemetry.hear(self.msg.live_tasks(), &arrived);
         let p0 = Instant::now();
-        let outcome = p.on_tick(&self.msg, &self.station);
+        let outcome = p.on_tick(&self.msg, &self.telemetry);
         if outcome.replanned {
             self.plan_ms.push(p0.elapsed().as_secs_f64() * 1e3);
         }
@@ -227,6 +251,11 @@ impl<'e> Inproc<'e> {
             chaos_fired: Vec::new(),
         }
     }
+}
+
+/// The agents' states of tick `tick` (indexed by UAV id) in `history`, or none.
+fn states_of(history: &VecDeque<(u64, Vec<AgentState>)>, tick: u64) -> &[AgentState] {
+    history.iter().find(|(t, _)| *t == tick).map_or(&[], |(_, states)| states.as_slice())
 }
 
 /// The allocator of `scenario`'s algorithm when it is centralized (`None` for the

@@ -1,5 +1,6 @@
 //! The planning agent of a centralized baseline in process mode: a thread of the
-//! coordinator that plans from each tick, publishes the assignment and wakes the world.
+//! coordinator that hears the ground station's telemetry, plans from each tick, publishes the
+//! assignment and wakes the world.
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -9,8 +10,10 @@ use citymap::scenario::Scenario;
 use ipc_types::TickMsg;
 use ipc_types::channels::{self, RunConfig};
 
-/// The planning agent of a centralized baseline, in process mode: plans from each tick and
-/// the ground station's view of that tick, publishes the assignment, wakes the world. With
+/// The planning agent of a centralized baseline, in process mode: hears the states that
+/// reached the ground station (the world names them on `station`; they are read from the
+/// UAVs' boards), plans from each tick and that telemetry, publishes the assignment, wakes
+/// the world. With
 /// `kill_at_s` it dies at the first tick at or after that sim time, without a word (its node
 /// goes away; the world stops waiting for plans, the UAVs keep their last assignment).
 /// Returns the re-plan compute times (ms).
@@ -32,8 +35,9 @@ pub(super) fn run(
     let notifier = channels::notifier(&rc.command_event(&node)?, &names.command_event)?;
     let city = Arc::new(citymap::city::City::generate(&scenario.city, scenario.seed));
     let mut planner = crate::planner::Planner::new(scenario, city, alloc);
+    let mut telemetry = crate::planner::telemetry::Telemetry::new(scenario);
+    let mut boards = channels::BoardCache::new(n);
     let mut plan_ms = Vec::new();
-    let mut station = Box::new(ipc_types::StationMsg::EMPTY);
     let mut last: Option<u64> = None;
     let mut last_hello = Instant::now() - Duration::from_secs(1);
     while !stop.load(std::sync::atomic::Ordering::SeqCst) {
@@ -58,14 +62,17 @@ pub(super) fn run(
             if kill_at_s.is_some_and(|s| msg.sim_time >= s - 1e-9) {
                 return Ok(plan_ms);
             }
-            // The world publishes the station view of a tick before the tick itself.
+            // The world publishes the telemetry of a tick before the tick itself: hear all of it.
             while let Some(s) = station_sub.receive().map_err(|e| anyhow::anyhow!("station receive: {e:?}"))? {
-                if s.version == ipc_types::PROTOCOL_VERSION && s.tick <= msg.tick {
-                    *station = *s;
+                if s.version != ipc_types::PROTOCOL_VERSION {
+                    continue;
                 }
+                let arrived: Vec<ipc_types::AgentState> =
+                    s.arrivals().iter().filter_map(|a| boards.state(&rc, &node, a.id, a.board, a.tick)?.ok()).collect();
+                telemetry.hear(msg.live_tasks(), &arrived);
             }
             let t0 = Instant::now();
-            let outcome = planner.on_tick(msg, &station);
+            let outcome = planner.on_tick(msg, &telemetry);
             let took = t0.elapsed();
             if outcome.replanned {
                 plan_ms.push(took.as_secs_f64() * 1e3);

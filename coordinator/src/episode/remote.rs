@@ -86,7 +86,7 @@ pub(super) fn start_hub(
     let cfg = HubConfig {
         run_id: files.run_id.clone(),
         n_uavs: scenario.n_uavs(),
-        latency_ticks: scenario.radio.latency_ticks,
+        latency_ticks: scenario.radio.longest_latency_ticks(),
         centralized: scenario.algorithm.is_centralized(),
         remote: remote.uavs.clone(),
         listen: remote.listen.clone(),
@@ -220,11 +220,12 @@ fn supervise_host(
     let (ended, last_tick, stats, failed) = {
         let node = rc.node(ServiceNames::COORDINATOR_NODE)?;
         let tick_sub = channels::subscriber(&rc.tick(&node)?, &rc.names.tick)?;
+        let fleet_sub = channels::subscriber(&rc.fleet(&node)?, &rc.names.fleet)?;
         let cfg = HostConfig {
             run_id: host.run_id.clone(),
             local_run_id: files.run_id.clone(),
             n_uavs: n,
-            latency_ticks: scenario.radio.latency_ticks,
+            latency_ticks: scenario.radio.longest_latency_ticks(),
             centralized: scenario.algorithm.is_centralized(),
             uavs: host.uavs.clone(),
         };
@@ -234,7 +235,7 @@ fn supervise_host(
         let mut sup = Supervisor::default();
         spawn_agents(&mut sup, files, host.uavs.clone(), &opts, plan)?;
         let mut health = Health::new(sup.children.len(), n, plan);
-        let watched = watch_host(host, &gw, &mut sup, &mut health, &tick_sub, plan, &rc, report);
+        let watched = watch_host(host, &gw, &mut sup, &mut health, (&tick_sub, &fleet_sub), plan, &rc, report);
         sup.kill_hung();
         sup.shutdown(Duration::from_secs(3));
         health.on_shut_down(&sup, plan);
@@ -257,7 +258,7 @@ fn watch_host(
     gw: &Host,
     sup: &mut Supervisor,
     health: &mut Health,
-    tick_sub: &channels::Sub<ipc_types::TickMsg>,
+    (tick_sub, fleet_sub): (&channels::Sub<ipc_types::TickMsg>, &channels::Sub<ipc_types::FleetMsg>),
     plan: &SupervisionPlan,
     rc: &RunConfig,
     report: &mut SupervisionReport,
@@ -265,7 +266,7 @@ fn watch_host(
     let mut stopped_at: Option<Instant> = None;
     loop {
         crate::interrupt::check()?;
-        health.read_ticks(tick_sub);
+        health.read_ticks(tick_sub, fleet_sub);
         let ended = sup.reap();
         let now = Instant::now();
         health.on_ended(sup, &ended, now, plan, rc, report);

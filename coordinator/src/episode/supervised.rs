@@ -14,7 +14,7 @@ use anyhow::{Context, Result};
 use citymap::scenario::Scenario;
 use iceoryx2::port::update_connections::UpdateConnections;
 use ipc_types::channels::{self, RunConfig};
-use ipc_types::{ServiceNames, TaskSpecMsg, TickMsg, uav_status};
+use ipc_types::{FleetMsg, ServiceNames, TaskSpecMsg, TickMsg, uav_status};
 use world::shell::WorldResult;
 use world::sim::Pending;
 
@@ -157,13 +157,14 @@ fn supervise(
         let spec_pub = publish_specs(&rc, &node, &specs)?;
         let planner = PlannerThread::start(scenario, &files.run_id)?;
         let tick_sub = channels::subscriber(&rc.tick(&node)?, &rc.names.tick)?;
+        let fleet_sub = channels::subscriber(&rc.fleet(&node)?, &rc.names.fleet)?;
         let hub = match &opts.remote {
             Some(remote) => Some(super::remote::start_hub(scenario, files, opts, remote)?),
             None => None,
         };
         let mut sup = spawn_children(files, n, opts, plan)?;
         let mut health = Health::new(sup.children.len(), n, plan);
-        let ports = Ports { tick_sub: &tick_sub, spec_pub: &spec_pub, rc: &rc };
+        let ports = Ports { tick_sub: &tick_sub, fleet_sub: &fleet_sub, spec_pub: &spec_pub, rc: &rc };
         let world_end = match watch(&mut sup, &mut health, &ports, plan, report) {
             Watched::WorldEnded(r) => r,
             Watched::Abort(e) => return Err(e),
@@ -288,6 +289,7 @@ pub(super) fn spawn_agents(
 /// The ports the health loop reads and keeps connected.
 struct Ports<'a> {
     tick_sub: &'a channels::Sub<TickMsg>,
+    fleet_sub: &'a channels::Sub<FleetMsg>,
     spec_pub: &'a channels::Pub<TaskSpecMsg>,
     rc: &'a RunConfig,
 }
@@ -336,7 +338,7 @@ fn watch(
             return Watched::Abort(crate::interrupt::Interrupted.into());
         }
         let _ = ports.spec_pub.update_connections();
-        health.read_ticks(ports.tick_sub);
+        health.read_ticks(ports.tick_sub, ports.fleet_sub);
         let ended = sup.reap();
         if let Some((_, status)) = ended.iter().find(|(r, _)| *r == Role::World) {
             if status.success() {
@@ -407,15 +409,24 @@ impl Health {
         )
     }
 
-    /// Take every tick published since the last look: the newest tick and the UAVs' status.
-    pub(super) fn read_ticks(&mut self, tick_sub: &channels::Sub<TickMsg>) {
+    /// Take every tick published since the last look (the newest tick, the stop) and the
+    /// UAVs' statuses from the fleet's view (the world's, or on an agents host its gateway's
+    /// for its own UAVs).
+    pub(super) fn read_ticks(&mut self, tick_sub: &channels::Sub<TickMsg>, fleet_sub: &channels::Sub<FleetMsg>) {
         while let Ok(Some(sample)) = tick_sub.receive() {
             let m: &TickMsg = &sample;
             if m.version == ipc_types::PROTOCOL_VERSION && m.flags & ipc_types::tick_flags::STOP != 0 {
                 self.stopped = true;
             } else if m.version == ipc_types::PROTOCOL_VERSION {
                 self.seen = Some((m.tick, m.sim_time));
-                for (s, u) in self.statuses.iter_mut().zip(&m.uavs) {
+            }
+        }
+        while let Ok(Some(sample)) = fleet_sub.receive() {
+            if sample.version != ipc_types::PROTOCOL_VERSION {
+                continue;
+            }
+            for u in sample.entries() {
+                if let Some(s) = self.statuses.get_mut(u.id as usize) {
                     *s = u.status;
                 }
             }

@@ -16,7 +16,7 @@
 //! `F` the flight time (geodesic distance to a point task's anchor, or to the nearest open
 //! cell of a sector, at the UAV's top speed; for a sector plus the flight between its open
 //! cells), `R` the remaining service (an inspection's or a track's seconds left, by the
-//! station's progress; 0 for a sector, swept on sight), `c` the UAV's capability now (its
+//! telemetry's believed progress; 0 for a sector, swept on sight), `c` the UAV's capability now (its
 //! type's, scaled by its charge), `keep` = `[planner] keep_s` for the UAV's current item
 //! (hysteresis), `H` = `horizon_s` (an item left unserved costs `w H`). `w` is the broadcast
 //! urgency, which service does not consume: a task in progress is never devalued. Infinite
@@ -29,6 +29,7 @@ pub mod aco;
 pub mod greedy;
 pub mod gwo;
 pub mod hungarian;
+pub mod telemetry;
 pub mod woa;
 
 use std::collections::HashMap;
@@ -38,10 +39,9 @@ use citymap::city::City;
 use citymap::geom::{Vec2, v2};
 use citymap::grid::DistanceField;
 use citymap::scenario::{Algorithm, PlannerParams, Scenario};
-use ipc_types::{
-    NONE_ID, PATROL_CELLS, PATROL_GRID, StationMsg, TaskService, TaskWire, TickMsg, pose_flags, sector, task_kind,
-    uav_status,
-};
+use ipc_types::{NONE_ID, PATROL_CELLS, PATROL_GRID, TaskWire, TickMsg, sector, task_kind};
+
+use self::telemetry::Telemetry;
 
 /// Cost of an impossible pairing.
 pub const INFEASIBLE: f64 = 1e12;
@@ -258,40 +258,39 @@ impl Planner {
         }
     }
 
-    /// The UAVs of tick `msg` as the planner sees them.
-    fn uavs(&self, msg: &TickMsg) -> Vec<PlanUav> {
+    /// The UAVs as the telemetry knows them at tick `msg`: each as its last heard state says
+    /// (position, capability from its charge and returning flag); one not heard within the
+    /// horizon is not alive to the planner.
+    fn uavs(&self, msg: &TickMsg, telemetry: &Telemetry) -> Vec<PlanUav> {
         let n = (msg.n_uavs as usize).min(self.speeds.len());
         (0..n)
             .map(|i| {
-                let p = msg.uavs[i];
+                let heard = telemetry.fresh(i, msg.tick);
                 PlanUav {
-                    id: p.id,
-                    pos: v2(p.pos[0], p.pos[1]),
+                    id: i as u32,
+                    pos: heard.map_or(Vec2::zeros(), |h| h.pos),
                     speed: self.speeds[i],
-                    capability: citymap::charging::capability_now(
-                        self.capabilities[i],
-                        p.charge,
-                        p.flags & pose_flags::RETURNING != 0,
-                    ),
-                    alive: p.status == uav_status::ALIVE && p.id as usize == i,
+                    capability: heard.map_or([0.0; 3], |h| {
+                        citymap::charging::capability_now(self.capabilities[i], h.charge, h.returning)
+                    }),
+                    alive: heard.is_some(),
                 }
             })
             .collect()
     }
 
-    /// The plan items of tick `msg` with the station's view `station` (a task the station
-    /// does not list counts as unserved), each with the points a UAV may reach it at: a point
-    /// task's anchor, a sector's open cells.
-    fn items(&mut self, msg: &TickMsg, station: &StationMsg) -> Vec<(PlanTask, Vec<Vec2>)> {
-        let tasks = &msg.tasks[..(msg.n_tasks as usize).min(ipc_types::MAX_TASKS)];
-        let known = &station.tasks[..(station.n_tasks as usize).min(ipc_types::MAX_TASKS)];
+    /// The plan items of tick `msg` as the telemetry believes them (a task it believes
+    /// complete is no item; one it heard nothing of counts as unserved), each with the points
+    /// a UAV may reach it at: a point task's anchor, a sector's open cells.
+    fn items(&mut self, msg: &TickMsg, telemetry: &Telemetry) -> Vec<(PlanTask, Vec<Vec2>)> {
+        let tasks = msg.live_tasks();
+        let beliefs = telemetry.beliefs();
         self.cell_points.retain(|id, _| tasks.iter().any(|t| t.id == *id));
         let mut out = Vec::new();
-        for t in tasks {
-            let seen = known.iter().find(|s| s.id == t.id).copied().unwrap_or(TaskService::EMPTY);
+        for t in tasks.iter().filter(|t| !beliefs.is_done(t.id)) {
             let w = if t.urgency.is_finite() { t.urgency.max(1e-6) } else { 1e-6 };
             if t.kind == task_kind::PATROL {
-                let open: Vec<(u8, u64)> = sector::split(t.cells & !seen.swept).collect();
+                let open: Vec<(u8, u64)> = sector::split(t.cells & !beliefs.get(t.id).swept).collect();
                 let share = w / open.len().max(1) as f64;
                 for (s, cells) in open {
                     let points: Vec<Vec2> =
@@ -302,7 +301,7 @@ impl Planner {
                 }
             } else {
                 let left = if t.service_s.is_finite() { t.service_s.max(0.0) } else { 0.0 };
-                let progress = if seen.progress.is_finite() { seen.progress.clamp(0.0, 1.0) } else { 0.0 };
+                let progress = beliefs.progress(t);
                 let item = PlanTask { service_s: left * (1.0 - progress), ..PlanTask::point(t.id, t.kind, w) };
                 out.push((item, vec![v2(t.pos[0], t.pos[1])]));
             }
@@ -334,15 +333,15 @@ impl Planner {
         &self.fields[u].get_or_insert_with(|| (pos, DistanceField::compute(grid, pos))).1
     }
 
-    /// The assignment problem of one tick, with the ground station's view `station` of the
-    /// tasks' service (matched by task id; a task it does not list counts as unserved).
-    pub fn problem(&mut self, msg: &TickMsg, station: &StationMsg) -> Problem {
-        let items = self.items(msg, station);
-        self.problem_of(msg, items)
+    /// The assignment problem of one tick, from the broadcast and the ground station's
+    /// telemetry.
+    pub fn problem(&mut self, msg: &TickMsg, telemetry: &Telemetry) -> Problem {
+        let items = self.items(msg, telemetry);
+        self.problem_of(msg, telemetry, items)
     }
 
-    fn problem_of(&mut self, msg: &TickMsg, items: Vec<(PlanTask, Vec<Vec2>)>) -> Problem {
-        let uavs = self.uavs(msg);
+    fn problem_of(&mut self, msg: &TickMsg, telemetry: &Telemetry, items: Vec<(PlanTask, Vec<Vec2>)>) -> Problem {
+        let uavs = self.uavs(msg, telemetry);
         let mut travel_s = vec![vec![f64::INFINITY; items.len()]; uavs.len()];
         let city = Arc::clone(&self.city);
         for (u, uav) in uavs.iter().enumerate() {
@@ -362,13 +361,14 @@ impl Planner {
         Problem { uavs, tasks, travel_s, horizon_s: self.params.horizon_s, keep_s: self.params.keep_s, current }
     }
 
-    /// Plan for tick `msg` if due (the set of plan items changed or `replan_s` elapsed).
-    pub fn on_tick(&mut self, msg: &TickMsg, station: &StationMsg) -> PlanOutcome {
-        let items = self.items(msg, station);
+    /// Plan for tick `msg` if due (the set of plan items changed or `replan_s` elapsed), from
+    /// the ground station's `telemetry`.
+    pub fn on_tick(&mut self, msg: &TickMsg, telemetry: &Telemetry) -> PlanOutcome {
+        let items = self.items(msg, telemetry);
         let keys: Vec<(u32, u8)> = items.iter().map(|(t, _)| t.key()).collect();
         let due = keys != self.last_items || msg.sim_time >= self.last_plan_t + self.params.replan_s - 1e-9;
         if due {
-            let problem = self.problem_of(msg, items);
+            let problem = self.problem_of(msg, telemetry, items);
             let mut plan = self.allocator.assign(&problem);
             plan.resize(problem.uavs.len(), None);
             problem.repair(&mut plan);
@@ -473,28 +473,50 @@ pub(crate) mod tests {
         assert_eq!(sut.assign(&random_problem(1, 0, 0)), Vec::<Option<usize>>::new());
     }
 
-    /// The built-in scenario's city and a tick at `t` with `tasks` live and UAV `i` at
-    /// `at[i]` (every UAV of the fleet; those not listed are lost).
-    fn world_at(t: f64, tasks: &[TaskWire], at: &[Vec2]) -> (Scenario, Arc<City>, Box<TickMsg>) {
+    /// A state UAV `id` sent from `pos` at tick `tick`, with a full battery.
+    pub(crate) fn heard_state(id: u32, tick: u64, pos: Vec2) -> ipc_types::AgentState {
+        ipc_types::AgentState {
+            tick,
+            flags: ipc_types::state_flags::ACTIVE,
+            pos: [pos.x, pos.y],
+            charge: 1.0,
+            ..ipc_types::AgentState::unwritten(id)
+        }
+    }
+
+    /// The built-in scenario's city, a tick at `t` with `tasks` live, and telemetry that heard
+    /// UAV `i` at `at[i]` at that tick, with the sweeps and services `extra` gives it (the
+    /// UAVs not listed were never heard).
+    fn world_at_with(
+        t: f64,
+        tasks: &[TaskWire],
+        at: &[Vec2],
+        extra: impl Fn(&mut ipc_types::AgentState),
+    ) -> (Scenario, Arc<City>, Box<TickMsg>, Telemetry) {
         let sc = Scenario::builtin();
         let city = Arc::new(City::generate(&sc.city, sc.seed));
         let mut msg = Box::new(TickMsg::EMPTY);
         msg.sim_time = t;
+        msg.tick = (t / sc.tick_s).round() as u64;
         msg.n_uavs = sc.n_uavs() as u32;
-        for (i, f) in sc.uav_types().iter().enumerate() {
-            let pos = at.get(i).map(|p| city.nearest_free(*p));
-            msg.uavs[i] = ipc_types::UavPose {
-                id: i as u32,
-                kind: f.kind.code(),
-                status: if pos.is_some() { uav_status::ALIVE } else { uav_status::LOST },
-                pos: pos.map_or([0.0; 2], |p| [p.x, p.y]),
-                charge: 1.0,
-                ..ipc_types::UavPose::EMPTY
-            };
-        }
         msg.n_tasks = tasks.len() as u32;
         msg.tasks[..tasks.len()].copy_from_slice(tasks);
-        (sc, city, msg)
+        let mut telemetry = Telemetry::new(&sc);
+        let states: Vec<ipc_types::AgentState> = at
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let mut s = heard_state(i as u32, msg.tick, city.nearest_free(*p));
+                extra(&mut s);
+                s
+            })
+            .collect();
+        telemetry.hear(msg.live_tasks(), &states);
+        (sc, city, msg, telemetry)
+    }
+
+    fn world_at(t: f64, tasks: &[TaskWire], at: &[Vec2]) -> (Scenario, Arc<City>, Box<TickMsg>, Telemetry) {
+        world_at_with(t, tasks, at, |_| {})
     }
 
     /// A patrol area over the north-west quadrant, urgency `w`.
@@ -521,11 +543,11 @@ pub(crate) mod tests {
     #[test]
     fn a_patrol_area_with_many_open_cells_takes_more_than_three_free_uavs_one_per_sector() {
         let area = patrol_area(7, 0.5);
-        let (sc, city, msg) = world_at(10.0, &[area], &patrol_uavs_near_the_north_west());
+        let (sc, city, msg, heard) = world_at(10.0, &[area], &patrol_uavs_near_the_north_west());
         for algorithm in [Algorithm::Hungarian, Algorithm::Astar, Algorithm::Aco, Algorithm::Gwo, Algorithm::Woa] {
             let alloc = allocator_for(algorithm, &sc.planner).expect("centralized");
             let mut sut = Planner::new(&sc, Arc::clone(&city), alloc);
-            let out = sut.on_tick(&msg, &StationMsg::EMPTY);
+            let out = sut.on_tick(&msg, &heard);
             let on: Vec<u8> = (0..10).filter(|&u| out.task_of[u] == 7).map(|u| out.sector_of[u]).collect();
             assert!(on.len() > 3, "{}: {} UAVs on the area", algorithm.name(), on.len());
             let mut distinct = on.clone();
@@ -537,18 +559,22 @@ pub(crate) mod tests {
     }
 
     #[test]
-    fn the_stations_swept_cells_close_sectors_and_the_open_ones_share_the_areas_urgency() {
+    fn the_swept_cells_the_telemetry_reports_close_sectors_and_the_open_ones_share_the_areas_urgency() {
         let area = patrol_area(7, 0.6);
-        let (sc, city, msg) = world_at(10.0, &[area], &patrol_uavs_near_the_north_west());
-        let mut station = Box::new(StationMsg::EMPTY);
-        station.n_tasks = 1;
-        // Everything swept but one cell of sector 5 and the cells of sector 10.
+        // Everything swept but one cell of sector 5 and the cells of sector 10 (below the
+        // coverage that completes the area).
         let first5 = 1u64 << (sector::cells(5) & area.cells).trailing_zeros();
         let open = first5 | (sector::cells(10) & area.cells);
         assert_eq!(open.count_ones(), 5);
-        station.tasks[0] = TaskService { id: 7, swept: area.cells & !open, urgency: 0.01, ..TaskService::EMPTY };
+        let mut sc_cov = Scenario::builtin().tasks.patrol_coverage;
+        sc_cov *= f64::from(area.cells.count_ones());
+        assert!(f64::from((area.cells & !open).count_ones()) < sc_cov, "not complete yet");
+        let (sc, city, msg, heard) = world_at_with(10.0, &[area], &patrol_uavs_near_the_north_west(), |s| {
+            s.sweeps[0] = ipc_types::SweepBelief { task: 7, _pad: 0, swept: area.cells & !open };
+            s.n_sweeps = 1;
+        });
         let mut sut = Planner::new(&sc, city, allocator_for(Algorithm::Hungarian, &sc.planner).expect("hungarian"));
-        let problem = sut.problem(&msg, &station);
+        let problem = sut.problem(&msg, &heard);
         let keys: Vec<(u32, u8)> = problem.tasks.iter().map(PlanTask::key).collect();
         assert_eq!(keys, vec![(7, 5), (7, 10)]);
         for item in &problem.tasks {
@@ -576,36 +602,65 @@ pub(crate) mod tests {
             service_s: 40.0,
             ..TaskWire::EMPTY
         };
-        let (sc, city, msg) = world_at(10.0, &[inspect], &patrol_uavs_near_the_north_west());
-        let mut station = Box::new(StationMsg::EMPTY);
-        station.n_tasks = 1;
-        // The station's own urgency is consumed by service; the planner must not use it.
-        station.tasks[0] = TaskService { id: 3, progress: 0.75, urgency: 0.2, ..TaskService::EMPTY };
-        let mut sut = Planner::new(&sc, city, allocator_for(Algorithm::Hungarian, &sc.planner).expect("hungarian"));
-        let problem = sut.problem(&msg, &station);
+        // The telemetry says 30 of its 40 s are done.
+        let (sc, city, msg, heard) = world_at_with(10.0, &[inspect], &patrol_uavs_near_the_north_west(), |s| {
+            s.service[0] = ipc_types::ServiceBelief { task: 3, done_s: 30.0, ..ipc_types::ServiceBelief::EMPTY };
+            s.n_service = 1;
+        });
+        let mut sut =
+            Planner::new(&sc, Arc::clone(&city), allocator_for(Algorithm::Hungarian, &sc.planner).expect("hungarian"));
+        let problem = sut.problem(&msg, &heard);
         assert_eq!(problem.tasks.len(), 1);
         assert_eq!(problem.tasks[0].urgency, 0.8);
         assert!((problem.tasks[0].service_s - 10.0).abs() < 1e-9);
-        let fresh = sut.problem(&msg, &StationMsg::EMPTY);
+        let (_, _, _, unserved) = world_at(10.0, &[inspect], &patrol_uavs_near_the_north_west());
+        let fresh = sut.problem(&msg, &unserved);
         assert!(problem.cost(0, 0) < fresh.cost(0, 0), "a task 75 % done is cheaper to finish");
     }
 
     #[test]
     fn the_previous_plan_is_each_uavs_current_item_in_the_next_problem() {
         let area = patrol_area(7, 0.5);
-        let (sc, city, mut msg) = world_at(10.0, &[area], &patrol_uavs_near_the_north_west());
+        let (sc, city, mut msg, heard) = world_at(10.0, &[area], &patrol_uavs_near_the_north_west());
         let mut sut = Planner::new(&sc, city, allocator_for(Algorithm::Hungarian, &sc.planner).expect("hungarian"));
-        let first = sut.on_tick(&msg, &StationMsg::EMPTY);
+        let first = sut.on_tick(&msg, &heard);
         assert!(first.replanned);
         msg.sim_time += 1.0;
-        assert!(!sut.on_tick(&msg, &StationMsg::EMPTY).replanned, "same items, before replan_s");
-        let problem = sut.problem(&msg, &StationMsg::EMPTY);
+        msg.tick += 10;
+        assert!(!sut.on_tick(&msg, &heard).replanned, "same items, before replan_s");
+        let problem = sut.problem(&msg, &heard);
         assert_eq!(problem.keep_s, 15.0);
         for u in 0..10 {
             let key = problem.current[u].map(|t| problem.tasks[t].key());
             assert_eq!(key, Some((first.task_of[u], first.sector_of[u])), "UAV {u}");
         }
         assert!(problem.current[10..].iter().all(Option::is_none));
+    }
+
+    #[test]
+    fn the_planner_assigns_only_uavs_its_telemetry_heard_within_the_horizon() {
+        let area = patrol_area(7, 0.5);
+        let (sc, city, mut msg, heard) = world_at(10.0, &[area], &patrol_uavs_near_the_north_west());
+        let mut sut = Planner::new(&sc, city, allocator_for(Algorithm::Hungarian, &sc.planner).expect("hungarian"));
+        let out = sut.on_tick(&msg, &heard);
+        assert!(out.task_of[..10].iter().any(|t| *t == 7), "the heard UAVs take the area");
+        assert!(out.task_of[10..].iter().all(|t| *t == NONE_ID), "UAVs never heard get nothing");
+        // Silence for longer than the horizon: nobody is assignable.
+        msg.tick += (sc.planner.telemetry_horizon_s / sc.tick_s) as u64 + 1;
+        msg.sim_time += sc.planner.telemetry_horizon_s + 1.0;
+        let out = sut.on_tick(&msg, &heard);
+        assert!(out.task_of.iter().all(|t| *t == NONE_ID), "{:?}", out.task_of);
+    }
+
+    #[test]
+    fn a_task_the_telemetry_believes_complete_is_no_plan_item() {
+        let inspect = TaskWire { id: 3, kind: task_kind::INSPECTION, urgency: 0.8, service_s: 40.0, ..TaskWire::EMPTY };
+        let (sc, city, msg, heard) = world_at_with(10.0, &[inspect], &patrol_uavs_near_the_north_west(), |s| {
+            s.reports[0] = 3;
+            s.n_reports = 1;
+        });
+        let mut sut = Planner::new(&sc, city, allocator_for(Algorithm::Hungarian, &sc.planner).expect("hungarian"));
+        assert!(sut.problem(&msg, &heard).tasks.is_empty());
     }
 
     #[test]

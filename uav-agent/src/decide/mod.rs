@@ -49,7 +49,6 @@ use std::sync::Arc;
 
 use citymap::city::City;
 use citymap::geom::{Vec2, finite, v2};
-use citymap::rng::hash_unit;
 use citymap::scenario::{FieldParams, RadioParams, Scenario};
 use ipc_types::{
     AgentCommand, AgentState, PROTOCOL_VERSION, Sighting, TaskWire, UavPose, command_flags, state_flags, task_kind,
@@ -76,7 +75,8 @@ pub struct Observation<'a> {
     pub tasks: &'a [TaskWire],
     /// What its own sensors see this tick (tracking targets within its sensing radius).
     pub sightings: &'a [Sighting],
-    /// Neighbour states it heard (of tick − 1 − the radio latency; see [`select_neighbours`]).
+    /// Neighbour states the radio delivered to it (of tick − 1 − the radio latency; the world
+    /// chose the senders from their true positions; see [`heard_states`]).
     pub neighbours: &'a [AgentState],
     /// Centralized baselines only: the task (and patrol sector) the planner assigned to this
     /// UAV ([`Assigned::NONE`] for none), from the newest plan of an earlier tick. `None` in
@@ -91,29 +91,26 @@ pub struct Decision {
     pub command: AgentCommand,
 }
 
-/// The states agent `me` hears at tick `tick`: others', active, written at tick
-/// `tick − 1 − radio.latency_ticks`, within the radio's range, minus its seeded packet loss
-/// (a stateless hash of seed, tick, sender and receiver). Deterministic.
-pub fn select_neighbours<'a>(
-    candidates: impl IntoIterator<Item = &'a AgentState>,
-    me: &UavPose,
+/// The states agent `me` takes from those the radio delivered to it at tick `tick`: another
+/// UAV's, active, written at tick `tick − 1 − radio.latency_ticks` (what the radio delivers
+/// now), with a finite position; one per sender, in id order. Range and loss are the radio's
+/// business, decided by the world from the senders' true positions (`world::radio`):
+/// an agent never judges who is near from what the others say of themselves. Deterministic.
+pub fn heard_states<'a>(
+    delivered: impl IntoIterator<Item = &'a AgentState>,
+    me: u32,
     tick: u64,
     radio: &RadioParams,
-    seed: u64,
 ) -> Vec<AgentState> {
-    let p = v2(me.pos[0], me.pos[1]);
     let heard = crate::radio::heard_tick(tick, radio);
-    let loss = radio.packet_loss;
-    let mut out: Vec<AgentState> = candidates
+    let mut out: Vec<AgentState> = delivered
         .into_iter()
         .filter(|s| {
             s.version == PROTOCOL_VERSION
-                && s.id != me.id
+                && s.id != me
                 && Some(s.tick) == heard
                 && s.flags & state_flags::ACTIVE != 0
                 && finite(v2(s.pos[0], s.pos[1]))
-                && (v2(s.pos[0], s.pos[1]) - p).norm() <= radio.comm_radius_m
-                && (loss <= 0.0 || hash_unit(&[seed, tick, u64::from(s.id), u64::from(me.id)]) >= loss)
         })
         .copied()
         .collect();
@@ -203,7 +200,7 @@ impl Agent {
             last: None,
             allocation: Allocation::new(scenario, id),
             capability0: f.capability.as_array(),
-            beliefs: Beliefs::default(),
+            beliefs: Beliefs::new(scenario.tasks.patrol_coverage),
             energy: Energy::new(f, scenario, pads),
             vortex_offset: (u64::MAX, Vec2::zeros()),
             hover_speed: scenario.tasks.hover_speed,
@@ -240,6 +237,9 @@ impl Agent {
         let returning = self.energy(&obs.me, p, self.remaining_service(obs), obs.neighbours);
         self.capability.values = self.energy.capability(self.capability0, obs.me.charge);
         let mut state = self.unwritten_state(obs);
+        if returning {
+            state.flags |= state_flags::RETURNING;
+        }
         self.hear(obs, p);
         let mut attractors = self.attractors(obs, p);
         self.workload(obs, p, &mut attractors);
@@ -278,14 +278,15 @@ impl Agent {
         }
     }
 
-    /// The broadcast as this agent believes it now: a tracking task's anchor where it believes
-    /// the target is; the urgency less the share it believes service consumed
+    /// The broadcast as this agent believes it now: without the tasks it believes complete
+    /// (dropped at once, and reported); a tracking task's anchor where it believes the target
+    /// is; the urgency less the share it believes service consumed
     /// (`w · (1 − consumed_share · progress)`); a patrol area's `cells` less the cells it
     /// believes swept. The stages read only this view.
     fn believe(&mut self, obs: &Observation<'_>) -> Vec<TaskWire> {
         let mut out = std::mem::take(&mut self.scratch.believed);
         out.clear();
-        for task in obs.tasks {
+        for task in obs.tasks.iter().filter(|t| !self.beliefs.is_done(t.id)) {
             let mut t = *task;
             let progress = self.beliefs.progress(task);
             t.urgency = task.urgency * (1.0 - self.consumed_share * progress);
@@ -323,6 +324,7 @@ impl Agent {
             target_pos: obs.me.pos,
             capability: self.capability.values,
             capability_score: self.capability.score(),
+            charge: if obs.me.charge.is_finite() { obs.me.charge.clamp(0.0, 1.0) } else { 0.0 },
             ..AgentState::unwritten(self.id)
         }
     }
