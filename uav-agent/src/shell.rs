@@ -577,6 +577,9 @@ fn open_slices(rc: &RunConfig, node: &Node<Svc>, deadline: Instant) -> Result<ch
             Err(channels::ChannelError::NoBoard { .. }) if Instant::now() < deadline => {
                 std::thread::sleep(Duration::from_millis(5));
             }
+            Err(channels::ChannelError::NoBoard { .. }) => {
+                bail!("no tick from the world: its slices of this run never appeared (is the world running?)")
+            }
             Err(e) => return Err(e).context("the world's slices of this run"),
         }
     }
@@ -623,44 +626,51 @@ mod tests {
             .collect()
     }
 
+    /// Deliveries of board 0 of each UAV in `ids`.
+    fn from(ids: &[u32]) -> Vec<Heard> {
+        ids.iter().map(|&id| Heard { id, board: 0, _pad: 0 }).collect()
+    }
+
     #[test]
-    fn neighbours_read_the_previous_tick_and_reject_lies_and_bad_numbers() {
-        let rc = RunConfig::new(&format!("nb{}", std::process::id()), 4).expect("run config");
+    fn neighbours_read_only_the_delivered_boards_of_the_heard_tick_and_reject_lies_and_bad_numbers() {
+        let rc = RunConfig::new(&format!("nb{}", std::process::id()), 5).expect("run config");
         let node = rc.node("cf-agent-1").expect("node");
-        let writers = boards(&rc, &node, 4);
+        let writers = boards(&rc, &node, 5);
         let agent = rc.node("cf-agent-0").expect("agent node");
-        let mut sut = Neighbours::new(4, 0);
-        sut.open_first_boards(&rc, &agent, || panic!("every board exists"));
+        let mut sut = Neighbours::new(5, 0);
+        sut.open_first_boards(&rc, &agent, 5, || panic!("every board exists"));
         let mut stats = AgentStats::default();
 
         writers[0].write(&state(1, 6));
-        // UAV 2's agent lies about its id; UAV 3's sends NaN.
+        // UAV 2's agent lies about its id; UAV 3's sends NaN; UAV 4 is not delivered.
         writers[1].write(&state(1, 6));
         let mut nan = state(3, 6);
         nan.pos[0] = f64::NAN;
         writers[2].write(&nan);
-        let heard: Vec<u32> = sut.read(Some(6), &mut stats).iter().map(|s| s.id).collect();
-        assert_eq!(heard, vec![1]);
+        writers[3].write(&state(4, 6));
+        let heard: Vec<u32> = sut.read(&rc, &agent, 6, &from(&[1, 2, 3]), &mut stats).iter().map(|s| s.id).collect();
+        assert_eq!(heard, vec![1], "UAV 4 wrote a good state, but the radio did not deliver it");
         assert_eq!(stats.rejected_states, 2);
 
         // UAV 1 already wrote tick 7: its tick-6 state is still what tick 7 decides from.
         writers[0].write(&state(1, 7));
-        assert_eq!(sut.read(Some(6), &mut stats).iter().map(|s| (s.id, s.tick)).collect::<Vec<_>>(), vec![(1, 6)]);
-        assert!(sut.all_wrote(&[1], 7));
-        assert!(!sut.all_wrote(&[1, 2], 7), "UAV 2 has not written tick 7");
-        assert!(sut.read(Some(8), &mut stats).is_empty(), "nobody wrote tick 8");
+        let again: Vec<(u32, u64)> =
+            sut.read(&rc, &agent, 6, &from(&[1]), &mut stats).iter().map(|s| (s.id, s.tick)).collect();
+        assert_eq!(again, vec![(1, 6)]);
+        assert!(sut.read(&rc, &agent, 8, &from(&[1, 4]), &mut stats).is_empty(), "nobody wrote tick 8");
+        assert!(sut.read(&rc, &agent, ipc_types::NO_TICK, &from(&[1]), &mut stats).is_empty());
     }
 
     #[test]
-    fn a_restarted_agents_new_board_is_followed_from_the_tick() {
+    fn a_restarted_agents_new_board_is_read_once_the_radio_names_it() {
         let rc = RunConfig::new(&format!("nr{}", std::process::id()), 3).expect("run config");
         let node = rc.node("cf-agent-1").expect("node");
         let writers = boards(&rc, &node, 3);
         let mut sut = Neighbours::new(3, 0);
-        sut.open_first_boards(&rc, &node, || panic!("every board exists"));
+        sut.open_first_boards(&rc, &node, 3, || panic!("every board exists"));
         let mut stats = AgentStats::default();
         writers[0].write(&state(1, 4));
-        assert_eq!(sut.read(Some(4), &mut stats).len(), 1);
+        assert_eq!(sut.read(&rc, &node, 4, &from(&[1]), &mut stats).len(), 1);
 
         // UAV 1's agent dies; its replacement cannot reuse board 0 and makes board 1.
         drop(writers);
@@ -668,9 +678,11 @@ mod tests {
         assert_eq!(no, 1);
         let replacement = BoardWriter::new(&board, 1).expect("writer");
         replacement.write(&state(1, 5));
-        assert!(sut.read(Some(5), &mut stats).is_empty(), "still reading the dead board");
-        sut.sync(&rc, &node, &[ipc_types::NO_BOARD, 1, 0]);
-        assert_eq!(sut.read(Some(5), &mut stats).iter().map(|s| (s.id, s.tick)).collect::<Vec<_>>(), vec![(1, 5)]);
+        assert!(sut.read(&rc, &node, 5, &from(&[1]), &mut stats).is_empty(), "still board 0, the dead one");
+        let new_board = [Heard { id: 1, board: 1, _pad: 0 }];
+        let heard: Vec<(u32, u64)> =
+            sut.read(&rc, &node, 5, &new_board, &mut stats).iter().map(|s| (s.id, s.tick)).collect();
+        assert_eq!(heard, vec![(1, 5)]);
     }
 
     #[test]

@@ -20,7 +20,7 @@ use crate::progress::Progress;
 use crate::report::Metrics;
 use crate::tune::record::{Search, Trial, seeds_text};
 use crate::tune::space::{Dim, markdown_table, space_of};
-use crate::tune::{defaults_of, objective, params_of, trials};
+use crate::tune::{best, defaults_of, objective, params_of, refined, seed_for, stages, trials};
 
 /// Most trials of one search, and most tuning seeds.
 pub const MAX_TRIALS: usize = 10_000;
@@ -37,7 +37,8 @@ pub struct TuneArgs {
     /// one queue).
     #[arg(long, required_unless_present = "list")]
     pub algorithm: Option<Which>,
-    /// Trials per algorithm (K): trial 0 is the defaults, then K − 1 Latin-hypercube points.
+    /// Trials per algorithm (K): ⌈K/2⌉ over the whole ranges (trial 0 is the defaults, then
+    /// Latin-hypercube points), then the rest in a half-width box around the best of those.
     #[arg(long, required_unless_present = "list")]
     pub trials: Option<usize>,
     /// Tuning seeds: `A-B` or a comma-separated list (DESIGN.md §6: 1–8, disjoint from the
@@ -46,7 +47,8 @@ pub struct TuneArgs {
     pub seeds: SeedList,
     #[command(flatten)]
     pub scenario: ScenarioArgs,
-    /// Seed of the Latin hypercube (the same for every algorithm).
+    /// Seed of the Latin hypercubes (mixed with each algorithm's name, so that no two
+    /// algorithms share their points).
     #[arg(long, default_value_t = 1)]
     pub search_seed: u64,
     /// Search only these of the algorithm's declared keys (comma-separated); the others keep
@@ -130,6 +132,31 @@ struct Plan {
     scenarios: Vec<Scenario>,
 }
 
+impl Plan {
+    /// The same search with the trials `values` instead.
+    fn with_values(&self, base: &Scenario, values: Vec<Vec<f64>>, first: usize) -> Result<Self> {
+        let scenarios = scenarios_of(self.algorithm, &self.space, &values, base, first)?;
+        Ok(Self { algorithm: self.algorithm, space: self.space.clone(), values, scenarios })
+    }
+}
+
+/// The scenario of every trial (numbered from `first`), checked before any episode runs.
+fn scenarios_of(
+    algorithm: Algorithm,
+    space: &[Dim],
+    values: &[Vec<f64>],
+    base: &Scenario,
+    first: usize,
+) -> Result<Vec<Scenario>> {
+    values
+        .iter()
+        .enumerate()
+        .map(|(t, v)| {
+            params_of(space, v).apply(base).map_err(|e| bad(format!("{} trial {}: {e}", algorithm.name(), first + t)))
+        })
+        .collect()
+}
+
 /// Run the search of every algorithm asked for, and write the files.
 pub fn run(args: TuneArgs) -> Result<()> {
     if args.list {
@@ -155,74 +182,42 @@ pub fn run(args: TuneArgs) -> Result<()> {
         Some(Which::All) | None => available_algorithms(),
         Some(Which::One(a)) => vec![AlgorithmArg(a).available()?],
     };
-    let plans = algorithms.iter().map(|a| plan_of(*a, &args, &base, k)).collect::<Result<Vec<_>>>()?;
+    let (k1, k2) = stages(k);
+    let plans = algorithms.iter().map(|a| plan_of(*a, &args, &base, k1)).collect::<Result<Vec<_>>>()?;
     let out = OutDir::claim(args.out.as_deref(), "tune")?;
     write_file(&out.join("scenario.toml"), base.to_toml())?;
-
-    // One variant per (algorithm, trial), one job per (seed, variant): the bench's queue.
-    let mut variants = Vec::new();
-    let mut bases = Vec::new();
-    for p in &plans {
-        for (t, sc) in p.scenarios.iter().enumerate() {
-            let mut v = Variant::from_name(p.algorithm.name()).ok_or_else(|| bad("no such algorithm"))?;
-            v.name = format!("{} trial {t}", p.algorithm.name());
-            variants.push(v);
-            bases.push(sc.clone());
-        }
-    }
-    let queue: Vec<Job> = seeds
-        .iter()
-        .enumerate()
-        .flat_map(|(round, &seed)| (0..variants.len()).map(move |variant| Job { variant, round, seed }))
-        .collect();
     let jobs = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
-    let jobs = jobs.min(queue.len()).max(1);
     let names: Vec<&str> = algorithms.iter().map(|a| a.name()).collect();
     note(format_args!(
-        "coordfield: tune {} with K = {k} trials on seeds {} ({} episodes), {} UAVs, {} s, {jobs} jobs -> {}",
+        "coordfield: tune {} with K = {k} trials ({k1} over the ranges, then {k2} around the best) on seeds {} \
+         ({} episodes), {} UAVs, {} s -> {}",
         names.join(", "),
         seeds_text(seeds),
-        queue.len(),
+        k * seeds.len() * plans.len(),
         base.n_uavs(),
         base.duration_s,
         out.display()
     ));
-    let progress = Progress::new(queue.len() as u64, "tune", !args.output.json);
-    let ran = run_queue(&bases, &variants, &queue, jobs, crate::args::Mode::Inproc, &out, &progress);
-    progress.finish();
-    let ran = ran?;
-    if ran.interrupted {
-        // Keep what finished, as the bench does: one row per episode.
-        let (done, outcomes) = ran.finished(&queue);
-        let (_, rows) = crate::bench::report::collect(&variants, &done, &outcomes);
-        let path = out.join("episodes.csv");
-        write_file(&path, rows)?;
-        let kept = format!("{} of {} episodes finished, kept in {}", done.len(), queue.len(), path.display());
-        return Err(anyhow::Error::new(Interrupted).context(kept));
+    let mut trials_of = run_stage(&plans, seeds, jobs, &out, "tune (stage 1)", !args.output.json)?;
+    // Stage 2: around each algorithm's best of stage 1.
+    let refine = plans
+        .iter()
+        .zip(&trials_of)
+        .map(|(p, done)| {
+            let b = best(&done.iter().map(|t| t.objective).collect::<Vec<_>>()).unwrap_or(0);
+            let seed = seed_for(args.search_seed, p.algorithm);
+            p.with_values(&base, refined(&p.space, &p.values[b], k2, seed), k1)
+        })
+        .collect::<Result<Vec<_>>>()?;
+    if k2 > 0 {
+        let more = run_stage(&refine, seeds, jobs, &out, "tune (stage 2)", !args.output.json)?;
+        for (all, extra) in trials_of.iter_mut().zip(more) {
+            all.extend(extra);
+        }
     }
-    let outcomes = ran.complete()?;
-
     let command = command_line();
     let mut summary = serde_json::Map::new();
-    let mut first = 0;
-    for p in plans {
-        let n = p.values.len();
-        let trials: Vec<Trial> = (0..n)
-            .map(|t| {
-                let episodes: Vec<(u64, f64, f64)> = queue
-                    .iter()
-                    .zip(&outcomes)
-                    .filter(|(j, _)| j.variant == first + t)
-                    .map(|(j, o)| {
-                        let m = Metrics::of(o);
-                        (j.seed, m.completion_rate, m.coverage_efficiency)
-                    })
-                    .collect();
-                let scores: Vec<(f64, f64)> = episodes.iter().map(|(_, cr, ce)| (*cr, *ce)).collect();
-                Trial { values: p.values[t].clone(), episodes, objective: objective(&scores) }
-            })
-            .collect();
-        first += n;
+    for (p, trials) in plans.into_iter().zip(trials_of) {
         let search = Search {
             algorithm: p.algorithm,
             subset: !args.keys.is_empty(),
@@ -251,7 +246,7 @@ pub fn run(args: TuneArgs) -> Result<()> {
         "scenario": base.name,
         "objective": crate::tune::record::OBJECTIVE,
         "algorithms": summary,
-        "episodes": queue.len(),
+        "episodes": k * seeds.len() * algorithms.len(),
         "jobs": jobs,
         "wall_time_s": started.elapsed().as_secs_f64(),
         "out_dir": out.display().to_string(),
@@ -283,13 +278,75 @@ fn plan_of(algorithm: Algorithm, args: &TuneArgs, base: &Scenario, k: usize) -> 
             algorithm.name()
         ))
     })?;
-    let values = trials(&space, &defaults, k, args.search_seed);
-    let scenarios = values
+    let values = trials(&space, &defaults, k, seed_for(args.search_seed, algorithm));
+    let scenarios = scenarios_of(algorithm, &space, &values, base, 0)?;
+    Ok(Plan { algorithm, space, values, scenarios })
+}
+
+/// Run every trial of `plans` on every seed in one queue (the bench's): per plan, its trials
+/// with their episodes and objectives. An interruption keeps what finished in
+/// `episodes.csv`.
+fn run_stage(
+    plans: &[Plan],
+    seeds: &[u64],
+    jobs: usize,
+    out: &std::path::Path,
+    label: &str,
+    bar: bool,
+) -> Result<Vec<Vec<Trial>>> {
+    // One variant per (algorithm, trial), one job per (seed, variant).
+    let mut variants = Vec::new();
+    let mut bases = Vec::new();
+    for p in plans {
+        for (t, sc) in p.scenarios.iter().enumerate() {
+            let mut v = Variant::from_name(p.algorithm.name()).ok_or_else(|| bad("no such algorithm"))?;
+            v.name = format!("{} trial {t}", p.algorithm.name());
+            variants.push(v);
+            bases.push(sc.clone());
+        }
+    }
+    let queue: Vec<Job> = seeds
         .iter()
         .enumerate()
-        .map(|(t, v)| params_of(&space, v).apply(base).map_err(|e| bad(format!("{} trial {t}: {e}", algorithm.name()))))
-        .collect::<Result<Vec<_>>>()?;
-    Ok(Plan { algorithm, space, values, scenarios })
+        .flat_map(|(round, &seed)| (0..variants.len()).map(move |variant| Job { variant, round, seed }))
+        .collect();
+    let jobs = jobs.min(queue.len()).max(1);
+    let progress = Progress::new(queue.len() as u64, label, bar);
+    let ran = run_queue(&bases, &variants, &queue, jobs, crate::args::Mode::Inproc, out, &progress);
+    progress.finish();
+    let ran = ran?;
+    if ran.interrupted {
+        // Keep what finished, as the bench does: one row per episode.
+        let (done, outcomes) = ran.finished(&queue);
+        let (_, rows) = crate::bench::report::collect(&variants, &done, &outcomes);
+        let path = out.join("episodes.csv");
+        write_file(&path, rows)?;
+        let kept = format!("{} of {} episodes finished, kept in {}", done.len(), queue.len(), path.display());
+        return Err(anyhow::Error::new(Interrupted).context(kept));
+    }
+    let outcomes = ran.complete()?;
+    let mut first = 0;
+    let mut all = Vec::with_capacity(plans.len());
+    for p in plans {
+        let trials: Vec<Trial> = (0..p.values.len())
+            .map(|t| {
+                let episodes: Vec<(u64, f64, f64)> = queue
+                    .iter()
+                    .zip(&outcomes)
+                    .filter(|(j, _)| j.variant == first + t)
+                    .map(|(j, o)| {
+                        let m = Metrics::of(o);
+                        (j.seed, m.completion_rate, m.coverage_efficiency)
+                    })
+                    .collect();
+                let scores: Vec<(f64, f64)> = episodes.iter().map(|(_, cr, ce)| (*cr, *ce)).collect();
+                Trial { values: p.values[t].clone(), episodes, objective: objective(&scores) }
+            })
+            .collect();
+        first += p.values.len();
+        all.push(trials);
+    }
+    Ok(all)
 }
 
 /// The command line as it was typed (program name `coordfield`), quoted where needed.

@@ -364,3 +364,45 @@ pub fn raise_fd_limit(n_uavs: usize) {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use citymap::scenario::Algorithm;
+
+    #[test]
+    fn the_planner_never_knows_a_uav_outside_the_stations_range_nor_where_it_was_when_out_of_range() {
+        let mut sc = Scenario::builtin();
+        sc.algorithm = Algorithm::Hungarian;
+        sc.duration_s = 90.0;
+        sc.radio.station = [0.0, 0.0];
+        sc.radio.station_range_m = 450.0;
+        let env = Env::new(sc.clone());
+        let mut sut = Inproc::new(&env, sim::scenario_specs(&sc)).expect("episode");
+        // Where every UAV truly was at each tick, and whether the station reached it there.
+        let mut truth: Vec<Vec<(Vec2, bool)>> = Vec::new();
+        let (mut heard, mut unheard) = (0usize, 0usize);
+        while !sim::finished(&sut.state, &env) {
+            truth.push(sut.state.uavs.iter().map(|u| (u.pos, sc.radio.station_reaches([u.pos.x, u.pos.y]))).collect());
+            sut.decide();
+            sut.plan();
+            sut.step();
+            for i in 0..sut.state.uavs.len() {
+                match sut.telemetry.last_heard(i) {
+                    Some(h) => {
+                        let (pos, reached) = truth[h.tick as usize][i];
+                        assert!(reached, "UAV {i} was out of the station's range at tick {} yet heard", h.tick);
+                        assert_eq!(h.pos, pos, "UAV {i}: the telemetry is the state it sent from where it was");
+                        heard += 1;
+                    }
+                    None => {
+                        let ever = truth.iter().rev().skip(6).any(|t| t[i].1);
+                        assert!(!ever, "UAV {i} was in range more than the uplink latency ago, yet unheard");
+                        unheard += 1;
+                    }
+                }
+            }
+        }
+        assert!(heard > 0 && unheard > 0, "the test needs UAVs on both sides of the range: {heard} / {unheard}");
+    }
+}

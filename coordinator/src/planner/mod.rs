@@ -486,14 +486,16 @@ pub(crate) mod tests {
 
     /// The built-in scenario's city, a tick at `t` with `tasks` live, and telemetry that heard
     /// UAV `i` at `at[i]` at that tick, with the sweeps and services `extra` gives it (the
-    /// UAVs not listed were never heard).
+    /// UAVs not listed were never heard). An area is complete only once every cell is swept,
+    /// so that a test may leave just a few open.
     fn world_at_with(
         t: f64,
         tasks: &[TaskWire],
         at: &[Vec2],
         extra: impl Fn(&mut ipc_types::AgentState),
     ) -> (Scenario, Arc<City>, Box<TickMsg>, Telemetry) {
-        let sc = Scenario::builtin();
+        let mut sc = Scenario::builtin();
+        sc.tasks.patrol_coverage = 1.0;
         let city = Arc::new(City::generate(&sc.city, sc.seed));
         let mut msg = Box::new(TickMsg::EMPTY);
         msg.sim_time = t;
@@ -566,9 +568,6 @@ pub(crate) mod tests {
         let first5 = 1u64 << (sector::cells(5) & area.cells).trailing_zeros();
         let open = first5 | (sector::cells(10) & area.cells);
         assert_eq!(open.count_ones(), 5);
-        let mut sc_cov = Scenario::builtin().tasks.patrol_coverage;
-        sc_cov *= f64::from(area.cells.count_ones());
-        assert!(f64::from((area.cells & !open).count_ones()) < sc_cov, "not complete yet");
         let (sc, city, msg, heard) = world_at_with(10.0, &[area], &patrol_uavs_near_the_north_west(), |s| {
             s.sweeps[0] = ipc_types::SweepBelief { task: 7, _pad: 0, swept: area.cells & !open };
             s.n_sweeps = 1;

@@ -1,12 +1,23 @@
 //! Equal tuning (`coordfield tune`, DESIGN.md §6): the same search for every algorithm.
 //!
 //! For an algorithm with the declared parameters of [`space`] (d dimensions) and a budget of
-//! K trials: trial 0 is the scenario's own values (the defaults), trials 1 … K−1 are a
-//! seeded Latin hypercube of K−1 points over the declared ranges ([`latin_hypercube`]:
-//! every dimension is cut into K−1 equal strata of the unit interval and each stratum holds
-//! exactly one trial). Every trial runs the same episodes, one per tuning seed, and scores
-//! the [`objective`]: the mean over the seeds of `(CR + CE) / 2`. The best trial is the one
-//! with the highest objective, ties to the earlier trial ([`best`]).
+//! K trials, in two stages of K₁ = ⌈K/2⌉ and K₂ = K − K₁ trials ([`stages`]):
+//!
+//! 1. **Over every parameter's whole range.** Trial 0 is the scenario's own values (the
+//!    defaults); trials 1 … K₁−1 are a seeded Latin hypercube of K₁−1 points over the
+//!    declared ranges ([`latin_hypercube`]: every dimension is cut into K₁−1 equal strata of
+//!    the unit interval and each stratum holds exactly one trial), each unit coordinate
+//!    mapped into its parameter's range by that parameter's own scale (linear, log, integer).
+//! 2. **Around the best of stage 1.** K₂ more Latin-hypercube points in a box that shrinks
+//!    every parameter's own range to [`REFINE_SHARE`] of its width (in its own scale),
+//!    centred on stage 1's best trial and shifted to lie inside the range ([`refined`]).
+//!
+//! The hypercubes are seeded per algorithm ([`seed_for`]: the search seed mixed with the
+//! algorithm's name), so two algorithms that share parameters (every centralized planner
+//! shares `[planner]`'s) never share their points, and one unlucky draw cannot waste the
+//! same trials for all of them. Every trial runs the same episodes, one per tuning seed, and
+//! scores the [`objective`]: the mean over the seeds of `(CR + CE) / 2`. The best trial is
+//! the one with the highest objective, ties to the earlier trial ([`best`]).
 //!
 //! This module is the pure part (points, scores, records); the command that runs the
 //! episodes is [`crate::commands::tune`].
@@ -40,8 +51,39 @@ pub fn latin_hypercube(n: usize, d: usize, seed: u64) -> Vec<Vec<f64>> {
     points
 }
 
-/// The K trials of a search over `space`: trial 0 is `defaults` (one value per dimension),
-/// then `k − 1` Latin-hypercube points mapped into the ranges.
+/// The share of each parameter's range (in its own scale) that stage 2 searches.
+pub const REFINE_SHARE: f64 = 0.5;
+
+/// The sizes of the two stages of a search of `k` trials: ⌈k/2⌉ and the rest.
+pub fn stages(k: usize) -> (usize, usize) {
+    let first = k.div_ceil(2);
+    (first, k - first)
+}
+
+/// The hypercube seed of `algorithm` in a search seeded `search_seed`.
+pub fn seed_for(search_seed: u64, algorithm: citymap::scenario::Algorithm) -> u64 {
+    let name = algorithm
+        .name()
+        .bytes()
+        .fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3));
+    search_seed ^ name
+}
+
+/// Stage 2's `k` points: a Latin hypercube over the box that is [`REFINE_SHARE`] of every
+/// dimension's unit interval (its range in its own scale), centred on `best` and shifted to
+/// lie inside `[0, 1)`.
+pub fn refined(space: &[Dim], best: &[f64], k: usize, seed: u64) -> Vec<Vec<f64>> {
+    let half = REFINE_SHARE / 2.0;
+    let lows: Vec<f64> =
+        space.iter().zip(best).map(|(d, v)| (d.unit_of(*v) - half).clamp(0.0, 1.0 - REFINE_SHARE)).collect();
+    latin_hypercube(k, space.len(), seed.wrapping_add(1))
+        .into_iter()
+        .map(|u| space.iter().zip(&u).zip(&lows).map(|((d, u), lo)| d.value(lo + u * REFINE_SHARE)).collect())
+        .collect()
+}
+
+/// Stage 1's trials of a search over `space`: trial 0 is `defaults` (one value per
+/// dimension), then `k − 1` Latin-hypercube points mapped into the ranges.
 pub fn trials(space: &[Dim], defaults: &[f64], k: usize, seed: u64) -> Vec<Vec<f64>> {
     let mut out = Vec::with_capacity(k);
     if k == 0 {
@@ -160,6 +202,34 @@ mod tests {
         assert_eq!(best(&[0.5, 0.7, 0.7, 0.6]), Some(1));
         assert_eq!(best(&[f64::NAN, 0.2, f64::NAN]), Some(1));
         assert_eq!(best(&[f64::NAN]), None);
+    }
+
+    #[test]
+    fn two_algorithms_that_share_parameters_never_share_their_points() {
+        let (hungarian, astar) = (space_of(Algorithm::Hungarian), space_of(Algorithm::Astar));
+        assert_eq!(hungarian, astar, "both search [planner] only");
+        let defaults: Vec<f64> = hungarian.iter().map(|d| d.lo).collect();
+        let a = trials(&hungarian, &defaults, 8, seed_for(1, Algorithm::Hungarian));
+        let b = trials(&astar, &defaults, 8, seed_for(1, Algorithm::Astar));
+        assert_eq!(a[0], b[0], "trial 0 is the defaults for both");
+        assert!(a[1..].iter().all(|p| !b.contains(p)), "{a:?}\n{b:?}");
+    }
+
+    #[test]
+    fn the_second_stage_searches_half_of_every_range_around_the_first_stages_best() {
+        let space = space_of(Algorithm::Aco);
+        let best: Vec<f64> = space.iter().map(|d| d.value(0.9)).collect();
+        let sut = refined(&space, &best, 8, 3);
+        assert_eq!(sut.len(), 8);
+        for (j, d) in space.iter().enumerate() {
+            let units: Vec<f64> = sut.iter().map(|p| d.unit_of(p[j])).collect();
+            let (lo, hi) = units.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), u| (a.min(*u), b.max(*u)));
+            assert!(lo >= 0.5 - 0.02 && hi <= 1.0, "{}: {lo} … {hi} (the box is shifted inside the range)", d.key);
+            assert!(sut.iter().all(|p| d.contains(p[j])), "{}", d.key);
+        }
+        assert_eq!(stages(16), (8, 8));
+        assert_eq!(stages(1), (1, 0));
+        assert_eq!(stages(7), (4, 3));
     }
 
     #[test]

@@ -51,8 +51,11 @@ impl Search {
         let trial = &self.trials[b];
         let default = self.trials.first().map_or(f64::NAN, |t| t.objective);
         let mut s = format!("# coordfield tune: the tuned parameters of {}.\n", self.algorithm.name());
+        let (k1, k2) = super::stages(self.trials.len());
         s.push_str(&format!(
-            "# Search: Latin hypercube over {} {}declared parameters, K = {} trials (trial 0 = the defaults), search seed {}.\n",
+            "# Search: Latin hypercubes over {} {}declared parameters, K = {} trials: {k1} over the whole ranges \
+             (trial 0 = the defaults), then {k2} in a box of half of each range around the best of those; search \
+             seed {} (mixed with the algorithm's name).\n",
             self.space.len(),
             if self.subset { "of the " } else { "" },
             self.trials.len(),
@@ -142,7 +145,8 @@ impl Search {
             .collect();
         json!({
             "algorithm": self.algorithm.name(),
-            "method": "latin-hypercube",
+            "method": "latin-hypercube, two stages: the whole ranges, then half of each range around the first stage's best",
+            "stages": super::stages(self.trials.len()),
             "search_seed": self.search_seed,
             "seeds": self.seeds,
             "scenario": self.scenario,

@@ -59,6 +59,17 @@ impl Dim {
         round_significant(v, DIGITS).clamp(self.lo, self.hi)
     }
 
+    /// The unit coordinate of value `v` (the inverse of [`Self::value`], clamped to
+    /// `[0, 1]`; an integer's coordinate is the middle of its share).
+    pub fn unit_of(&self, v: f64) -> f64 {
+        let u = match self.scale {
+            Scale::Linear => (v - self.lo) / (self.hi - self.lo),
+            Scale::Log => (v / self.lo).ln() / (self.hi / self.lo).ln(),
+            Scale::Integer => (v - self.lo + 0.5) / (self.hi - self.lo + 1.0),
+        };
+        if u.is_finite() { u.clamp(0.0, 1.0) } else { 0.0 }
+    }
+
     /// Is `v` within the range?
     pub fn contains(&self, v: f64) -> bool {
         (self.lo..=self.hi).contains(&v) && (self.scale != Scale::Integer || v.fract() == 0.0)

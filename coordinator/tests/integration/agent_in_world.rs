@@ -9,10 +9,11 @@ use citymap::geom::{Vec2, finite, v2};
 use citymap::rng::Rng;
 use citymap::scenario::{RadioParams, Scenario, Target, TaskSpec, TaskType};
 use ipc_types::{
-    AgentState, MAX_TASKS, NONE_ID, PROTOCOL_VERSION, TickMsg, UavPose, state_flags, task_kind, uav_status,
+    AgentSlice, AgentState, MAX_REPORTS, NONE_ID, PROTOCOL_VERSION, TickMsg, UavPose, state_flags, task_kind,
+    uav_status,
 };
 use test_support::{quiet_scenario, short_scenario};
-use uav_agent::decide::{Agent, Decision, Observation, select_neighbours};
+use uav_agent::decide::{Agent, Decision, Observation, heard_states};
 use uav_agent::execute::{Limits, predict, safe_setpoint};
 use uav_agent::field;
 use world::sim::{self, Env, WorldState};
@@ -47,35 +48,61 @@ impl Harness {
         before as u32
     }
 
-    /// One tick: every agent decides, then the world steps on their commands. `each` sees
-    /// every agent's observation and decision.
+    /// One tick: every agent decides from its own slice (the radio's deliveries of the
+    /// previous tick's states; the scenarios here have no radio latency), their states go up
+    /// to the ground station, then the world steps on their commands. `each` sees every
+    /// agent's observation and decision.
     fn tick(&mut self, mut each: impl FnMut(usize, &Observation<'_>, &Decision)) -> Vec<Decision> {
         sim::fill_tick(&self.state, &self.env, false, &mut self.msg);
         let msg = &*self.msg;
-        let tasks = &msg.tasks[..(msg.n_tasks as usize).min(MAX_TASKS)];
         let sc = &self.env.scenario;
+        assert_eq!(sc.radio.latency_ticks, 0, "the harness keeps one tick of states");
         let mut decisions = Vec::with_capacity(self.agents.len());
         for (i, agent) in self.agents.iter_mut().enumerate() {
-            let me = msg.uavs[i];
-            let neighbours = select_neighbours(self.prev.iter(), &me, msg.tick, &sc.radio, sc.seed);
-            let obs = Observation {
-                tick: msg.tick,
-                sim_time: msg.sim_time,
-                dt: msg.dt,
-                me,
-                tasks,
-                sightings: msg.sightings_of(me.id),
-                neighbours: &neighbours,
-                assignment: None,
-            };
+            let slice = slice_of(&self.state, &self.env, i);
+            let neighbours = delivered(&slice, &self.prev, msg.tick, &sc.radio);
+            let obs = observation(msg, &slice, &neighbours);
             let d = agent.decide(&obs);
             each(i, &obs, &d);
             decisions.push(d);
         }
         self.prev = decisions.iter().map(|d| d.state).collect();
+        let up: Vec<(u32, Vec<u32>)> = self
+            .prev
+            .iter()
+            .filter(|s| s.flags & state_flags::ACTIVE != 0)
+            .map(|s| (s.id, s.reports[..(s.n_reports as usize).min(MAX_REPORTS)].to_vec()))
+            .collect();
+        sim::send_uplink(&mut self.state, &self.env, up.iter().map(|(id, r)| (*id, r.as_slice())));
         let cmds: Vec<Option<Vec2>> = decisions.iter().map(|d| Some(v2(d.command.vel[0], d.command.vel[1]))).collect();
         sim::step(&mut self.state, &self.env, &cmds);
         decisions
+    }
+}
+
+/// UAV `i`'s own slice of the current tick of `state`.
+fn slice_of(state: &WorldState, env: &Env, i: usize) -> AgentSlice {
+    let mut slice = AgentSlice::unwritten(i as u32);
+    assert!(sim::fill_slice(state, env, i as u32, &[], &mut slice));
+    slice
+}
+
+/// The states of `prev` (every agent's, by id) that the radio delivered in `slice`.
+fn delivered(slice: &AgentSlice, prev: &[AgentState], tick: u64, radio: &RadioParams) -> Vec<AgentState> {
+    heard_states(slice.heard().iter().filter_map(|h| prev.get(h.id as usize)), slice.me.id, tick, radio)
+}
+
+/// What an agent observes at tick `msg` from its `slice` and the `neighbours` delivered.
+fn observation<'a>(msg: &'a TickMsg, slice: &'a AgentSlice, neighbours: &'a [AgentState]) -> Observation<'a> {
+    Observation {
+        tick: msg.tick,
+        sim_time: msg.sim_time,
+        dt: msg.dt,
+        me: slice.me,
+        tasks: msg.live_tasks(),
+        sightings: slice.sightings(),
+        neighbours,
+        assignment: None,
     }
 }
 
@@ -324,6 +351,7 @@ fn a_lost_or_non_finite_uav_gets_a_zero_command_and_an_inactive_state() {
         radius: 30.0,
         sigma: 150.0,
         urgency: 0.5,
+        service_s: 30.0,
         ..ipc_types::TaskWire::EMPTY
     };
     let pose = |status: u8, pos: [f64; 2], vel: [f64; 2]| UavPose {
@@ -387,10 +415,6 @@ fn neighbour(id: u32, tick: u64, pos: [f64; 2]) -> AgentState {
     }
 }
 
-fn me_at(id: u32, pos: [f64; 2]) -> UavPose {
-    UavPose { id, kind: 0, status: uav_status::ALIVE, board: 0, flags: 0, _pad: 0, pos, vel: [0.0; 2], charge: 1.0 }
-}
-
 /// The default radio with range 400 m and packet loss `loss`.
 fn radio(loss: f64) -> RadioParams {
     RadioParams { comm_radius_m: 400.0, packet_loss: loss, ..RadioParams::default() }
@@ -401,8 +425,8 @@ fn ids(states: &[AgentState]) -> Vec<u32> {
 }
 
 #[test]
-fn select_neighbours_keeps_only_the_previous_ticks_active_states_of_others_within_the_radius() {
-    let me = me_at(0, [500.0, 500.0]);
+fn an_agent_takes_the_delivered_states_of_the_heard_tick_that_are_active_and_not_its_own_whatever_their_position() {
+    let me = 0;
     let tick = 10;
     let mut wrong_version = neighbour(6, 9, [510.0, 500.0]);
     wrong_version.version = PROTOCOL_VERSION + 1;
@@ -414,48 +438,60 @@ fn select_neighbours_keeps_only_the_previous_ticks_active_states_of_others_withi
         neighbour(4, 10, [500.0, 520.0]),       // this tick's: not yet heard
         neighbour(9, u64::MAX, [500.0, 530.0]), // from the far future (no overflow)
         neighbour(0, 9, [500.0, 500.0]),        // itself
-        neighbour(5, 9, [500.0, 900.5]),        // 400.5 m away
+        neighbour(5, 9, [500.0, 9000.5]),       // says it is 8.5 km away: the radio delivered it, kept
         wrong_version,
         inactive,
         neighbour(8, 9, [f64::NAN, 500.0]), // nowhere
-        neighbour(1, 9, [500.0, 100.5]),    // 399.5 m away: kept
+        neighbour(1, 9, [500.0, 100.5]),    // kept
         neighbour(3, 9, [610.0, 500.0]),    // a duplicate of 3
     ];
-    let sut = select_neighbours(candidates.iter(), &me, tick, &radio(0.0), 1);
-    assert_eq!(ids(&sut), vec![1, 3]);
+    let sut = heard_states(candidates.iter(), me, tick, &radio(0.0));
+    assert_eq!(ids(&sut), vec![1, 3, 5], "range is the radio's judgement, from true positions, not the agent's");
     // Nothing is heard at tick 0.
-    assert!(select_neighbours(candidates.iter(), &me, 0, &radio(0.0), 1).is_empty());
+    assert!(heard_states(candidates.iter(), me, 0, &radio(0.0)).is_empty());
 }
 
+// ---- the information rule -----------------------------------------------------------------
+
 #[test]
-fn select_neighbours_under_packet_loss_is_deterministic_and_drops_about_the_loss_share() {
-    let me = me_at(0, [500.0, 500.0]);
-    let tick = 42;
-    let around = |tick: u64| -> Vec<AgentState> {
-        (1..=300u32)
-            .map(|i| {
-                let a = f64::from(i) * 0.7;
-                neighbour(i, tick - 1, [500.0 + 300.0 * a.cos(), 500.0 + 300.0 * a.sin()])
-            })
-            .collect()
-    };
-    let candidates = around(tick);
-    let sut = select_neighbours(candidates.iter(), &me, tick, &radio(0.3), 11);
-    let again = select_neighbours(candidates.iter(), &me, tick, &radio(0.3), 11);
-    let reversed = select_neighbours(candidates.iter().rev(), &me, tick, &radio(0.3), 11);
-    assert_eq!(ids(&sut), ids(&again));
-    assert_eq!(ids(&sut), ids(&reversed));
-    assert!(sut.windows(2).all(|w| w[0].id < w[1].id));
-    assert!((165..=255).contains(&sut.len()), "kept {} of 300 at 30% loss", sut.len());
-    // Another seed or another tick loses other packets.
-    let other_seed = select_neighbours(candidates.iter(), &me, tick, &radio(0.3), 12);
-    assert_ne!(ids(&sut), ids(&other_seed));
-    let next = around(tick + 1);
-    let other_tick = select_neighbours(next.iter(), &me, tick + 1, &radio(0.3), 11);
-    assert_ne!(ids(&sut), ids(&other_tick));
-    // The extremes.
-    assert_eq!(select_neighbours(candidates.iter(), &me, tick, &radio(0.0), 11).len(), 300);
-    assert!(select_neighbours(candidates.iter(), &me, tick, &radio(1.0), 11).is_empty());
+fn scrambling_everything_the_world_holds_about_the_other_uavs_leaves_an_agents_decisions_identical() {
+    let mut h = Harness::new(short_scenario());
+    let n = h.agents.len();
+    let mut twins: Vec<Agent> =
+        (0..n as u32).map(|i| Agent::new(i, &h.env.scenario, Arc::clone(&h.env.city)).expect("fleet entry")).collect();
+    let mut rng = Rng::new(77);
+    let mut checked = 0usize;
+    for _ in 0..300 {
+        let me = (h.state.tick as usize) % n;
+        // What agent `me` would be told by a world whose every other UAV is somewhere else,
+        // at another speed, charge and status. The radio's deliveries were decided when the
+        // states were sent, from where the UAVs truly were: they are the radio's, not the
+        // UAVs', and stay.
+        let mut scrambled = h.state.clone();
+        for u in scrambled.uavs.iter_mut().filter(|u| u.id as usize != me) {
+            u.pos = v2(rng.range(0.0, 1000.0), rng.range(0.0, 1000.0));
+            u.vel = v2(rng.range(-12.0, 12.0), rng.range(-12.0, 12.0));
+            u.charge_j = rng.range(0.0, 1.0) * u.battery_j;
+            u.status = [uav_status::ALIVE, uav_status::HOLDING, uav_status::LOST][rng.below(3)];
+            u.returning = rng.chance(0.5);
+        }
+        let mut msg = Box::new(TickMsg::EMPTY);
+        sim::fill_tick(&scrambled, &h.env, false, &mut msg);
+        let slice = slice_of(&scrambled, &h.env, me);
+        let neighbours = delivered(&slice, &h.prev, msg.tick, &h.env.scenario.radio);
+        let seen_by_twin = observation(&msg, &slice, &neighbours);
+        let sut = twins[me].decide(&seen_by_twin);
+        // Every other twin follows its own agent, so that each twin has the same memory.
+        h.tick(|i, obs, d| {
+            if i == me {
+                assert_eq!(sut, *d, "tick {}: UAV {i} decided otherwise in the scrambled world", obs.tick);
+                checked += 1;
+            } else {
+                assert_eq!(twins[i].decide(obs), *d);
+            }
+        });
+    }
+    assert_eq!(checked, 300);
 }
 
 // ---- purity -----------------------------------------------------------------------------

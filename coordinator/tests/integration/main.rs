@@ -18,6 +18,7 @@ mod e2e;
 mod figures;
 mod hostile;
 mod hosts;
+mod information;
 mod inproc;
 mod latency;
 mod leftovers;

@@ -9,7 +9,7 @@ use citymap::geom::{Vec2, v2};
 use citymap::scenario::Scenario;
 use ipc_types::{AgentState, NONE_ID, TaskWire, UavPose, command_flags, uav_kind, uav_status};
 use uav_agent::beliefs::cells_within;
-use uav_agent::decide::{Agent, Observation, select_neighbours};
+use uav_agent::decide::{Agent, Observation, heard_states};
 
 use super::patrol_area;
 
@@ -58,8 +58,9 @@ fn observe<'a>(
 }
 
 /// `ticks` ticks of the agents `ids` held at `at` (they hear each other through the radio of
-/// `sc`: every state ever written is on offer, the radio picks the tick), over the one task
-/// `task`.
+/// `sc`: every state ever written is on offer; as the world's radio stage does, range is
+/// judged from where the senders truly are, and the agent picks the heard tick), over the one
+/// task `task`.
 fn hold_and_gossip(sc: &Scenario, ids: &[u32], at: &[Vec2], task: TaskWire, ticks: u64) -> Vec<Agent> {
     let city = Arc::new(City::generate(&sc.city, sc.seed));
     let mut agents: Vec<Agent> = ids.iter().map(|&i| Agent::new(i, sc, Arc::clone(&city)).expect("agent")).collect();
@@ -69,7 +70,11 @@ fn hold_and_gossip(sc: &Scenario, ids: &[u32], at: &[Vec2], task: TaskWire, tick
         let mut next = Vec::new();
         for (k, agent) in agents.iter_mut().enumerate() {
             let me = pose(ids[k], kinds[k], at[k], Vec2::zeros());
-            let heard = select_neighbours(written.iter(), &me, tick, &sc.radio, sc.seed);
+            let in_range = |s: &&AgentState| {
+                let j = ids.iter().position(|&i| i == s.id).expect("a known sender");
+                (at[j] - at[k]).norm() <= sc.radio.comm_radius_m
+            };
+            let heard = heard_states(written.iter().filter(in_range), me.id, tick, &sc.radio);
             let tasks = [task];
             next.push(agent.decide(&observe(sc, tick, me, &tasks, &heard)).state);
         }

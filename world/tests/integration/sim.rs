@@ -19,7 +19,7 @@ fn short_scenario(seed: u64) -> Scenario {
 /// The shared quiet scenario (only the tasks a test releases), tuned for the task
 /// lifecycle and staleness tests: a wider inspection radius, a slower hover, a 90 % patrol
 /// sweep, and short hold and lost times.
-fn quiet_scenario(n_uavs: usize) -> Scenario {
+pub(crate) fn quiet_scenario(n_uavs: usize) -> Scenario {
     let mut sc = test_support::quiet_scenario(n_uavs);
     sc.tasks.inspection_radius = 30.0;
     sc.tasks.hover_speed = 5.0;
@@ -30,7 +30,7 @@ fn quiet_scenario(n_uavs: usize) -> Scenario {
 }
 
 /// A fresh episode of `sc` with the scenario's own instructions queued.
-fn start(sc: Scenario) -> (Env, WorldState) {
+pub(crate) fn start(sc: Scenario) -> (Env, WorldState) {
     let env = Env::new(sc);
     let mut state = sim::init(&env);
     sim::queue_specs(&mut state, sim::scenario_specs(&env.scenario));
@@ -62,12 +62,12 @@ fn hover_all(state: &WorldState) -> Vec<Option<Vec2>> {
 }
 
 /// One tick in which every agent commands a hover.
-fn step_hovering(state: &mut WorldState, env: &Env) {
+pub(crate) fn step_hovering(state: &mut WorldState, env: &Env) {
     let cmds = hover_all(state);
     sim::step(state, env, &cmds);
 }
 
-fn spec(kind: TaskType, target: Target, at: Vec2, radius: f64, deadline_s: f64, service_s: f64) -> TaskSpec {
+pub(crate) fn spec(kind: TaskType, target: Target, at: Vec2, radius: f64, deadline_s: f64, service_s: f64) -> TaskSpec {
     TaskSpec {
         kind,
         target,
@@ -82,7 +82,7 @@ fn spec(kind: TaskType, target: Target, at: Vec2, radius: f64, deadline_s: f64, 
 }
 
 /// Release `spec` now; the new task's index.
-fn release(state: &mut WorldState, env: &Env, spec: &TaskSpec) -> usize {
+pub(crate) fn release(state: &mut WorldState, env: &Env, spec: &TaskSpec) -> usize {
     let before = state.tasks.len();
     sim::release_spec(state, env, spec, Origin::Instruction(0));
     assert_eq!(state.tasks.len(), before + 1, "the spec was not released");
@@ -90,7 +90,7 @@ fn release(state: &mut WorldState, env: &Env, spec: &TaskSpec) -> usize {
 }
 
 /// The intersection farthest from every UAV.
-fn loneliest_intersection(state: &WorldState, city: &City) -> Vec2 {
+pub(crate) fn loneliest_intersection(state: &WorldState, city: &City) -> Vec2 {
     city.intersections
         .iter()
         .map(|x| x.pos)
@@ -103,7 +103,7 @@ fn loneliest_intersection(state: &WorldState, city: &City) -> Vec2 {
 }
 
 /// Put UAV `id` at rest at `p`.
-fn place(state: &mut WorldState, id: usize, p: Vec2) {
+pub(crate) fn place(state: &mut WorldState, id: usize, p: Vec2) {
     state.uavs[id].pos = p;
     state.uavs[id].vel = Vec2::zeros();
     state.uavs[id].last_cmd = Vec2::zeros();
@@ -611,71 +611,8 @@ fn a_command_list_shorter_than_the_fleet_counts_the_rest_as_missing() {
     assert_eq!(summary.uavs_lost, 0);
 }
 
-// ---- the information rule -----------------------------------------------------------------
-
-#[test]
-fn the_task_broadcast_carries_no_service_state_two_worlds_that_differ_only_in_service_publish_the_same_tick() {
-    let (env, mut state) = start(quiet_scenario(4));
-    let far = loneliest_intersection(&state, &env.city);
-    let patrol = release(&mut state, &env, &spec(TaskType::Patrol, Target::Area, far, 200.0, 300.0, 0.0));
-    let inspect = release(&mut state, &env, &spec(TaskType::Inspection, Target::Point, far, 30.0, 300.0, 30.0));
-    for _ in 0..50 {
-        step_hovering(&mut state, &env);
-    }
-    let mut served = state.clone();
-    // The same world, except that far away somebody swept half the area, inspected for
-    // 20 s, and served everything from the start.
-    for (i, t) in served.tasks.iter_mut().enumerate() {
-        if let Some(g) = t.patrol.as_mut() {
-            g.swept = g.cells & 0x5555_5555_5555_5555;
-        }
-        if i == inspect {
-            t.service_done = 20.0;
-        }
-        t.unserved_s = 0.0;
-        t.covered = true;
-        t.covered_s = 5.0;
-        t.first_service_t = Some(1.0);
-        t.urgency = t.compute_urgency(&env.scenario.tasks);
-    }
-    assert_ne!(served.tasks[patrol].progress(), state.tasks[patrol].progress());
-    let mut sut = Box::new(ipc_types::TickMsg::EMPTY);
-    let mut other = Box::new(ipc_types::TickMsg::EMPTY);
-    sim::fill_tick(&state, &env, false, &mut sut);
-    sim::fill_tick(&served, &env, false, &mut other);
-    assert_eq!(sut.n_tasks, 2);
-    assert_eq!(sut.tasks[..2], other.tasks[..2], "the broadcast tells service apart");
-    assert_eq!(sut.uavs[..4], other.uavs[..4]);
-    assert_eq!(sut.sightings[..], other.sightings[..]);
-}
-
-#[test]
-fn a_tracking_targets_position_is_broadcast_only_every_report_period_and_a_uav_that_sees_it_has_it_every_tick() {
-    let mut sc = quiet_scenario(4);
-    sc.tasks.target_report_s = 5.0;
-    let (env, mut state) = start(sc);
-    let vehicle = state.traffic.vehicles.first().map(|v| v.pos).expect("a vehicle");
-    let track = release(&mut state, &env, &spec(TaskType::Tracking, Target::Vehicle, vehicle, 50.0, 300.0, 60.0));
-    let tracker = state.uavs.iter().position(|u| u.kind == citymap::scenario::UavType::Tracking).expect("a tracker");
-    let mut msg = Box::new(ipc_types::TickMsg::EMPTY);
-    let mut reports = std::collections::BTreeSet::new();
-    for _ in 0..200 {
-        // The tracker sits on the target every tick.
-        let p = state.tasks[track].pos;
-        place(&mut state, tracker, p);
-        sim::fill_tick(&state, &env, false, &mut msg);
-        let wire = msg.tasks[..msg.n_tasks as usize].iter().find(|t| t.id == track as u32).expect("live");
-        reports.insert(wire.reported_at.to_bits());
-        let seen = msg.sightings_of(tracker as u32);
-        assert_eq!(seen.len(), 1, "at t = {}", state.t);
-        assert_eq!(seen[0].pos, [p.x, p.y], "the tracker sees where the target is now");
-        step_hovering(&mut state, &env);
-    }
-    // Ticks at t = 0 … 19.9 s: the release's report, then those of 5, 10 and 15 s.
-    assert_eq!(reports.len(), 4, "{} distinct report times", reports.len());
-    let others: Vec<u32> = (0..4).filter(|&i| i != tracker as u32).collect();
-    assert!(others.iter().all(|&i| msg.sightings_of(i).iter().all(|s| s.task != track as u32)));
-}
+// The information rule (what the tick, the slices and the station carry) is tested in
+// `information.rs`.
 
 // ---- batteries ----------------------------------------------------------------------------
 

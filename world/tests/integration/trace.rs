@@ -4,7 +4,7 @@
 use citymap::geom::v2;
 use citymap::scenario::{Scenario, Target, TaskSpec, TaskType};
 use world::sim::{self, Env, Pending};
-use world::trace::{FORMAT_VERSION, MAGIC, Recorder, TaskEvent, Trace, TraceError};
+use world::trace::{FORMAT_VERSION, MAGIC, OLDEST_FORMAT_VERSION, Recorder, TaskEvent, Trace, TraceError};
 
 /// An inspection task at `(x, y)` released at `at` s with a deadline of `deadline` s.
 fn inspection(at: f64, x: f64, y: f64, deadline: f64) -> Pending {
@@ -126,7 +126,17 @@ fn an_unknown_format_version_is_rejected_naming_both_versions() {
     assert!(matches!(err, TraceError::UnsupportedVersion { found } if found == FORMAT_VERSION + 1), "{err}");
     let text = err.to_string();
     assert!(text.contains(&format!("version {}", FORMAT_VERSION + 1)), "{text}");
-    assert!(text.contains(&format!("reads version {FORMAT_VERSION}")), "{text}");
+    assert!(text.contains(&format!("reads versions {OLDEST_FORMAT_VERSION} to {FORMAT_VERSION}")), "{text}");
+    bytes[8..10].copy_from_slice(&(OLDEST_FORMAT_VERSION - 1).to_le_bytes());
+    assert!(matches!(Trace::decode(&bytes), Err(TraceError::UnsupportedVersion { .. })), "a version before the oldest");
+}
+
+#[test]
+fn a_trace_of_the_previous_format_version_still_reads() {
+    let sut = recorded();
+    let mut bytes = sut.encode().expect("encode");
+    bytes[8..10].copy_from_slice(&OLDEST_FORMAT_VERSION.to_le_bytes());
+    assert_eq!(Trace::decode(&bytes).expect("version 1 has no Withdrawn events, else the same"), sut);
 }
 
 #[test]
