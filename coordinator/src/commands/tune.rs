@@ -198,7 +198,12 @@ pub fn run(args: TuneArgs) -> Result<()> {
         base.duration_s,
         out.display()
     ));
-    let mut trials_of = run_stage(&plans, seeds, jobs, &out, "tune (stage 1)", !args.output.json)?;
+    let progress = Progress::new((k * seeds.len() * plans.len()) as u64, "tune", !args.output.json);
+    let first = run_stage(&plans, 0, seeds, jobs, &out, &progress)?;
+    let mut trials_of = match first.trials(&plans) {
+        Some(t) => t,
+        None => return Err(keep_finished(&out, &[first])?),
+    };
     // Stage 2: around each algorithm's best of stage 1.
     let refine = plans
         .iter()
@@ -210,11 +215,17 @@ pub fn run(args: TuneArgs) -> Result<()> {
         })
         .collect::<Result<Vec<_>>>()?;
     if k2 > 0 {
-        let more = run_stage(&refine, seeds, jobs, &out, "tune (stage 2)", !args.output.json)?;
-        for (all, extra) in trials_of.iter_mut().zip(more) {
-            all.extend(extra);
+        let second = run_stage(&refine, k1, seeds, jobs, &out, &progress)?;
+        match second.trials(&refine) {
+            Some(more) => {
+                for (all, extra) in trials_of.iter_mut().zip(more) {
+                    all.extend(extra);
+                }
+            }
+            None => return Err(keep_finished(&out, &[first, second])?),
         }
     }
+    progress.finish();
     let command = command_line();
     let mut summary = serde_json::Map::new();
     for (p, trials) in plans.into_iter().zip(trials_of) {
@@ -283,24 +294,63 @@ fn plan_of(algorithm: Algorithm, args: &TuneArgs, base: &Scenario, k: usize) -> 
     Ok(Plan { algorithm, space, values, scenarios })
 }
 
-/// Run every trial of `plans` on every seed in one queue (the bench's): per plan, its trials
-/// with their episodes and objectives. An interruption keeps what finished in
-/// `episodes.csv`.
+/// One stage of a search as it ran: one variant per (algorithm, trial), one job per (seed,
+/// variant), and what the queue brought back.
+struct Stage {
+    variants: Vec<Variant>,
+    queue: Vec<Job>,
+    outcomes: Vec<Option<crate::episode::Outcome>>,
+    interrupted: bool,
+}
+
+impl Stage {
+    /// Per plan, its trials with their episodes and objectives (`None` when interrupted).
+    fn trials(&self, plans: &[Plan]) -> Option<Vec<Vec<Trial>>> {
+        if self.interrupted || self.outcomes.iter().any(Option::is_none) {
+            return None;
+        }
+        let mut first = 0;
+        let mut all = Vec::with_capacity(plans.len());
+        for p in plans {
+            let trials: Vec<Trial> = (0..p.values.len())
+                .map(|t| {
+                    let episodes: Vec<(u64, f64, f64)> = self
+                        .queue
+                        .iter()
+                        .zip(&self.outcomes)
+                        .filter(|(j, _)| j.variant == first + t)
+                        .filter_map(|(j, o)| {
+                            let m = Metrics::of(o.as_ref()?);
+                            Some((j.seed, m.completion_rate, m.coverage_efficiency))
+                        })
+                        .collect();
+                    let scores: Vec<(f64, f64)> = episodes.iter().map(|(_, cr, ce)| (*cr, *ce)).collect();
+                    Trial { values: p.values[t].clone(), episodes, objective: objective(&scores) }
+                })
+                .collect();
+            first += p.values.len();
+            all.push(trials);
+        }
+        Some(all)
+    }
+}
+
+/// Run every trial of `plans` (numbered from `first_trial`) on every seed in one queue (the
+/// bench's), counting on `progress`.
 fn run_stage(
     plans: &[Plan],
+    first_trial: usize,
     seeds: &[u64],
     jobs: usize,
     out: &std::path::Path,
-    label: &str,
-    bar: bool,
-) -> Result<Vec<Vec<Trial>>> {
-    // One variant per (algorithm, trial), one job per (seed, variant).
+    progress: &Progress,
+) -> Result<Stage> {
     let mut variants = Vec::new();
     let mut bases = Vec::new();
     for p in plans {
         for (t, sc) in p.scenarios.iter().enumerate() {
             let mut v = Variant::from_name(p.algorithm.name()).ok_or_else(|| bad("no such algorithm"))?;
-            v.name = format!("{} trial {t}", p.algorithm.name());
+            v.name = format!("{} trial {}", p.algorithm.name(), first_trial + t);
             variants.push(v);
             bases.push(sc.clone());
         }
@@ -311,42 +361,31 @@ fn run_stage(
         .flat_map(|(round, &seed)| (0..variants.len()).map(move |variant| Job { variant, round, seed }))
         .collect();
     let jobs = jobs.min(queue.len()).max(1);
-    let progress = Progress::new(queue.len() as u64, label, bar);
-    let ran = run_queue(&bases, &variants, &queue, jobs, crate::args::Mode::Inproc, out, &progress);
-    progress.finish();
-    let ran = ran?;
-    if ran.interrupted {
-        // Keep what finished, as the bench does: one row per episode.
-        let (done, outcomes) = ran.finished(&queue);
-        let (_, rows) = crate::bench::report::collect(&variants, &done, &outcomes);
-        let path = out.join("episodes.csv");
-        write_file(&path, rows)?;
-        let kept = format!("{} of {} episodes finished, kept in {}", done.len(), queue.len(), path.display());
-        return Err(anyhow::Error::new(Interrupted).context(kept));
+    let ran = run_queue(&bases, &variants, &queue, jobs, crate::args::Mode::Inproc, out, progress)?;
+    Ok(Stage { variants, queue, outcomes: ran.outcomes, interrupted: ran.interrupted })
+}
+
+/// After a Ctrl-C: the episodes that finished, in every stage that ran, kept in
+/// `episodes.csv` (one row per episode, as the bench does); the error to return.
+fn keep_finished(out: &std::path::Path, stages: &[Stage]) -> Result<anyhow::Error> {
+    let (mut variants, mut done, mut outcomes) = (Vec::new(), Vec::new(), Vec::new());
+    let mut total = 0;
+    for st in stages {
+        let offset = variants.len();
+        variants.extend(st.variants.iter().cloned());
+        total += st.queue.len();
+        for (j, o) in st.queue.iter().zip(&st.outcomes) {
+            if let Some(o) = o {
+                done.push(Job { variant: j.variant + offset, ..*j });
+                outcomes.push(o.clone());
+            }
+        }
     }
-    let outcomes = ran.complete()?;
-    let mut first = 0;
-    let mut all = Vec::with_capacity(plans.len());
-    for p in plans {
-        let trials: Vec<Trial> = (0..p.values.len())
-            .map(|t| {
-                let episodes: Vec<(u64, f64, f64)> = queue
-                    .iter()
-                    .zip(&outcomes)
-                    .filter(|(j, _)| j.variant == first + t)
-                    .map(|(j, o)| {
-                        let m = Metrics::of(o);
-                        (j.seed, m.completion_rate, m.coverage_efficiency)
-                    })
-                    .collect();
-                let scores: Vec<(f64, f64)> = episodes.iter().map(|(_, cr, ce)| (*cr, *ce)).collect();
-                Trial { values: p.values[t].clone(), episodes, objective: objective(&scores) }
-            })
-            .collect();
-        first += p.values.len();
-        all.push(trials);
-    }
-    Ok(all)
+    let (_, rows) = crate::bench::report::collect(&variants, &done, &outcomes);
+    let path = out.join("episodes.csv");
+    write_file(&path, rows)?;
+    let kept = format!("{} of {} episodes finished, kept in {}", done.len(), total, path.display());
+    Ok(anyhow::Error::new(Interrupted).context(kept))
 }
 
 /// The command line as it was typed (program name `coordfield`), quoted where needed.
