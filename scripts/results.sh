@@ -4,11 +4,13 @@
 # machine: `sh scripts/results.sh` (about an hour on 2 cores). Steps can be run alone:
 # `sh scripts/results.sh tune|results|ablation|scaling|radio`.
 #
-# Tuning uses seeds 1-8 of the default scenario only; every page reports seeds 101-150
-# (fewer rounds where the page says so), disjoint from them, and scenarios nobody tuned on.
+# Tuning uses seeds 1-8 of the default scenario only (K = 16 trials each, two stages);
+# every page reports seeds 101-150 (fewer rounds where the page says so), disjoint from them,
+# and scenarios nobody tuned on. Development comparisons use seeds 1001 and up (DESIGN.md §6).
+# Each page prints the command that made it, as typed, every flag included.
 set -eu
 B=target/release/coordfield
-K=${K:-8}
+K=${K:-16}
 cargo build --release -p coordinator
 step() { what=$1; shift; echo "== $what: $*" >&2; start=$(date +%s); "$@"; echo "== $what took $(( $(date +%s) - start )) s" >&2; }
 only=${1:-}

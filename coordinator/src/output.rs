@@ -268,6 +268,22 @@ pub fn verbose_requested(args: impl IntoIterator<Item = std::ffi::OsString>) -> 
     args.into_iter().skip(1).take_while(|a| a != "--").any(|a| a == "-v" || a == "--verbose")
 }
 
+/// The command line as it was typed (program name `coordfield`), quoted where needed: what a
+/// page or a record prints as the command that regenerates it.
+pub fn command_line() -> String {
+    let quote = |a: String| {
+        if !a.is_empty() && a.chars().all(|c| c.is_ascii_alphanumeric() || "-_./,=:".contains(c)) {
+            a
+        } else {
+            format!("'{}'", a.replace('\'', r"'\''"))
+        }
+    };
+    std::iter::once("coordfield".to_owned())
+        .chain(std::env::args_os().skip(1).map(|a| quote(a.to_string_lossy().into_owned())))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
 #[cfg(test)]
 #[allow(clippy::unwrap_used)] // tests may panic on purpose
 mod tests {

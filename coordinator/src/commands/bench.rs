@@ -321,6 +321,7 @@ fn write_results(out: &Path, done: &Finished<'_>, markdown: Option<&Path>, outpu
             .params
             .clone()
             .map(|used| report::Ordered(variants.iter().map(|v| v.name.clone()).zip(used).collect())),
+        command: crate::output::command_line(),
     };
     write_file(&out.join("bench.json"), serde_json::to_string_pretty(&doc)? + "\n")?;
     write_file(&out.join("rounds.csv"), rounds_csv)?;
@@ -506,6 +507,7 @@ fn run_sweep(args: &BenchArgs) -> Result<()> {
         "duration_s": duration,
         "jobs": jobs,
         "wall_time_s": started.elapsed().as_secs_f64(),
+        "command": crate::output::command_line(),
         "cells": cells,
     });
     write_file(&out.join("sweep.json"), serde_json::to_string_pretty(&doc)? + "\n")?;

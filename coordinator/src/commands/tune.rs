@@ -226,7 +226,7 @@ pub fn run(args: TuneArgs) -> Result<()> {
         }
     }
     progress.finish();
-    let command = command_line();
+    let command = crate::output::command_line();
     let mut summary = serde_json::Map::new();
     for (p, trials) in plans.into_iter().zip(trials_of) {
         let search = Search {
@@ -386,21 +386,6 @@ fn keep_finished(out: &std::path::Path, stages: &[Stage]) -> Result<anyhow::Erro
     write_file(&path, rows)?;
     let kept = format!("{} of {} episodes finished, kept in {}", done.len(), total, path.display());
     Ok(anyhow::Error::new(Interrupted).context(kept))
-}
-
-/// The command line as it was typed (program name `coordfield`), quoted where needed.
-fn command_line() -> String {
-    let quote = |a: String| {
-        if !a.is_empty() && a.chars().all(|c| c.is_ascii_alphanumeric() || "-_./,=:".contains(c)) {
-            a
-        } else {
-            format!("'{}'", a.replace('\'', r"'\''"))
-        }
-    };
-    std::iter::once("coordfield".to_owned())
-        .chain(std::env::args_os().skip(1).map(|a| quote(a.to_string_lossy().into_owned())))
-        .collect::<Vec<_>>()
-        .join(" ")
 }
 
 /// The result for a reader: per algorithm the best trial, its objective and the defaults'.

@@ -455,7 +455,13 @@ fn an_agent_takes_the_delivered_states_of_the_heard_tick_that_are_active_and_not
 
 #[test]
 fn scrambling_everything_the_world_holds_about_the_other_uavs_leaves_an_agents_decisions_identical() {
-    let mut h = Harness::new(short_scenario());
+    // On batteries that start between 30 % and full, so that charges differ and matter.
+    let mut sc = short_scenario();
+    for f in &mut sc.fleet {
+        (f.battery_kj, f.drain_j_per_m, f.hover_w, f.start_charge_min) = (90.0, 5.0, 150.0, 0.3);
+    }
+    let mut h = Harness::new(sc);
+    assert!(h.state.uavs.iter().any(|u| (u.charge() - h.state.uavs[0].charge()).abs() > 0.05));
     let n = h.agents.len();
     let mut twins: Vec<Agent> =
         (0..n as u32).map(|i| Agent::new(i, &h.env.scenario, Arc::clone(&h.env.city)).expect("fleet entry")).collect();

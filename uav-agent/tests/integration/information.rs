@@ -214,3 +214,45 @@ fn a_single_uav_between_the_last_two_cells_of_an_area_finishes_both() {
     let swept = sut.beliefs().get(9).swept & cells;
     assert!(finished_at.is_some(), "after 60 s the UAV at {p:?} has swept {swept:#b} of {cells:#b}");
 }
+
+#[test]
+fn an_agent_drops_a_task_the_moment_it_believes_it_complete_and_reports_it_though_the_broadcast_still_lists_it() {
+    let sc = three_uavs();
+    let city = Arc::new(City::generate(&sc.city, sc.seed));
+    let mut sut = Agent::new(0, &sc, Arc::clone(&city)).expect("agent");
+    let at = v2(400.0, 50.0);
+    let inspection = TaskWire {
+        id: 5,
+        kind: ipc_types::task_kind::INSPECTION,
+        pos: [at.x, at.y],
+        radius: 30.0,
+        sigma: 150.0,
+        urgency: 0.8,
+        service_s: 1.0,
+        deadline: 600.0,
+        ..TaskWire::EMPTY
+    };
+    let mut done_at = None;
+    for tick in 0..30u64 {
+        // Hovering on the anchor, the broadcast unchanged: only its own sensing tells it.
+        let d = sut.decide(&observe(&sc, tick, pose(0, uav_kind::PATROL, at, Vec2::zeros()), &[inspection], &[]));
+        let reported = d.state.reports[..d.state.n_reports as usize].contains(&5);
+        match done_at {
+            None if sut.beliefs().is_done(5) => {
+                done_at = Some(tick);
+                assert_ne!(d.state.target_task, 5, "tick {tick}: it still goes for a task it believes complete");
+                assert!(reported, "tick {tick}: not reported");
+            }
+            None => {
+                assert_eq!(d.state.target_task, 5, "tick {tick}: the only task, not yet done");
+                assert!(!reported);
+            }
+            Some(_) => {
+                assert_ne!(d.state.target_task, 5);
+                assert!(reported, "it keeps reporting until the broadcast drops it");
+            }
+        }
+    }
+    // One second of dwell at 0.1 s per tick: complete on the tenth tick of hovering.
+    assert_eq!(done_at, Some(9));
+}
