@@ -293,7 +293,7 @@ pub fn step(state: &mut WorldState, env: &Env, commands: &[Option<Vec2>]) {
     stage_accounting(state, dt);
     state.tick += 1;
     state.t = state.tick as f64 * dt;
-    stage_uplink(state, env);
+    stage_uplink(state);
 }
 
 /// Stage 0: the radio decides, from the true positions the agents decided this tick from, who
@@ -308,7 +308,7 @@ fn stage_radio(state: &mut WorldState, env: &Env) {
 /// station, and the operator removes every task they report complete from the broadcast
 /// (a task that was not complete is withdrawn, not completed); a completed task whose report
 /// never came leaves the broadcast at its deadline.
-fn stage_uplink(state: &mut WorldState, env: &Env) {
+fn stage_uplink(state: &mut WorldState) {
     let t = state.t;
     for id in state.radio.arrive(state.tick) {
         let Some(task) = state.tasks.get_mut(id as usize).filter(|t| t.in_broadcast()) else { continue };
@@ -319,7 +319,6 @@ fn stage_uplink(state: &mut WorldState, env: &Env) {
         task.removed_t = Some(t);
         task.reported = true;
     }
-    let _ = env;
     for task in state.tasks.iter_mut().filter(|k| k.status == Status::Completed && k.removed_t.is_none()) {
         if t >= task.deadline_t - 1e-9 {
             task.removed_t = Some(t);

@@ -328,7 +328,7 @@ fn write_results(out: &Path, done: &Finished<'_>, markdown: Option<&Path>, outpu
     write_file(&out.join("summary.csv"), report::summary_csv(variants, &table, setup.rounds))?;
     report::chart(&out.join("bench"), &chart_title(setup), variants, &table)?;
     match markdown {
-        Some(md) if setup.radio => crate::bench::radio::write_radio_page(md, variants, &values, &doc, out)?,
+        Some(md) if setup.radio => crate::bench::radio::write_radio_page(md, variants, &values, &doc)?,
         Some(md) => report::write_markdown(md, &serde_json::to_value(&doc)?, out)?,
         None => {}
     }
