@@ -360,6 +360,26 @@ pub struct FieldParams {
     pub workload: bool,
     /// Geodesic (through free space) distances in φ; off = Euclidean (the wall trap).
     pub geodesic: bool,
+    /// Claims under delay (issue 23): a claim is judged by its age beyond what its relays'
+    /// links explain, and a contest goes to the earliest expected finish (ties by id); off =
+    /// the fixed age of 10 ticks and serving-then-nearer of before.
+    pub claim_timing: bool,
+    /// A neighbour's state, as old as the radio makes it, is carried along its velocity to
+    /// the present before the stages use its position.
+    pub dead_reckoning: bool,
+    /// Finish what is started: an area's urgency is shared over its open cells, so each of
+    /// the last cells pulls harder (as the planners share it over open sectors).
+    pub finish_areas: bool,
+    /// Beyond σ, a point task's pull falls with the path time to it (its log term by one per
+    /// `tail_s` seconds of flight) instead of with the square of the distance, so a task far
+    /// from everyone keeps a pull; 0 = the Gaussian to the end.
+    pub tail_s: f64,
+    /// Choose under scarcity: a point task that cannot be finished before its deadline pulls
+    /// nobody, and while the believed demand exceeds what the UAVs in reach can serve, a
+    /// point task's weight is divided by `1 + remaining service / scarcity_s`.
+    pub scarcity: bool,
+    /// The service time (s) that halves a task's weight under scarcity.
+    pub scarcity_s: f64,
 }
 
 impl Default for FieldParams {
@@ -385,6 +405,12 @@ impl Default for FieldParams {
             type_matching: true,
             workload: true,
             geodesic: true,
+            claim_timing: true,
+            dead_reckoning: true,
+            finish_areas: true,
+            tail_s: 60.0,
+            scarcity: true,
+            scarcity_s: 60.0,
         }
     }
 }
@@ -1113,6 +1139,8 @@ impl Scenario {
         }
         check.non_negative("separation_m", fp.separation_m)?;
         check.non_negative("commit_margin", fp.commit_margin)?;
+        check.range("tail_s", fp.tail_s, 0.0, 86_400.0)?;
+        check.range("scarcity_s", fp.scarcity_s, 1e-3, 86_400.0)?;
         for (k, v) in [
             ("k", fp.k),
             ("nu", fp.nu),

@@ -33,8 +33,9 @@ pub mod net;
 /// id), every UAV's status and board go to the supervisor and the hub only ([`FleetMsg`]),
 /// [`AgentState`] carries the UAV's charge and its completion reports, and the planner's
 /// [`StationMsg`] lists the telemetry that reached the ground station ([`Arrival`]), not the
-/// world's truth.
-pub const PROTOCOL_VERSION: u32 = 7;
+/// world's truth; 8: a [`Claim`] carries the holder's expected finish time and its relay
+/// count (issue 23: claims judged by their age beyond what the links explain).
+pub const PROTOCOL_VERSION: u32 = 8;
 
 /// The keys of a UAV's state blackboard (`state/<id>/<board>`): a ring of state slots written
 /// in turn by tick (`tick mod slots`), the ring's size, and the newest tick written. With a
@@ -471,9 +472,11 @@ impl FleetMsg {
 /// Most claims an agent relays in one state message.
 pub const MAX_CLAIMS: usize = 32;
 
-/// "UAV `holder` goes for task `task`, `dist` metres away (geodesic), as of tick `tick`":
-/// the workload information agents relay to each other, hop by hop, so that a task held by a
-/// UAV out of radio range still shows as held.
+/// "UAV `holder` goes for task `task`, `dist` metres away (geodesic), and expects to finish
+/// it at sim time `finish_t`, as of tick `tick`": the workload information agents relay to
+/// each other, hop by hop, so that a task held by a UAV out of radio range still shows as
+/// held. `hops` counts the relays since the holder made it, so that a receiver can tell how
+/// much of a claim's age the links explain.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[type_name("coordfield::Claim")]
@@ -482,17 +485,31 @@ pub struct Claim {
     pub holder: u32,
     pub tick: u64,
     pub dist: f64,
+    /// The sim time (s) the holder expects to be done: its arrival (distance at top speed)
+    /// plus the service it believes left.
+    pub finish_t: f64,
     /// 1 when the holder is serving the task (within its service radius).
     pub serving: u8,
     /// The [`sector`] of a patrol task the claim is for ([`sector::NONE`]: the whole task).
     pub sector: u8,
-    pub _pad: [u8; 6],
+    /// Relays since the holder published it (0: heard from the holder itself).
+    pub hops: u8,
+    pub _pad: [u8; 5],
 }
 
 impl Claim {
     /// An unused slot.
-    pub const EMPTY: Self =
-        Self { task: NONE_ID, holder: NONE_ID, tick: 0, dist: 0.0, serving: 0, sector: sector::NONE, _pad: [0; 6] };
+    pub const EMPTY: Self = Self {
+        task: NONE_ID,
+        holder: NONE_ID,
+        tick: 0,
+        dist: 0.0,
+        finish_t: f64::INFINITY,
+        serving: 0,
+        sector: sector::NONE,
+        hops: 0,
+        _pad: [0; 5],
+    };
 }
 
 /// Most patrol-sweep summaries one state relays.

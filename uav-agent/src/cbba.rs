@@ -18,8 +18,11 @@
 //! Consensus, in the simplified max-bid form common in implementations: a neighbour's belief
 //! (item, winner, bid, time) replaces ours when it bids more (ties to the lower id) or when it
 //! is newer information about the same winner; when an item of our bundle is outbid, it and
-//! every item after it are released. Beliefs not refreshed for [`BELIEF_MAX_AGE`] ticks
-//! expire (the winner completed or dropped the item). A state carries at most [`MAX_CLAIMS`]
+//! every item after it are released. A belief expires (the winner completed or dropped the
+//! item) once it is [`BELIEF_MAX_AGE`] ticks older than the links it crossed explain: each of
+//! its relays (`Claim::hops`) took `1 + latency_ticks` ticks, as in the asynchronous CBBA of
+//! Johnson et al. (2011); the same rule as CoordField's claims, so that a late radio does not
+//! expire every belief on receipt. A state carries at most [`MAX_CLAIMS`]
 //! claims: the own bundle first, then the others' winning bids in a window that rotates by
 //! tick, so every belief is relayed in turn.
 
@@ -30,7 +33,7 @@ use ipc_types::{Claim, MAX_CLAIMS, NONE_ID, sector};
 
 /// Task-to-task legs: straight distance times this (streets are not straight lines).
 pub const DETOUR: f64 = 1.3;
-/// Beliefs older than this many ticks are dropped.
+/// Beliefs this many ticks older than their relays explain are dropped.
 pub const BELIEF_MAX_AGE: u64 = 15;
 
 /// The name of a plan item: (task id, [`sector`]; [`sector::NONE`] for a whole task).
@@ -68,6 +71,8 @@ pub struct Belief {
     pub winner: u32,
     pub bid: f64,
     pub tick: u64,
+    /// Relays since the winner made it.
+    pub hops: u8,
 }
 
 /// One agent's CBBA state.
@@ -76,11 +81,22 @@ pub struct Cbba {
     pub params: CbbaParams,
     pub bundle: Vec<Item>,
     pub beliefs: BTreeMap<Item, Belief>,
+    /// Ticks one link takes: `1 + latency_ticks`.
+    pub link_ticks: u64,
 }
 
 impl Default for Cbba {
     fn default() -> Self {
-        Self::new(CbbaParams::default())
+        Self::new(CbbaParams::default(), 1)
+    }
+}
+
+impl Belief {
+    /// Still worth keeping at `tick`: at most [`BELIEF_MAX_AGE`] ticks older than its
+    /// `hops + 1` links of `link_ticks` explain.
+    fn fresh(&self, tick: u64, link_ticks: u64) -> bool {
+        let explained = (u64::from(self.hops) + 1).saturating_mul(link_ticks);
+        self.tick <= tick && tick - self.tick <= explained.saturating_add(BELIEF_MAX_AGE)
     }
 }
 
@@ -89,9 +105,10 @@ fn beats(a: &Belief, b: &Belief) -> bool {
 }
 
 impl Cbba {
-    /// An agent with no bundle and no beliefs, bidding with `params`.
-    pub fn new(params: CbbaParams) -> Self {
-        Self { params, bundle: Vec::new(), beliefs: BTreeMap::new() }
+    /// An agent with no bundle and no beliefs, bidding with `params` over links of
+    /// `link_ticks` ticks (`1 + latency_ticks`).
+    pub fn new(params: CbbaParams, link_ticks: u64) -> Self {
+        Self { params, bundle: Vec::new(), beliefs: BTreeMap::new(), link_ticks: link_ticks.max(1) }
     }
 
     /// Path score of visiting `order` (indices into `tasks`) at `speed`.
@@ -116,7 +133,8 @@ impl Cbba {
     pub fn step(&mut self, me: u32, tick: u64, speed: f64, tasks: &[CbbaTask], heard: &[&[Claim]]) -> Vec<Claim> {
         let live: Vec<Item> = tasks.iter().map(CbbaTask::item).collect();
         self.bundle.retain(|j| live.contains(j));
-        self.beliefs.retain(|j, b| live.contains(j) && (b.winner == me || b.tick + BELIEF_MAX_AGE >= tick));
+        let link = self.link_ticks;
+        self.beliefs.retain(|j, b| live.contains(j) && (b.winner == me || b.fresh(tick, link)));
         // Our own beliefs are refreshed for what is still in the bundle, dropped otherwise.
         let bundle = self.bundle.clone();
         self.beliefs.retain(|j, b| b.winner != me || bundle.contains(j));
@@ -124,14 +142,14 @@ impl Cbba {
         // Consensus.
         for claims in heard {
             for c in *claims {
-                if c.task == NONE_ID || c.holder == me || !c.dist.is_finite() || c.tick + BELIEF_MAX_AGE < tick {
+                let theirs = Belief { winner: c.holder, bid: -c.dist, tick: c.tick, hops: c.hops };
+                if c.task == NONE_ID || c.holder == me || !c.dist.is_finite() || !theirs.fresh(tick, link) {
                     continue;
                 }
                 let item = (c.task, c.sector);
                 if !live.contains(&item) {
                     continue;
                 }
-                let theirs = Belief { winner: c.holder, bid: -c.dist, tick: c.tick };
                 let adopt = match self.beliefs.get(&item) {
                     None => true,
                     Some(mine) if mine.winner == theirs.winner => theirs.tick > mine.tick,
@@ -164,7 +182,7 @@ impl Cbba {
                     let mut trial = order.clone();
                     trial.insert(pos, k);
                     let gain = self.path_score(tasks, &trial, speed) - base;
-                    let mine = Belief { winner: me, bid: gain, tick };
+                    let mine = Belief { winner: me, bid: gain, tick, hops: 0 };
                     let can_win = self.beliefs.get(&task.item()).is_none_or(|b| b.winner == me || beats(&mine, b));
                     if gain > 0.0 && can_win && best.is_none_or(|(g, _, _)| gain > g) {
                         best = Some((gain, k, pos));
@@ -173,7 +191,7 @@ impl Cbba {
             }
             let Some((gain, k, pos)) = best else { break };
             order.insert(pos, k);
-            self.beliefs.insert(tasks[k].item(), Belief { winner: me, bid: gain, tick });
+            self.beliefs.insert(tasks[k].item(), Belief { winner: me, bid: gain, tick, hops: 0 });
         }
         self.bundle = order.iter().map(|&k| tasks[k].item()).collect();
         for j in &self.bundle {
@@ -192,9 +210,10 @@ impl Cbba {
             holder: b.winner,
             tick: b.tick,
             dist: -b.bid,
-            serving: 0,
             sector,
-            _pad: [0; 6],
+            // Our own bids go out fresh; what we relay goes one hop further.
+            hops: if b.winner == me { 0 } else { b.hops.saturating_add(1) },
+            ..Claim::EMPTY
         };
         let mut out: Vec<Claim> =
             self.bundle.iter().filter_map(|j| self.beliefs.get(j).map(|b| claim(*j, b))).take(MAX_CLAIMS).collect();
@@ -291,7 +310,7 @@ mod tests {
     fn beyond_the_claims_capacity_every_winning_bid_is_relayed_in_turn() {
         let mut sut = Cbba::default();
         for j in 0..(2 * MAX_CLAIMS as u32) {
-            sut.beliefs.insert((j, sector::NONE), Belief { winner: 1, bid: 1.0, tick: 5 });
+            sut.beliefs.insert((j, sector::NONE), Belief { winner: 1, bid: 1.0, tick: 5, hops: 0 });
         }
         let mut relayed = std::collections::BTreeSet::new();
         for tick in 5..9 {

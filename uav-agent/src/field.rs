@@ -17,6 +17,26 @@ pub fn log_term(weight: f64, d: f64, sigma: f64) -> f64 {
     weight.ln() - d * d / (2.0 * sigma * sigma)
 }
 
+/// [`log_term`] with a path-time tail: within σ the Gaussian `ln w − d²/2σ²`; beyond it the
+/// log weight falls linearly with the path, `ln w − ½ − (d − σ)/tail_m` (one per `tail_m`
+/// metres, the path flown in the tail's time at top speed), so a far task keeps a pull that
+/// does not vanish with distance. Continuous at σ; `tail_m ≤ 0` is the plain Gaussian.
+pub fn log_term_tailed(weight: f64, d: f64, sigma: f64, tail_m: f64) -> f64 {
+    if tail_m <= 0.0 || d <= sigma {
+        return log_term(weight, d, sigma);
+    }
+    if weight <= 0.0 || !d.is_finite() {
+        return f64::NEG_INFINITY;
+    }
+    weight.ln() - 0.5 - (d - sigma) / tail_m
+}
+
+/// The slope `−∂l/∂d` of [`log_term_tailed`] at distance `d` (what the gradient of `log φ`
+/// weighs this term's direction by).
+pub fn log_slope_tailed(d: f64, sigma: f64, tail_m: f64) -> f64 {
+    if tail_m > 0.0 && d > sigma { 1.0 / tail_m } else { d.max(1.0) / (sigma * sigma) }
+}
+
 /// `ln Σ exp(l_i)` without overflow or underflow (−∞ for an empty or all −∞ input).
 pub fn log_sum_exp(ls: &[f64]) -> f64 {
     let m = ls.iter().copied().fold(f64::NEG_INFINITY, f64::max);

@@ -11,7 +11,7 @@ use citymap::geom::{Vec2, finite, v2};
 use citymap::scenario::{Algorithm, LloydParams, Scenario};
 use ipc_types::{AgentState, Claim, MAX_CLAIMS, NONE_ID, TaskWire, sector, task_kind};
 
-use super::claims::ClaimTable;
+use super::claims::{ClaimRule, ClaimTable};
 use super::{Agent, Assigned, Observation};
 use crate::cbba::{Cbba, CbbaTask};
 
@@ -51,6 +51,11 @@ impl Focus {
     }
 }
 
+/// Ticks one radio link takes in `scenario`: `1 + latency_ticks`.
+fn link_ticks(scenario: &Scenario) -> u64 {
+    1 + u64::from(scenario.radio.latency_ticks)
+}
+
 /// The allocation an agent runs, with its own memory.
 #[derive(Debug)]
 pub(super) enum Allocation {
@@ -69,11 +74,16 @@ impl Allocation {
     /// The allocation of `scenario`'s algorithm for agent `id`, with its parameters.
     pub(super) fn new(scenario: &Scenario, id: u32) -> Self {
         match scenario.algorithm {
-            Algorithm::Coordfield => Allocation::Field(ClaimTable::new(id)),
+            Algorithm::Coordfield => {
+                let rule = ClaimRule { link_ticks: link_ticks(scenario), timing: scenario.field.claim_timing };
+                Allocation::Field(ClaimTable::new(id, rule))
+            }
             Algorithm::Astar | Algorithm::Aco | Algorithm::Gwo | Algorithm::Woa | Algorithm::Hungarian => {
                 Allocation::FollowPlan
             }
-            Algorithm::Cbba => Allocation::Cbba { cbba: Cbba::new(scenario.cbba), claims: Vec::new() },
+            Algorithm::Cbba => {
+                Allocation::Cbba { cbba: Cbba::new(scenario.cbba, link_ticks(scenario)), claims: Vec::new() }
+            }
             Algorithm::Lloyd => Allocation::Lloyd { centroid: None, params: scenario.lloyd },
         }
     }
@@ -107,9 +117,9 @@ impl Allocation {
 
     /// Write the claims to publish into `state`: CoordField's own and relayed claims, CBBA's
     /// bundle and beliefs, nothing for the others.
-    pub(super) fn publish(&self, state: &mut AgentState, tick: u64, target_is_point: bool) {
+    pub(super) fn publish(&self, state: &mut AgentState, tick: u64, target_is_point: bool, finish_t: f64) {
         match self {
-            Allocation::Field(table) => table.publish(state, tick, target_is_point),
+            Allocation::Field(table) => table.publish(state, tick, target_is_point, finish_t),
             Allocation::Cbba { claims, .. } => {
                 let n = claims.len().min(MAX_CLAIMS);
                 state.claims[..n].copy_from_slice(&claims[..n]);

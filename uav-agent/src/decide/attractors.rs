@@ -21,6 +21,13 @@ pub(super) struct Attractor {
     /// For SERVING: within this distance of `serve_centre`.
     pub(super) serve_radius: f64,
     pub(super) serve_centre: Vec2,
+    /// Point tasks: the service this agent believes left (s); 0 for a cell, a pad, a centroid.
+    pub(super) remaining_s: f64,
+    /// The task's deadline (sim s; infinite for a pad or a centroid).
+    pub(super) deadline: f64,
+    /// Point tasks with a path-time tail (`[field] tail_s` > 0): beyond σ the log term falls
+    /// by one per this many metres of path (`tail_s · v_max`); 0: Gaussian to the end.
+    pub(super) tail_m: f64,
 }
 
 impl Agent {
@@ -58,6 +65,9 @@ impl Agent {
                 dist: self.distances.distance(p, pad),
                 serve_radius: 0.0,
                 serve_centre: pad,
+                remaining_s: 0.0,
+                deadline: f64::INFINITY,
+                tail_m: 0.0,
             });
             return attractors;
         }
@@ -75,6 +85,9 @@ impl Agent {
                         dist: self.distances.distance(p, c),
                         serve_radius: 0.0,
                         serve_centre: c,
+                        remaining_s: 0.0,
+                        deadline: f64::INFINITY,
+                        tail_m: 0.0,
                     });
                 }
             }
@@ -115,6 +128,9 @@ impl Agent {
                     dist,
                     serve_radius: task.radius,
                     serve_centre: centre,
+                    remaining_s: 0.0,
+                    deadline: task.deadline,
+                    tail_m: 0.0,
                 });
             });
         } else {
@@ -131,6 +147,9 @@ impl Agent {
                 dist: f64::NAN,
                 serve_radius,
                 serve_centre: centre,
+                remaining_s: (task.service_s * (1.0 - self.beliefs.progress(task))).max(0.0),
+                deadline: task.deadline,
+                tail_m: self.params.tail_s * self.limits.max_speed,
             });
         }
     }

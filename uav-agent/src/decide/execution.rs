@@ -25,10 +25,22 @@ impl Agent {
     ) -> Decision {
         let cmd = safe_setpoint(&self.city, &self.limits, p, v, v_new);
         let command = AgentCommand::new(self.id, obs.tick, [cmd.x, cmd.y]);
-        self.allocation.publish(&mut state, obs.tick, target_is_point);
+        let finish_t = self.finish_time(obs, &state);
+        self.allocation.publish(&mut state, obs.tick, target_is_point, finish_t);
         let own = state.target_task;
         self.beliefs.publish(&mut state, obs.tick, own);
         self.last = Some(state);
         Decision { state, command }
+    }
+
+    /// When this UAV expects to be done with its target: now, plus its geodesic distance at
+    /// top speed, plus the service it believes left (what its claim says).
+    fn finish_time(&self, obs: &Observation<'_>, state: &AgentState) -> f64 {
+        let left = obs
+            .tasks
+            .iter()
+            .find(|t| t.id == state.target_task)
+            .map_or(0.0, |t| (t.service_s * (1.0 - self.beliefs.progress(t))).max(0.0));
+        obs.sim_time + state.target_dist / self.limits.max_speed.max(0.1) + left
     }
 }

@@ -119,6 +119,18 @@ pub fn heard_states<'a>(
     out
 }
 
+/// How much harder each open cell of an area pulls as the area nears completion (`[field]
+/// finish_areas`): the area's urgency shared over its open cells, as the planners share it
+/// over open sectors: `all / open` cells, at most `1 / cell_weight` (a cell never outweighs a
+/// point task of the same urgency).
+fn finishing_boost(all: u64, open: u64, cell_weight: f64) -> f64 {
+    let (all, open) = (f64::from(all.count_ones()), f64::from(open.count_ones()));
+    if open <= 0.0 {
+        return 1.0;
+    }
+    (all / open).clamp(1.0, (1.0 / cell_weight.max(1e-6)).max(1.0))
+}
+
 /// What a UAV's type can do: its capability per task kind.
 #[derive(Clone, Copy, Debug)]
 struct Capability {
@@ -178,6 +190,8 @@ pub struct Agent {
     vortex_offset: (u64, Vec2),
     hover_speed: f64,
     consumed_share: f64,
+    /// The radio's latency (ticks): how stale a neighbour's state is.
+    latency_ticks: u32,
 }
 
 impl Agent {
@@ -205,6 +219,7 @@ impl Agent {
             vortex_offset: (u64::MAX, Vec2::zeros()),
             hover_speed: scenario.tasks.hover_speed,
             consumed_share: scenario.tasks.consumed_share,
+            latency_ticks: scenario.radio.latency_ticks,
         })
     }
 
@@ -233,7 +248,9 @@ impl Agent {
         let senses = self.senses(obs, p, v);
         self.beliefs.update(obs.tasks, obs.neighbours, &senses, obs.sightings);
         let believed = self.believe(obs);
-        let obs = &Observation { tasks: &believed, ..*obs };
+        let reckoned = self.reckon(obs);
+        let neighbours = reckoned.as_deref().unwrap_or(obs.neighbours);
+        let obs = &Observation { tasks: &believed, neighbours, ..*obs };
         let returning = self.energy(&obs.me, p, self.remaining_service(obs), obs.neighbours);
         self.capability.values = self.energy.capability(self.capability0, obs.me.charge);
         let mut state = self.unwritten_state(obs);
@@ -278,6 +295,26 @@ impl Agent {
         }
     }
 
+    /// The neighbour states as they would be now: each carried along its velocity for the
+    /// ticks the radio's latency added (a state of the tick before is taken as it is), when
+    /// `dead_reckoning` is on and the radio is late; `None` when nothing needs carrying.
+    fn reckon(&self, obs: &Observation<'_>) -> Option<Vec<AgentState>> {
+        if !self.params.dead_reckoning || self.latency_ticks == 0 || obs.neighbours.is_empty() {
+            return None;
+        }
+        let out = obs
+            .neighbours
+            .iter()
+            .map(|s| {
+                let late = obs.tick.saturating_sub(s.tick).saturating_sub(1) as f64 * obs.dt;
+                let (p, v) = (v2(s.pos[0], s.pos[1]), v2(s.vel[0], s.vel[1]));
+                let q = if finite(v) { p + v * late } else { p };
+                AgentState { pos: [q.x, q.y], ..*s }
+            })
+            .collect();
+        Some(out)
+    }
+
     /// The broadcast as this agent believes it now: without the tasks it believes complete
     /// (dropped at once, and reported); a tracking task's anchor where it believes the target
     /// is; the urgency less the share it believes service consumed
@@ -292,6 +329,9 @@ impl Agent {
             t.urgency = task.urgency * (1.0 - self.consumed_share * progress);
             if task.kind == task_kind::PATROL {
                 t.cells = task.cells & !self.beliefs.get(task.id).swept;
+                if self.params.finish_areas {
+                    t.urgency *= finishing_boost(task.cells, t.cells, self.params.patrol_cell_weight);
+                }
             } else if task.kind == task_kind::TRACKING {
                 let (pos, vel) = self.beliefs.target_at(task, obs.sim_time);
                 t.pos = [pos.x, pos.y];

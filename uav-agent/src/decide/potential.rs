@@ -69,7 +69,7 @@ impl Agent {
     ) -> Preference {
         let mut logs = std::mem::take(&mut self.scratch.logs);
         logs.clear();
-        logs.extend(attractors.iter().map(|a| field::log_term(a.weight, a.dist, a.sigma)));
+        logs.extend(attractors.iter().map(|a| field::log_term_tailed(a.weight, a.dist, a.sigma, a.tail_m)));
         let log_phi = field::log_sum_exp(&logs);
         let phi = if log_phi.is_finite() { log_phi.exp() } else { 0.0 };
         let (top, n_top) = top_four(&logs);
@@ -135,7 +135,7 @@ impl Agent {
                 continue;
             }
             if let Some(dir) = self.distances.direction(p, a.aim) {
-                let pull = pi * a.dist.max(1.0) / (a.sigma * a.sigma);
+                let pull = pi * field::log_slope_tailed(a.dist, a.sigma, a.tail_m);
                 grad += dir * pull;
                 pulls += pull;
             }

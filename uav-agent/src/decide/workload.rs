@@ -1,10 +1,15 @@
-//! Stage 2, workload: the demand a UAV feels is net of the work already claimed.
+//! Stage 2, workload: the demand a UAV feels is net of the work already claimed, and of the
+//! work that cannot be done in time.
 
 use citymap::geom::{Vec2, v2};
 use ipc_types::{Claim, state_flags, task_kind};
 
 use super::attractors::Attractor;
 use super::{Agent, Observation};
+
+/// The time (s) within which the believed demand must be servable by this UAV and the capable
+/// neighbours it hears, or work is scarce.
+pub(super) const SCARCITY_HORIZON_S: f64 = 150.0;
 
 impl Agent {
     /// **2. Workload** (with `workload = true`; not under Lloyd).
@@ -18,11 +23,20 @@ impl Agent {
     ///   cell's weight by the Gaussian workload field `1 − exp(−d_k²/2s²)`, `d_k` its distance
     ///   to the cell and `s` this UAV's sensing radius.
     ///
+    /// * **Scarcity** (`scarcity = true`, CoordField): a point task it cannot finish before
+    ///   its deadline (now + path at top speed + the service left) pulls it not at all; and
+    ///   while the believed demand exceeds what it and the capable neighbours it hears can
+    ///   serve in [`SCARCITY_HORIZON_S`], a point task's weight is divided by
+    ///   `1 + remaining service / scarcity_s`: urgency per second needed to finish.
+    ///
     /// Reads the neighbours, the claim table and the state published last tick; writes the
     /// attractors' weights.
     pub(super) fn workload(&self, obs: &Observation<'_>, p: Vec2, attractors: &mut [Attractor]) {
         if !self.params.workload || !self.allocation.shares_workload() {
             return;
+        }
+        if self.params.scarcity && self.allocation.claim_table().is_some() {
+            self.scarcity(obs, attractors);
         }
         let my_last = self.last.filter(|s| s.tick.checked_add(1) == Some(obs.tick));
         let claims = self.allocation.claim_table();
@@ -43,9 +57,9 @@ impl Agent {
                     holder: self.id,
                     tick: obs.tick,
                     dist: my_dist,
+                    finish_t: obs.sim_time + my_dist / self.limits.max_speed.max(0.1) + a.remaining_s,
                     serving: u8::from(i_serve),
-                    sector: ipc_types::sector::NONE,
-                    _pad: [0; 6],
+                    ..Claim::EMPTY
                 };
                 if table.beaten(&mine) {
                     a.weight = 0.0;
@@ -54,6 +68,28 @@ impl Agent {
             }
             if a.kind == task_kind::PATROL {
                 self.patrol_workload(obs, a, my_dist, i_serve);
+            }
+        }
+    }
+
+    /// The scarcity rules of [`Agent::workload`].
+    fn scarcity(&self, obs: &Observation<'_>, attractors: &mut [Attractor]) {
+        let v = self.limits.max_speed.max(0.1);
+        let mut demand = 0.0;
+        for task in obs.tasks.iter().filter(|t| self.capability.can_serve(t.kind) > 0.0) {
+            demand += if task.kind == task_kind::PATROL {
+                f64::from(task.cells.count_ones()) * task.cell_size.max(0.0) / v
+            } else {
+                (task.service_s * (1.0 - self.beliefs.progress(task))).max(0.0)
+            };
+        }
+        let helpers = obs.neighbours.iter().filter(|k| k.capability.iter().any(|c| *c > 0.0)).count();
+        let scarce = demand > (1 + helpers) as f64 * SCARCITY_HORIZON_S;
+        for a in attractors.iter_mut().filter(|a| a.kind != task_kind::PATROL && a.task_id != ipc_types::NONE_ID) {
+            if obs.sim_time + a.dist / v + a.remaining_s > a.deadline {
+                a.weight = 0.0;
+            } else if scarce {
+                a.weight /= 1.0 + a.remaining_s / self.params.scarcity_s;
             }
         }
     }
