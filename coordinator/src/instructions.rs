@@ -35,7 +35,7 @@ pub fn resolve_instructions(sc: &mut Scenario, extra: &[String], backend: Backen
         for (i, ins) in sc.instructions.iter_mut().enumerate().filter(|(_, i)| i.tasks.is_empty()) {
             crate::interrupt::check()?;
             let parsed = parser.parse(&city, &ins.text).result.map_err(|e| match e {
-                crate::semantic::ParseError::Backend(m) => {
+                semantic::ParseError::Backend(m) => {
                     anyhow::anyhow!("{}: the parser failed: {m}", who(i, &ins.text))
                 }
                 e => bad(format!("{}: {e}", who(i, &ins.text))),

@@ -27,7 +27,6 @@ pub mod progress;
 pub mod replay;
 pub mod report;
 pub mod runs;
-pub mod semantic;
 pub mod supervisor;
 pub mod tune;
 

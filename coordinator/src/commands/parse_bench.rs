@@ -1,20 +1,21 @@
 //! `coordfield parse-bench` (CONTRACT.md): the semantic module's accuracy on a labeled
-//! dataset (DESIGN.md §5, TPA), scored by [`super::parse::bench`].
+//! dataset (DESIGN.md §5, TPA), scored by [`semantic::scoring::bench`].
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use citymap::city::City;
+use semantic::scoring::{self, Labeled, MAX_DATASET_BYTES};
 use serde_json::json;
 
-use super::parse::{BackendName, Parser, bench, load_dataset};
+use super::parse::{BackendName, Parser};
 use crate::args::CityArgs;
-use crate::output::{BadInput, OutputArgs};
+use crate::output::{BadInput, OutputArgs, bad};
 
 /// `coordfield parse-bench`.
 #[derive(Debug, clap::Args)]
 pub struct ParseBenchArgs {
-    /// Labeled dataset (JSONL, see coordinator/data/README.md); its labels assume the city of
+    /// Labeled dataset (JSONL, see semantic/data/README.md); its labels assume the city of
     /// the built-in scenario (seed 1).
     #[arg(long)]
     pub dataset: PathBuf,
@@ -49,7 +50,8 @@ pub fn run(args: ParseBenchArgs) -> Result<()> {
     }
     let parser = Parser::new(args.backend, &city)?;
     let show = args.show_errors;
-    let figures = bench(&parser, &city, &lines, |l, p| {
+    let parse = |text: &str| parser.parse(&city, text);
+    let figures = scoring::bench(&lines, parse, crate::interrupt::requested, |l, p| {
         if show {
             let got = match &p.result {
                 Ok(t) => serde_json::to_string(t).unwrap_or_default(),
@@ -80,4 +82,11 @@ pub fn run(args: ParseBenchArgs) -> Result<()> {
         }
         out.line(format_args!("  latency p50 {:.3} ms, p95 {:.3} ms", figures.latency_p50_ms, figures.latency_p95_ms))
     })
+}
+
+/// Read a dataset; errors (bad input) name the file and the line.
+pub fn load_dataset(path: &Path) -> Result<Vec<Labeled>> {
+    let text =
+        ipc_types::files::read_text_capped(path, "dataset", MAX_DATASET_BYTES).map_err(|e| bad(e.to_string()))?;
+    scoring::parse_dataset(&text, path).map_err(|e| bad(e.to_string()))
 }

@@ -354,3 +354,47 @@ fn every_allocator_key_of_the_guide_has_the_scenarios_default_and_a_valid_range(
     }
     assert!(keys.len() >= 25, "only {} key rows found: is the table parser broken?", keys.len());
 }
+
+/// The workspace's member folders and their package names, from the root `Cargo.toml`.
+fn workspace_crates(root: &Path) -> Vec<(String, String)> {
+    let manifest: toml::Table = read(&root.join("Cargo.toml")).parse().expect("Cargo.toml is TOML");
+    let members = manifest["workspace"]["members"].as_array().expect("workspace.members");
+    members
+        .iter()
+        .map(|m| {
+            let dir = m.as_str().expect("a member is a folder").to_owned();
+            let own: toml::Table = read(&root.join(&dir).join("Cargo.toml")).parse().expect("a member's Cargo.toml");
+            let name = own["package"]["name"].as_str().expect("package.name").to_owned();
+            (dir, name)
+        })
+        .collect()
+}
+
+/// The folders the code map names (`dir/` at the start of a line of the fenced block under
+/// `## Code map`), and the text of its `Dependencies:` paragraph.
+fn code_map(architecture: &str) -> (Vec<String>, String) {
+    let section = architecture.split("\n## Code map\n").nth(1).expect("a `## Code map` section");
+    let block = section.split("```").nth(1).expect("a fenced block in the code map");
+    let dirs = block.lines().filter_map(|l| l.split_whitespace().next()?.strip_suffix('/')).map(str::to_owned);
+    let deps = section.split("\nDependencies:").nth(1).expect("a `Dependencies:` paragraph");
+    (dirs.collect(), deps.split("\n\n").next().unwrap_or_default().to_owned())
+}
+
+#[test]
+fn the_code_map_names_every_crate_of_the_workspace_and_its_dependency_line_every_library() {
+    let root = workspace_root();
+    let crates = workspace_crates(&root);
+    assert!(crates.iter().any(|(dir, _)| dir == "semantic"), "no semantic crate in the workspace: {crates:?}");
+    let (sut, deps) = code_map(&read(&root.join("ARCHITECTURE.md")));
+    for (dir, name) in &crates {
+        assert!(sut.contains(dir), "ARCHITECTURE.md's code map has no line for the crate {dir}/: {sut:?}");
+        if name != "test-support" {
+            let named = deps.split(|c: char| !(c.is_alphanumeric() || c == '-')).any(|w| w == name);
+            assert!(named, "ARCHITECTURE.md's dependency line does not name {name}: {deps:?}");
+        }
+    }
+    for dir in &sut {
+        let is_crate = root.join(dir).join("Cargo.toml").exists();
+        assert!(!is_crate || crates.iter().any(|(d, _)| d == dir), "the code map names {dir}/, not a workspace member");
+    }
+}

@@ -22,7 +22,6 @@ mod inproc;
 mod latency;
 mod leftovers;
 mod mavlink;
-mod openai;
 mod parse;
 mod tune;
 

@@ -7,7 +7,7 @@ fn coordfield(args: &[&str]) -> std::process::Output {
     crate::coordfield().args(args).output().expect("spawn coordfield")
 }
 
-const DATASET: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/data/instructions.jsonl");
+const DATASET: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../semantic/data/instructions.jsonl");
 
 #[test]
 fn parse_bench_on_the_test_split_rejects_every_bad_instruction_and_scores_every_field() {

@@ -1,7 +1,7 @@
 //! Issue 16, relative places: "north of X" (100 m), "D m east of X", "between A and B".
 
 use super::{city, one, parse};
-use crate::semantic::ParseError;
+use crate::ParseError;
 
 fn anchor(text: &str) -> (f64, f64, f64) {
     let t = one(text);

@@ -13,8 +13,8 @@ use std::time::{Duration, Instant};
 
 use citymap::city::{City, CityParams};
 use citymap::scenario::{Target, TaskType};
-use coordinator::semantic::openai::{OpenAi, ReplyStats};
-use coordinator::semantic::{Backend, ParseError, ParsedTask, parse_with};
+use semantic::openai::{OpenAi, ReplyStats};
+use semantic::{Backend, ParseError, ParsedTask, parse_with};
 use serde_json::{Value, json};
 
 // ---- the replay server ----

@@ -1,7 +1,7 @@
 //! Issue 16, counts: "track two pedestrians", "inspect 3 vehicles" give that many tasks.
 
 use super::{one, parse};
-use crate::semantic::{MAX_TASKS, ParseError};
+use crate::{MAX_TASKS, ParseError};
 use citymap::scenario::Target;
 
 fn count(text: &str) -> usize {

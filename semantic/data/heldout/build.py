@@ -2,10 +2,10 @@
 """Builds the held-out instruction sets from hand-written items.
 Labels follow DESIGN.md section 4 and the rules of issue 16; positions of named
 places are computed here from the seed-1 gazetteer so that no number is typed by hand."""
-import json, math
+import json, math, os
 
 GAZ = {}
-for line in open('/work/main/coordinator/data/gazetteer-seed1.txt'):
+for line in open(os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', 'gazetteer-seed1.txt')):
     if line.startswith('#') or not line.strip():
         continue
     f = line.rstrip('\n').split('\t')

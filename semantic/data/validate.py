@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
-"""Validate coordinator/data/instructions.jsonl and print its counts.
+"""Validate semantic/data/instructions.jsonl and print its counts.
 
-Usage: python3 coordinator/data/validate.py [instructions.jsonl] [gazetteer-seed1.txt]
+Usage: python3 semantic/data/validate.py [instructions.jsonl] [gazetteer-seed1.txt]
 
 Checks: every line is one JSON object with exactly the keys id, split, text, expect (and, in
 the adversarial split only, class between split and text); ids are unique, spelled

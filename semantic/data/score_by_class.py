@@ -1,11 +1,11 @@
 #!/usr/bin/env python3
 """Score a coordfield binary's parser on the labelled instructions, per class (issue 16).
 
-Usage: python3 coordinator/data/score_by_class.py [--binary PATH] [--dataset FILE]
+Usage: python3 semantic/data/score_by_class.py [--binary PATH] [--dataset FILE]
            [--split SPLIT] [--json] [--show-errors]
 
 Runs `BINARY parse --json -- TEXT` once per instruction of the split (default `adversarial`)
-and scores it by the TPA rules of coordinator/data/README.md: an expected rejection is right
+and scores it by the TPA rules of semantic/data/README.md: an expected rejection is right
 when `parse` exits 2; otherwise the parse is right when it exits 0 with the same number of
 tasks as the label and the tasks pair one-to-one (any pairing) with the right type, target,
 weight and an anchor within 25 m. Per-field accuracy: the share of instructions for which

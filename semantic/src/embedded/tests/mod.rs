@@ -12,7 +12,7 @@ mod user_coordinates;
 use std::sync::OnceLock;
 
 use super::*;
-use crate::semantic::parse_with;
+use crate::parse_with;
 use citymap::city::CityParams;
 use citymap::scenario::{Target, TaskType};
 
@@ -549,7 +549,7 @@ fn arbitrary_input_never_panics_and_every_task_passes_validation() {
         if let Ok(tasks) = parse_with(&sut, &c, &text) {
             assert!(!tasks.is_empty() && tasks.len() <= MAX_TASKS);
             for t in &tasks {
-                assert!(crate::semantic::validate::allowed(t.kind, t.target));
+                assert!(crate::validate::allowed(t.kind, t.target));
                 assert!(c.in_map(citymap::geom::v2(t.x, t.y)) && t.weight > 0.0 && t.weight <= 1.0);
                 let s = t.service.map_or((t.x, t.y), |s| (s.service_x, s.service_y));
                 assert!(c.is_free(citymap::geom::v2(s.0, s.1)), "{text:?} {t:?}");

@@ -2,7 +2,7 @@
 //! only an instruction naming no place takes the whole-city default.
 
 use super::{at, city, one, parse};
-use crate::semantic::ParseError;
+use crate::ParseError;
 
 fn unknown(text: &str) -> String {
     match parse(text) {

@@ -2,7 +2,7 @@
 //! input naming the token.
 
 use super::{at, one, parse};
-use crate::semantic::ParseError;
+use crate::ParseError;
 
 fn bad_number(text: &str) -> String {
     match parse(text) {

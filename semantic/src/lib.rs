@@ -3,12 +3,19 @@
 //! `parse`).
 //!
 //! One interface ([`Backend`]), several backends ([`embedded::Embedded`] is the offline,
-//! deterministic default), and one gate that no backend can bypass: [`parse_with`] always runs
-//! [`validate::validate`] on what a backend produced. A backend's reply is data; it is checked
-//! and never executed.
+//! deterministic default; [`openai::OpenAi`] asks any OpenAI-compatible endpoint), and one
+//! gate that no backend can bypass: [`parse_with`] always runs [`validate::validate`] on what
+//! a backend produced. A backend's reply is data; it is checked and never executed.
+//! [`scoring`] reads the labeled datasets of `data/` and scores a parser on them (TPA).
+//!
+//! **Architecture invariant:** this crate knows nothing of the simulator beyond the city map:
+//! it depends on `citymap` (the [`City`] and its gazetteer, the task schema) and on no other
+//! crate of the workspace. What it gives the rest of the system is [`ParsedTask`], which
+//! becomes a scenario [`TaskSpec`].
 
 pub mod embedded;
 pub mod openai;
+pub mod scoring;
 pub mod validate;
 
 use citymap::city::City;
@@ -16,6 +23,7 @@ use citymap::scenario::{Target, TaskSpec, TaskType};
 use serde::Serialize;
 
 pub use embedded::Embedded;
+pub use scoring::Parsed;
 
 /// Most tasks one instruction may produce.
 pub const MAX_TASKS: usize = 16;
