@@ -1,6 +1,7 @@
-//! The command line (CONTRACT.md) as a clap tree: the subcommands and their options. What
-//! each one does is in [`crate::commands`]; the options several share are in [`crate::args`]
-//! and [`crate::output::OutputArgs`].
+//! The command line (CONTRACT.md) as a clap tree: the subcommands and their options, and
+//! [`Command::run`], which hands each to its module. What each one does is in
+//! [`crate::commands`]; the options several share are in [`crate::args`] and
+//! [`crate::output::OutputArgs`].
 
 use clap::{Parser, Subcommand};
 
@@ -63,6 +64,28 @@ pub enum Command {
 }
 
 impl Command {
+    /// Run the parsed command.
+    pub fn run(self) -> anyhow::Result<()> {
+        match self {
+            Command::Run(args) => commands::run::run(args),
+            Command::Agents(args) => commands::agents::run(args),
+            Command::Map(args) => commands::map::run(args),
+            Command::Parse(args) => commands::parse::run(args),
+            Command::ParseBench(args) => commands::parse_bench::run(args),
+            Command::Bench(args) => commands::bench::run(args),
+            Command::Tune(args) => commands::tune::run(args),
+            Command::Replay(args) => commands::replay::run(args),
+            Command::Chaos(args) => commands::chaos::run(args),
+            Command::Latency(args) => commands::latency::run(args),
+            Command::Clean(args) => commands::clean::run(args),
+            Command::LatencyPeer(args) => commands::latency_peer::run(args),
+            Command::ZenohEcho(args) => commands::zenoh_peer::echo(args),
+            Command::ZenohPing(args) => commands::zenoh_peer::ping(args),
+            Command::World(args) => commands::world::run(args),
+            Command::Agent(args) => commands::agent::run(args),
+        }
+    }
+
     /// The hidden child processes a supervisor starts: they keep the default signal actions.
     pub fn is_child(&self) -> bool {
         matches!(

@@ -18,6 +18,7 @@
 //! The hidden `world`, `agent`, `latency-peer`, `zenoh-echo` and `zenoh-ping` child
 //! processes keep the default actions (their supervisor stops them).
 
+use std::io::Write as _;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
@@ -101,7 +102,8 @@ fn watchdog() {
     leave("interrupted; the command did not stop by itself within a second");
 }
 
+/// Say why on stderr (a stderr that cannot be written is no reason to panic) and exit 130.
 fn leave(why: &str) -> ! {
-    crate::output::note(format_args!("coordfield: {why}"));
+    let _ = writeln!(std::io::stderr(), "coordfield: {why}");
     std::process::exit(i32::from(EXIT_CODE))
 }

@@ -42,7 +42,7 @@ pub fn run() -> ExitCode {
             if !cli.command.is_child() {
                 interrupt::install();
             }
-            output::exit(commands::run(cli), verbose)
+            output::exit(cli.command.run(), verbose)
         }
         Err(e) => output::exit_clap(&e, verbose),
     }

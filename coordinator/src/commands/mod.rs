@@ -1,11 +1,9 @@
-//! One module per subcommand, each with its `Args` and its `pub fn run(args)`; [`run`]
-//! dispatches the parsed command line ([`crate::cli`]) to them.
+//! One module per subcommand, each with its `Args` and its `pub fn run(args)`; the command
+//! line ([`crate::cli`]) names them and dispatches to them ([`crate::cli::Command::run`]).
 
 use std::path::Path;
 
 use anyhow::{Context, Result};
-
-use crate::cli::{Cli, Command};
 
 pub mod agent;
 pub mod agents;
@@ -22,28 +20,6 @@ pub mod run;
 pub mod tune;
 pub mod world;
 pub mod zenoh_peer;
-
-/// Run the parsed command.
-pub fn run(cli: Cli) -> Result<()> {
-    match cli.command {
-        Command::Run(args) => run::run(args),
-        Command::Agents(args) => agents::run(args),
-        Command::Map(args) => map::run(args),
-        Command::Parse(args) => parse::run(args),
-        Command::ParseBench(args) => parse_bench::run(args),
-        Command::Bench(args) => bench::run(args),
-        Command::Tune(args) => tune::run(args),
-        Command::Replay(args) => replay::run(args),
-        Command::Chaos(args) => chaos::run(args),
-        Command::Latency(args) => latency::run(args),
-        Command::Clean(args) => clean::run(args),
-        Command::LatencyPeer(args) => latency_peer::run(args),
-        Command::ZenohEcho(args) => zenoh_peer::echo(args),
-        Command::ZenohPing(args) => zenoh_peer::ping(args),
-        Command::World(args) => world::run(args),
-        Command::Agent(args) => agent::run(args),
-    }
-}
 
 /// Most bytes read of a JSON document another process or command wrote (a world result, a
 /// bench document, agent statistics).
