@@ -355,21 +355,6 @@ fn every_allocator_key_of_the_guide_has_the_scenarios_default_and_a_valid_range(
     assert!(keys.len() >= 25, "only {} key rows found: is the table parser broken?", keys.len());
 }
 
-/// The workspace's member folders and their package names, from the root `Cargo.toml`.
-fn workspace_crates(root: &Path) -> Vec<(String, String)> {
-    let manifest: toml::Table = read(&root.join("Cargo.toml")).parse().expect("Cargo.toml is TOML");
-    let members = manifest["workspace"]["members"].as_array().expect("workspace.members");
-    members
-        .iter()
-        .map(|m| {
-            let dir = m.as_str().expect("a member is a folder").to_owned();
-            let own: toml::Table = read(&root.join(&dir).join("Cargo.toml")).parse().expect("a member's Cargo.toml");
-            let name = own["package"]["name"].as_str().expect("package.name").to_owned();
-            (dir, name)
-        })
-        .collect()
-}
-
 /// The folders the code map names (`dir/` at the start of a line of the fenced block under
 /// `## Code map`), and the text of its `Dependencies:` paragraph.
 fn code_map(architecture: &str) -> (Vec<String>, String) {
@@ -383,7 +368,7 @@ fn code_map(architecture: &str) -> (Vec<String>, String) {
 #[test]
 fn the_code_map_names_every_crate_of_the_workspace_and_its_dependency_line_every_library() {
     let root = workspace_root();
-    let crates = workspace_crates(&root);
+    let crates = crate::manifests::workspace_crates(&root);
     assert!(crates.iter().any(|(dir, _)| dir == "semantic"), "no semantic crate in the workspace: {crates:?}");
     let (sut, deps) = code_map(&read(&root.join("ARCHITECTURE.md")));
     for (dir, name) in &crates {

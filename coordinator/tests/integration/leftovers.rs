@@ -99,8 +99,8 @@ fn kill_9_a_supervisor(name: &str) -> String {
 fn two_runs_given_the_same_out_never_mix_one_is_refused_with_exit_2() {
     let _turn = one_at_a_time();
     let out = fresh_out("same-out");
-    // B starts while A runs: A's world ticks, so A owns the folder.
-    let (a, _) = start_realtime(&out, "3", "8", &["--seed", "21"]);
+    // B starts while A runs: A's world ticks, so A owns the folder (B is refused at once).
+    let (a, _) = start_realtime(&out, "3", "4", &["--seed", "21"]);
     let b = spawn(&[
         "run",
         "--scenario",
@@ -154,7 +154,9 @@ fn two_runs_started_in_the_same_second_without_out_get_a_folder_each() {
 #[test]
 fn an_agent_that_dies_without_an_injected_fault_fails_the_run() {
     let _turn = one_at_a_time();
-    let (child, run_id) = start_realtime(&fresh_out("agent-dies"), "3", "20", &[]);
+    // The run ends on its own and only then reports the dead agent: 6 s is ample to find
+    // and kill one first.
+    let (child, run_id) = start_realtime(&fresh_out("agent-dies"), "3", "6", &[]);
     let agent = process_of_run(&run_id, "agent").expect("an agent process");
     sigkill(agent);
     let o = child.wait_with_output().unwrap();
@@ -209,7 +211,7 @@ fn lease_of(run_id: &str) -> PathBuf {
 #[test]
 fn a_live_process_run_holds_a_lease_and_gives_it_back_at_its_end() {
     let _turn = one_at_a_time();
-    let (child, run_id) = start_realtime(&fresh_out("lease"), "2", "6", &[]);
+    let (child, run_id) = start_realtime(&fresh_out("lease"), "2", "3", &[]);
     assert!(wait_for_file(&lease_of(&run_id), 30), "no lease for the live run {run_id}");
     json_of(&child.wait_with_output().unwrap());
     assert!(!lease_of(&run_id).exists(), "the lease outlived its run");

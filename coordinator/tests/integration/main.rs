@@ -21,6 +21,7 @@ mod hosts;
 mod inproc;
 mod latency;
 mod leftovers;
+mod manifests;
 mod mavlink;
 mod parse;
 mod tune;
