@@ -22,8 +22,8 @@ mod information;
 mod inproc;
 mod latency;
 mod leftovers;
+mod manifests;
 mod mavlink;
-mod openai;
 mod parse;
 mod tune;
 
