@@ -566,7 +566,7 @@ fn arbitrary_input_never_panics_and_every_task_passes_validation() {
 
 #[test]
 fn the_dev_split_is_parsed_with_a_tpa_of_at_least_the_floor_and_every_rejection_rejected() {
-    let Some(lines) = dataset("dev") else { return };
+    let lines = dataset("dev").expect("the labeled dataset ships with the crate");
     let s = score(&lines);
     report("dev", &s);
     let tpa = s.right as f64 / s.lines.max(1) as f64;
@@ -575,7 +575,12 @@ fn the_dev_split_is_parsed_with_a_tpa_of_at_least_the_floor_and_every_rejection_
 }
 
 #[test]
-fn the_test_split_figure_is_printed() {
-    let Some(lines) = dataset("test") else { return };
-    report("test", &score(&lines));
+fn the_test_split_is_parsed_with_a_tpa_of_at_least_the_floor_and_every_rejection_rejected() {
+    let lines = dataset("test").expect("the labeled dataset ships with the crate");
+    assert!(lines.len() >= 50, "only {} test lines", lines.len());
+    let s = score(&lines);
+    report("test", &s);
+    let tpa = s.right as f64 / s.lines.max(1) as f64;
+    assert!(tpa >= 0.95, "test TPA {tpa}");
+    assert_eq!(s.rejected, s.rejections, "every rejection line must be rejected");
 }
