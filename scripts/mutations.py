@@ -1,0 +1,66 @@
+#!/usr/bin/env python3
+"""Break the information rule on purpose, one way at a time, and check that a test catches
+each break (issue 22). Run it on a spare worktree, never on the one you work in: it edits a
+file, runs the tests that guard the rule, puts the file back, and goes on.
+
+    git worktree add /tmp/cf-mutations HEAD && python3 scripts/mutations.py /tmp/cf-mutations
+
+Prints one line per mutation: CAUGHT (a named test failed), NOT CAUGHT, or MUTATION NOT
+APPLICABLE (the code it edits has changed: update the mutation). Exit 1 unless every one is
+caught.
+"""
+import subprocess, sys, json
+ROOT = sys.argv[1] if len(sys.argv) > 1 else "."
+MUTATIONS = [
+ ("M1 a slice leaks other UAVs' sightings (any in-service UAV's view)", "world/src/sim.rs",
+  "            let d = (task.pos - u.pos).norm();\n            (d <= u.sensing).then(|| {",
+  "            let d = state.uavs.iter().filter(|o| o.in_service()).map(|o| (task.pos - o.pos).norm()).fold(f64::INFINITY, f64::min);\n            (d <= u.sensing).then(|| {",
+  ["-p", "coordinator", "--test", "integration", "--", "scrambling_everything"]),
+ ("M2 a slice tells the agent the fleet's lowest charge", "world/src/sim.rs",
+  "    slice.me = pose_of(u, env);",
+  "    slice.me = pose_of(u, env);\n    slice.me.charge = state.uavs.iter().map(Uav::charge).fold(1.0, f64::min);",
+  ["-p", "coordinator", "--test", "integration", "--", "scrambling_everything"]),
+ ("M3 the broadcast carries the tracking target's true position every tick", "world/src/task.rs",
+  "        w.pos = [self.report_pos.x, self.report_pos.y];",
+  "        w.pos = [self.pos.x, self.pos.y];",
+  ["-p", "world", "--test", "integration", "--", "information::"]),
+ ("M4 the broadcast carries the world's service-dependent sigma", "world/src/task.rs",
+  "        w.sigma = (sigma0 * sigma0 + 2.0 * diffusion * age).sqrt();",
+  "        w.sigma = self.sigma;",
+  ["-p", "world", "--test", "integration", "--", "information::two_worlds"]),
+ ("M5 completion leaks: the world drops a task from the broadcast when it finds it complete", "world/src/sim.rs",
+  "            task.status = Status::Completed;\n            task.end_t = t_after;",
+  "            task.status = Status::Completed;\n            task.end_t = t_after;\n            task.removed_t = Some(t_after);",
+  ["-p", "world", "--test", "integration", "--", "information::a_task_completed_out_of"]),
+ ("M6 the uplink ignores the station's range", "world/src/radio.rs",
+  "    radio.station_reaches([pos.x, pos.y])\n        && (radio.packet_loss",
+  "    (radio.station_reaches([pos.x, pos.y]) || true)\n        && (radio.packet_loss",
+  ["-p", "world", "--test", "integration", "--", "information::the_ground_station_hears"]),
+ ("M7 the planner hears every UAV's state, not the station's arrivals (inproc)", "coordinator/src/episode/mod.rs",
+  "        self.telemetry.hear(self.msg.live_tasks(), &arrived);",
+  "        let all: Vec<AgentState> = self.history.back().map(|(_, s)| s.clone()).unwrap_or_default();\n        let _ = &arrived;\n        self.telemetry.hear(self.msg.live_tasks(), &all);",
+  ["-p", "coordinator", "--lib", "--", "the_planner_never_knows"]),
+ ("M8 an agent opens the station service", "uav-agent/src/shell.rs",
+  "        let cmd_pub = channels::publisher(&rc.agent_command(&node)?, &names.agent_command)?;",
+  "        let _station = rc.station(&node)?;\n        let cmd_pub = channels::publisher(&rc.agent_command(&node)?, &names.agent_command)?;",
+  ["-p", "coordinator", "--test", "integration", "--", "information::no_code_under"]),
+ ("M9 an agent does not drop a task it believes complete (the old urgency w(1-0.5p) keeps pulling)", "uav-agent/src/decide/mod.rs",
+  "        for task in obs.tasks.iter().filter(|t| !self.beliefs.is_done(t.id)) {",
+  "        for task in obs.tasks.iter() {",
+  ["-p", "uav-agent", "--test", "integration", "--", "an_agent_drops_a_task"]),
+]
+results = []
+for name, path, old, new, test in MUTATIONS:
+    p = f"{ROOT}/{path}"
+    src = open(p).read()
+    if src.count(old) != 1:
+        results.append((name, "MUTATION NOT APPLICABLE")); continue
+    open(p, "w").write(src.replace(old, new))
+    r = subprocess.run(["cargo", "test", "--release"] + test, cwd=ROOT, capture_output=True, text=True)
+    open(p, "w").write(src)
+    out = r.stdout + r.stderr
+    failed = [l for l in out.splitlines() if " ... FAILED" in l]
+    verdict = "CAUGHT" if r.returncode != 0 and failed else ("COMPILE ERROR" if "error[" in out else "NOT CAUGHT")
+    results.append((name, verdict, failed[:4]))
+    print(name, verdict, failed[:4], flush=True)
+sys.exit(0 if all(r[1] == "CAUGHT" for r in results) else 1)
