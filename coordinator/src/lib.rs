@@ -27,7 +27,6 @@ pub mod progress;
 pub mod replay;
 pub mod report;
 pub mod runs;
-pub mod semantic;
 pub mod supervisor;
 pub mod tune;
 
@@ -43,7 +42,7 @@ pub fn run() -> ExitCode {
             if !cli.command.is_child() {
                 interrupt::install();
             }
-            output::exit(commands::run(cli), verbose)
+            output::exit(cli.command.run(), verbose)
         }
         Err(e) => output::exit_clap(&e, verbose),
     }
