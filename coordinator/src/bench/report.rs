@@ -452,6 +452,7 @@ mod tests {
             timing_metrics: timing_keys(),
             wall_time_s: 0.0,
             params: None,
+            command: "coordfield bench --rounds 2".to_owned(),
         };
         let text = serde_json::to_string(&doc).unwrap();
         assert!(!text.contains("params"), "no params key without --params: {text}");

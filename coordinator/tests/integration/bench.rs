@@ -61,6 +61,9 @@ fn json_of(out: &Output) -> Value {
 fn without_timing(mut doc: Value) -> Value {
     let top = doc.as_object_mut().expect("object");
     top.remove("wall_time_s");
+    // The command line as typed names each run's own output folder.
+    let command = top.remove("command").expect("the document names the command that made it");
+    assert!(command.as_str().is_some_and(|c| c.starts_with("coordfield bench")), "command: {command}");
     if let Some(Value::Object(algs)) = top.get_mut("algorithms") {
         for metrics in algs.values_mut() {
             let m = metrics.as_object_mut().expect("metrics object");
