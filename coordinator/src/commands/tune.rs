@@ -20,7 +20,7 @@ use crate::progress::Progress;
 use crate::report::Metrics;
 use crate::tune::record::{Search, Trial, seeds_text};
 use crate::tune::space::{Dim, markdown_table, space_of};
-use crate::tune::{defaults_of, objective, params_of, trials};
+use crate::tune::{best, defaults_of, objective, params_of, refined, seed_for, stages, trials};
 
 /// Most trials of one search, and most tuning seeds.
 pub const MAX_TRIALS: usize = 10_000;
@@ -37,7 +37,8 @@ pub struct TuneArgs {
     /// one queue).
     #[arg(long, required_unless_present = "list")]
     pub algorithm: Option<Which>,
-    /// Trials per algorithm (K): trial 0 is the defaults, then K − 1 Latin-hypercube points.
+    /// Trials per algorithm (K): ⌈K/2⌉ over the whole ranges (trial 0 is the defaults, then
+    /// Latin-hypercube points), then the rest in a half-width box around the best of those.
     #[arg(long, required_unless_present = "list")]
     pub trials: Option<usize>,
     /// Tuning seeds: `A-B` or a comma-separated list (DESIGN.md §6: 1–8, disjoint from the
@@ -46,7 +47,8 @@ pub struct TuneArgs {
     pub seeds: SeedList,
     #[command(flatten)]
     pub scenario: ScenarioArgs,
-    /// Seed of the Latin hypercube (the same for every algorithm).
+    /// Seed of the Latin hypercubes (mixed with each algorithm's name, so that no two
+    /// algorithms share their points).
     #[arg(long, default_value_t = 1)]
     pub search_seed: u64,
     /// Search only these of the algorithm's declared keys (comma-separated); the others keep
@@ -130,6 +132,31 @@ struct Plan {
     scenarios: Vec<Scenario>,
 }
 
+impl Plan {
+    /// The same search with the trials `values` instead.
+    fn with_values(&self, base: &Scenario, values: Vec<Vec<f64>>, first: usize) -> Result<Self> {
+        let scenarios = scenarios_of(self.algorithm, &self.space, &values, base, first)?;
+        Ok(Self { algorithm: self.algorithm, space: self.space.clone(), values, scenarios })
+    }
+}
+
+/// The scenario of every trial (numbered from `first`), checked before any episode runs.
+fn scenarios_of(
+    algorithm: Algorithm,
+    space: &[Dim],
+    values: &[Vec<f64>],
+    base: &Scenario,
+    first: usize,
+) -> Result<Vec<Scenario>> {
+    values
+        .iter()
+        .enumerate()
+        .map(|(t, v)| {
+            params_of(space, v).apply(base).map_err(|e| bad(format!("{} trial {}: {e}", algorithm.name(), first + t)))
+        })
+        .collect()
+}
+
 /// Run the search of every algorithm asked for, and write the files.
 pub fn run(args: TuneArgs) -> Result<()> {
     if args.list {
@@ -155,74 +182,53 @@ pub fn run(args: TuneArgs) -> Result<()> {
         Some(Which::All) | None => available_algorithms(),
         Some(Which::One(a)) => vec![AlgorithmArg(a).available()?],
     };
-    let plans = algorithms.iter().map(|a| plan_of(*a, &args, &base, k)).collect::<Result<Vec<_>>>()?;
+    let (k1, k2) = stages(k);
+    let plans = algorithms.iter().map(|a| plan_of(*a, &args, &base, k1)).collect::<Result<Vec<_>>>()?;
     let out = OutDir::claim(args.out.as_deref(), "tune")?;
     write_file(&out.join("scenario.toml"), base.to_toml())?;
-
-    // One variant per (algorithm, trial), one job per (seed, variant): the bench's queue.
-    let mut variants = Vec::new();
-    let mut bases = Vec::new();
-    for p in &plans {
-        for (t, sc) in p.scenarios.iter().enumerate() {
-            let mut v = Variant::from_name(p.algorithm.name()).ok_or_else(|| bad("no such algorithm"))?;
-            v.name = format!("{} trial {t}", p.algorithm.name());
-            variants.push(v);
-            bases.push(sc.clone());
-        }
-    }
-    let queue: Vec<Job> = seeds
-        .iter()
-        .enumerate()
-        .flat_map(|(round, &seed)| (0..variants.len()).map(move |variant| Job { variant, round, seed }))
-        .collect();
     let jobs = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
-    let jobs = jobs.min(queue.len()).max(1);
     let names: Vec<&str> = algorithms.iter().map(|a| a.name()).collect();
     note(format_args!(
-        "coordfield: tune {} with K = {k} trials on seeds {} ({} episodes), {} UAVs, {} s, {jobs} jobs -> {}",
+        "coordfield: tune {} with K = {k} trials ({k1} over the ranges, then {k2} around the best) on seeds {} \
+         ({} episodes), {} UAVs, {} s -> {}",
         names.join(", "),
         seeds_text(seeds),
-        queue.len(),
+        k * seeds.len() * plans.len(),
         base.n_uavs(),
         base.duration_s,
         out.display()
     ));
-    let progress = Progress::new(queue.len() as u64, "tune", !args.output.json);
-    let ran = run_queue(&bases, &variants, &queue, jobs, crate::args::Mode::Inproc, &out, &progress);
-    progress.finish();
-    let ran = ran?;
-    if ran.interrupted {
-        // Keep what finished, as the bench does: one row per episode.
-        let (done, outcomes) = ran.finished(&queue);
-        let (_, rows) = crate::bench::report::collect(&variants, &done, &outcomes);
-        let path = out.join("episodes.csv");
-        write_file(&path, rows)?;
-        let kept = format!("{} of {} episodes finished, kept in {}", done.len(), queue.len(), path.display());
-        return Err(anyhow::Error::new(Interrupted).context(kept));
+    let progress = Progress::new((k * seeds.len() * plans.len()) as u64, "tune", !args.output.json);
+    let first = run_stage(&plans, 0, seeds, jobs, &out, &progress)?;
+    let mut trials_of = match first.trials(&plans) {
+        Some(t) => t,
+        None => return Err(keep_finished(&out, &[first])?),
+    };
+    // Stage 2: around each algorithm's best of stage 1.
+    let refine = plans
+        .iter()
+        .zip(&trials_of)
+        .map(|(p, done)| {
+            let b = best(&done.iter().map(|t| t.objective).collect::<Vec<_>>()).unwrap_or(0);
+            let seed = seed_for(args.search_seed, p.algorithm);
+            p.with_values(&base, refined(&p.space, &p.values[b], k2, seed), k1)
+        })
+        .collect::<Result<Vec<_>>>()?;
+    if k2 > 0 {
+        let second = run_stage(&refine, k1, seeds, jobs, &out, &progress)?;
+        match second.trials(&refine) {
+            Some(more) => {
+                for (all, extra) in trials_of.iter_mut().zip(more) {
+                    all.extend(extra);
+                }
+            }
+            None => return Err(keep_finished(&out, &[first, second])?),
+        }
     }
-    let outcomes = ran.complete()?;
-
-    let command = command_line();
+    progress.finish();
+    let command = crate::output::command_line();
     let mut summary = serde_json::Map::new();
-    let mut first = 0;
-    for p in plans {
-        let n = p.values.len();
-        let trials: Vec<Trial> = (0..n)
-            .map(|t| {
-                let episodes: Vec<(u64, f64, f64)> = queue
-                    .iter()
-                    .zip(&outcomes)
-                    .filter(|(j, _)| j.variant == first + t)
-                    .map(|(j, o)| {
-                        let m = Metrics::of(o);
-                        (j.seed, m.completion_rate, m.coverage_efficiency)
-                    })
-                    .collect();
-                let scores: Vec<(f64, f64)> = episodes.iter().map(|(_, cr, ce)| (*cr, *ce)).collect();
-                Trial { values: p.values[t].clone(), episodes, objective: objective(&scores) }
-            })
-            .collect();
-        first += n;
+    for (p, trials) in plans.into_iter().zip(trials_of) {
         let search = Search {
             algorithm: p.algorithm,
             subset: !args.keys.is_empty(),
@@ -251,7 +257,7 @@ pub fn run(args: TuneArgs) -> Result<()> {
         "scenario": base.name,
         "objective": crate::tune::record::OBJECTIVE,
         "algorithms": summary,
-        "episodes": queue.len(),
+        "episodes": k * seeds.len() * algorithms.len(),
         "jobs": jobs,
         "wall_time_s": started.elapsed().as_secs_f64(),
         "out_dir": out.display().to_string(),
@@ -283,28 +289,103 @@ fn plan_of(algorithm: Algorithm, args: &TuneArgs, base: &Scenario, k: usize) -> 
             algorithm.name()
         ))
     })?;
-    let values = trials(&space, &defaults, k, args.search_seed);
-    let scenarios = values
-        .iter()
-        .enumerate()
-        .map(|(t, v)| params_of(&space, v).apply(base).map_err(|e| bad(format!("{} trial {t}: {e}", algorithm.name()))))
-        .collect::<Result<Vec<_>>>()?;
+    let values = trials(&space, &defaults, k, seed_for(args.search_seed, algorithm));
+    let scenarios = scenarios_of(algorithm, &space, &values, base, 0)?;
     Ok(Plan { algorithm, space, values, scenarios })
 }
 
-/// The command line as it was typed (program name `coordfield`), quoted where needed.
-fn command_line() -> String {
-    let quote = |a: String| {
-        if !a.is_empty() && a.chars().all(|c| c.is_ascii_alphanumeric() || "-_./,=:".contains(c)) {
-            a
-        } else {
-            format!("'{}'", a.replace('\'', r"'\''"))
+/// One stage of a search as it ran: one variant per (algorithm, trial), one job per (seed,
+/// variant), and what the queue brought back.
+struct Stage {
+    variants: Vec<Variant>,
+    queue: Vec<Job>,
+    outcomes: Vec<Option<crate::episode::Outcome>>,
+    interrupted: bool,
+}
+
+impl Stage {
+    /// Per plan, its trials with their episodes and objectives (`None` when interrupted).
+    fn trials(&self, plans: &[Plan]) -> Option<Vec<Vec<Trial>>> {
+        if self.interrupted || self.outcomes.iter().any(Option::is_none) {
+            return None;
         }
-    };
-    std::iter::once("coordfield".to_owned())
-        .chain(std::env::args_os().skip(1).map(|a| quote(a.to_string_lossy().into_owned())))
-        .collect::<Vec<_>>()
-        .join(" ")
+        let mut first = 0;
+        let mut all = Vec::with_capacity(plans.len());
+        for p in plans {
+            let trials: Vec<Trial> = (0..p.values.len())
+                .map(|t| {
+                    let episodes: Vec<(u64, f64, f64)> = self
+                        .queue
+                        .iter()
+                        .zip(&self.outcomes)
+                        .filter(|(j, _)| j.variant == first + t)
+                        .filter_map(|(j, o)| {
+                            let m = Metrics::of(o.as_ref()?);
+                            Some((j.seed, m.completion_rate, m.coverage_efficiency))
+                        })
+                        .collect();
+                    let scores: Vec<(f64, f64)> = episodes.iter().map(|(_, cr, ce)| (*cr, *ce)).collect();
+                    Trial { values: p.values[t].clone(), episodes, objective: objective(&scores) }
+                })
+                .collect();
+            first += p.values.len();
+            all.push(trials);
+        }
+        Some(all)
+    }
+}
+
+/// Run every trial of `plans` (numbered from `first_trial`) on every seed in one queue (the
+/// bench's), counting on `progress`.
+fn run_stage(
+    plans: &[Plan],
+    first_trial: usize,
+    seeds: &[u64],
+    jobs: usize,
+    out: &std::path::Path,
+    progress: &Progress,
+) -> Result<Stage> {
+    let mut variants = Vec::new();
+    let mut bases = Vec::new();
+    for p in plans {
+        for (t, sc) in p.scenarios.iter().enumerate() {
+            let mut v = Variant::from_name(p.algorithm.name()).ok_or_else(|| bad("no such algorithm"))?;
+            v.name = format!("{} trial {}", p.algorithm.name(), first_trial + t);
+            variants.push(v);
+            bases.push(sc.clone());
+        }
+    }
+    let queue: Vec<Job> = seeds
+        .iter()
+        .enumerate()
+        .flat_map(|(round, &seed)| (0..variants.len()).map(move |variant| Job { variant, round, seed }))
+        .collect();
+    let jobs = jobs.min(queue.len()).max(1);
+    let ran = run_queue(&bases, &variants, &queue, jobs, crate::args::Mode::Inproc, out, progress)?;
+    Ok(Stage { variants, queue, outcomes: ran.outcomes, interrupted: ran.interrupted })
+}
+
+/// After a Ctrl-C: the episodes that finished, in every stage that ran, kept in
+/// `episodes.csv` (one row per episode, as the bench does); the error to return.
+fn keep_finished(out: &std::path::Path, stages: &[Stage]) -> Result<anyhow::Error> {
+    let (mut variants, mut done, mut outcomes) = (Vec::new(), Vec::new(), Vec::new());
+    let mut total = 0;
+    for st in stages {
+        let offset = variants.len();
+        variants.extend(st.variants.iter().cloned());
+        total += st.queue.len();
+        for (j, o) in st.queue.iter().zip(&st.outcomes) {
+            if let Some(o) = o {
+                done.push(Job { variant: j.variant + offset, ..*j });
+                outcomes.push(o.clone());
+            }
+        }
+    }
+    let (_, rows) = crate::bench::report::collect(&variants, &done, &outcomes);
+    let path = out.join("episodes.csv");
+    write_file(&path, rows)?;
+    let kept = format!("{} of {} episodes finished, kept in {}", done.len(), total, path.display());
+    Ok(anyhow::Error::new(Interrupted).context(kept))
 }
 
 /// The result for a reader: per algorithm the best trial, its objective and the defaults'.

@@ -18,11 +18,12 @@ mod e2e;
 mod figures;
 mod hostile;
 mod hosts;
+mod information;
 mod inproc;
 mod latency;
 mod leftovers;
+mod manifests;
 mod mavlink;
-mod openai;
 mod parse;
 mod tune;
 

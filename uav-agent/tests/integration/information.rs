@@ -9,7 +9,7 @@ use citymap::geom::{Vec2, v2};
 use citymap::scenario::Scenario;
 use ipc_types::{AgentState, NONE_ID, TaskWire, UavPose, command_flags, uav_kind, uav_status};
 use uav_agent::beliefs::cells_within;
-use uav_agent::decide::{Agent, Observation, select_neighbours};
+use uav_agent::decide::{Agent, Observation, heard_states};
 
 use super::patrol_area;
 
@@ -58,8 +58,9 @@ fn observe<'a>(
 }
 
 /// `ticks` ticks of the agents `ids` held at `at` (they hear each other through the radio of
-/// `sc`: every state ever written is on offer, the radio picks the tick), over the one task
-/// `task`.
+/// `sc`: every state ever written is on offer; as the world's radio stage does, range is
+/// judged from where the senders truly are, and the agent picks the heard tick), over the one
+/// task `task`.
 fn hold_and_gossip(sc: &Scenario, ids: &[u32], at: &[Vec2], task: TaskWire, ticks: u64) -> Vec<Agent> {
     let city = Arc::new(City::generate(&sc.city, sc.seed));
     let mut agents: Vec<Agent> = ids.iter().map(|&i| Agent::new(i, sc, Arc::clone(&city)).expect("agent")).collect();
@@ -69,7 +70,11 @@ fn hold_and_gossip(sc: &Scenario, ids: &[u32], at: &[Vec2], task: TaskWire, tick
         let mut next = Vec::new();
         for (k, agent) in agents.iter_mut().enumerate() {
             let me = pose(ids[k], kinds[k], at[k], Vec2::zeros());
-            let heard = select_neighbours(written.iter(), &me, tick, &sc.radio, sc.seed);
+            let in_range = |s: &&AgentState| {
+                let j = ids.iter().position(|&i| i == s.id).expect("a known sender");
+                (at[j] - at[k]).norm() <= sc.radio.comm_radius_m
+            };
+            let heard = heard_states(written.iter().filter(in_range), me.id, tick, &sc.radio);
             let tasks = [task];
             next.push(agent.decide(&observe(sc, tick, me, &tasks, &heard)).state);
         }
@@ -208,4 +213,46 @@ fn a_single_uav_between_the_last_two_cells_of_an_area_finishes_both() {
     }
     let swept = sut.beliefs().get(9).swept & cells;
     assert!(finished_at.is_some(), "after 60 s the UAV at {p:?} has swept {swept:#b} of {cells:#b}");
+}
+
+#[test]
+fn an_agent_drops_a_task_the_moment_it_believes_it_complete_and_reports_it_though_the_broadcast_still_lists_it() {
+    let sc = three_uavs();
+    let city = Arc::new(City::generate(&sc.city, sc.seed));
+    let mut sut = Agent::new(0, &sc, Arc::clone(&city)).expect("agent");
+    let at = v2(400.0, 50.0);
+    let inspection = TaskWire {
+        id: 5,
+        kind: ipc_types::task_kind::INSPECTION,
+        pos: [at.x, at.y],
+        radius: 30.0,
+        sigma: 150.0,
+        urgency: 0.8,
+        service_s: 1.0,
+        deadline: 600.0,
+        ..TaskWire::EMPTY
+    };
+    let mut done_at = None;
+    for tick in 0..30u64 {
+        // Hovering on the anchor, the broadcast unchanged: only its own sensing tells it.
+        let d = sut.decide(&observe(&sc, tick, pose(0, uav_kind::PATROL, at, Vec2::zeros()), &[inspection], &[]));
+        let reported = d.state.reports[..d.state.n_reports as usize].contains(&5);
+        match done_at {
+            None if sut.beliefs().is_done(5) => {
+                done_at = Some(tick);
+                assert_ne!(d.state.target_task, 5, "tick {tick}: it still goes for a task it believes complete");
+                assert!(reported, "tick {tick}: not reported");
+            }
+            None => {
+                assert_eq!(d.state.target_task, 5, "tick {tick}: the only task, not yet done");
+                assert!(!reported);
+            }
+            Some(_) => {
+                assert_ne!(d.state.target_task, 5);
+                assert!(reported, "it keeps reporting until the broadcast drops it");
+            }
+        }
+    }
+    // One second of dwell at 0.1 s per tick: complete on the tenth tick of hovering.
+    assert_eq!(done_at, Some(9));
 }
