@@ -364,8 +364,15 @@ pub struct FieldParams {
     /// links explain, and a contest goes to the earliest expected finish (ties by id); off =
     /// the fixed age of 10 ticks and serving-then-nearer of before.
     pub claim_timing: bool,
+    /// Under `claim_timing`, a contest goes to the earliest expected finish (each heard claim
+    /// against this agent's own claim of the same tick), ties by id; off (the default), to
+    /// the shorter distance, ties by id. A serving claim beats an approaching one either way.
+    /// Measured (issue 23): a stale finish time flatters its holder, so two claimants can
+    /// both defer; a stale distance is pessimistic, so at worst both pursue.
+    pub claim_finish: bool,
     /// A neighbour's state, as old as the radio makes it, is carried along its velocity to
-    /// the present before the stages use its position.
+    /// the present (never past its target) for keeping clear of it (the separation stage);
+    /// who serves what is still decided from what the neighbours said.
     pub dead_reckoning: bool,
     /// Finish what is started: an area's urgency is shared over its open cells, so each of
     /// the last cells pulls harder (as the planners share it over open sectors).
@@ -406,6 +413,7 @@ impl Default for FieldParams {
             workload: true,
             geodesic: true,
             claim_timing: true,
+            claim_finish: false,
             dead_reckoning: true,
             finish_areas: true,
             tail_s: 60.0,
@@ -530,6 +538,46 @@ pub struct RadioParams {
     /// completion reports) to the ground station, where it arrives this many ticks later (the
     /// state of tick k arrives at tick k + 1 + `uplink_latency_ticks`), minus the radio's loss.
     pub uplink_latency_ticks: u32,
+    /// Bursty loss (a Gilbert–Elliott channel, issue 23): each UAV's radio is in a *good*
+    /// or a *bad* (faded) state, a Markov chain stepped every tick. A good one enters the bad
+    /// state with this probability per tick; 0 (the default) = no bursts, `packet_loss` alone.
+    pub burst_enter: f64,
+    /// A bad one returns to good with this probability per tick (mean burst `1 / burst_exit`
+    /// ticks).
+    pub burst_exit: f64,
+    /// The loss of a message while either end is bad (`packet_loss` while both are good; the
+    /// ground station is always good).
+    pub burst_loss: f64,
+}
+
+/// The hash tag of the fade chain's draws (no UAV id, tick or receiver collides with it in
+/// the other draws' positions).
+const FADE_TAG: u64 = 0xFADE_FADE_FADE_FADE;
+
+/// One UAV's Gilbert–Elliott fade state, as a pure function of `(seed, id, tick)`: stepped
+/// by [`Fade::at`] to any later tick; every holder of a chain for the same UAV agrees.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Fade {
+    /// The state at tick `next − 1` (good before tick 0).
+    bad: bool,
+    /// The first tick not yet stepped.
+    next: u64,
+}
+
+impl Fade {
+    /// Is UAV `id`'s radio faded at tick `tick`? Ticks must not go back (an earlier one
+    /// answers with the state already reached).
+    pub fn at(&mut self, r: &RadioParams, seed: u64, id: u64, tick: u64) -> bool {
+        if r.burst_enter <= 0.0 {
+            return false;
+        }
+        while self.next <= tick {
+            let u = crate::rng::hash_unit(&[seed, self.next, id, FADE_TAG]);
+            self.bad = if self.bad { u >= r.burst_exit } else { u < r.burst_enter };
+            self.next += 1;
+        }
+        self.bad
+    }
 }
 
 /// Longest radio latency a scenario may ask for (ticks); the state boards keep this many
@@ -546,6 +594,9 @@ impl Default for RadioParams {
             station_range_m: 1000.0,
             assignment_latency_ticks: 0,
             uplink_latency_ticks: 5,
+            burst_enter: 0.0,
+            burst_exit: 1.0,
+            burst_loss: 1.0,
         }
     }
 }
@@ -555,6 +606,21 @@ impl RadioParams {
     /// neighbours' latency or the uplink's, whichever is longer (ticks).
     pub fn longest_latency_ticks(&self) -> u32 {
         self.latency_ticks.max(self.uplink_latency_ticks)
+    }
+
+    /// The loss of one message, when either end's radio is faded or not.
+    pub fn loss(&self, faded: bool) -> f64 {
+        if faded { self.burst_loss } else { self.packet_loss }
+    }
+
+    /// The long-run mean loss of a link between a UAV and the station (one fading end):
+    /// the bad state's share `enter / (enter + exit)` at `burst_loss`, the rest at `packet_loss`.
+    pub fn mean_loss(&self) -> f64 {
+        if self.burst_enter <= 0.0 {
+            return self.packet_loss;
+        }
+        let bad = self.burst_enter / (self.burst_enter + self.burst_exit);
+        bad * self.burst_loss + (1.0 - bad) * self.packet_loss
     }
 
     /// Can a UAV at `p` hear the ground station?
@@ -977,6 +1043,12 @@ impl Scenario {
         let (r, check) = (&self.radio, root.within("radio"));
         check.positive("comm_radius_m", r.comm_radius_m)?;
         check.unit("packet_loss", r.packet_loss)?;
+        check.unit("burst_enter", r.burst_enter)?;
+        check.unit("burst_exit", r.burst_exit)?;
+        check.unit("burst_loss", r.burst_loss)?;
+        if r.burst_enter > 0.0 && r.burst_exit <= 0.0 {
+            return check.bad("burst_exit", "must be above 0 when burst_enter is (a fade would never end)".to_owned());
+        }
         for (key, v) in [
             ("latency_ticks", r.latency_ticks),
             ("assignment_latency_ticks", r.assignment_latency_ticks),

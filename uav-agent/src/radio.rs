@@ -17,7 +17,7 @@
 use std::collections::VecDeque;
 
 use citymap::rng::hash_unit;
-use citymap::scenario::RadioParams;
+use citymap::scenario::{Fade, RadioParams};
 use ipc_types::{NONE_ID, sector};
 
 /// The sender id the ground station uses in the packet-loss hash (no UAV has it).
@@ -54,11 +54,13 @@ pub struct Downlink {
     pending: VecDeque<(u64, Assigned)>,
     /// The assignment in force.
     current: Assigned,
+    /// This UAV's fade chain (bursty loss), the same the world steps for it.
+    fade: Fade,
 }
 
 impl Default for Downlink {
     fn default() -> Self {
-        Self { pending: VecDeque::new(), current: Assigned::NONE }
+        Self { pending: VecDeque::new(), current: Assigned::NONE, fade: Fade::default() }
     }
 }
 
@@ -90,9 +92,9 @@ impl Downlink {
             }
         }
         let Some(task) = due else { return self.current };
+        let loss = radio.loss(self.fade.at(radio, seed, u64::from(id), tick));
         let heard = radio.station_reaches(pos)
-            && (radio.packet_loss <= 0.0
-                || hash_unit(&[seed, tick, STATION_SENDER, u64::from(id)]) >= radio.packet_loss);
+            && (loss <= 0.0 || hash_unit(&[seed, tick, STATION_SENDER, u64::from(id)]) >= loss);
         if heard {
             self.current = task;
             self.pending.pop_front();

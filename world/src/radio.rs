@@ -24,7 +24,7 @@ use std::collections::{HashMap, VecDeque};
 
 use citymap::geom::Vec2;
 use citymap::rng::hash_unit;
-use citymap::scenario::RadioParams;
+use citymap::scenario::{Fade, RadioParams};
 use ipc_types::MAX_HEARD;
 
 /// The receiver id the ground station uses in the loss hash of the uplink (no UAV has it).
@@ -78,6 +78,12 @@ struct InFlight {
 /// reached the station at the current tick.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Radio {
+    /// Each UAV's fade chain for the neighbour links (stepped to each delivery's due tick)
+    /// and for the uplink (to each uplink's due tick).
+    fades: Vec<Fade>,
+    up_fades: Vec<Fade>,
+    /// Scratch: which UAVs are faded at the delivery being decided.
+    faded: Vec<bool>,
     pending: VecDeque<Deliveries>,
     in_flight: VecDeque<InFlight>,
     /// The states that reached the ground station at the current tick, by id.
@@ -103,7 +109,10 @@ impl Radio {
         }
         d.sent = sent;
         d.due = due;
-        neighbour_deliveries(radio, seed, due, pos, on, &mut d);
+        self.fades.resize(pos.len(), Fade::default());
+        self.faded.clear();
+        self.faded.extend(self.fades.iter_mut().enumerate().map(|(i, f)| f.at(radio, seed, i as u64, due)));
+        neighbour_deliveries(radio, seed, due, pos, on, &self.faded, &mut d);
         self.pending.push_back(d);
     }
 
@@ -111,7 +120,12 @@ impl Radio {
     /// the station hears it, it arrives at tick `sent + 1 + uplink_latency_ticks`.
     pub fn send_up(&mut self, radio: &RadioParams, seed: u64, sent: u64, id: u32, pos: Vec2, reports: &[u32]) {
         let due = sent + 1 + u64::from(radio.uplink_latency_ticks);
-        if !uplink_heard(radio, seed, due, id, pos) {
+        let i = id as usize;
+        if i >= self.up_fades.len() {
+            self.up_fades.resize(i + 1, Fade::default());
+        }
+        let faded = self.up_fades[i].at(radio, seed, u64::from(id), due);
+        if !uplink_heard(radio, seed, due, id, pos, faded) {
             return;
         }
         self.in_flight.push_back(InFlight { due, what: Uplinked { id, sent }, reports: reports.to_vec() });
@@ -135,15 +149,25 @@ impl Radio {
 }
 
 /// Does the ground station hear UAV `id` at `pos`, for an arrival at tick `due`?
-pub fn uplink_heard(radio: &RadioParams, seed: u64, due: u64, id: u32, pos: Vec2) -> bool {
+/// `faded`: the UAV's radio is in the bad state of the bursty loss then.
+pub fn uplink_heard(radio: &RadioParams, seed: u64, due: u64, id: u32, pos: Vec2, faded: bool) -> bool {
+    let loss = radio.loss(faded);
     radio.station_reaches([pos.x, pos.y])
-        && (radio.packet_loss <= 0.0 || hash_unit(&[seed, due, u64::from(id), STATION_RECEIVER]) >= radio.packet_loss)
+        && (loss <= 0.0 || hash_unit(&[seed, due, u64::from(id), STATION_RECEIVER]) >= loss)
 }
 
 /// Fill `out` with who hears whom: for every receiver in service, the senders in service
 /// within range whose state the loss spares (hash of the arrival tick `due`), the nearest
 /// [`MAX_HEARD`], listed by id.
-fn neighbour_deliveries(radio: &RadioParams, seed: u64, due: u64, pos: &[Vec2], on: &[bool], out: &mut Deliveries) {
+fn neighbour_deliveries(
+    radio: &RadioParams,
+    seed: u64,
+    due: u64,
+    pos: &[Vec2],
+    on: &[bool],
+    faded: &[bool],
+    out: &mut Deliveries,
+) {
     let n = pos.len();
     let r = radio.comm_radius_m;
     out.offsets.clear();
@@ -160,7 +184,9 @@ fn neighbour_deliveries(radio: &RadioParams, seed: u64, due: u64, pos: &[Vec2], 
                     return;
                 }
                 let d2 = (pos[j] - pos[i]).norm_squared();
-                let lost = radio.packet_loss > 0.0 && hash_unit(&[seed, due, j as u64, i as u64]) < radio.packet_loss;
+                let fade = faded.get(i).copied().unwrap_or(false) || faded.get(j).copied().unwrap_or(false);
+                let loss = radio.loss(fade);
+                let lost = loss > 0.0 && hash_unit(&[seed, due, j as u64, i as u64]) < loss;
                 if d2 <= r * r && !lost {
                     near.push((d2, j as u32));
                 }
@@ -247,7 +273,7 @@ mod tests {
         let on: Vec<bool> = (0..300).map(|i| i % 7 != 0).collect();
         let r = radio(250.0, 0, 0.2);
         let mut sut = Deliveries::default();
-        neighbour_deliveries(&r, 3, 11, &pos, &on, &mut sut);
+        neighbour_deliveries(&r, 3, 11, &pos, &on, &[], &mut sut);
         for i in 0..pos.len() {
             let mut want: Vec<u32> = (0..pos.len())
                 .filter(|&j| j != i && on[i] && on[j] && (pos[j] - pos[i]).norm() <= 250.0)
@@ -270,7 +296,7 @@ mod tests {
     fn past_capacity_the_nearest_senders_are_heard_and_the_rest_counted() {
         let pos: Vec<Vec2> = (0..100).map(|i| v2(f64::from(i), 0.0)).collect();
         let mut sut = Deliveries::default();
-        neighbour_deliveries(&radio(1000.0, 0, 0.0), 1, 1, &pos, &[true; 100], &mut sut);
+        neighbour_deliveries(&radio(1000.0, 0, 0.0), 1, 1, &pos, &[true; 100], &[], &mut sut);
         assert_eq!(sut.to(0).len(), MAX_HEARD);
         assert_eq!(sut.to(0).last(), Some(&(MAX_HEARD as u32)), "UAVs 1 … 64, the nearest to UAV 0");
         assert_eq!(sut.dropped_at(0), 99 - MAX_HEARD as u32);
@@ -292,5 +318,51 @@ mod tests {
         assert_eq!(sut.arrive(16), [7]);
         assert_eq!(sut.arrived, [Uplinked { id: 0, sent: 10 }]);
         assert!(sut.arrive(17).is_empty() && sut.arrived.is_empty());
+    }
+
+    #[test]
+    fn a_bursty_radio_loses_messages_in_runs_at_its_mean_loss_and_iid_loss_does_not() {
+        // Two UAVs 100 m apart, one delivery decided per tick for 20 000 ticks: a
+        // Gilbert–Elliott channel (enter 0.05, exit 0.1: bad a third of the time, bursts of
+        // ten ticks, loss 0.9 when bad) against i.i.d. loss of the same mean.
+        let bursty = RadioParams { burst_enter: 0.05, burst_exit: 0.1, burst_loss: 0.9, ..radio(400.0, 0, 0.0) };
+        let iid = radio(400.0, 0, 0.3);
+        let pos = [v2(0.0, 0.0), v2(100.0, 0.0)];
+        let run = |r: &RadioParams| {
+            let mut sut = Radio::default();
+            (0..20_000u64)
+                .map(|k| {
+                    sut.deliver(r, 9, k, &pos, &[true, true]);
+                    sut.heard_at(k + 1).is_some_and(|d| d.to(1).is_empty())
+                })
+                .collect::<Vec<bool>>()
+        };
+        let stats = |lost: &[bool]| {
+            let mean = lost.iter().filter(|l| **l).count() as f64 / lost.len() as f64;
+            let pairs = lost.windows(2).filter(|w| w[0]).count() as f64;
+            let again = lost.windows(2).filter(|w| w[0] && w[1]).count() as f64 / pairs;
+            (mean, again)
+        };
+        // The two ends fade independently: a link is bad when either is, 1 − (2/3)² = 5/9.
+        let want = 0.9 * (1.0 - (2.0f64 / 3.0).powi(2));
+        let (mean, again) = stats(&run(&bursty));
+        assert!((mean - want).abs() < 0.05, "bursty mean loss {mean}, expected about {want}");
+        assert!(again > mean + 0.25, "a loss is followed by another far more often than the mean: {again} vs {mean}");
+        let (mean, again) = stats(&run(&iid));
+        assert!((mean - 0.3).abs() < 0.02 && (again - 0.3).abs() < 0.03, "i.i.d.: {mean}, {again}");
+        assert_eq!(run(&bursty), run(&bursty), "seeded");
+    }
+
+    #[test]
+    fn a_fade_chain_is_the_same_whoever_steps_it_and_however_often() {
+        let r = RadioParams { burst_enter: 0.05, burst_exit: 0.2, ..RadioParams::default() };
+        let (mut every, mut sometimes) = (Fade::default(), Fade::default());
+        let all: Vec<bool> = (0..3000).map(|t| every.at(&r, 4, 17, t)).collect();
+        for t in (0..3000).step_by(37) {
+            assert_eq!(sometimes.at(&r, 4, 17, t), all[t as usize], "tick {t}");
+        }
+        assert!(all.iter().any(|b| *b) && all.iter().any(|b| !*b));
+        let off = RadioParams::default();
+        assert!(!(0..100).any(|t| Fade::default().at(&off, 4, 17, t)), "no bursts without burst_enter");
     }
 }

@@ -95,10 +95,11 @@ const fn dim(key: &'static str, lo: f64, hi: f64, scale: Scale, what: &'static s
 /// layer**: every allocator's UAVs fly with it (fluid step, vortices, separation, capture),
 /// so tuning it for one algorithm alone would tilt the comparison (DESIGN.md §6). It is
 /// not tuned for anyone: [`SHARED_EXECUTION`].
-const FIELD: [Dim; 3] = [
+const FIELD: [Dim; 4] = [
     dim("field.sigma", 75.0, 300.0, Scale::Linear, "influence radius σ of a point task (m)"),
     dim("field.idle_spread_m", 100.0, 400.0, Scale::Linear, "idle UAVs spread to this spacing (m)"),
     dim("field.patrol_cell_weight", 0.05, 0.6, Scale::Log, "a sweep cell's share of its area's urgency"),
+    dim("field.tail_s", 0.0, 200.0, Scale::Linear, "a point task's pull beyond σ falls by e per this many s of flight"),
 ];
 
 /// The keys of the shared execution layer, fixed at their defaults for every algorithm.

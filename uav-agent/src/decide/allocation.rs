@@ -75,7 +75,7 @@ impl Allocation {
     pub(super) fn new(scenario: &Scenario, id: u32) -> Self {
         match scenario.algorithm {
             Algorithm::Coordfield => {
-                let rule = ClaimRule { link_ticks: link_ticks(scenario), timing: scenario.field.claim_timing };
+                let rule = ClaimRule { link_ticks: link_ticks(scenario), timing: scenario.field.claim_timing, finish_order: scenario.field.claim_finish };
                 Allocation::Field(ClaimTable::new(id, rule))
             }
             Algorithm::Astar | Algorithm::Aco | Algorithm::Gwo | Algorithm::Woa | Algorithm::Hungarian => {
@@ -117,7 +117,7 @@ impl Allocation {
 
     /// Write the claims to publish into `state`: CoordField's own and relayed claims, CBBA's
     /// bundle and beliefs, nothing for the others.
-    pub(super) fn publish(&self, state: &mut AgentState, tick: u64, target_is_point: bool, finish_t: f64) {
+    pub(super) fn publish(&mut self, state: &mut AgentState, tick: u64, target_is_point: bool, finish_t: f64) {
         match self {
             Allocation::Field(table) => table.publish(state, tick, target_is_point, finish_t),
             Allocation::Cbba { claims, .. } => {

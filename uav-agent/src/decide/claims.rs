@@ -43,6 +43,9 @@ pub struct ClaimRule {
     pub link_ticks: u64,
     /// `[field] claim_timing`.
     pub timing: bool,
+    /// `[field] claim_finish`: under `timing`, contests go to the earliest expected finish
+    /// instead of the shorter distance.
+    pub finish_order: bool,
 }
 
 impl ClaimRule {
@@ -63,6 +66,15 @@ impl ClaimRule {
     /// Does claim `a` beat claim `b` for the same task?
     pub fn beats(&self, a: &Claim, b: &Claim) -> bool {
         if self.timing {
+            if a.serving != b.serving {
+                return a.serving > b.serving;
+            }
+            if !self.finish_order {
+                if a.dist != b.dist {
+                    return a.dist < b.dist;
+                }
+                return a.holder < b.holder;
+            }
             let (fa, fb) = (finish_key(a), finish_key(b));
             if fa != fb {
                 return fa < fb;
@@ -91,11 +103,18 @@ pub(super) struct ClaimTable {
     me: u32,
     rule: ClaimRule,
     claims: BTreeMap<u32, Claim>,
+    /// This agent's own published claims, newest last: (tick, task, finish_t), as far back as
+    /// a claim it hears can be old ([`OWN_HISTORY`] ticks).
+    own: std::collections::VecDeque<(u64, u32, f64)>,
 }
+
+/// How many ticks of its own claims an agent remembers, to compare a claim it hears with its
+/// own of the same tick.
+pub const OWN_HISTORY: usize = 512;
 
 impl ClaimTable {
     pub(super) fn new(me: u32, rule: ClaimRule) -> Self {
-        Self { me, rule, claims: BTreeMap::new() }
+        Self { me, rule, claims: BTreeMap::new(), own: std::collections::VecDeque::new() }
     }
 
     /// Fold the claims heard from neighbours into the table; forget stale ones.
@@ -125,14 +144,41 @@ impl ClaimTable {
 
     /// Is the task of `mine` held by someone else with a better claim?
     pub(super) fn beaten(&self, mine: &Claim) -> bool {
-        self.claims.get(&mine.task).is_some_and(|c| c.holder != self.me && self.rule.beats(c, mine))
+        self.claims.get(&mine.task).is_some_and(|c| {
+            if c.holder == self.me {
+                return false;
+            }
+            if !self.rule.timing || !self.rule.finish_order {
+                return self.rule.beats(c, mine);
+            }
+            // Like with like: the heard claim against this agent's own claim for the task
+            // made at the same tick, when it had one (both finish times then carry the same
+            // drift); else against its claim now.
+            let then = self
+                .own
+                .binary_search_by(|(t, _, _)| t.cmp(&c.tick))
+                .ok()
+                .map(|i| self.own[i])
+                .filter(|(_, task, _)| *task == mine.task)
+                .map_or(*mine, |(tick, _, finish_t)| Claim { tick, finish_t, ..*mine });
+            self.rule.beats(c, &then)
+        })
     }
 
     /// Write the claims to publish into `state`: own claim first (when the target is a
     /// point task, expected to be finished at `finish_t`), then the freshest relayed ones,
     /// each one hop further from its holder.
-    pub(super) fn publish(&self, state: &mut AgentState, tick: u64, target_is_point: bool, finish_t: f64) {
+    pub(super) fn publish(&mut self, state: &mut AgentState, tick: u64, target_is_point: bool, finish_t: f64) {
         let mut n = 0;
+        if target_is_point && state.target_task != NONE_ID {
+            if self.own.back().is_some_and(|(t, _, _)| *t >= tick) {
+                self.own.clear();
+            }
+            self.own.push_back((tick, state.target_task, finish_t));
+            if self.own.len() > OWN_HISTORY {
+                self.own.pop_front();
+            }
+        }
         if state.target_task != NONE_ID {
             let serving = u8::from(state.flags & state_flags::SERVING != 0);
             if target_is_point {
@@ -177,12 +223,12 @@ mod tests {
 
     #[test]
     fn under_a_late_radio_a_claim_lives_as_long_as_its_relays_explain_and_no_longer_than_that() {
-        let sut = ClaimRule { link_ticks: 21, timing: true };
+        let sut = ClaimRule { link_ticks: 21, timing: true, finish_order: false };
         assert!(sut.fresh(&claim(1, 100, 0.0, 0), 121), "one link of 21 ticks");
         assert!(sut.fresh(&claim(1, 100, 0.0, 1), 152), "two links and the slack");
         assert!(!sut.fresh(&claim(1, 100, 0.0, 1), 153), "stale: older than its relays explain");
         assert!(!sut.fresh(&claim(1, 200, 0.0, 0), 150), "from the future");
-        let old = ClaimRule { link_ticks: 21, timing: false };
+        let old = ClaimRule { link_ticks: 21, timing: false, finish_order: false };
         assert!(!old.fresh(&claim(1, 100, 0.0, 0), 121), "the old rule drops every claim at 21 ticks");
     }
 
@@ -191,21 +237,31 @@ mod tests {
         // A flies at the task and will finish at 95 s; B, nearer now but slower to finish (it
         // must serve longer by its belief), at 101 s. Their claims are renewed every tick, and
         // each version's finish time barely moves as they fly.
-        let rule = ClaimRule { link_ticks: 11, timing: true };
         let a = |tick: u64| Claim { dist: 300.0 - tick as f64, ..claim(1, tick, 95.0 + 1e-4 * tick as f64, 0) };
         let b = |tick: u64| Claim { dist: 80.0 - 0.1 * tick as f64, ..claim(2, tick, 101.0, 0) };
-        // Agent X heard A's claim of tick 200 and B's of tick 180 (B is two hops away);
-        // agent Y heard A's of tick 180 and B's of tick 200.
-        let mut x = ClaimTable::new(3, rule);
-        x.merge(211, &[state_with(1, &[a(200)]), state_with(5, &[Claim { hops: 1, ..b(180) }])]);
-        let mut y = ClaimTable::new(4, rule);
-        y.merge(211, &[state_with(2, &[b(200)]), state_with(6, &[Claim { hops: 1, ..a(180) }])]);
-        assert_eq!(x.claims.len(), 1, "both versions were fresh; one won");
-        assert_eq!(x.claims[&7].holder, 1);
-        assert_eq!(y.claims[&7].holder, 1, "the same winner from claims of different ages");
-        // Under the old rule both views are too old to count, and the nearer UAV would win
-        // whenever it was heard.
-        let old = ClaimRule { link_ticks: 11, timing: false };
+        for (finish_order, winner) in [(true, 1), (false, 2)] {
+            let rule = ClaimRule { link_ticks: 11, timing: true, finish_order };
+            // Agent X heard A's claim of tick 200 and B's of tick 180 (B is two hops away);
+            // agent Y heard A's of tick 180 and B's of tick 200.
+            let mut x = ClaimTable::new(3, rule);
+            x.merge(211, &[state_with(1, &[a(200)]), state_with(5, &[Claim { hops: 1, ..b(180) }])]);
+            let mut y = ClaimTable::new(4, rule);
+            y.merge(211, &[state_with(2, &[b(200)]), state_with(6, &[Claim { hops: 1, ..a(180) }])]);
+            assert_eq!(x.claims.len(), 1, "both versions were fresh; one won");
+            assert_eq!(x.claims[&7].holder, winner, "finish order {finish_order}");
+            assert_eq!(y.claims[&7].holder, winner, "the same winner from claims of different ages");
+            // The claimants themselves, each holding the other's claim of 11 ticks ago
+            // against its own of now, agree too: exactly one of them defers.
+            let mut at_a = ClaimTable::new(1, rule);
+            at_a.merge(211, &[state_with(2, &[b(200)])]);
+            let mut at_b = ClaimTable::new(2, rule);
+            at_b.merge(211, &[state_with(1, &[a(200)])]);
+            let (a_defers, b_defers) = (at_a.beaten(&a(211)), at_b.beaten(&b(211)));
+            assert!(a_defers != b_defers, "finish order {finish_order}: A defers {a_defers}, B defers {b_defers}");
+            assert_eq!(b_defers, winner == 1);
+        }
+        // Under the old rule both views are too old to count: nobody holds the task.
+        let old = ClaimRule { link_ticks: 11, timing: false, finish_order: false };
         assert!(old.beats(&b(200), &a(200)), "nearer wins under the old rule");
         let mut z = ClaimTable::new(3, old);
         z.merge(211, &[state_with(1, &[a(200)])]);
@@ -213,8 +269,18 @@ mod tests {
     }
 
     #[test]
+    fn a_serving_claim_beats_an_approaching_one_whatever_the_order() {
+        let serving = Claim { serving: 1, dist: 5.0, ..claim(2, 100, 200.0, 0) };
+        let near = Claim { dist: 1.0, ..claim(1, 100, 10.0, 0) };
+        for finish_order in [false, true] {
+            let rule = ClaimRule { link_ticks: 1, timing: true, finish_order };
+            assert!(rule.beats(&serving, &near) && !rule.beats(&near, &serving));
+        }
+    }
+
+    #[test]
     fn a_relayed_claim_goes_out_one_hop_further_and_the_own_claim_leads() {
-        let rule = ClaimRule { link_ticks: 1, timing: true };
+        let rule = ClaimRule { link_ticks: 1, timing: true, finish_order: true };
         let mut sut = ClaimTable::new(3, rule);
         sut.merge(10, &[state_with(1, &[Claim { task: 9, ..claim(1, 9, 50.0, 2) }])]);
         let mut st = AgentState::unwritten(3);

@@ -249,8 +249,10 @@ impl Agent {
         self.beliefs.update(obs.tasks, obs.neighbours, &senses, obs.sightings);
         let believed = self.believe(obs);
         let reckoned = self.reckon(obs);
-        let neighbours = reckoned.as_deref().unwrap_or(obs.neighbours);
-        let obs = &Observation { tasks: &believed, neighbours, ..*obs };
+        let obs = &Observation { tasks: &believed, ..*obs };
+        // Where the neighbours are now, for keeping clear of them; who serves what is
+        // decided from what they said (see `reckon`).
+        let now = Observation { neighbours: reckoned.as_deref().unwrap_or(obs.neighbours), ..*obs };
         let returning = self.energy(&obs.me, p, self.remaining_service(obs), obs.neighbours);
         self.capability.values = self.energy.capability(self.capability0, obs.me.charge);
         let mut state = self.unwritten_state(obs);
@@ -268,7 +270,7 @@ impl Agent {
         let (offset, gamma) = self.vortices(obs, p, preference.phi);
         self.vortex_offset = (obs.tick, offset);
         let docked = self.energy.docked(&obs.me, obs.neighbours);
-        let v_new = if docked { Vec2::zeros() } else { self.separation(obs, p, v_fluid + offset) };
+        let v_new = if docked { Vec2::zeros() } else { self.separation(&now, p, v_fluid + offset) };
         state.gamma = gamma;
         state.phi = preference.phi;
         if docked {
@@ -308,7 +310,20 @@ impl Agent {
             .map(|s| {
                 let late = obs.tick.saturating_sub(s.tick).saturating_sub(1) as f64 * obs.dt;
                 let (p, v) = (v2(s.pos[0], s.pos[1]), v2(s.vel[0], s.vel[1]));
-                let q = if finite(v) { p + v * late } else { p };
+                let still = s.flags & (state_flags::SERVING | state_flags::DOCKED) != 0;
+                let speed = v.norm();
+                if still || !finite(v) || speed < 1e-9 || late <= 0.0 {
+                    return *s;
+                }
+                // Along its velocity, but never past the target it flies at: a UAV slows to
+                // serve, so a straight line beyond the target is where it is not.
+                let target = v2(s.target_pos[0], s.target_pos[1]);
+                let cap = if s.target_task != ipc_types::NONE_ID && finite(target) {
+                    (target - p).norm()
+                } else {
+                    f64::INFINITY
+                };
+                let q = p + v * ((speed * late).min(cap) / speed);
                 AgentState { pos: [q.x, q.y], ..*s }
             })
             .collect();
