@@ -25,6 +25,9 @@ if [ -z "$only" ] || [ "$only" = results ]; then
     step "results $sc" $B bench --rounds 50 --seed-base 101 --algorithms all --params tuned \
       --scenario "scenarios/$sc.toml" --out "out/results-$sc" --markdown "docs/results/RESULTS-$sc.md"
   done
+  # 64 UAVs in an 1800 m city (issue 23): 20 rounds, each episode costs about three default ones.
+  step "results large-fleet" $B bench --rounds 20 --seed-base 101 --algorithms all --params tuned \
+    --scenario scenarios/large-fleet.toml --out out/results-large-fleet --markdown docs/results/RESULTS-large-fleet.md
 fi
 if [ -z "$only" ] || [ "$only" = ablation ]; then
   step ablation $B bench --rounds 20 --seed-base 101 --ablation --algorithms coordfield --params tuned \

@@ -236,6 +236,94 @@ fn draw_legend<DB: DrawingBackend>(legend_area: &DrawingArea<DB, Shift>, chart: 
     Ok(())
 }
 
+/// One line of a [`Lines`] chart: its name and points `(x, mean, ci95)`.
+#[derive(Debug, Clone)]
+pub struct Line {
+    pub name: String,
+    pub points: Vec<(f64, f64, f64)>,
+}
+
+/// A line chart: each series a line through its points, with 95% CI whiskers, the series in
+/// a legend on the right; y from 0 to `top`.
+#[derive(Debug, Clone)]
+pub struct Lines<'a> {
+    pub title: &'a str,
+    pub x_desc: &'a str,
+    pub y_desc: &'a str,
+    pub lines: &'a [Line],
+    pub top: f64,
+}
+
+impl Figure for Lines<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()> {
+        let err = |e: &dyn std::fmt::Display| draw_err(e);
+        let (w, _) = root.dim_in_pixel();
+        root.fill(&WHITE).map_err(|e| err(&e))?;
+        let (title_area, body) = root.split_vertically(56);
+        title_area
+            .draw(&Text::new(
+                self.title.to_owned(),
+                (w as i32 / 2, 28),
+                (FAMILY, 22).into_font().color(&BLACK).pos(Pos::new(HPos::Center, VPos::Center)),
+            ))
+            .map_err(|e| err(&e))?;
+        let legend_w = 300u32.min(w / 3);
+        let (plot_area, legend_area) = body.split_horizontally(w - legend_w);
+        let xs = self.lines.iter().flat_map(|l| l.points.iter().map(|p| p.0)).filter(|x| x.is_finite());
+        let (x0, x1) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(x), b.max(x)));
+        let (x0, x1) = if x0 < x1 { (x0, x1) } else { (0.0, 1.0) };
+        let pad = (x1 - x0) * 0.03;
+        let top = if self.top.is_finite() && self.top > 0.0 { self.top } else { 1.0 };
+        let mut cc = ChartBuilder::on(&plot_area)
+            .margin(10)
+            .x_label_area_size(50)
+            .y_label_area_size(70)
+            .build_cartesian_2d(x0 - pad..x1 + pad, 0f64..top)
+            .map_err(|e| err(&e))?;
+        cc.configure_mesh()
+            .x_desc(self.x_desc)
+            .y_desc(self.y_desc)
+            .x_label_formatter(&|x: &f64| format!("{x:.0}"))
+            .y_label_formatter(&|y: &f64| format!("{y:.1}"))
+            .label_style((FAMILY, 14))
+            .axis_desc_style((FAMILY, 16))
+            .draw()
+            .map_err(|e| err(&e))?;
+        let cap = (x1 - x0) * 0.006;
+        for (k, line) in self.lines.iter().enumerate() {
+            let colour = COLOURS[k % COLOURS.len()];
+            let pts: Vec<(f64, f64)> =
+                line.points.iter().filter(|p| p.0.is_finite() && p.1.is_finite()).map(|p| (p.0, p.1)).collect();
+            cc.draw_series(std::iter::once(PathElement::new(pts.clone(), colour.stroke_width(2))))
+                .map_err(|e| err(&e))?;
+            cc.draw_series(pts.iter().map(|p| Circle::new(*p, 4, colour.filled()))).map_err(|e| err(&e))?;
+            for &(x, m, ci) in line.points.iter().filter(|p| p.1.is_finite() && p.2.is_finite() && p.2 > 0.0) {
+                let (lo, hi) = ((m - ci).max(0.0), (m + ci).min(top));
+                let style = colour.stroke_width(1);
+                cc.draw_series([
+                    PathElement::new(vec![(x, lo), (x, hi)], style),
+                    PathElement::new(vec![(x - cap, lo), (x + cap, lo)], style),
+                    PathElement::new(vec![(x - cap, hi), (x + cap, hi)], style),
+                ])
+                .map_err(|e| err(&e))?;
+            }
+        }
+        for (k, line) in self.lines.iter().enumerate() {
+            let y = 20 + k as i32 * 22;
+            let colour = COLOURS[k % COLOURS.len()];
+            legend_area.draw(&Rectangle::new([(12, y + 6), (34, y + 10)], colour.filled())).map_err(|e| err(&e))?;
+            legend_area
+                .draw(&Text::new(line.name.clone(), (40, y), (FAMILY, 14).into_font().color(&BLACK)))
+                .map_err(|e| err(&e))?;
+        }
+        let note_y = 20 + self.lines.len() as i32 * 22 + 12;
+        legend_area
+            .draw(&Text::new("whiskers: 95% CI".to_owned(), (12, note_y), (FAMILY, 13).into_font().color(&BLACK)))
+            .map_err(|e| err(&e))?;
+        Ok(())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

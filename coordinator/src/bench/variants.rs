@@ -16,12 +16,32 @@ pub enum Ablation {
     Viscosity,
     TypeMatching,
     Workload,
+    /// Issue 23: the claims' fixed age of 10 ticks instead of their links' delay.
+    ClaimTiming,
+    /// Issue 23: no dead reckoning of neighbours for separation.
+    DeadReckoning,
+    /// Issue 23: an area's urgency not shared over its open cells.
+    FinishAreas,
+    /// Issue 23: the Gaussian to the end (`tail_s = 0`).
+    Tail,
+    /// Issue 23: no scarcity rules.
+    Scarcity,
 }
 
 impl Ablation {
     /// Every ablation, in report order.
-    pub const ALL: [Ablation; 5] =
-        [Ablation::Vortex, Ablation::Pressure, Ablation::Viscosity, Ablation::TypeMatching, Ablation::Workload];
+    pub const ALL: [Ablation; 10] = [
+        Ablation::Vortex,
+        Ablation::Pressure,
+        Ablation::Viscosity,
+        Ablation::TypeMatching,
+        Ablation::Workload,
+        Ablation::ClaimTiming,
+        Ablation::DeadReckoning,
+        Ablation::FinishAreas,
+        Ablation::Tail,
+        Ablation::Scarcity,
+    ];
 
     /// The variant's name: `coordfield-no-<term>`.
     pub fn variant_name(self) -> &'static str {
@@ -31,62 +51,96 @@ impl Ablation {
             Ablation::Viscosity => "coordfield-no-viscosity",
             Ablation::TypeMatching => "coordfield-no-type-matching",
             Ablation::Workload => "coordfield-no-workload",
+            Ablation::ClaimTiming => "coordfield-no-claim-timing",
+            Ablation::DeadReckoning => "coordfield-no-dead-reckoning",
+            Ablation::FinishAreas => "coordfield-no-finish-areas",
+            Ablation::Tail => "coordfield-no-tail",
+            Ablation::Scarcity => "coordfield-no-scarcity",
         }
     }
 }
 
-/// A failure of the radio or of the planner that `--radio` runs every algorithm under (the
-/// nominal case is the scenario as it is). A link latency applies to the neighbour states and
-/// to the ground station's assignments alike.
+/// A condition of the radio or of the planner that `--radio` runs every algorithm under: a
+/// point of the latency × loss grid, a bursty (Gilbert–Elliott) radio, the station in a
+/// corner, the planner killed. A link latency applies to the neighbour states and to the
+/// ground station's assignments alike, and so does a loss.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum RadioCase {
-    Latency5,
-    Latency20,
-    Loss30,
+    /// Latency (ticks) and i.i.d. loss (per mille).
+    Link { latency: u32, loss_permille: u16 },
+    /// Latency (ticks) over the bursty radio [`BURSTY`].
+    Bursty { latency: u32 },
     /// The ground station in the south-west corner, reaching 600 m.
     StationCorner600,
     /// The planner dies at 200 s (nothing changes for a decentralized algorithm).
     PlannerKilled200,
 }
 
+/// The latencies (ticks) of the grid.
+pub const GRID_LATENCIES: [u32; 6] = [0, 5, 10, 15, 20, 40];
+/// The i.i.d. losses (per mille) of the grid.
+pub const GRID_LOSSES: [u16; 3] = [0, 100, 300];
+/// The latencies (ticks) run over the bursty radio.
+pub const BURSTY_LATENCIES: [u32; 3] = [0, 10, 20];
+
+/// The bursty radio of the table: each UAV's radio fades (enters the bad state) with
+/// probability 0.02 per tick and recovers with 0.1 (bursts of 1 s on average, bad a sixth of
+/// the time); a message is lost with probability 0.9 while either end is bad, never while
+/// both are good. Mean loss: 0.15 on a link to the station, 0.9 · 11/36 ≈ 0.28 between UAVs.
+pub const BURSTY: (f64, f64, f64) = (0.02, 0.1, 0.9);
+
 impl RadioCase {
-    /// Every case, in report order.
-    pub const ALL: [RadioCase; 5] = [
-        RadioCase::Latency5,
-        RadioCase::Latency20,
-        RadioCase::Loss30,
-        RadioCase::StationCorner600,
-        RadioCase::PlannerKilled200,
-    ];
+    /// Every case, in report order: the grid (latency-major), the bursty radio, the station,
+    /// the planner.
+    pub fn all() -> Vec<RadioCase> {
+        let grid = GRID_LATENCIES
+            .into_iter()
+            .flat_map(|latency| GRID_LOSSES.into_iter().map(move |loss_permille| RadioCase::Link { latency, loss_permille }));
+        grid.chain(BURSTY_LATENCIES.into_iter().map(|latency| RadioCase::Bursty { latency }))
+            .chain([RadioCase::StationCorner600, RadioCase::PlannerKilled200])
+            .collect()
+    }
 
     /// The case's name (the variant is `<case>/<algorithm>`).
-    pub fn name(self) -> &'static str {
+    pub fn name(self) -> String {
         match self {
-            RadioCase::Latency5 => "latency-5",
-            RadioCase::Latency20 => "latency-20",
-            RadioCase::Loss30 => "loss-0.3",
-            RadioCase::StationCorner600 => "station-corner-600m",
-            RadioCase::PlannerKilled200 => "planner-killed-200s",
+            RadioCase::Link { latency, loss_permille } => {
+                format!("latency-{latency}-loss-{}", f64::from(loss_permille) / 1000.0)
+            }
+            RadioCase::Bursty { latency } => format!("latency-{latency}-bursty"),
+            RadioCase::StationCorner600 => "station-corner-600m".to_owned(),
+            RadioCase::PlannerKilled200 => "planner-killed-200s".to_owned(),
         }
     }
 
     /// What the case says, for the page.
-    pub fn describe(self) -> &'static str {
+    pub fn describe(self) -> String {
         match self {
-            RadioCase::Latency5 => "link latency 5 ticks (0.5 s), states and assignments",
-            RadioCase::Latency20 => "link latency 20 ticks (2 s), states and assignments",
-            RadioCase::Loss30 => "packet loss 0.3, states and assignments",
-            RadioCase::StationCorner600 => "ground station at (0, 0), range 600 m",
-            RadioCase::PlannerKilled200 => "planner killed at 200 s",
+            RadioCase::Link { latency, loss_permille } => format!(
+                "latency {latency} ticks ({:.1} s), loss {}",
+                f64::from(latency) / 10.0,
+                f64::from(loss_permille) / 1000.0
+            ),
+            RadioCase::Bursty { latency } => {
+                format!("latency {latency} ticks ({:.1} s), bursty loss", f64::from(latency) / 10.0)
+            }
+            RadioCase::StationCorner600 => "ground station at (0, 0), range 600 m".to_owned(),
+            RadioCase::PlannerKilled200 => "planner killed at 200 s".to_owned(),
         }
     }
 
     fn apply(self, sc: &mut Scenario) {
         let r = &mut sc.radio;
         match self {
-            RadioCase::Latency5 => (r.latency_ticks, r.assignment_latency_ticks) = (5, 5),
-            RadioCase::Latency20 => (r.latency_ticks, r.assignment_latency_ticks) = (20, 20),
-            RadioCase::Loss30 => r.packet_loss = 0.3,
+            RadioCase::Link { latency, loss_permille } => {
+                (r.latency_ticks, r.assignment_latency_ticks) = (latency, latency);
+                r.packet_loss = f64::from(loss_permille) / 1000.0;
+            }
+            RadioCase::Bursty { latency } => {
+                (r.latency_ticks, r.assignment_latency_ticks) = (latency, latency);
+                r.packet_loss = 0.0;
+                (r.burst_enter, r.burst_exit, r.burst_loss) = BURSTY;
+            }
             RadioCase::StationCorner600 => (r.station, r.station_range_m) = ([0.0, 0.0], 600.0),
             RadioCase::PlannerKilled200 => sc.planner.kill_at_s = Some(200.0),
         }
@@ -138,6 +192,11 @@ impl Variant {
             Some(Ablation::Viscosity) => f.viscosity = false,
             Some(Ablation::TypeMatching) => f.type_matching = false,
             Some(Ablation::Workload) => f.workload = false,
+            Some(Ablation::ClaimTiming) => f.claim_timing = false,
+            Some(Ablation::DeadReckoning) => f.dead_reckoning = false,
+            Some(Ablation::FinishAreas) => f.finish_areas = false,
+            Some(Ablation::Tail) => f.tail_s = 0.0,
+            Some(Ablation::Scarcity) => f.scarcity = false,
         }
     }
 }
@@ -149,17 +208,15 @@ pub fn ablation_variants() -> Vec<Variant> {
         .collect()
 }
 
-/// The algorithms of the radio table.
-pub const RADIO_ALGORITHMS: [Algorithm; 2] = [Algorithm::Coordfield, Algorithm::Hungarian];
+/// The algorithms of the radio table: CoordField, the strongest centralized planner, the
+/// decentralized auction.
+pub const RADIO_ALGORITHMS: [Algorithm; 3] = [Algorithm::Coordfield, Algorithm::Hungarian, Algorithm::Cbba];
 
-/// The radio set: for CoordField and Hungarian, the scenario as it is, then each radio case.
+/// The radio set: for each of [`RADIO_ALGORITHMS`], every case of [`RadioCase::all`] (the
+/// grid's first point is latency 0 and no loss, as the default scenario is).
 pub fn radio_variants() -> Vec<Variant> {
-    RADIO_ALGORITHMS
-        .into_iter()
-        .flat_map(|a| {
-            std::iter::once(Variant::plain(a)).chain(RadioCase::ALL.into_iter().map(move |c| Variant::under(c, a)))
-        })
-        .collect()
+    let cases = RadioCase::all();
+    RADIO_ALGORITHMS.into_iter().flat_map(|a| cases.iter().map(move |c| Variant::under(*c, a))).collect()
 }
 
 /// One name of `--algorithms`.
@@ -257,11 +314,11 @@ mod tests {
             ["hungarian", "coordfield"]
         );
         let abl = select(None, true, &avail).unwrap();
-        assert_eq!(abl.len(), 6);
+        assert_eq!(abl.len(), 1 + Ablation::ALL.len());
         assert_eq!(abl[0], "coordfield");
         assert!(abl.contains(&"coordfield-no-type-matching".to_owned()));
         let both = select(Some("hungarian,coordfield"), true, &avail).unwrap();
-        assert_eq!(both.len(), 7);
+        assert_eq!(both.len(), 2 + Ablation::ALL.len());
         assert_eq!(&both[..2], ["hungarian", "coordfield"]);
         assert_eq!(select(Some("coordfield-no-vortex"), false, &avail).unwrap(), ["coordfield-no-vortex"]);
         for wrong in ["cbba", "", " , "] {
@@ -291,7 +348,18 @@ mod tests {
             v.apply(&mut sc);
             assert_eq!(sc.algorithm, Algorithm::Coordfield);
             let f = sc.field;
-            let off = [!f.vortex, !f.pressure, !f.viscosity, !f.type_matching, !f.workload];
+            let off = [
+                !f.vortex,
+                !f.pressure,
+                !f.viscosity,
+                !f.type_matching,
+                !f.workload,
+                !f.claim_timing,
+                !f.dead_reckoning,
+                !f.finish_areas,
+                f.tail_s == 0.0,
+                !f.scarcity,
+            ];
             let expected = Ablation::ALL.map(|a| v.ablation == Some(a));
             assert_eq!(off, expected, "{}", v.name);
         }

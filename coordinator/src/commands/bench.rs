@@ -48,9 +48,9 @@ pub struct BenchArgs {
     /// Run the CoordField ablation variants (with --algorithms: in addition to those).
     #[arg(long)]
     pub ablation: bool,
-    /// The radio table: CoordField and Hungarian under each radio and planner failure
-    /// (link latency 5 and 20 ticks, packet loss 0.3, a ground station reaching 600 m from a
-    /// corner, the planner killed at 200 s), and as the scenario is.
+    /// The radio table: CoordField, Hungarian and CBBA over link latency 0/5/10/15/20/40 ticks
+    /// × loss 0/0.1/0.3, a bursty (Gilbert–Elliott) radio at latency 0/10/20, a ground station
+    /// reaching 600 m from a corner and the planner killed at 200 s.
     #[arg(long, conflicts_with_all = ["algorithms", "ablation", "report_only", "sweep"])]
     pub radio: bool,
     /// Parameters laid over the scenario (a file written by `coordfield tune`): one file for

@@ -352,6 +352,9 @@ fn a_lost_or_non_finite_uav_gets_a_zero_command_and_an_inactive_state() {
         sigma: 150.0,
         urgency: 0.5,
         service_s: 30.0,
+        // A live task's deadline is ahead of it (one at 0 s would already be past, and an
+        // agent under scarcity rules rightly leaves it).
+        deadline: 600.0,
         ..ipc_types::TaskWire::EMPTY
     };
     let pose = |status: u8, pos: [f64; 2], vel: [f64; 2]| UavPose {
