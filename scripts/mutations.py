@@ -3,7 +3,7 @@
 each break (issue 22). Run it on a spare worktree, never on the one you work in: it edits a
 file, runs the tests that guard the rule, puts the file back, and goes on.
 
-    git worktree add /tmp/cf-mutations HEAD && python3 scripts/mutations.py /tmp/cf-mutations
+    git worktree add /tmp/cf-mutations HEAD && python3 scripts/mutations.py /tmp/cf-mutations [M1,M10,...]
 
 Prints one line per mutation: CAUGHT (a named test failed), NOT CAUGHT, or MUTATION NOT
 APPLICABLE (the code it edits has changed: update the mutation). Exit 1 unless every one is
@@ -33,8 +33,8 @@ MUTATIONS = [
   "            task.status = Status::Completed;\n            task.end_t = t_after;\n            task.removed_t = Some(t_after);",
   ["-p", "world", "--test", "integration", "--", "information::a_task_completed_out_of"]),
  ("M6 the uplink ignores the station's range", "world/src/radio.rs",
-  "    radio.station_reaches([pos.x, pos.y])\n        && (radio.packet_loss",
-  "    (radio.station_reaches([pos.x, pos.y]) || true)\n        && (radio.packet_loss",
+  "    radio.station_reaches([pos.x, pos.y])\n        && (loss <= 0.0",
+  "    (radio.station_reaches([pos.x, pos.y]) || true)\n        && (loss <= 0.0",
   ["-p", "world", "--test", "integration", "--", "information::the_ground_station_hears"]),
  ("M7 the planner hears every UAV's state, not the station's arrivals (inproc)", "coordinator/src/episode/mod.rs",
   "        self.telemetry.hear(self.msg.live_tasks(), &arrived);",
@@ -48,7 +48,27 @@ MUTATIONS = [
   "        for task in obs.tasks.iter().filter(|t| !self.beliefs.is_done(t.id)) {",
   "        for task in obs.tasks.iter() {",
   ["-p", "uav-agent", "--test", "integration", "--", "an_agent_drops_a_task"]),
+ # Issue 23: the claims under delay and the bursty radio.
+ ("M10 a claim expires at the fixed age of 10 ticks even under claim_timing (the old cliff)", "uav-agent/src/decide/claims.rs",
+  "            age <= explained.saturating_add(STALE_AFTER)",
+  "            age <= CLAIM_MAX_AGE + 0 * explained",
+  ["-p", "uav-agent", "--lib", "--", "claims::"]),
+ ("M11 under claim_timing a nearer approaching claim beats a serving one", "uav-agent/src/decide/claims.rs",
+  "        if self.timing {\n            if a.serving != b.serving {",
+  "        if self.timing {\n            if a.serving != b.serving && false {",
+  ["-p", "uav-agent", "--lib", "--", "claims::"]),
+ ("M12 the third parties judge claims by their age, not by the links they crossed (hops ignored)", "uav-agent/src/decide/claims.rs",
+  "            let explained = (u64::from(c.hops) + 1).saturating_mul(self.link_ticks);",
+  "            let explained = self.link_ticks;",
+  ["-p", "uav-agent", "--lib", "--", "claims::"]),
+ ("M13 a faded radio loses no more than a good one (bursts ignored between UAVs)", "world/src/radio.rs",
+  "                let loss = radio.loss(fade);",
+  "                let loss = radio.loss(fade && false);",
+  ["-p", "world", "--lib", "--", "radio::"]),
 ]
+only = sys.argv[2].split(",") if len(sys.argv) > 2 else None
+if only:
+    MUTATIONS = [m for m in MUTATIONS if m[0].split()[0] in only]
 results = []
 for name, path, old, new, test in MUTATIONS:
     p = f"{ROOT}/{path}"

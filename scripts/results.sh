@@ -25,13 +25,17 @@ if [ -z "$only" ] || [ "$only" = results ]; then
     step "results $sc" $B bench --rounds 50 --seed-base 101 --algorithms all --params tuned \
       --scenario "scenarios/$sc.toml" --out "out/results-$sc" --markdown "docs/results/RESULTS-$sc.md"
   done
-  # 64 UAVs in an 1800 m city (issue 23): 20 rounds, each episode costs about three default ones.
-  step "results large-fleet" $B bench --rounds 20 --seed-base 101 --algorithms all --params tuned \
+  # 64 UAVs in an 1800 m city (issue 23): each episode costs about twenty default ones, so
+  # 10 rounds of CoordField, the tuned Hungarian and CBBA only.
+  step "results large-fleet" $B bench --rounds 10 --seed-base 101 --algorithms coordfield,hungarian,cbba --params tuned \
     --scenario scenarios/large-fleet.toml --out out/results-large-fleet --markdown docs/results/RESULTS-large-fleet.md
 fi
 if [ -z "$only" ] || [ "$only" = ablation ]; then
   step ablation $B bench --rounds 20 --seed-base 101 --ablation --algorithms coordfield --params tuned \
     --out out/ablation --markdown docs/results/ABLATION.md
+  # The same at 20 ticks of link latency, where the claims' timing and dead reckoning matter (issue 23).
+  step "ablation late links" $B bench --rounds 20 --seed-base 101 --ablation --algorithms coordfield --params tuned \
+    --scenario docs/results/late-links.toml --out out/ablation-late --markdown docs/results/ABLATION-late.md
 fi
 if [ -z "$only" ] || [ "$only" = scaling ]; then
   step scaling $B bench --sweep --sweep-uavs 10,20,50 --sweep-arrivals 1,3 --rounds 2 --seed-base 101 \

@@ -364,4 +364,38 @@ mod tests {
             assert_eq!(off, expected, "{}", v.name);
         }
     }
+
+    #[test]
+    fn the_radio_table_runs_every_point_of_the_grid_and_the_bursty_radio_for_each_algorithm() {
+        let sut = radio_variants();
+        let per = GRID_LATENCIES.len() * GRID_LOSSES.len() + BURSTY_LATENCIES.len() + 2;
+        assert_eq!(sut.len(), RADIO_ALGORITHMS.len() * per);
+        let names: std::collections::HashSet<&str> = sut.iter().map(|v| v.name.as_str()).collect();
+        assert_eq!(names.len(), sut.len(), "names are unique");
+        let base = Scenario::builtin();
+        let mut grid = std::collections::BTreeSet::new();
+        for v in &sut {
+            let mut sc = base.clone();
+            v.apply(&mut sc);
+            assert_eq!(sc.algorithm, v.algorithm);
+            let r = sc.radio;
+            match v.radio {
+                Some(RadioCase::Link { latency, loss_permille }) => {
+                    assert_eq!((r.latency_ticks, r.assignment_latency_ticks), (latency, latency));
+                    assert_eq!(r.packet_loss, f64::from(loss_permille) / 1000.0);
+                    assert_eq!(r.burst_enter, 0.0, "{}", v.name);
+                    grid.insert((v.algorithm.name(), latency, loss_permille));
+                }
+                Some(RadioCase::Bursty { latency }) => {
+                    assert_eq!(r.latency_ticks, latency);
+                    assert_eq!((r.burst_enter, r.burst_exit, r.burst_loss, r.packet_loss), (0.02, 0.1, 0.9, 0.0));
+                    assert!(sc.validate(None).is_ok(), "{}", v.name);
+                }
+                Some(RadioCase::StationCorner600) => assert_eq!(r.station_range_m, 600.0),
+                Some(RadioCase::PlannerKilled200) => assert_eq!(sc.planner.kill_at_s, Some(200.0)),
+                None => panic!("{} has no radio case", v.name),
+            }
+        }
+        assert_eq!(grid.len(), RADIO_ALGORITHMS.len() * GRID_LATENCIES.len() * GRID_LOSSES.len());
+    }
 }
