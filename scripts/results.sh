@@ -33,8 +33,10 @@ fi
 if [ -z "$only" ] || [ "$only" = ablation ]; then
   step ablation $B bench --rounds 20 --seed-base 101 --ablation --algorithms coordfield --params tuned \
     --out out/ablation --markdown docs/results/ABLATION.md
-  # The same at 20 ticks of link latency, where the claims' timing and dead reckoning matter (issue 23).
-  step "ablation late links" $B bench --rounds 20 --seed-base 101 --ablation --algorithms coordfield --params tuned \
+  # The switches of issue 23 at 20 ticks of link latency, where the claims' timing and dead
+  # reckoning matter.
+  step "ablation late links" $B bench --rounds 20 --seed-base 101 --params tuned \
+    --algorithms coordfield,coordfield-no-claim-timing,coordfield-no-dead-reckoning,coordfield-no-finish-areas,coordfield-no-tail,coordfield-no-scarcity \
     --scenario docs/results/late-links.toml --out out/ablation-late --markdown docs/results/ABLATION-late.md
 fi
 if [ -z "$only" ] || [ "$only" = scaling ]; then
