@@ -53,7 +53,10 @@ pub fn write_radio_page(path: &Path, variants: &[Variant], values: &RoundValues,
             .collect();
         files.sort();
         files.dedup();
-        md.push_str(&format!("Parameters (`--params`, every case with its algorithm's file): {}.\n\n", files.join("; ")));
+        md.push_str(&format!(
+            "Parameters (`--params`, every case with its algorithm's file): {}.\n\n",
+            files.join("; ")
+        ));
     }
     md.push_str(&format!(
         "Machine: {}. Scenario `{}`, {} UAVs, {} s per episode, seeds {}..={}; {:.0} s wall for the whole run.\n\n",
@@ -79,7 +82,10 @@ pub fn write_radio_page(path: &Path, variants: &[Variant], values: &RoundValues,
     let ce = metrics.iter().find(|(_, m)| m.key == "coverage_efficiency").map(|(i, _)| *i);
     if let Some(ce) = ce {
         let at = |latency: u32| {
-            cases.iter().position(|c| *c == RadioCase::Link { latency, loss_permille: 0 }).map(|i| stats(&values[idx(0, i)][ce]).mean)
+            cases
+                .iter()
+                .position(|c| *c == RadioCase::Link { latency, loss_permille: 0 })
+                .map(|i| stats(&values[idx(0, i)][ce]).mean)
         };
         if let (Some(c0), Some(c20)) = (at(0), at(20)) {
             md.push_str(&format!(
@@ -119,7 +125,9 @@ pub fn write_radio_page(path: &Path, variants: &[Variant], values: &RoundValues,
                     .iter()
                     .enumerate()
                     .filter_map(|(c, case)| match (*case, loss) {
-                        (RadioCase::Link { latency, loss_permille }, Some(l)) if loss_permille == l => Some((latency, c)),
+                        (RadioCase::Link { latency, loss_permille }, Some(l)) if loss_permille == l => {
+                            Some((latency, c))
+                        }
                         (RadioCase::Bursty { latency }, None) => Some((latency, c)),
                         _ => None,
                     })

@@ -93,9 +93,9 @@ impl RadioCase {
     /// Every case, in report order: the grid (latency-major), the bursty radio, the station,
     /// the planner.
     pub fn all() -> Vec<RadioCase> {
-        let grid = GRID_LATENCIES
-            .into_iter()
-            .flat_map(|latency| GRID_LOSSES.into_iter().map(move |loss_permille| RadioCase::Link { latency, loss_permille }));
+        let grid = GRID_LATENCIES.into_iter().flat_map(|latency| {
+            GRID_LOSSES.into_iter().map(move |loss_permille| RadioCase::Link { latency, loss_permille })
+        });
         grid.chain(BURSTY_LATENCIES.into_iter().map(|latency| RadioCase::Bursty { latency }))
             .chain([RadioCase::StationCorner600, RadioCase::PlannerKilled200])
             .collect()

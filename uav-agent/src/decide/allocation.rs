@@ -75,7 +75,11 @@ impl Allocation {
     pub(super) fn new(scenario: &Scenario, id: u32) -> Self {
         match scenario.algorithm {
             Algorithm::Coordfield => {
-                let rule = ClaimRule { link_ticks: link_ticks(scenario), timing: scenario.field.claim_timing, finish_order: scenario.field.claim_finish };
+                let rule = ClaimRule {
+                    link_ticks: link_ticks(scenario),
+                    timing: scenario.field.claim_timing,
+                    finish_order: scenario.field.claim_finish,
+                };
                 Allocation::Field(ClaimTable::new(id, rule))
             }
             Algorithm::Astar | Algorithm::Aco | Algorithm::Gwo | Algorithm::Woa | Algorithm::Hungarian => {
