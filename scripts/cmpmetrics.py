@@ -15,11 +15,12 @@ runs this after (DEVELOPERS' guide); this is the one script for it.
 import json
 import sys
 
-# Keys whose values are wall-clock measurements (or the folder a run wrote to).
+# Keys whose values are wall-clock measurements, or name the run and its folder (`command` is
+# the command line as typed, with its own `--out`).
 TIMING = {
     "wall_time_s", "plan_ms_mean", "decision_us_mean", "decision_us_p50", "decision_us_p99",
     "tick_wall_us_p50", "tick_wall_us_p99", "out_dir", "timing_metrics", "jobs", "run_id",
-    "compute_ms", "latency", "round_trip_us", "plan_ms", "elapsed_s",
+    "compute_ms", "latency", "round_trip_us", "plan_ms", "elapsed_s", "command",
 }
 
 

@@ -233,7 +233,12 @@ impl RunConfig {
     /// Open state blackboard `board` of UAV `id` ([`ChannelError::NoBoard`] while its agent
     /// has not created it yet).
     pub fn open_state_board(&self, node: &Node<Svc>, id: u32, board: u16) -> Result<Board, ChannelError> {
-        let name = self.names.state_board_of(id, board);
+        self.open_blackboard(node, self.names.state_board_of(id, board))
+    }
+
+    /// Open blackboard `name` (keys `u32`) with this run's limits; [`ChannelError::NoBoard`]
+    /// while its creator has not made it, or is still making it.
+    fn open_blackboard(&self, node: &Node<Svc>, name: String) -> Result<Board, ChannelError> {
         let err = |e: &dyn Debug| ChannelError::Service { name: name.clone(), reason: format!("{e:?}") };
         let service_name = ServiceName::new(&name).map_err(|e| err(&e))?;
         match node
@@ -310,23 +315,7 @@ impl RunConfig {
     /// Open the agents' slices blackboard ([`ChannelError::NoBoard`] while the world has not
     /// created it yet).
     pub fn open_slices(&self, node: &Node<Svc>) -> Result<Slices, ChannelError> {
-        let name = self.names.slices.clone();
-        let err = |e: &dyn Debug| ChannelError::Service { name: name.clone(), reason: format!("{e:?}") };
-        let service_name = ServiceName::new(&name).map_err(|e| err(&e))?;
-        match node
-            .service_builder(&service_name)
-            .blackboard_opener::<u32>()
-            .max_readers(self.limits.board_readers)
-            .max_nodes(self.limits.max_nodes)
-            .open()
-        {
-            Ok(b) => Ok(b),
-            Err(BlackboardOpenError::DoesNotExist) => Err(ChannelError::NoBoard { name, reason: "it does not exist" }),
-            Err(BlackboardOpenError::ServiceInCorruptedState | BlackboardOpenError::HangsInCreation) => {
-                Err(ChannelError::NoBoard { name, reason: "it is being created or was left half-made" })
-            }
-            Err(e) => Err(err(&e)),
-        }
+        self.open_blackboard(node, self.names.slices.clone())
     }
 
     /// The event that wakes agents when a tick is published.

@@ -233,6 +233,11 @@ impl Beliefs {
         }
     }
 
+    /// The service (s) this agent believes task `task` still needs, `≥ 0`.
+    pub fn service_left(&self, task: &TaskWire) -> f64 {
+        (task.service_s * (1.0 - self.progress(task))).max(0.0)
+    }
+
     /// The share of task `task`'s service this agent believes delivered, in `[0, 1]`.
     pub fn progress(&self, task: &TaskWire) -> f64 {
         let b = self.get(task.id);

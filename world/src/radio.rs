@@ -109,9 +109,11 @@ impl Radio {
         }
         d.sent = sent;
         d.due = due;
-        self.fades.resize(pos.len(), Fade::default());
         self.faded.clear();
-        self.faded.extend(self.fades.iter_mut().enumerate().map(|(i, f)| f.at(radio, seed, i as u64, due)));
+        if radio.burst_enter > 0.0 {
+            self.fades.resize(pos.len(), Fade::default());
+            self.faded.extend(self.fades.iter_mut().enumerate().map(|(i, f)| f.at(radio, seed, i as u64, due)));
+        }
         neighbour_deliveries(radio, seed, due, pos, on, &self.faded, &mut d);
         self.pending.push_back(d);
     }

@@ -147,7 +147,7 @@ impl Agent {
                 dist: f64::NAN,
                 serve_radius,
                 serve_centre: centre,
-                remaining_s: (task.service_s * (1.0 - self.beliefs.progress(task))).max(0.0),
+                remaining_s: self.beliefs.service_left(task),
                 deadline: task.deadline,
                 tail_m: self.params.tail_s * self.limits.max_speed,
             });

@@ -170,7 +170,8 @@ impl ClaimTable {
     /// each one hop further from its holder.
     pub(super) fn publish(&mut self, state: &mut AgentState, tick: u64, target_is_point: bool, finish_t: f64) {
         let mut n = 0;
-        if target_is_point && state.target_task != NONE_ID {
+        // Only the finish order compares against its own past claims.
+        if self.rule.timing && self.rule.finish_order && target_is_point && state.target_task != NONE_ID {
             if self.own.back().is_some_and(|(t, _, _)| *t >= tick) {
                 self.own.clear();
             }

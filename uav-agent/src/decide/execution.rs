@@ -36,11 +36,13 @@ impl Agent {
     /// When this UAV expects to be done with its target: now, plus its geodesic distance at
     /// top speed, plus the service it believes left (what its claim says).
     fn finish_time(&self, obs: &Observation<'_>, state: &AgentState) -> f64 {
-        let left = obs
-            .tasks
-            .iter()
-            .find(|t| t.id == state.target_task)
-            .map_or(0.0, |t| (t.service_s * (1.0 - self.beliefs.progress(t))).max(0.0));
-        obs.sim_time + state.target_dist / self.limits.max_speed.max(0.1) + left
+        let left = obs.tasks.iter().find(|t| t.id == state.target_task).map_or(0.0, |t| self.beliefs.service_left(t));
+        self.finish_at(obs.sim_time, state.target_dist, left)
+    }
+
+    /// The finish time a claim carries: `now`, plus `dist` at top speed, plus `left` seconds
+    /// of service (the one formula of the published claim and of the one it is judged by).
+    pub(super) fn finish_at(&self, now: f64, dist: f64, left: f64) -> f64 {
+        now + dist / self.limits.max_speed.max(0.1) + left
     }
 }

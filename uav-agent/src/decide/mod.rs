@@ -159,6 +159,8 @@ struct Scratch {
     logs: Vec<f64>,
     /// The broadcast as this agent believes it ([`Agent::believe`]).
     believed: Vec<TaskWire>,
+    /// Where the neighbours are now, for separation ([`Agent::positions_now`]).
+    positions: Vec<Vec2>,
 }
 
 /// The agent's own memory between ticks (caches and what it published last).
@@ -248,11 +250,7 @@ impl Agent {
         let senses = self.senses(obs, p, v);
         self.beliefs.update(obs.tasks, obs.neighbours, &senses, obs.sightings);
         let believed = self.believe(obs);
-        let reckoned = self.reckon(obs);
         let obs = &Observation { tasks: &believed, ..*obs };
-        // Where the neighbours are now, for keeping clear of them; who serves what is
-        // decided from what they said (see `reckon`).
-        let now = Observation { neighbours: reckoned.as_deref().unwrap_or(obs.neighbours), ..*obs };
         let returning = self.energy(&obs.me, p, self.remaining_service(obs), obs.neighbours);
         self.capability.values = self.energy.capability(self.capability0, obs.me.charge);
         let mut state = self.unwritten_state(obs);
@@ -270,7 +268,14 @@ impl Agent {
         let (offset, gamma) = self.vortices(obs, p, preference.phi);
         self.vortex_offset = (obs.tick, offset);
         let docked = self.energy.docked(&obs.me, obs.neighbours);
-        let v_new = if docked { Vec2::zeros() } else { self.separation(&now, p, v_fluid + offset) };
+        let v_new = if docked {
+            Vec2::zeros()
+        } else {
+            let positions = self.positions_now(obs);
+            let v_new = self.separation(&positions, p, v_fluid + offset);
+            self.scratch.positions = positions;
+            v_new
+        };
         state.gamma = gamma;
         state.phi = preference.phi;
         if docked {
@@ -297,37 +302,32 @@ impl Agent {
         }
     }
 
-    /// The neighbour states as they would be now: each carried along its velocity for the
-    /// ticks the radio's latency added (a state of the tick before is taken as it is), when
-    /// `dead_reckoning` is on and the radio is late; `None` when nothing needs carrying.
-    fn reckon(&self, obs: &Observation<'_>) -> Option<Vec<AgentState>> {
-        if !self.params.dead_reckoning || self.latency_ticks == 0 || obs.neighbours.is_empty() {
-            return None;
-        }
-        let out = obs
-            .neighbours
-            .iter()
-            .map(|s| {
-                let late = obs.tick.saturating_sub(s.tick).saturating_sub(1) as f64 * obs.dt;
-                let (p, v) = (v2(s.pos[0], s.pos[1]), v2(s.vel[0], s.vel[1]));
-                let still = s.flags & (state_flags::SERVING | state_flags::DOCKED) != 0;
-                let speed = v.norm();
-                if still || !finite(v) || speed < 1e-9 || late <= 0.0 {
-                    return *s;
-                }
-                // Along its velocity, but never past the target it flies at: a UAV slows to
-                // serve, so a straight line beyond the target is where it is not.
-                let target = v2(s.target_pos[0], s.target_pos[1]);
-                let cap = if s.target_task != ipc_types::NONE_ID && finite(target) {
-                    (target - p).norm()
-                } else {
-                    f64::INFINITY
-                };
-                let q = p + v * ((speed * late).min(cap) / speed);
-                AgentState { pos: [q.x, q.y], ..*s }
-            })
-            .collect();
-        Some(out)
+    /// Where the neighbours are now, for keeping clear of them (the separation stage): with
+    /// `dead_reckoning` on and a late radio, each heard position is carried along its velocity
+    /// for the ticks the latency added (a state of the tick before is taken as it is), never
+    /// past the target it flies at and not at all while it serves or is docked; otherwise the
+    /// positions as said. Who serves what is decided from what the neighbours said: an
+    /// optimistic guess of where a neighbour is makes two UAVs both defer.
+    fn positions_now(&mut self, obs: &Observation<'_>) -> Vec<Vec2> {
+        let mut out = std::mem::take(&mut self.scratch.positions);
+        out.clear();
+        let reckon = self.params.dead_reckoning && self.latency_ticks > 0;
+        out.extend(obs.neighbours.iter().map(|s| {
+            let p = v2(s.pos[0], s.pos[1]);
+            let late = obs.tick.saturating_sub(s.tick).saturating_sub(1) as f64 * obs.dt;
+            let v = v2(s.vel[0], s.vel[1]);
+            let still = s.flags & (state_flags::SERVING | state_flags::DOCKED) != 0;
+            let speed = v.norm();
+            if !reckon || still || !finite(v) || speed < 1e-9 || late <= 0.0 {
+                return p;
+            }
+            // A UAV slows to serve, so a straight line beyond its target is where it is not.
+            let target = v2(s.target_pos[0], s.target_pos[1]);
+            let cap =
+                if s.target_task != ipc_types::NONE_ID && finite(target) { (target - p).norm() } else { f64::INFINITY };
+            p + v * ((speed * late).min(cap) / speed)
+        }));
+        out
     }
 
     /// The broadcast as this agent believes it now: without the tasks it believes complete
@@ -364,7 +364,7 @@ impl Agent {
         obs.tasks
             .iter()
             .find(|t| t.id == last.target_task && t.kind != task_kind::PATROL)
-            .map_or(0.0, |t| (t.service_s * (1.0 - self.beliefs.progress(t))).max(0.0))
+            .map_or(0.0, |t| self.beliefs.service_left(t))
     }
 
     /// This tick's state before any stage has written to it: active, at the UAV's pose,

@@ -2,19 +2,19 @@
 
 use citymap::geom::{Vec2, clamp_norm, finite, v2};
 
-use super::{Agent, Observation};
+use super::Agent;
 
 impl Agent {
     /// **6. Separation.** With `separation_m > 0` (0 switches it off), every neighbour closer
-    /// than `separation_m` by its last published position pushes this UAV directly away with
+    /// than `separation_m` pushes this UAV directly away with
     /// `(separation_m − r)·1.5` m/s; two UAVs at the same point split along an angle derived
     /// from the id. The result is then clamped to `v_max`. Reads the neighbours' positions;
-    /// returns the velocity the execution filter is asked for.
-    pub(super) fn separation(&self, obs: &Observation<'_>, p: Vec2, mut v_new: Vec2) -> Vec2 {
+    /// returns the velocity the execution filter is asked for. `neighbours`: where they are
+    /// now ([`Agent::positions_now`]).
+    pub(super) fn separation(&self, neighbours: &[Vec2], p: Vec2, mut v_new: Vec2) -> Vec2 {
         let sep = self.params.separation_m;
         if sep > 0.0 {
-            for k in obs.neighbours {
-                let xk = v2(k.pos[0], k.pos[1]);
+            for &xk in neighbours {
                 if !finite(xk) {
                     continue;
                 }

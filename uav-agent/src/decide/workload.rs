@@ -57,7 +57,7 @@ impl Agent {
                     holder: self.id,
                     tick: obs.tick,
                     dist: my_dist,
-                    finish_t: obs.sim_time + my_dist / self.limits.max_speed.max(0.1) + a.remaining_s,
+                    finish_t: self.finish_at(obs.sim_time, my_dist, a.remaining_s),
                     serving: u8::from(i_serve),
                     ..Claim::EMPTY
                 };
@@ -80,13 +80,13 @@ impl Agent {
             demand += if task.kind == task_kind::PATROL {
                 f64::from(task.cells.count_ones()) * task.cell_size.max(0.0) / v
             } else {
-                (task.service_s * (1.0 - self.beliefs.progress(task))).max(0.0)
+                self.beliefs.service_left(task)
             };
         }
         let helpers = obs.neighbours.iter().filter(|k| k.capability.iter().any(|c| *c > 0.0)).count();
         let scarce = demand > (1 + helpers) as f64 * SCARCITY_HORIZON_S;
         for a in attractors.iter_mut().filter(|a| a.kind != task_kind::PATROL && a.task_id != ipc_types::NONE_ID) {
-            if obs.sim_time + a.dist / v + a.remaining_s > a.deadline {
+            if self.finish_at(obs.sim_time, a.dist, a.remaining_s) > a.deadline {
                 a.weight = 0.0;
             } else if scarce {
                 a.weight /= 1.0 + a.remaining_s / self.params.scarcity_s;
