@@ -10,11 +10,12 @@ so both files pin their tasks in map coordinates (the region names of DESIGN.md 
 the 1000 m map). Both were written before any tuning of issues 22-24, and are never tuned on.
 """
 import json
+import os
 import subprocess
 import sys
 import tomllib
 
-BIN = "target/release/coordfield"
+BIN = os.environ.get("COORDFIELD", "target/release/coordfield")
 
 
 def default_instructions():
@@ -103,31 +104,38 @@ def large_fleet(src):
     return "".join(out)
 
 
-def metro(src):
-    T, N = 1010.0, 7  # 49 tiles of 1010 m: a 7070 m city, 50 km²
+def metro(src, N=7, name="metro"):
+    T = 1010.0  # N × N tiles of 1010 m: 49 tiles make a 7070 m city, 50 km²
     header = """# Scenario `metro` (issue 24): 1,000 UAVs (500 + 500) in a 7070 m city, at the default's
 # density of UAVs, tasks and traffic per km² (50 km²: 49 tiles of 1010 m, each with the
 # default's four quadrant patrols and its point-task instructions, scaled by 1.01 and moved
 # to the tile; emergent events, vehicles and pedestrians at 50 times the default's rates; four
-# charging pads per tile). It needs fleets, live tasks and task specs beyond today's fixed
-# caps (MAX_UAVS 256, MAX_TASKS 128, MAX_SPECS 512): issue 24 lifts them. Made by
-# scripts/make-scenarios.py. Written before any tuning of issues 22-24; never tuned on.
+# charging pads per tile). It needs fleets, live tasks and task specs beyond the fixed caps
+# of before issue 24 (MAX_UAVS 256, MAX_TASKS 128, MAX_SPECS 512), and a UAV looks 1.5 km
+# (`horizon_m`, issue 24). Made by scripts/make-scenarios.py. Written before any tuning of
+# issues 22-24; never tuned on.
 """
     pads = [[T * (i + q[0]), T * (j + q[1])] for j in range(N) for i in range(N) for q in
             ((0.25, 0.25), (0.75, 0.25), (0.25, 0.75), (0.75, 0.75))]
     half = T * N / 2
-    body = body_of(header, "metro", {
+    if N != 7:
+        header = (f"# Scenario `{name}`: metro's construction over {N} x {N} tiles ({20 * N * N} UAVs), for the\n"
+                  "# scaling sweep (scripts/scale-sweep.sh); not shipped, never tuned on.\n")
+    k = N * N / 49
+    body = body_of(header, name, {
         "station = [500.0, 500.0]": f"station = [{half:.1f}, {half:.1f}]",
         "station_range_m = 1000.0": "station_range_m = 5000.0",
         "size_m = 1000.0": f"size_m = {T * N:.1f}",
-        "vehicles = 120": "vehicles = 6000",
-        "pedestrians = 400": "pedestrians = 20000",
-        "count = 10\n": "count = 500\n",
-        "crowd_per_min = 0.3": "crowd_per_min = 15.0",
-        "incident_per_min = 0.3": "incident_per_min = 15.0",
-        "signal_fault_per_min = 0.2": "signal_fault_per_min = 10.0",
-        "suspect_per_min = 0.4": "suspect_per_min = 20.0",
+        "vehicles = 120": f"vehicles = {round(6000 * k)}",
+        "pedestrians = 400": f"pedestrians = {round(20000 * k)}",
+        "count = 10\n": f"count = {500 if N == 7 else 10 * N * N}\n",
+        "crowd_per_min = 0.3": f"crowd_per_min = {15.0 * k:.1f}",
+        "incident_per_min = 0.3": f"incident_per_min = {15.0 * k:.1f}",
+        "signal_fault_per_min = 0.2": f"signal_fault_per_min = {10.0 * k:.1f}",
+        "suspect_per_min = 0.4": f"suspect_per_min = {20.0 * k:.1f}",
         "max_live = 128": "max_live = 1024",
+        "geodesic = true\n": "geodesic = true\n# Issue 24: a UAV looks 1.5 km (tasks farther are not in its field; its distances are\n"
+            "# searched to 3 km), so that its decision costs what the work near it costs, not the city.\nhorizon_m = 1500.0\n",
         "# Charging pads (empty list: four pads at the free points nearest the quadrant centres).\n[charging]\npads = []":
             "# Charging pads: four per tile, at the tiles' quadrant centres.\n[charging]\npads = " + json.dumps(pads),
     })
@@ -144,6 +152,11 @@ def metro(src):
 
 def main():
     src = default_instructions()
+    if len(sys.argv) == 4 and sys.argv[1] == "--tiles":
+        # python3 scripts/make-scenarios.py --tiles N FILE: metro's construction over N × N tiles
+        n = int(sys.argv[2])
+        open(sys.argv[3], "w").write(metro(src, n, f"metro-{n}x{n}"))
+        return 0
     open("scenarios/large-fleet.toml", "w").write(large_fleet(src))
     open("scenarios/metro.toml", "w").write(metro(src))
     return 0

@@ -243,9 +243,17 @@ fn axis_setup(a: f64, d: f64, i: usize, cell: f64) -> (i64, f64, f64) {
 pub struct DistanceField {
     goal: Vec2,
     cell: f64,
+    /// The grid's size (cell indices are the grid's, `iy · nx + ix`).
     nx: usize,
     ny: usize,
-    /// Per-cell distance, `f64::INFINITY` for blocked or unreachable cells.
+    /// The window searched and stored: cells `ox .. ox + wx` × `oy .. oy + wy` (the whole
+    /// grid unless the search was bounded); every cell outside it is at +∞.
+    ox: usize,
+    oy: usize,
+    wx: usize,
+    wy: usize,
+    /// Per-cell distance over the window (`(iy − oy) · wx + ix − ox`), `f64::INFINITY` for
+    /// blocked or unreachable cells.
     dist: Vec<f64>,
     /// The cell the search was seeded from (`None`: nothing reachable).
     seed: Option<usize>,
@@ -258,37 +266,33 @@ impl DistanceField {
     /// the nearest free cell with the straight distance to the goal added.
     /// Unreachable cells hold `f64::INFINITY`.
     pub fn compute(grid: &Grid, goal: Vec2) -> DistanceField {
-        let n = grid.nx * grid.ny;
-        let mut field =
-            DistanceField { goal, cell: grid.cell, nx: grid.nx, ny: grid.ny, dist: vec![f64::INFINITY; n], seed: None };
-        if !finite(goal) {
-            return field;
-        }
-        let seed = match grid.cell_of(goal) {
-            Some((x, y)) if !grid.is_blocked_cell(x, y) => Some((x, y)),
-            _ => grid.nearest_free(goal).and_then(|p| grid.cell_of(p)),
+        Self::compute_within(grid, goal, f64::INFINITY)
+    }
+
+    /// [`DistanceField::compute`], with the search stopped at `max_m` metres: cells farther
+    /// than that hold `f64::INFINITY` as if unreachable (the seed cell keeps its distance),
+    /// and only the square around the goal that the search can reach is stored, so the cost
+    /// grows with the disc searched, not with the map. `max_m = ∞` is `compute`, exactly.
+    pub fn compute_within(grid: &Grid, goal: Vec2, max_m: f64) -> DistanceField {
+        let (mut field, (sx, sy)) = match Self::seeded(grid, goal, max_m) {
+            Ok(seeded) => seeded,
+            Err(unreachable) => return unreachable,
         };
-        let Some((sx, sy)) = seed else {
-            return field;
-        };
-        if grid.is_blocked_cell(sx, sy) {
-            return field;
-        }
-        let s = sy * grid.nx + sx;
-        field.seed = Some(s);
-        field.dist[s] = (goal - grid.centre(sx, sy)).norm();
+        let (nx, ox, oy, wx, wy) = (grid.nx, field.ox, field.oy, field.wx, field.wy);
+        let s = (sy - oy) * wx + (sx - ox);
         let orth = grid.cell;
         let diag = grid.cell * std::f64::consts::SQRT_2;
         // Work on a copy padded with a blocked border so neighbours need no bounds checks.
         // Blocked cells hold −1, so that `nd < pd[j]` alone rejects them, and "free" is
         // `pd ≥ 0` (free cells hold a distance or +∞).
         const BLOCKED: f64 = -1.0;
-        let pw = grid.nx + 2;
-        let mut pd = vec![BLOCKED; pw * (grid.ny + 2)];
-        for iy in 0..grid.ny {
-            let row = &mut pd[(iy + 1) * pw + 1..(iy + 1) * pw + 1 + grid.nx];
+        let pw = wx + 2;
+        let mut pd = vec![BLOCKED; pw * (wy + 2)];
+        for iy in 0..wy {
+            let row = &mut pd[(iy + 1) * pw + 1..(iy + 1) * pw + 1 + wx];
+            let grow = (oy + iy) * nx + ox;
             for (ix, c) in row.iter_mut().enumerate() {
-                if !grid.blocked[iy * grid.nx + ix] {
+                if !grid.blocked[grow + ix] {
                     *c = f64::INFINITY;
                 }
             }
@@ -303,7 +307,7 @@ impl DistanceField {
         // time bucket b is processed, all of its cells hold their final distance (and a
         // processed cell can never be improved again). Exact, and O(1) per push and pop; four
         // ring slots suffice. A cell pushed twice is skipped the second time by `done`.
-        let ps = (sy + 1) * pw + sx + 1;
+        let ps = (sy - oy + 1) * pw + (sx - ox) + 1;
         pd[ps] = field.dist[s];
         let mut done = vec![false; pd.len()];
         let mut ring: [Vec<u32>; 4] = std::array::from_fn(|_| Vec::with_capacity(256));
@@ -321,6 +325,9 @@ impl DistanceField {
                 }
                 let d = pd[idx];
                 let nd = d + orth;
+                if nd > max_m {
+                    continue;
+                }
                 for o in orth_moves {
                     let j = idx.wrapping_add_signed(o);
                     if nd < pd[j] {
@@ -330,6 +337,9 @@ impl DistanceField {
                     }
                 }
                 let nd = d + diag;
+                if nd > max_m {
+                    continue;
+                }
                 for (o, a, bb) in diag_moves {
                     let j = idx.wrapping_add_signed(o);
                     if nd < pd[j] && pd[idx.wrapping_add_signed(a)] >= 0.0 && pd[idx.wrapping_add_signed(bb)] >= 0.0 {
@@ -347,11 +357,59 @@ impl DistanceField {
                 *c = f64::INFINITY;
             }
         }
-        for iy in 0..grid.ny {
+        for iy in 0..wy {
             let row = (iy + 1) * pw + 1;
-            field.dist[iy * grid.nx..(iy + 1) * grid.nx].copy_from_slice(&pd[row..row + grid.nx]);
+            field.dist[iy * wx..(iy + 1) * wx].copy_from_slice(&pd[row..row + wx]);
         }
         field
+    }
+
+    /// The field before the search: its window (the square a search bounded by `max_m` can
+    /// reach from the seed, two cells wider; the whole grid when unbounded) at +∞ but for the
+    /// seed cell, and the seed cell; or, when nothing is reachable, the finished field.
+    fn seeded(grid: &Grid, goal: Vec2, max_m: f64) -> Result<(DistanceField, (usize, usize)), DistanceField> {
+        let (nx, ny) = (grid.nx, grid.ny);
+        let mut field =
+            DistanceField { goal, cell: grid.cell, nx, ny, ox: 0, oy: 0, wx: nx, wy: ny, dist: Vec::new(), seed: None };
+        let seed = if finite(goal) {
+            match grid.cell_of(goal) {
+                Some((x, y)) if !grid.is_blocked_cell(x, y) => Some((x, y)),
+                _ => grid.nearest_free(goal).and_then(|p| grid.cell_of(p)),
+            }
+        } else {
+            None
+        };
+        let Some((sx, sy)) = seed.filter(|&(x, y)| !grid.is_blocked_cell(x, y)) else {
+            field.dist = vec![f64::INFINITY; nx * ny];
+            return Err(field);
+        };
+        // A bounded search stays within max_m of the seed's centre (every step is at least a
+        // cell long).
+        if max_m.is_finite() {
+            let r = ((max_m.max(0.0) / grid.cell).ceil() as usize).saturating_add(2);
+            field.ox = sx.saturating_sub(r);
+            field.oy = sy.saturating_sub(r);
+            field.wx = sx.saturating_add(r + 1).min(nx) - field.ox;
+            field.wy = sy.saturating_add(r + 1).min(ny) - field.oy;
+        }
+        field.dist = vec![f64::INFINITY; field.wx * field.wy];
+        let s = (sy - field.oy) * field.wx + (sx - field.ox);
+        field.seed = Some(sy * nx + sx);
+        field.dist[s] = (goal - grid.centre(sx, sy)).norm();
+        Ok((field, (sx, sy)))
+    }
+
+    /// The stored distance of grid cell `(ix, iy)`: +∞ outside the window.
+    fn at_xy(&self, ix: usize, iy: usize) -> f64 {
+        if ix < self.ox || iy < self.oy || ix >= self.ox + self.wx || iy >= self.oy + self.wy {
+            return f64::INFINITY;
+        }
+        self.dist[(iy - self.oy) * self.wx + (ix - self.ox)]
+    }
+
+    /// The stored distance of grid cell index `idx` (`iy · nx + ix`).
+    fn at(&self, idx: usize) -> f64 {
+        self.at_xy(idx % self.nx.max(1), idx / self.nx.max(1))
     }
 
     /// The goal this field leads to.
@@ -370,7 +428,7 @@ impl DistanceField {
         if ix >= self.nx || iy >= self.ny {
             return f64::INFINITY;
         }
-        self.dist[iy * self.nx + ix]
+        self.at_xy(ix, iy)
     }
 
     /// Line of sight from `p` to the goal, where the goal's own cell may be blocked
@@ -407,7 +465,7 @@ impl DistanceField {
             if i < 0 || j < 0 || i >= self.nx as i64 || j >= self.ny as i64 {
                 continue;
             }
-            let val = self.dist[j as usize * self.nx + i as usize];
+            let val = self.at_xy(i as usize, j as usize);
             if val.is_finite() {
                 sum += w * val;
                 wsum += w;
@@ -424,8 +482,8 @@ impl DistanceField {
         let mut best: Option<(f64, usize)> = None;
         for &(dx, dy, diagonal) in &NEIGHBOURS {
             if let Some(j) = grid.move_ok(ix, iy, dx, dy, diagonal) {
-                let d = self.dist[j];
-                if d < self.dist[idx] && best.is_none_or(|(bd, _)| d < bd) {
+                let d = self.at(j);
+                if d < self.at(idx) && best.is_none_or(|(bd, _)| d < bd) {
                     best = Some((d, j));
                 }
             }
@@ -434,7 +492,7 @@ impl DistanceField {
     }
 
     fn compatible(&self, grid: &Grid) -> bool {
-        grid.nx == self.nx && grid.ny == self.ny && grid.blocked.len() == self.dist.len()
+        grid.nx == self.nx && grid.ny == self.ny && grid.blocked.len() == self.nx * self.ny
     }
 
     /// A unit vector from `p` along a shortest free path to the goal.
@@ -466,7 +524,7 @@ impl DistanceField {
             return if n > 1e-9 { Some(d / n) } else { None };
         }
         let start = cy * self.nx + cx;
-        if !self.dist[start].is_finite() {
+        if !self.at(start).is_finite() {
             return None;
         }
         let step_ok = |d: Vec2| grid.line_of_sight(p, p + d);
@@ -510,7 +568,7 @@ impl DistanceField {
         let mut options: Vec<(f64, usize)> = NEIGHBOURS
             .iter()
             .filter_map(|&(dx, dy, diag)| grid.move_ok(cx, cy, dx, dy, diag))
-            .map(|j| (self.dist[j], j))
+            .map(|j| (self.at(j), j))
             .filter(|(d, _)| d.is_finite())
             .collect();
         options.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
@@ -546,11 +604,11 @@ impl DistanceField {
             }
         };
         let mut idx = start.1 * self.nx + start.0;
-        if !self.dist[idx].is_finite() {
+        if !self.at(idx).is_finite() {
             return Vec::new();
         }
         let mut pts = Vec::new();
-        for _ in 0..self.dist.len() {
+        for _ in 0..self.nx * self.ny {
             match self.parent(grid, idx) {
                 Some(j) => {
                     pts.push(grid.centre(j % self.nx, j / self.nx));
@@ -689,6 +747,34 @@ mod tests {
             let d = sut.distance(&g, p);
             assert!(d >= e - 1e-9 && d <= e * 1.083 + 1e-9, "{p:?}: {d} vs {e}");
         }
+    }
+
+    #[test]
+    fn a_bounded_search_holds_the_full_distances_within_its_bound_and_infinity_beyond() {
+        let mut rng = crate::rng::Rng::new(23);
+        let mut g = Grid::new(600.0, 500.0, 10.0);
+        for _ in 0..900 {
+            g.set_blocked(rng.below(g.nx), rng.below(g.ny), true);
+        }
+        for (goal, max_m) in [(v2(300.0, 250.0), 120.0), (v2(15.0, 480.0), 200.0), (v2(590.0, 5.0), 0.0)] {
+            let full = DistanceField::compute(&g, goal);
+            let sut = DistanceField::compute_within(&g, goal, max_m);
+            assert!(sut.dist.len() < full.dist.len(), "{goal:?}: the bounded field stores a window");
+            for iy in 0..g.ny {
+                for ix in 0..g.nx {
+                    let d = full.cell_distance(ix, iy);
+                    let seed = full.seed == Some(iy * g.nx + ix);
+                    let want = if d <= max_m || seed { d } else { f64::INFINITY };
+                    assert_eq!(sut.cell_distance(ix, iy).to_bits(), want.to_bits(), "({ix}, {iy}) from {goal:?}");
+                }
+            }
+            for p in [goal + v2(30.0, 20.0), goal - v2(250.0, 0.0), v2(300.0, 10.0)] {
+                let (d, b) = (full.distance(&g, p), sut.distance(&g, p));
+                assert!(b == d || (b == f64::INFINITY || d <= b), "{p:?}: bounded {b} against {d}");
+            }
+        }
+        let whole = DistanceField::compute_within(&g, v2(300.0, 250.0), f64::INFINITY);
+        assert_eq!(whole, DistanceField::compute(&g, v2(300.0, 250.0)), "an unbounded search is compute, exactly");
     }
 
     #[test]

@@ -387,6 +387,11 @@ pub struct FieldParams {
     pub scarcity: bool,
     /// The service time (s) that halves a task's weight under scarcity.
     pub scarcity_s: f64,
+    /// How far a UAV looks (m, issue 24): tasks whose area lies farther than this in a
+    /// straight line are not in its field, and its distance field is searched out to twice
+    /// this (farther counts as unreachable), so that a decision's cost follows the work
+    /// near it, not the city's size; 0 (the default) = the whole city.
+    pub horizon_m: f64,
 }
 
 impl Default for FieldParams {
@@ -419,6 +424,7 @@ impl Default for FieldParams {
             tail_s: 60.0,
             scarcity: true,
             scarcity_s: 60.0,
+            horizon_m: 0.0,
         }
     }
 }
@@ -652,7 +658,11 @@ impl Default for ChargingParams {
 }
 
 /// Most charging pads a scenario may list.
-pub const MAX_PADS: usize = 64;
+pub const MAX_PADS: usize = 256;
+/// Most vehicles a scenario may spawn (`[traffic] vehicles`).
+pub const MAX_VEHICLES: usize = 20_000;
+/// Most pedestrians a scenario may spawn (`[traffic] pedestrians`).
+pub const MAX_PEDESTRIANS: usize = 100_000;
 
 /// How the world waits for its agents in process mode.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -1158,7 +1168,7 @@ impl Scenario {
         city.unit("park_fraction", c.park_fraction)?;
         city.range("grid_cell_m", c.grid_cell_m, (c.size_m / 2000.0).max(1.0), c.street_spacing_m)?;
         let (t, traffic) = (&self.traffic, check.within("traffic"));
-        for (k, v, hi) in [("vehicles", t.vehicles, 5000), ("pedestrians", t.pedestrians, 20_000)] {
+        for (k, v, hi) in [("vehicles", t.vehicles, MAX_VEHICLES), ("pedestrians", t.pedestrians, MAX_PEDESTRIANS)] {
             if v > hi {
                 return traffic.bad(k, format!("must be at most {hi}, got {v}"));
             }
@@ -1212,6 +1222,7 @@ impl Scenario {
         check.non_negative("separation_m", fp.separation_m)?;
         check.non_negative("commit_margin", fp.commit_margin)?;
         check.range("tail_s", fp.tail_s, 0.0, 86_400.0)?;
+        check.range("horizon_m", fp.horizon_m, 0.0, 100_000.0)?;
         check.range("scarcity_s", fp.scarcity_s, 1e-3, 86_400.0)?;
         for (k, v) in [
             ("k", fp.k),
@@ -1404,7 +1415,7 @@ impl Scenario {
 #[derive(Clone, Copy, Debug, serde::Serialize, serde::Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct TrafficParams {
-    /// Number of vehicles to spawn (default 120; at most 5000, fewer if lanes are full).
+    /// Number of vehicles to spawn (default 120; at most [`MAX_VEHICLES`], fewer if lanes are full).
     pub vehicles: usize,
     /// Number of pedestrians to spawn (default 400; at most 20000).
     pub pedestrians: usize,
@@ -1440,7 +1451,7 @@ impl TrafficParams {
         let d = TrafficParams::default();
         let f = |v: f64, def: f64, lo: f64, hi: f64| if v.is_finite() { v.clamp(lo, hi) } else { def };
         TrafficParams {
-            vehicles: self.vehicles.min(5000),
+            vehicles: self.vehicles.min(MAX_VEHICLES),
             pedestrians: self.pedestrians.min(20_000),
             green_s: f(self.green_s, d.green_s, 1.0, 600.0),
             yellow_s: f(self.yellow_s, d.yellow_s, 0.0, 60.0),

@@ -34,8 +34,10 @@ pub mod net;
 /// [`AgentState`] carries the UAV's charge and its completion reports, and the planner's
 /// [`StationMsg`] lists the telemetry that reached the ground station ([`Arrival`]), not the
 /// world's truth; 8: a [`Claim`] carries the holder's expected finish time and its relay
-/// count (issue 23: claims judged by their age beyond what the links explain).
-pub const PROTOCOL_VERSION: u32 = 8;
+/// count (issue 23: claims judged by their age beyond what the links explain); 9: the fixed
+/// capacities lifted (issue 24: 1,024 UAVs, 1,024 live tasks, 4,096 task specs), so every
+/// message sized by them is larger.
+pub const PROTOCOL_VERSION: u32 = 9;
 
 /// The keys of a UAV's state blackboard (`state/<id>/<board>`): a ring of state slots written
 /// in turn by tick (`tick mod slots`), the ring's size, and the newest tick written. With a
@@ -83,12 +85,14 @@ pub const NO_BOARD: u16 = u16::MAX;
 /// Most state boards one UAV's agents may create in a run (one per incarnation: the first
 /// start and each restart).
 pub const MAX_BOARDS_PER_UAV: u16 = 1024;
-/// Most UAVs (and so agent processes) one run can have.
-pub const MAX_UAVS: usize = 256;
-/// Most live tasks the world publishes in one tick.
-pub const MAX_TASKS: usize = 128;
+/// Most UAVs (and so agent processes) one run can have (issue 24: 1,024; `FleetMsg`,
+/// `AssignmentMsg` and `StationMsg` are sized by it).
+pub const MAX_UAVS: usize = 1024;
+/// Most live tasks the world publishes in one tick (`TickMsg::tasks`; also the default of
+/// `[tasks] max_live`).
+pub const MAX_TASKS: usize = 1024;
 /// Most task specs one run can queue before or during the episode.
-pub const MAX_SPECS: usize = 512;
+pub const MAX_SPECS: usize = 4096;
 /// Patrol areas are swept cell by cell on an 8 × 8 grid over the area's bounding square.
 pub const PATROL_GRID: usize = 8;
 /// `PATROL_GRID²` cells, one bit each in [`TaskWire::cells`] and [`TaskWire::swept`].
@@ -990,7 +994,9 @@ mod tests {
 
     #[test]
     fn the_tick_message_fits_comfortably_in_shared_memory() {
+        // 1,024 live tasks (issue 24): under 192 KiB, so a subscriber's few buffered ticks
+        // stay cheap even for a thousand agents.
         let size = std::mem::size_of::<TickMsg>();
-        assert!(size < 64 * 1024, "TickMsg is {size} bytes");
+        assert!(size < 192 * 1024, "TickMsg is {size} bytes");
     }
 }

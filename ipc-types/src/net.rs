@@ -517,9 +517,10 @@ mod tests {
     fn a_heartbeat_says_which_agents_are_live() {
         let mut sut = Heartbeat::new(4, 9);
         sut.set_live(5);
-        sut.set_live(300);
+        let beyond = crate::MAX_UAVS as u32 + 44;
+        sut.set_live(beyond);
         assert!(sut.is_live(5));
         assert!(!sut.is_live(4));
-        assert!(!sut.is_live(300));
+        assert!(!sut.is_live(beyond));
     }
 }

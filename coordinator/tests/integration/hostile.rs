@@ -396,11 +396,13 @@ fn a_bad_value_is_reported_at_the_line_of_that_value() {
 
 #[test]
 fn an_instruction_from_the_command_line_is_named_by_its_flag() {
-    let tasks: Vec<String> = (0..510)
+    // Two short of `MAX_SPECS` with the scenario alone; the instruction's four tip it over.
+    let tasks: Vec<String> = (0..ipc_types::MAX_SPECS - 2)
         .map(|i| {
             format!(
-                "{{ type = \"inspection\", target = \"point\", x = {}.0, y = 500.0, radius = 20.0, weight = 0.5 }}",
-                i + 1
+                "{{ type = \"inspection\", target = \"point\", x = {}.0, y = {}.0, radius = 20.0, weight = 0.5 }}",
+                i % 900 + 50,
+                i / 900 * 100 + 100
             )
         })
         .collect();

@@ -46,6 +46,8 @@ pub(super) struct Distances {
     id: u32,
     geodesic: bool,
     replan_ticks: u32,
+    /// How far its distance field is searched (m; `[field] horizon_m`, twice it; ∞ = all).
+    search_m: f64,
     city: Arc<City>,
     /// Geodesic distance from (near) this UAV to everywhere, and when and where it was computed.
     from_me: Option<(u64, Vec2, DistanceField)>,
@@ -62,6 +64,7 @@ impl Distances {
             id,
             geodesic: params.geodesic,
             replan_ticks: params.replan_ticks,
+            search_m: if params.horizon_m > 0.0 { 2.0 * params.horizon_m } else { f64::INFINITY },
             city,
             from_me: None,
             cell_points: HashMap::new(),
@@ -87,7 +90,7 @@ impl Distances {
                 }
             };
             if stale {
-                self.from_me = Some((tick, p, DistanceField::compute(&self.city.grid, p)));
+                self.from_me = Some((tick, p, DistanceField::compute_within(&self.city.grid, p, self.search_m)));
             }
         }
         if self.cell_points.len() > 256 {

@@ -7,7 +7,10 @@
 //! until its battery has been swapped. On the pad it comes to rest, and the world swaps the
 //! battery after `swap_s`.
 
+use std::sync::{Arc, Mutex, OnceLock, Weak};
+
 use citymap::charging::{can_afford, capability_now};
+use citymap::city::City;
 use citymap::geom::{Vec2, v2};
 use citymap::grid::DistanceField;
 use citymap::scenario::{FleetEntry, Scenario};
@@ -29,8 +32,14 @@ const APPROACH_S: f64 = 5.0;
 pub(super) struct Energy {
     fleet: FleetEntry,
     pads: Vec<Vec2>,
-    /// Distance fields from each pad (computed on first need).
-    pad_fields: Vec<DistanceField>,
+    /// Distance fields from each pad (computed on first need, shared by the agents of one
+    /// process: see [`shared_pad_fields`]).
+    pad_fields: Option<Arc<[OnceLock<DistanceField>]>>,
+    /// `[field] horizon_m` (0 = every pad counts): pads farther than this in a straight line
+    /// from the UAV (for the trip to a pad) or from its target (for the trip onward) are not
+    /// considered while any pad is nearer, so that a large city's many pads cost nothing far
+    /// away.
+    horizon_m: f64,
     reserve: f64,
     pad_radius: f64,
     swap_s: f64,
@@ -44,7 +53,8 @@ impl Energy {
         Self {
             fleet: fleet.clone(),
             pads,
-            pad_fields: Vec::new(),
+            pad_fields: None,
+            horizon_m: scenario.field.horizon_m,
             reserve: scenario.charging.reserve,
             pad_radius: scenario.charging.pad_radius_m,
             swap_s: scenario.charging.swap_s,
@@ -99,12 +109,48 @@ impl Energy {
         if self.fleet.has_battery() { capability_now(c0, charge, self.returning.is_some()) } else { c0 }
     }
 
-    fn pad_fields(&mut self, grid: &citymap::grid::Grid) -> &[DistanceField] {
-        if self.pad_fields.len() != self.pads.len() {
-            self.pad_fields = self.pads.iter().map(|p| DistanceField::compute(grid, *p)).collect();
-        }
-        &self.pad_fields
+    /// Which pads count from `from`: those within the horizon, or every pad when none is
+    /// (or without a horizon).
+    fn near(&self, from: Vec2) -> Vec<bool> {
+        let within: Vec<bool> =
+            self.pads.iter().map(|q| self.horizon_m <= 0.0 || (*q - from).norm() <= self.horizon_m).collect();
+        if within.iter().any(|w| *w) { within } else { vec![true; self.pads.len()] }
     }
+
+    /// The geodesic distance from pad `j` to `q` (its field computed on first need).
+    fn from_pad(&mut self, city: &Arc<City>, j: usize, q: Vec2) -> f64 {
+        let pads = &self.pads;
+        let fields = self.pad_fields.get_or_insert_with(|| shared_pad_fields(city, pads.len()));
+        match (fields.get(j), pads.get(j)) {
+            (Some(cell), Some(pad)) => {
+                cell.get_or_init(|| DistanceField::compute(&city.grid, *pad)).distance(&city.grid, q)
+            }
+            _ => f64::INFINITY,
+        }
+    }
+}
+
+/// The pads' distance fields of one city, each computed once per process on first need: they
+/// are the same for every agent of a run, and a large city with many pads has large ones (196
+/// pads over a 7 km city at 10 m cells are 0.8 GB), so the agents of one process share one
+/// copy. A pure function's memo: each field is exactly what an agent would compute; kept only
+/// while an agent holds it.
+type PadFieldsMemo = Vec<(Weak<City>, usize, Weak<[OnceLock<DistanceField>]>)>;
+static PAD_FIELDS: Mutex<PadFieldsMemo> = Mutex::new(Vec::new());
+
+fn shared_pad_fields(city: &Arc<City>, pads: usize) -> Arc<[OnceLock<DistanceField>]> {
+    let fresh = || -> Arc<[OnceLock<DistanceField>]> { (0..pads).map(|_| OnceLock::new()).collect() };
+    let Ok(mut memo) = PAD_FIELDS.lock() else { return fresh() };
+    memo.retain(|(c, _, f)| c.strong_count() > 0 && f.strong_count() > 0);
+    let city_weak = Arc::downgrade(city);
+    if let Some(fields) =
+        memo.iter().find(|(c, n, _)| c.ptr_eq(&city_weak) && *n == pads).and_then(|(_, _, f)| f.upgrade())
+    {
+        return fields;
+    }
+    let fields = fresh();
+    memo.push((city_weak, pads, Arc::downgrade(&fields)));
+    fields
 }
 
 impl Agent {
@@ -126,13 +172,19 @@ impl Agent {
             return self.energy.returning.is_some();
         }
         let last = self.last.filter(|s| s.target_task != NONE_ID && s.flags != 0);
-        let to_pads: Vec<f64> = self.energy.pads.iter().map(|q| self.distances.distance(p, *q)).collect();
+        let near_me = self.energy.near(p);
+        let to_pads: Vec<f64> = (0..self.energy.pads.len())
+            .map(|j| if near_me[j] { self.distances.distance(p, self.energy.pads[j]) } else { f64::INFINITY })
+            .collect();
         let trip = match last {
             Some(AgentState { target_pos, .. }) => {
                 let t = v2(target_pos[0], target_pos[1]);
-                let grid = &self.city.grid;
-                let onward =
-                    self.energy.pad_fields(grid).iter().map(|f| f.distance(grid, t)).fold(f64::INFINITY, f64::min);
+                let mut onward = f64::INFINITY;
+                for (j, near) in self.energy.near(t).into_iter().enumerate() {
+                    if near {
+                        onward = onward.min(self.energy.from_pad(&self.city, j, t));
+                    }
+                }
                 self.distances.distance(p, t) + onward
             }
             None => to_pads.iter().copied().fold(f64::INFINITY, f64::min),

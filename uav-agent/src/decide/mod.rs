@@ -103,7 +103,7 @@ pub fn heard_states<'a>(
     radio: &RadioParams,
 ) -> Vec<AgentState> {
     let heard = crate::radio::heard_tick(tick, radio);
-    let mut out: Vec<AgentState> = delivered
+    let mut out = delivered
         .into_iter()
         .filter(|s| {
             s.version == PROTOCOL_VERSION
@@ -112,11 +112,11 @@ pub fn heard_states<'a>(
                 && s.flags & state_flags::ACTIVE != 0
                 && finite(v2(s.pos[0], s.pos[1]))
         })
-        .copied()
-        .collect();
+        .collect::<Vec<&AgentState>>();
+    // Sorted as references: a state is kilobytes, so it is copied once, after the sort.
     out.sort_by_key(|s| s.id);
     out.dedup_by_key(|s| s.id);
-    out
+    out.into_iter().copied().collect()
 }
 
 /// How much harder each open cell of an area pulls as the area nears completion (`[field]
@@ -334,11 +334,15 @@ impl Agent {
     /// (dropped at once, and reported); a tracking task's anchor where it believes the target
     /// is; the urgency less the share it believes service consumed
     /// (`w · (1 − consumed_share · progress)`); a patrol area's `cells` less the cells it
-    /// believes swept. The stages read only this view.
+    /// believes swept; with `[field] horizon_m`, only the tasks within it (see
+    /// [`FieldParams::horizon_m`]). The stages read only this view.
     fn believe(&mut self, obs: &Observation<'_>) -> Vec<TaskWire> {
         let mut out = std::mem::take(&mut self.scratch.believed);
         out.clear();
-        for task in obs.tasks.iter().filter(|t| !self.beliefs.is_done(t.id)) {
+        let me = v2(obs.me.pos[0], obs.me.pos[1]);
+        let horizon = self.params.horizon_m;
+        let near = |t: &TaskWire| horizon <= 0.0 || (v2(t.pos[0], t.pos[1]) - me).norm() - t.radius.max(0.0) <= horizon;
+        for task in obs.tasks.iter().filter(|t| !self.beliefs.is_done(t.id) && near(t)) {
             let mut t = *task;
             let progress = self.beliefs.progress(task);
             t.urgency = task.urgency * (1.0 - self.consumed_share * progress);

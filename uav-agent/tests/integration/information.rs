@@ -256,3 +256,46 @@ fn an_agent_drops_a_task_the_moment_it_believes_it_complete_and_reports_it_thoug
     // One second of dwell at 0.1 s per tick: complete on the tenth tick of hovering.
     assert_eq!(done_at, Some(9));
 }
+
+/// Issue 24: with `[field] horizon_m`, a task farther than that (its area's edge, in a straight
+/// line) is not in the UAV's field, so a large city costs it only the work near it; without,
+/// the same far task is its target.
+#[test]
+fn a_uav_looks_no_farther_than_its_horizon() {
+    let mut sc = three_uavs();
+    let city = Arc::new(City::generate(&sc.city, sc.seed));
+    let at = v2(150.0, 150.0);
+    let far = patrol_area(4, v2(800.0, 800.0));
+    let edge = (v2(800.0, 800.0) - at).norm() - far.radius;
+    let target = |sc: &Scenario| {
+        let mut sut = Agent::new(0, sc, Arc::clone(&city)).expect("agent");
+        sut.decide(&observe(sc, 0, pose(0, uav_kind::PATROL, at, Vec2::zeros()), &[far], &[])).state.target_task
+    };
+    assert_eq!(target(&sc), 4, "the whole city by default");
+    sc.field.horizon_m = edge + 1.0;
+    assert_eq!(target(&sc), 4, "an area whose edge is within the horizon");
+    sc.field.horizon_m = edge - 1.0;
+    assert_eq!(target(&sc), NONE_ID, "an area beyond the horizon");
+}
+
+/// Issue 24: pads beyond the horizon are not weighed while a nearer one is; with none within
+/// it, every pad counts, so a short horizon never strands a UAV low on charge.
+#[test]
+fn a_uav_low_on_charge_with_no_pad_within_its_horizon_still_heads_to_the_nearest_pad() {
+    let mut sc = Scenario::builtin();
+    sc.set_uavs(3);
+    sc.field.horizon_m = 60.0;
+    let city = Arc::new(City::generate(&sc.city, sc.seed));
+    let pads = citymap::charging::pad_positions(&sc.charging, &city);
+    let mut sut = Agent::new(0, &sc, Arc::clone(&city)).expect("agent");
+    // 80 m from the nearest pad, inside an area (so the area is within the horizon).
+    let at = pads[0] + v2(80.0, 0.0);
+    assert!(pads.iter().all(|q| (*q - at).norm() > sc.field.horizon_m), "no pad within the horizon");
+    let task = patrol_area(3, at);
+    let me = |charge| UavPose { charge, ..pose(0, uav_kind::PATROL, at, Vec2::zeros()) };
+    let full = sut.decide(&observe(&sc, 0, me(1.0), &[task], &[]));
+    assert_eq!(full.state.target_task, 3, "a full battery goes for the area");
+    let low = sut.decide(&observe(&sc, 1, me(0.05), &[task], &[]));
+    assert_ne!(low.command.flags & command_flags::RETURNING, 0, "it goes to charge");
+    assert_eq!(v2(low.state.target_pos[0], low.state.target_pos[1]), pads[0], "the nearest pad");
+}
