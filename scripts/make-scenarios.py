@@ -111,7 +111,7 @@ def metro(src, N=7, name="metro"):
 # default's four quadrant patrols and its point-task instructions, scaled by 1.01 and moved
 # to the tile; emergent events, vehicles and pedestrians at 50 times the default's rates; four
 # charging pads per tile). It needs fleets, live tasks and task specs beyond the fixed caps
-# of before issue 24 (MAX_UAVS 256, MAX_TASKS 128, MAX_SPECS 512), and a UAV looks 1.5 km
+# of before issue 24 (MAX_UAVS 256, MAX_TASKS 128, MAX_SPECS 512), and a UAV looks 1 km
 # (`horizon_m`, issue 24). Made by scripts/make-scenarios.py. Written before any tuning of
 # issues 22-24; never tuned on.
 """
@@ -134,8 +134,8 @@ def metro(src, N=7, name="metro"):
         "signal_fault_per_min = 0.2": f"signal_fault_per_min = {10.0 * k:.1f}",
         "suspect_per_min = 0.4": f"suspect_per_min = {20.0 * k:.1f}",
         "max_live = 128": "max_live = 1024",
-        "geodesic = true\n": "geodesic = true\n# Issue 24: a UAV looks 1.5 km (tasks farther are not in its field; its distances are\n"
-            "# searched to 3 km), so that its decision costs what the work near it costs, not the city.\nhorizon_m = 1500.0\n",
+        "geodesic = true\n": "geodesic = true\n# Issue 24: a UAV looks 1 km (tasks and pads farther are not in its field; its distances\n"
+            "# are searched to 1.5 km), so that its decision costs what the work near it costs, not\n# the city.\nhorizon_m = 1000.0\n",
         "# Charging pads (empty list: four pads at the free points nearest the quadrant centres).\n[charging]\npads = []":
             "# Charging pads: four per tile, at the tiles' quadrant centres.\n[charging]\npads = " + json.dumps(pads),
     })

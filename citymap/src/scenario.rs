@@ -388,7 +388,8 @@ pub struct FieldParams {
     /// The service time (s) that halves a task's weight under scarcity.
     pub scarcity_s: f64,
     /// How far a UAV looks (m, issue 24): tasks whose area lies farther than this in a
-    /// straight line are not in its field, and its distance field is searched out to twice
+    /// straight line are not in its field (nor pads, while a nearer one is), and its distance
+    /// field is searched out to 1.5 times
     /// this (farther counts as unreachable), so that a decision's cost follows the work
     /// near it, not the city's size; 0 (the default) = the whole city.
     pub horizon_m: f64,

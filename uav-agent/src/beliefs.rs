@@ -29,7 +29,7 @@
 //! **Architecture invariant:** pure. Nothing here does I/O; the world never reads beliefs to
 //! decide anything.
 
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::{BTreeMap, BTreeSet, HashMap};
 
 use citymap::geom::{Vec2, finite, v2};
 use ipc_types::{
@@ -73,6 +73,28 @@ pub struct Senses {
     /// The tick's length (s) and time (s).
     pub dt: f64,
     pub t: f64,
+}
+
+/// The broadcast's tasks by id (the first of each id, as a scan would find it), so that a
+/// tick's lookups cost one hash each rather than a scan of the broadcast: with a thousand
+/// live tasks, the scans were the agents' largest cost after their distance fields.
+struct Live<'a> {
+    tasks: &'a [TaskWire],
+    index: HashMap<u32, usize>,
+}
+
+impl<'a> Live<'a> {
+    fn new(tasks: &'a [TaskWire]) -> Self {
+        let mut index = HashMap::with_capacity(tasks.len());
+        for (i, t) in tasks.iter().enumerate() {
+            index.entry(t.id).or_insert(i);
+        }
+        Self { tasks, index }
+    }
+
+    fn get(&self, id: u32) -> Option<&'a TaskWire> {
+        self.index.get(&id).and_then(|&i| self.tasks.get(i))
+    }
 }
 
 /// Every belief of one agent, by task id.
@@ -135,10 +157,11 @@ impl Beliefs {
     /// Forget the tasks the broadcast no longer lists, then merge `states` (what the ground
     /// station's telemetry brings the planner, or what an agent hears).
     pub fn hear(&mut self, tasks: &[TaskWire], states: &[AgentState]) {
-        self.tasks.retain(|id, _| tasks.iter().any(|t| t.id == *id));
-        self.done.retain(|id| tasks.iter().any(|t| t.id == *id));
+        let live = Live::new(tasks);
+        self.tasks.retain(|id, _| live.get(*id).is_some());
+        self.done.retain(|id| live.get(*id).is_some());
         for k in states {
-            self.merge(tasks, k);
+            self.merge_live(&live, k);
         }
     }
 
@@ -165,7 +188,12 @@ impl Beliefs {
     /// their values checked: cells outside the area, negative or non-finite numbers are
     /// dropped).
     pub fn merge(&mut self, tasks: &[TaskWire], k: &AgentState) {
-        let live = |id: u32| tasks.iter().find(|t| t.id == id);
+        self.merge_live(&Live::new(tasks), k);
+    }
+
+    /// [`Self::merge`] against an index of the broadcast.
+    fn merge_live(&mut self, tasks: &Live<'_>, k: &AgentState) {
+        let live = |id: u32| tasks.get(id);
         for &r in &k.reports[..(k.n_reports as usize).min(MAX_REPORTS)] {
             if live(r).is_some() {
                 self.done.insert(r);

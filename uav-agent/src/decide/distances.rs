@@ -21,6 +21,11 @@ use ipc_types::{PATROL_CELLS, PATROL_GRID, TaskWire};
 /// The UAV end of a path, and whether it is the whole path.
 type PathTail = (Vec<Vec2>, bool);
 
+/// With `[field] horizon_m`, the distance field is searched to this many horizons: a task
+/// within the horizon in a straight line is reached through the streets within about 1.4 of
+/// it (the grid's diagonal), so farther counts as out of reach.
+const SEARCH_PER_HORIZON: f64 = 1.5;
+
 /// Waypoints kept of each path's UAV end (the direction looks at the last 12).
 const PATH_TAIL: usize = 24;
 
@@ -46,7 +51,7 @@ pub(super) struct Distances {
     id: u32,
     geodesic: bool,
     replan_ticks: u32,
-    /// How far its distance field is searched (m; `[field] horizon_m`, twice it; ∞ = all).
+    /// How far its distance field is searched (m; [`SEARCH_PER_HORIZON`] horizons; ∞ = all).
     search_m: f64,
     city: Arc<City>,
     /// Geodesic distance from (near) this UAV to everywhere, and when and where it was computed.
@@ -64,7 +69,7 @@ impl Distances {
             id,
             geodesic: params.geodesic,
             replan_ticks: params.replan_ticks,
-            search_m: if params.horizon_m > 0.0 { 2.0 * params.horizon_m } else { f64::INFINITY },
+            search_m: if params.horizon_m > 0.0 { SEARCH_PER_HORIZON * params.horizon_m } else { f64::INFINITY },
             city,
             from_me: None,
             cell_points: HashMap::new(),
