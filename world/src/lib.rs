@@ -11,6 +11,7 @@ pub mod metrics;
 pub mod radio;
 pub mod shell;
 pub mod sim;
+pub mod spatial;
 pub mod table;
 pub mod task;
 pub mod trace;

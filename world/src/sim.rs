@@ -729,6 +729,9 @@ fn stage_follow_entities(state: &mut WorldState, env: &Env, dt: f64) {
 }
 
 /// Stage 6: service, urgency, completion and expiry.
+/// The cell of the grids that find the UAVs near a task or near each other (m).
+const SERVICE_CELL_M: f64 = 100.0;
+
 fn stage_service(state: &mut WorldState, env: &Env, dt: f64) {
     let params = env.scenario.tasks;
     let (sigma0, diffusion) = (env.scenario.field.sigma, env.scenario.field.sigma_diffusion);
@@ -739,16 +742,37 @@ fn stage_service(state: &mut WorldState, env: &Env, dt: f64) {
     let WorldState { tasks, uavs, serving, metrics, .. } = state;
     // The utilization ceiling: time in which some live task the UAV is able to serve exists
     // (counted before service can end a task this tick).
+    let mut live_kinds = [false; ipc_types::task_kind::COUNT];
+    for t in tasks.iter().filter(|t| t.status == Status::Live) {
+        if let Some(k) = live_kinds.get_mut(t.kind.code() as usize) {
+            *k = true;
+        }
+    }
     for u in uavs.iter().filter(|u| u.status == uav_status::ALIVE && u.counts_for_fleet_time()) {
-        if tasks.iter().any(|t| t.status == Status::Live && u.capability[t.kind.code() as usize] > 0.0) {
+        if live_kinds.iter().zip(&u.capability).any(|(live, c)| *live && *c > 0.0) {
             metrics.work_s[u.id as usize] += dt;
         }
     }
+    // Only UAVs near a task can serve it: each task asks the grid for those (in id order, as
+    // the full scan went), within its reach plus the widest sensing radius.
+    let pos: Vec<Vec2> = uavs.iter().map(|u| u.pos).collect();
+    let grid = crate::spatial::PointGrid::new(&pos, SERVICE_CELL_M, |i| uavs[i].status == uav_status::ALIVE);
+    let sensing = uavs.iter().map(|u| u.sensing).filter(|s| s.is_finite()).fold(0.0, f64::max);
+    let mut near = Vec::new();
     for task in tasks.iter_mut().filter(|t| t.status == Status::Live) {
         let cap = task.kind.code() as usize;
+        let (centre, reach) = match (task.kind, task.patrol.as_ref()) {
+            (TaskType::Patrol, Some(g)) => {
+                let half = g.cell * ipc_types::PATROL_GRID as f64 / 2.0;
+                (g.origin + v2(half, half), half * std::f64::consts::SQRT_2)
+            }
+            (TaskType::Inspection, _) => (task.pos, task.radius),
+            _ => (task.pos, 0.0),
+        };
+        grid.near(centre, reach + sensing + 1.0, &mut near);
         // DESIGN.md §5: a UAV covers (serves) a task only while it makes progress on it.
         let mut covered = false;
-        for u in uavs.iter().filter(|u| u.status == uav_status::ALIVE && u.capability[cap] > 0.0) {
+        for u in near.iter().map(|&i| &uavs[i]).filter(|u| u.status == uav_status::ALIVE && u.capability[cap] > 0.0) {
             let serves = match (task.kind, task.patrol.as_mut()) {
                 (TaskType::Patrol, Some(g)) => {
                     let before = g.swept;
@@ -860,11 +884,27 @@ fn stage_accounting(state: &mut WorldState, dt: f64) {
     }
     let alive: Vec<Vec2> = state.uavs.iter().filter(|u| u.in_service()).map(|u| u.pos).collect();
     let mut best = m.min_separation_m;
-    for i in 0..alive.len() {
-        for j in i + 1..alive.len() {
-            let d = (alive[i] - alive[j]).norm_squared();
-            if d < best * best {
-                best = d.sqrt();
+    if best < SERVICE_CELL_M {
+        // No pair farther apart than `best` can lower it: each UAV looks only at the later
+        // ones within `best`, in the order of the full scan, so the result is the same.
+        let grid = crate::spatial::PointGrid::new(&alive, SERVICE_CELL_M, |_| true);
+        let mut near = Vec::new();
+        for i in 0..alive.len() {
+            grid.near(alive[i], best, &mut near);
+            for &j in near.iter().filter(|&&j| j > i) {
+                let d = (alive[i] - alive[j]).norm_squared();
+                if d < best * best {
+                    best = d.sqrt();
+                }
+            }
+        }
+    } else {
+        for i in 0..alive.len() {
+            for j in i + 1..alive.len() {
+                let d = (alive[i] - alive[j]).norm_squared();
+                if d < best * best {
+                    best = d.sqrt();
+                }
             }
         }
     }
