@@ -730,7 +730,7 @@ fn stage_follow_entities(state: &mut WorldState, env: &Env, dt: f64) {
 
 /// Stage 6: service, urgency, completion and expiry.
 /// The cell of the grids that find the UAVs near a task or near each other (m).
-const SERVICE_CELL_M: f64 = 100.0;
+pub const SERVICE_CELL_M: f64 = 100.0;
 
 fn stage_service(state: &mut WorldState, env: &Env, dt: f64) {
     let params = env.scenario.tasks;

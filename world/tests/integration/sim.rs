@@ -721,3 +721,40 @@ fn utilization_never_exceeds_its_ceiling_and_ce_weights_do_not_depend_on_service
     }
     assert_eq!(idle.metrics.ce_den.to_bits(), busy.metrics.ce_den.to_bits(), "CE weights moved with service");
 }
+
+/// Issue 24: the service stage asks a grid of `SERVICE_CELL_M` cells for the UAVs near each
+/// task. A tracking UAV across a cell boundary from its target, within its sensing radius,
+/// still covers it (the query reaches as far as the widest sensing radius).
+#[test]
+fn a_uav_across_a_grid_cell_boundary_from_its_target_still_tracks_it() {
+    let (env, mut state) = start(quiet_scenario(2));
+    let cell = sim::SERVICE_CELL_M;
+    let sensing = state.uavs[1].sensing;
+    assert!(state.uavs[1].capability[TaskType::Tracking.code() as usize] > 0.0);
+    let sut =
+        release(&mut state, &env, &spec(TaskType::Tracking, Target::Vehicle, v2(500.0, 500.0), 250.0, 120.0, 100.0));
+    let mut checked = 0;
+    for _ in 0..600 {
+        let target = state.tasks[sut].pos;
+        // The nearest boundary between grid columns, and a point beyond it within sensing.
+        let boundary = (target.x / cell).round() * cell;
+        let gap = (target.x - boundary).abs();
+        if gap < 0.5 * sensing && gap > 0.5 {
+            let side = if target.x < boundary { 1.0 } else { -1.0 };
+            let p = v2(boundary + side * 0.3 * sensing, target.y);
+            assert_ne!((p.x / cell).floor(), (target.x / cell).floor(), "across the boundary");
+            assert!((p - target).norm() <= sensing);
+            place(&mut state, 1, p);
+            step_hovering(&mut state, &env);
+            if state.tasks[sut].status != Status::Live {
+                break;
+            }
+            assert!(state.serving[1], "the UAV at {p:?}, {} m from its target, did not serve", (p - target).norm());
+            checked += 1;
+        } else {
+            place(&mut state, 1, v2(20.0, 20.0));
+            step_hovering(&mut state, &env);
+        }
+    }
+    assert!(checked >= 3, "the target came near a boundary only {checked} times");
+}
