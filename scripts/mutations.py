@@ -65,6 +65,23 @@ MUTATIONS = [
   "                let loss = radio.loss(fade);",
   "                let loss = radio.loss(fade && false);",
   ["-p", "world", "--lib", "--", "radio::"]),
+ # Issue 24: the bounded distance search, the horizon, the pads' fallback, the service grid.
+ ("M14 a bounded search relaxes cells beyond its bound", "citymap/src/grid.rs",
+  "                let nd = d + orth;\n                if nd > max_m {",
+  "                let nd = d + orth;\n                if nd > max_m * 10.0 {",
+  ["-p", "citymap", "--lib", "--", "grid::"]),
+ ("M15 a UAV's field holds tasks far beyond its horizon", "uav-agent/src/decide/mod.rs",
+  "- t.radius.max(0.0) <= horizon",
+  "- t.radius.max(0.0) <= horizon * 100.0",
+  ["-p", "uav-agent", "--test", "integration", "--", "horizon"]),
+ ("M16 with no pad within the horizon, no pad counts (the UAV is stranded)", "uav-agent/src/decide/energy.rs",
+  "        move |q: Vec2| all || (q - from).norm() <= h",
+  "        move |q: Vec2| (all && h <= 0.0) || (q - from).norm() <= h",
+  ["-p", "uav-agent", "--test", "integration", "--", "horizon"]),
+ ("M17 the service stage asks the grid without the sensing radius", "world/src/sim.rs",
+  "grid.near(centre, reach + sensing + 1.0, &mut near);",
+  "grid.near(centre, reach, &mut near);",
+  ["-p", "world", "--test", "integration", "--", "across_a_grid"]),
 ]
 only = sys.argv[2].split(",") if len(sys.argv) > 2 else None
 if only:

@@ -20,7 +20,7 @@
 //! the world process and in `run_inproc`. Neighbour search is a uniform grid with cells of the
 //! radio's range, so a tick costs O(N · neighbours), not O(N²).
 
-use std::collections::{HashMap, VecDeque};
+use std::collections::VecDeque;
 
 use citymap::geom::Vec2;
 use citymap::rng::hash_unit;
@@ -176,15 +176,14 @@ fn neighbour_deliveries(
     out.senders.clear();
     out.dropped.clear();
     out.offsets.push(0);
-    let grid = Grid::new(pos, on, r);
+    let grid = crate::spatial::PointGrid::new(pos, r, |i| on.get(i).copied().unwrap_or(false));
     let mut near: Vec<(f64, u32)> = Vec::new();
+    let mut candidates = Vec::new();
     for i in 0..n {
         near.clear();
         if on.get(i).copied().unwrap_or(false) {
-            grid.around(pos[i], |j| {
-                if j == i {
-                    return;
-                }
+            grid.near(pos[i], r, &mut candidates);
+            for &j in candidates.iter().filter(|&&j| j != i) {
                 let d2 = (pos[j] - pos[i]).norm_squared();
                 let fade = faded.get(i).copied().unwrap_or(false) || faded.get(j).copied().unwrap_or(false);
                 let loss = radio.loss(fade);
@@ -192,7 +191,7 @@ fn neighbour_deliveries(
                 if d2 <= r * r && !lost {
                     near.push((d2, j as u32));
                 }
-            });
+            }
         }
         let dropped = near.len().saturating_sub(MAX_HEARD);
         if dropped > 0 {
@@ -203,45 +202,6 @@ fn neighbour_deliveries(
         out.senders.extend(near.iter().map(|(_, j)| *j));
         out.offsets.push(out.senders.len() as u32);
         out.dropped.push(dropped as u32);
-    }
-}
-
-/// A uniform grid over the UAVs in service, with square cells of side `cell` (the radio's
-/// range): the UAVs within `cell` of a point lie in its cell or the eight around it.
-struct Grid {
-    cell: f64,
-    cells: HashMap<(i64, i64), Vec<usize>>,
-}
-
-impl Grid {
-    fn new(pos: &[Vec2], on: &[bool], cell: f64) -> Self {
-        let cell = if cell.is_finite() && cell > 0.0 { cell } else { f64::MAX };
-        let mut cells: HashMap<(i64, i64), Vec<usize>> = HashMap::new();
-        for (i, p) in pos.iter().enumerate() {
-            if on.get(i).copied().unwrap_or(false) && p.x.is_finite() && p.y.is_finite() {
-                cells.entry(Self::key(cell, *p)).or_default().push(i);
-            }
-        }
-        Self { cell, cells }
-    }
-
-    fn key(cell: f64, p: Vec2) -> (i64, i64) {
-        ((p.x / cell).floor() as i64, (p.y / cell).floor() as i64)
-    }
-
-    /// Call `f` with every UAV in the 3 × 3 cells around `p` (in index order per cell).
-    fn around(&self, p: Vec2, mut f: impl FnMut(usize)) {
-        if !(p.x.is_finite() && p.y.is_finite()) {
-            return;
-        }
-        let (cx, cy) = Self::key(self.cell, p);
-        for dy in -1..=1 {
-            for dx in -1..=1 {
-                if let Some(v) = self.cells.get(&(cx.saturating_add(dx), cy.saturating_add(dy))) {
-                    v.iter().for_each(|&j| f(j));
-                }
-            }
-        }
     }
 }
 

@@ -884,27 +884,16 @@ fn stage_accounting(state: &mut WorldState, dt: f64) {
     }
     let alive: Vec<Vec2> = state.uavs.iter().filter(|u| u.in_service()).map(|u| u.pos).collect();
     let mut best = m.min_separation_m;
-    if best < SERVICE_CELL_M {
-        // No pair farther apart than `best` can lower it: each UAV looks only at the later
-        // ones within `best`, in the order of the full scan, so the result is the same.
-        let grid = crate::spatial::PointGrid::new(&alive, SERVICE_CELL_M, |_| true);
-        let mut near = Vec::new();
-        for i in 0..alive.len() {
-            grid.near(alive[i], best, &mut near);
-            for &j in near.iter().filter(|&&j| j > i) {
-                let d = (alive[i] - alive[j]).norm_squared();
-                if d < best * best {
-                    best = d.sqrt();
-                }
-            }
-        }
-    } else {
-        for i in 0..alive.len() {
-            for j in i + 1..alive.len() {
-                let d = (alive[i] - alive[j]).norm_squared();
-                if d < best * best {
-                    best = d.sqrt();
-                }
+    // No pair farther apart than `best` can lower it: each UAV looks only at the later ones
+    // within `best` (all of them while `best` is infinite), in the full scan's order.
+    let grid = crate::spatial::PointGrid::new(&alive, SERVICE_CELL_M, |_| true);
+    let mut near = Vec::new();
+    for i in 0..alive.len() {
+        grid.near(alive[i], best, &mut near);
+        for &j in near.iter().filter(|&&j| j > i) {
+            let d = (alive[i] - alive[j]).norm_squared();
+            if d < best * best {
+                best = d.sqrt();
             }
         }
     }

@@ -111,10 +111,10 @@ impl Energy {
 
     /// Which pads count from `from`: those within the horizon, or every pad when none is
     /// (or without a horizon).
-    fn near(&self, from: Vec2) -> Vec<bool> {
-        let within: Vec<bool> =
-            self.pads.iter().map(|q| self.horizon_m <= 0.0 || (*q - from).norm() <= self.horizon_m).collect();
-        if within.iter().any(|w| *w) { within } else { vec![true; self.pads.len()] }
+    fn counts_from(&self, from: Vec2) -> impl Fn(Vec2) -> bool + use<> {
+        let h = self.horizon_m;
+        let all = h <= 0.0 || !self.pads.iter().any(|q| (*q - from).norm() <= h);
+        move |q: Vec2| all || (q - from).norm() <= h
     }
 
     /// The geodesic distance from pad `j` to `q` (its field computed on first need).
@@ -172,16 +172,20 @@ impl Agent {
             return self.energy.returning.is_some();
         }
         let last = self.last.filter(|s| s.target_task != NONE_ID && s.flags != 0);
-        let near_me = self.energy.near(p);
-        let to_pads: Vec<f64> = (0..self.energy.pads.len())
-            .map(|j| if near_me[j] { self.distances.distance(p, self.energy.pads[j]) } else { f64::INFINITY })
+        let near_me = self.energy.counts_from(p);
+        let to_pads: Vec<f64> = self
+            .energy
+            .pads
+            .iter()
+            .map(|q| if near_me(*q) { self.distances.distance(p, *q) } else { f64::INFINITY })
             .collect();
         let trip = match last {
             Some(AgentState { target_pos, .. }) => {
                 let t = v2(target_pos[0], target_pos[1]);
                 let mut onward = f64::INFINITY;
-                for (j, near) in self.energy.near(t).into_iter().enumerate() {
-                    if near {
+                let near_target = self.energy.counts_from(t);
+                for j in 0..self.energy.pads.len() {
+                    if near_target(self.energy.pads[j]) {
                         onward = onward.min(self.energy.from_pad(&self.city, j, t));
                     }
                 }
