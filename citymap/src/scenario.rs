@@ -374,8 +374,8 @@ pub struct FieldParams {
     /// the present (never past its target) for keeping clear of it (the separation stage);
     /// who serves what is still decided from what the neighbours said.
     pub dead_reckoning: bool,
-    /// Finish what is started: an area's urgency is shared over its open cells, so each of
-    /// the last cells pulls harder (as the planners share it over open sectors).
+    /// Finish what is started: an area's urgency is shared over its open sectors (2 × 2
+    /// blocks of cells), so each of the last cells pulls harder, as the planners share it.
     pub finish_areas: bool,
     /// Beyond σ, a point task's pull falls with the path time to it (its log term by one per
     /// `tail_s` seconds of flight) instead of with the square of the distance, so a task far

@@ -51,8 +51,8 @@ use citymap::city::City;
 use citymap::geom::{Vec2, finite, v2};
 use citymap::scenario::{FieldParams, RadioParams, Scenario};
 use ipc_types::{
-    AgentCommand, AgentState, PROTOCOL_VERSION, Sighting, TaskWire, UavPose, command_flags, state_flags, task_kind,
-    uav_status,
+    AgentCommand, AgentState, PROTOCOL_VERSION, Sighting, TaskWire, UavPose, command_flags, sector, state_flags,
+    task_kind, uav_status,
 };
 
 use crate::beliefs::{Beliefs, Senses};
@@ -120,11 +120,14 @@ pub fn heard_states<'a>(
 }
 
 /// How much harder each open cell of an area pulls as the area nears completion (`[field]
-/// finish_areas`): the area's urgency shared over its open cells, as the planners share it
-/// over open sectors: `all / open` cells, at most `1 / cell_weight` (a cell never outweighs a
-/// point task of the same urgency).
+/// finish_areas`): the area's urgency shared over its open sectors, as the planners share it
+/// ([`ipc_types::sector`], 2 × 2 blocks of cells): `sectors / open sectors`, at most
+/// `1 / cell_weight` (a cell never outweighs a point task of the same urgency). Counting
+/// sectors, not cells, is the planners' own share: per cell, the boost ran ahead of theirs
+/// and kept patrol UAVs on nearly swept areas while point tasks waited (issue 23, dev seeds).
 fn finishing_boost(all: u64, open: u64, cell_weight: f64) -> f64 {
-    let (all, open) = (f64::from(all.count_ones()), f64::from(open.count_ones()));
+    let sectors = |cells: u64| sector::split(cells).count() as f64;
+    let (all, open) = (sectors(all), sectors(open));
     if open <= 0.0 {
         return 1.0;
     }
@@ -386,5 +389,25 @@ impl Agent {
             charge: if obs.me.charge.is_finite() { obs.me.charge.clamp(0.0, 1.0) } else { 0.0 },
             ..AgentState::unwritten(self.id)
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_area_pulls_by_its_open_sectors_as_the_planners_share_it() {
+        let all = u64::MAX; // 64 cells, 16 sectors
+        let one_cell_swept_in_each_sector: u64 =
+            (0..sector::COUNT as u8).fold(all, |c, s| c & !(sector::cells(s) & sector::cells(s).wrapping_neg()));
+        let sut = finishing_boost(all, one_cell_swept_in_each_sector, 0.01);
+        assert_eq!(sut, 1.0, "every sector still open: no boost, however many cells are swept");
+        let four_sectors_open =
+            sector::cells(0) | sector::cells(1) | sector::cells(2) | (sector::cells(3) & 1u64.rotate_left(6));
+        let sut = finishing_boost(all, four_sectors_open, 0.01);
+        assert_eq!(sut, 4.0, "16 sectors over 4 open ones");
+        assert_eq!(finishing_boost(all, four_sectors_open, 0.5), 2.0, "never more than 1 / cell_weight");
+        assert_eq!(finishing_boost(all, 0, 0.01), 1.0, "a swept area is no attractor to boost");
     }
 }
