@@ -82,6 +82,14 @@ MUTATIONS = [
   "grid.near(centre, reach + sensing + 1.0, &mut near);",
   "grid.near(centre, reach, &mut near);",
   ["-p", "world", "--test", "integration", "--", "across_a_grid"]),
+ ("M18 an area's pull grows by its open cells, not its open sectors as the planners share it", "uav-agent/src/decide/mod.rs",
+  "    let sectors = |cells: u64| sector::split(cells).count() as f64;",
+  "    let sectors = |cells: u64| f64::from(cells.count_ones());",
+  ["-p", "uav-agent", "--lib", "--", "an_area_pulls_by_its_open_sectors"]),
+ ("M20 finishing areas boosts the baselines' UAVs too", "uav-agent/src/decide/mod.rs",
+  "if self.params.finish_areas && self.allocation.claim_table().is_some() {",
+  "if self.params.finish_areas {",
+  ["-p", "uav-agent", "--test", "integration", "--", "finishing_areas_changes"]),
 ]
 only = sys.argv[2].split(",") if len(sys.argv) > 2 else None
 if only:

@@ -351,7 +351,9 @@ impl Agent {
             t.urgency = task.urgency * (1.0 - self.consumed_share * progress);
             if task.kind == task_kind::PATROL {
                 t.cells = task.cells & !self.beliefs.get(task.id).swept;
-                if self.params.finish_areas {
+                // CoordField's stage only (as `scarcity`): the baselines share an area's urgency
+                // over its sectors in their own plan items, and fly their assignments unboosted.
+                if self.params.finish_areas && self.allocation.claim_table().is_some() {
                     t.urgency *= finishing_boost(task.cells, t.cells, self.params.patrol_cell_weight);
                 }
             } else if task.kind == task_kind::TRACKING {

@@ -105,3 +105,51 @@ fn a_uav_assigned_a_sector_targets_its_open_cells_first_then_the_rest_of_the_are
     let rest = cell_points(&city, &task, task.cells & !sector::cells(ne));
     assert!(rest.contains(&s.target_pos) && !in_sector.contains(&s.target_pos), "target {:?}", s.target_pos);
 }
+
+/// Issue 23: finishing areas (`[field] finish_areas`) is CoordField's own stage, like
+/// `scarcity`. The baselines share an area's urgency over its open sectors in their plan
+/// items already, so a UAV of theirs flies the same with it on or off; CoordField's does not.
+#[test]
+fn finishing_areas_changes_what_coordfield_does_and_nothing_a_baseline_does() {
+    let city_of = |sc: &Scenario| Arc::new(City::generate(&sc.city, sc.seed));
+    let task = patrol_area(7, v2(500.0, 500.0));
+    let ne = 15;
+    // A neighbour has swept every sector but the three of the north-east corner (81 % of the
+    // cells: the area is not complete yet).
+    let neighbour = AgentState {
+        tick: 0,
+        flags: state_flags::ACTIVE,
+        pos: [380.0, 360.0],
+        n_sweeps: 1,
+        sweeps: {
+            let mut sw = [SweepBelief::EMPTY; ipc_types::MAX_SWEEPS];
+            sw[0] = SweepBelief {
+                task: 7,
+                _pad: 0,
+                swept: task.cells & !(sector::cells(ne) | sector::cells(14) | sector::cells(11)),
+            };
+            sw
+        },
+        ..AgentState::unwritten(1)
+    };
+    for alg in [Algorithm::Coordfield, Algorithm::Hungarian, Algorithm::Cbba, Algorithm::Lloyd] {
+        let phi = |finish: bool| {
+            let mut sc = Scenario::builtin();
+            sc.set_uavs(3);
+            sc.algorithm = alg;
+            sc.field.finish_areas = finish;
+            for f in &mut sc.fleet {
+                f.battery_kj = 0.0;
+            }
+            let city = city_of(&sc);
+            let p = city.nearest_free(v2(380.0, 380.0));
+            let mut sut = Agent::new(0, &sc, Arc::clone(&city)).expect("agent");
+            decide(&mut sut, &sc, 0, p, &task, Assigned { task: 7, sector: ne }, &[neighbour]).phi
+        };
+        if alg == Algorithm::Coordfield {
+            assert_ne!(phi(true), phi(false), "CoordField's last open sector pulls harder");
+        } else {
+            assert_eq!(phi(true), phi(false), "{alg:?} flies the same");
+        }
+    }
+}
