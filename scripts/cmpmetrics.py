@@ -19,7 +19,7 @@ import sys
 # the command line as typed, with its own `--out`).
 TIMING = {
     "wall_time_s", "plan_ms_mean", "decision_us_mean", "decision_us_p50", "decision_us_p99",
-    "tick_wall_us_p50", "tick_wall_us_p99", "out_dir", "timing_metrics", "jobs", "run_id",
+    "tick_wall_us_p50", "tick_wall_us_p99", "tick_wall_us_mean", "out_dir", "timing_metrics", "jobs", "run_id",
     "compute_ms", "latency", "round_trip_us", "plan_ms", "elapsed_s", "command",
 }
 

@@ -90,6 +90,10 @@ MUTATIONS = [
   "if self.params.finish_areas && self.allocation.claim_table().is_some() {",
   "if self.params.finish_areas {",
   ["-p", "uav-agent", "--test", "integration", "--", "finishing_areas_changes"]),
+ ("M19 an agent keeps beliefs of every task in the city, whatever its horizon", "uav-agent/src/decide/mod.rs",
+  "        let tasks = if self.params.horizon_m > 0.0 { &near[..] } else { obs.tasks };",
+  "        let tasks = obs.tasks;",
+  ["-p", "uav-agent", "--test", "integration", "--", "beyond_its_horizon"]),
 ]
 only = sys.argv[2].split(",") if len(sys.argv) > 2 else None
 if only:

@@ -40,8 +40,14 @@ if [ -z "$only" ] || [ "$only" = ablation ]; then
     --scenario docs/results/late-links.toml --out out/ablation-late --markdown docs/results/ABLATION-late.md
 fi
 if [ -z "$only" ] || [ "$only" = scaling ]; then
-  step scaling $B bench --sweep --sweep-uavs 10,20,50 --sweep-arrivals 1,3 --rounds 2 --seed-base 101 \
-    --algorithms all --params tuned --out out/scaling --markdown docs/results/SCALING.md
+  # Issue 24: 10 rounds per cell up to 100 UAVs, for the decentralized pair and the tuned
+  # Hungarian (the metaheuristics' re-plans make a 100-UAV cell of theirs too long to run).
+  step scaling $B bench --sweep --sweep-uavs 10,20,50,100 --sweep-arrivals 1,3 --rounds 10 --seed-base 101 \
+    --algorithms coordfield,hungarian,cbba --params tuned --out out/scaling --markdown docs/results/SCALING.md
+  # The timing sweep up to 1,000 UAVs (metro's tiles), with its log-log plot; the planner's
+  # episodes are half a second: its figure is the time per re-plan.
+  step "scaling timing" env COORDFIELD=$B python3 scripts/scale_sweep.py --tiles 2,3,4,5,6,7 --duration 30 \
+    --planner-duration 0.5 --seed 1 --algorithms coordfield,cbba,hungarian --markdown docs/results/SCALING-timing.md
 fi
 if [ -z "$only" ] || [ "$only" = radio ]; then
   step radio $B bench --radio --rounds 10 --seed-base 101 --params tuned --out out/radio \

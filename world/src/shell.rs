@@ -55,6 +55,7 @@ pub struct WorldResult {
     /// Wall time per tick (µs), from publishing tick k to having stepped it.
     pub tick_wall_us_p50: f64,
     pub tick_wall_us_p99: f64,
+    pub tick_wall_us_mean: f64,
     /// Agents' own decision time per tick (µs, all agents pooled).
     pub decision_us_p50: f64,
     pub decision_us_p99: f64,
@@ -842,6 +843,7 @@ impl<'e> Episode<'e> {
             summary: sim::summary(state, env),
             tick_wall_us_p50: quantile(&timing.tick_us, 0.5),
             tick_wall_us_p99: quantile(&timing.tick_us, 0.99),
+            tick_wall_us_mean: crate::metrics::mean(&timing.tick_us),
             decision_us_p50: quantile(&watch.decision_us, 0.5),
             decision_us_p99: quantile(&watch.decision_us, 0.99),
             decision_us_mean: crate::metrics::mean(&watch.decision_us),

@@ -65,6 +65,7 @@ pub fn run_supervised(
         wall_time_s: started.elapsed().as_secs_f64(),
         tick_wall_us_p50: r.tick_wall_us_p50,
         tick_wall_us_p99: r.tick_wall_us_p99,
+        tick_wall_us_mean: r.tick_wall_us_mean,
         decision_us_p50: r.decision_us_p50,
         decision_us_p99: r.decision_us_p99,
         decision_us_mean: r.decision_us_mean,

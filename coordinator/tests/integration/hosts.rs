@@ -20,6 +20,7 @@ const TIMING: &[&str] = &[
     "decision_us_p99",
     "tick_wall_us_p50",
     "tick_wall_us_p99",
+    "tick_wall_us_mean",
     "plan_ms_mean",
     "plan_ms_p50",
     "plan_ms_p99",

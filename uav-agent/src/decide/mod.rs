@@ -134,6 +134,11 @@ fn finishing_boost(all: u64, open: u64, cell_weight: f64) -> f64 {
     (all / open).clamp(1.0, (1.0 / cell_weight.max(1e-6)).max(1.0))
 }
 
+/// Is task `t` within `horizon` (m, straight line from `me` to its edge; 0 = everywhere)?
+fn near(t: &TaskWire, me: Vec2, horizon: f64) -> bool {
+    horizon <= 0.0 || (v2(t.pos[0], t.pos[1]) - me).norm() - t.radius.max(0.0) <= horizon
+}
+
 /// What a UAV's type can do: its capability per task kind.
 #[derive(Clone, Copy, Debug)]
 struct Capability {
@@ -162,6 +167,8 @@ struct Scratch {
     logs: Vec<f64>,
     /// The broadcast as this agent believes it ([`Agent::believe`]).
     believed: Vec<TaskWire>,
+    /// The broadcast's tasks within `[field] horizon_m` ([`Agent::within_horizon`]).
+    near: Vec<TaskWire>,
     /// Where the neighbours are now, for separation ([`Agent::positions_now`]).
     positions: Vec<Vec2>,
 }
@@ -251,8 +258,11 @@ impl Agent {
         }
         self.distances.refresh(obs.tick, p);
         let senses = self.senses(obs, p, v);
-        self.beliefs.update(obs.tasks, obs.neighbours, &senses, obs.sightings);
-        let believed = self.believe(obs);
+        let near = self.within_horizon(obs.tasks, p);
+        let tasks = if self.params.horizon_m > 0.0 { &near[..] } else { obs.tasks };
+        self.beliefs.update(tasks, obs.neighbours, &senses, obs.sightings);
+        let believed = self.believe(&Observation { tasks, ..*obs });
+        self.scratch.near = near;
         let obs = &Observation { tasks: &believed, ..*obs };
         let returning = self.energy(&obs.me, p, self.remaining_service(obs), obs.neighbours);
         self.capability.values = self.energy.capability(self.capability0, obs.me.charge);
@@ -333,6 +343,21 @@ impl Agent {
         out
     }
 
+    /// With `[field] horizon_m`, the broadcast's tasks within it, in the broadcast's order
+    /// (empty without a horizon): the only tasks this agent keeps beliefs of, judges, and
+    /// relays summaries and reports of, so that its work per tick grows with the tasks near
+    /// it, not with the city's. A task that leaves the horizon is forgotten, and learnt anew
+    /// from its neighbours' summaries if it comes back within it.
+    fn within_horizon(&mut self, tasks: &[TaskWire], me: Vec2) -> Vec<TaskWire> {
+        let mut out = std::mem::take(&mut self.scratch.near);
+        out.clear();
+        let horizon = self.params.horizon_m;
+        if horizon > 0.0 {
+            out.extend(tasks.iter().filter(|t| near(t, me, horizon)).copied());
+        }
+        out
+    }
+
     /// The broadcast as this agent believes it now: without the tasks it believes complete
     /// (dropped at once, and reported); a tracking task's anchor where it believes the target
     /// is; the urgency less the share it believes service consumed
@@ -344,8 +369,7 @@ impl Agent {
         out.clear();
         let me = v2(obs.me.pos[0], obs.me.pos[1]);
         let horizon = self.params.horizon_m;
-        let near = |t: &TaskWire| horizon <= 0.0 || (v2(t.pos[0], t.pos[1]) - me).norm() - t.radius.max(0.0) <= horizon;
-        for task in obs.tasks.iter().filter(|t| !self.beliefs.is_done(t.id) && near(t)) {
+        for task in obs.tasks.iter().filter(|t| !self.beliefs.is_done(t.id) && near(t, me, horizon)) {
             let mut t = *task;
             let progress = self.beliefs.progress(task);
             t.urgency = task.urgency * (1.0 - self.consumed_share * progress);

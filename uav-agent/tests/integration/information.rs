@@ -103,6 +103,22 @@ fn a_sweep_reaches_a_uav_out_of_radio_range_only_through_a_relay_in_between() {
     assert_eq!(sut[1].beliefs().get(7).swept, 0, "without the relay C never learns of A's sweep");
 }
 
+/// Issue 24: with `[field] horizon_m`, a UAV keeps, judges and relays beliefs only of the
+/// tasks within it, so its work per tick grows with the tasks near it, not with the city's.
+#[test]
+fn a_uav_keeps_no_belief_of_a_task_beyond_its_horizon() {
+    let mut sc = three_uavs();
+    let (a, b, c) = (v2(100.0, 50.0), v2(450.0, 50.0), v2(800.0, 50.0));
+    let task = patrol_area(7, v2(100.0, 150.0));
+    let swept_by_a = cells_within(&task, a, sc.fleet[0].sensing_radius);
+    let edge = |p: Vec2| (p - v2(100.0, 150.0)).norm() - task.radius;
+    sc.field.horizon_m = 400.0;
+    assert!(edge(b) < sc.field.horizon_m && edge(c) > sc.field.horizon_m);
+    let sut = hold_and_gossip(&sc, &[0, 1, 2], &[a, b, c], task, 3);
+    assert_eq!(sut[1].beliefs().get(7).swept, swept_by_a, "B, within the horizon, heard it from A");
+    assert_eq!(sut[2].beliefs().get(7).swept, 0, "C, beyond it, keeps nothing of the area");
+}
+
 #[test]
 fn gossip_lags_by_the_radios_latency() {
     let mut sc = three_uavs();
