@@ -47,18 +47,43 @@ pub fn save_png_svg(fig: &impl Figure, stem: &Path, size: (u32, u32)) -> Result<
     ensure_font()?;
     let png = stem.with_extension("png");
     let svg = stem.with_extension("svg");
-    {
-        let root = BitMapBackend::new(&png, size).into_drawing_area();
+    drawn_into(&png, |tmp| {
+        let root = BitMapBackend::new(tmp, size).into_drawing_area();
         fig.draw(&root).map_err(|e| e.context(format!("cannot draw {}", png.display())))?;
-        root.present().map_err(|e| anyhow!("cannot write {}: {e}", png.display()))?;
-    }
+        root.present().map_err(|e| anyhow!("cannot write {}: {e}", png.display()))
+    })?;
     crate::interrupt::check()?;
+    let mut text = String::new();
     {
-        let root = SVGBackend::new(&svg, size).into_drawing_area();
+        let root = SVGBackend::with_string(&mut text, size).into_drawing_area();
         fig.draw(&root).map_err(|e| e.context(format!("cannot draw {}", svg.display())))?;
-        root.present().map_err(|e| anyhow!("cannot write {}: {e}", svg.display()))?;
+        root.present().map_err(|e| anyhow!("cannot draw {}: {e}", svg.display()))?;
     }
+    crate::commands::write_file(&svg, text)?;
     Ok([png, svg])
+}
+
+/// `draw(tmp)` writes the file, then it is renamed to `path`: `tmp` lies in a fresh folder
+/// beside `path` that only this user can enter (made by `mkdir`, which never follows a link),
+/// so nothing planted at `path` or beside it is followed or opened, and a drawing that fails
+/// leaves nothing at `path`.
+fn drawn_into(path: &Path, draw: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
+    use std::os::unix::fs::DirBuilderExt;
+    static SERIAL: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let name = path.file_name().ok_or_else(|| anyhow!("{} names no file", path.display()))?;
+    let serial = SERIAL.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let private = dir.join(format!(".coordfield-draw.{}.{serial}", std::process::id()));
+    std::fs::DirBuilder::new()
+        .mode(0o700)
+        .create(&private)
+        .map_err(|e| anyhow!("cannot write {}: {e}", path.display()))?;
+    let tmp = private.join(name);
+    let drawn = draw(&tmp)
+        .and_then(|()| std::fs::rename(&tmp, path).map_err(|e| anyhow!("cannot write {}: {e}", path.display())));
+    let _ = std::fs::remove_file(&tmp);
+    let _ = std::fs::remove_dir(&private);
+    drawn
 }
 
 /// Width and height (pixels) of the bench chart.

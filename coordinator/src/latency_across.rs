@@ -17,7 +17,6 @@
 //! the namespaces deleted) and with `PR_SET_PDEATHSIG` (a `kill -9` of this command takes them
 //! along; the empty namespaces are swept by the next [`crate::netns::Hosts::create`]).
 
-use std::fs::File;
 use std::ops::RangeInclusive;
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
@@ -218,7 +217,7 @@ impl Program {
         log: &Path,
     ) -> Result<Self> {
         let me = std::env::current_exe().context("cannot locate the coordfield executable")?;
-        let file = File::create(log).with_context(|| format!("cannot create {}", log.display()))?;
+        let file = ipc_types::files::open_log(log, "log", false)?;
         let mut cmd = hosts.command(i, &me);
         cmd.args(args).stdin(Stdio::null()).stdout(file.try_clone()?).stderr(file).process_group(0);
         // SAFETY: prctl is async-signal-safe; nothing else runs between fork and exec, and
@@ -283,9 +282,12 @@ fn read_json<T: serde::de::DeserializeOwned>(path: &Path, what: &'static str) ->
     serde_json::from_str(&text).with_context(|| format!("{what} ({}) is not what this build writes", path.display()))
 }
 
-/// A path as an argument (the fake hosts see the same file tree).
+/// A path as an argument (the fake hosts see the same file tree); one whose name is not
+/// UTF-8 is bad input (the hosts' command lines are text).
 fn path_str(p: &Path) -> Result<&str> {
-    p.to_str().with_context(|| format!("the path {} is not UTF-8", p.display()))
+    p.to_str().ok_or_else(|| {
+        crate::output::bad(format!("--across-namespaces needs an --out whose name is UTF-8, got {}", p.display()))
+    })
 }
 
 #[cfg(test)]

@@ -47,7 +47,6 @@
 
 use std::ffi::OsStr;
 use std::fmt;
-use std::fs::File;
 use std::io::{BufRead, BufReader, Read};
 use std::net::Ipv4Addr;
 use std::path::{Path, PathBuf};
@@ -340,7 +339,8 @@ impl Hosts {
         V: AsRef<OsStr>,
     {
         let io = |error| NetnsError::Io { path: log.to_path_buf(), error };
-        let out = File::create(log).map_err(io)?;
+        let out =
+            ipc_types::files::open_log(log, "log", false).map_err(|e| io(std::io::Error::other(e.to_string())))?;
         let err = out.try_clone().map_err(io)?;
         let mut cmd = self.command(i, program);
         cmd.args(args).envs(envs).stdin(Stdio::null()).stdout(out).stderr(err);

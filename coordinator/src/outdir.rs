@@ -18,7 +18,7 @@
 use std::fs::File;
 use std::io::{Read as _, Seek as _, Write as _};
 use std::os::fd::AsRawFd;
-use std::os::unix::fs::MetadataExt;
+use std::os::unix::fs::{MetadataExt, OpenOptionsExt};
 use std::path::{Path, PathBuf};
 
 use anyhow::Result;
@@ -58,12 +58,26 @@ impl OutDir {
             None => fresh_folder(Path::new("out"), &format!("{kind}-{}", crate::commands::timestamp()))?,
         };
         let lock = lock_folder(&path)?;
+        // Locked: no live command writes here, so a temporary left is a killed writer's.
+        ipc_types::files::remove_stale_temporaries(&path);
         Ok(OutDir { path, _lock: lock })
     }
 
     /// The folder.
     pub fn path(&self) -> &Path {
         &self.path
+    }
+
+    /// Remove `name` from the folder, if it is there: what an earlier command left under a
+    /// name this one writes last (its summary), so that it cannot pass for this one's.
+    pub fn discard(&self, name: &str) -> Result<()> {
+        let path = self.path.join(name);
+        match std::fs::remove_file(&path) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                Err(bad(format!("cannot remove the earlier {}: {e}", path.display())))
+            }
+            _ => Ok(()),
+        }
     }
 }
 
@@ -97,13 +111,26 @@ fn fresh_folder(parent: &Path, name: &str) -> Result<PathBuf> {
 /// live command holds it or the folder cannot be written.
 fn lock_folder(dir: &Path) -> Result<File> {
     let path = dir.join(LOCK_FILE);
-    let mut file = File::options()
+    // Never through a link planted under its name, never a FIFO (the lock file is truncated
+    // below: through a link that would clear a file outside the folder).
+    let file = File::options()
         .read(true)
         .write(true)
         .create(true)
         .truncate(false)
+        .custom_flags(libc::O_NOFOLLOW | libc::O_NONBLOCK)
         .open(&path)
-        .map_err(|e| bad(format!("cannot write in output folder {}: {e}", dir.display())))?;
+        .map_err(|e| bad(format!("cannot write in output folder {}: {} ({e})", dir.display(), LOCK_FILE)))?;
+    let kind = file.metadata().map(|m| m.file_type()).ok().filter(|t| !t.is_file());
+    if let Some(kind) = kind {
+        return Err(bad(format!(
+            "cannot write in output folder {}: {} is {}, not a regular file",
+            dir.display(),
+            LOCK_FILE,
+            ipc_types::files::kind_of(kind)
+        )));
+    }
+    let mut file = file;
     // SAFETY: flock on a descriptor we own.
     if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
         let mut owner = String::new();
@@ -140,12 +167,18 @@ pub fn check_output_file(path: &Path, what: &str, inputs: &[&Path]) -> Result<()
     }
     let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
     std::fs::create_dir_all(dir).map_err(|e| bad(format!("cannot create {} for {what}: {e}", dir.display())))?;
-    let probe = if path.exists() {
-        File::options().write(true).open(path).map(drop)
-    } else {
-        File::create_new(path).map(drop).and_then(|()| std::fs::remove_file(path))
-    };
-    probe.map_err(|e| bad(format!("cannot write {what} {}: {e}", path.display())))
+    // The probe is the write's own first step (a temporary beside the file, removed again):
+    // it neither opens what stands at the name (a FIFO there would block) nor follows a link.
+    match ipc_types::files::AtomicFile::create(path, "output") {
+        Ok(_) => Ok(()),
+        Err(ipc_types::files::FileError::NotRegular { kind, .. }) => {
+            Err(bad(format!("{what} {} is {kind}, not a regular file", path.display())))
+        }
+        Err(ipc_types::files::FileError::Write { error, .. }) => {
+            Err(bad(format!("cannot write {what} {}: {error}", path.display())))
+        }
+        Err(e) => Err(bad(format!("{what}: {e}"))),
+    }
 }
 
 /// Are `a` and `b` the same existing file (same device and inode)?

@@ -10,7 +10,7 @@
 
 use std::path::Path;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use serde_json::{Value, json};
 use world::trace::{TaskEvent, Trace};
 
@@ -29,7 +29,7 @@ pub const PEDESTRIAN_DT_S: f64 = 2.0;
 /// Write the replay page of `trace` to `path`; returns its size in bytes.
 pub fn write_replay(trace: &Trace, path: &Path) -> Result<usize> {
     let page = replay_page(trace)?;
-    std::fs::write(path, &page).with_context(|| format!("cannot write {}", path.display()))?;
+    crate::commands::write_file(path, &page)?;
     Ok(page.len())
 }
 

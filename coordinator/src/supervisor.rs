@@ -5,6 +5,7 @@
 //! supervisor, which then shuts them down in order) and get `PR_SET_PDEATHSIG = SIGKILL`, so
 //! they die even if the supervisor itself is killed.
 
+use std::ffi::OsString;
 use std::fs::File;
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
@@ -38,7 +39,7 @@ pub struct Supervised {
     pub exit: Option<ExitStatus>,
     /// How to start it again (program and arguments, without any injected fault).
     pub program: PathBuf,
-    pub restart_args: Vec<String>,
+    pub restart_args: Vec<OsString>,
     /// Restarts so far (of this role).
     pub restarts: u32,
     /// Judged hung (its UAV went on hold while the process was alive), or stopped on purpose.
@@ -147,7 +148,7 @@ pub struct Supervisor {
 impl Supervisor {
     /// Spawn `program args...` as `role`, its stdout and stderr to `log`. `extra` (an injected
     /// fault) is passed to this first start only.
-    pub fn spawn(&mut self, role: Role, program: &Path, args: &[String], log: &Path) -> Result<()> {
+    pub fn spawn(&mut self, role: Role, program: &Path, args: &[OsString], log: &Path) -> Result<()> {
         self.spawn_with(role, program, args, &[], log)
     }
 
@@ -156,8 +157,8 @@ impl Supervisor {
         &mut self,
         role: Role,
         program: &Path,
-        args: &[String],
-        extra: &[String],
+        args: &[OsString],
+        extra: &[OsString],
         log: &Path,
     ) -> Result<()> {
         let child = Self::start(role, program, &[args, extra].concat(), log, false)?;
@@ -187,10 +188,9 @@ impl Supervisor {
         Ok(())
     }
 
-    fn start(role: Role, program: &Path, args: &[String], log: &Path, append: bool) -> Result<Child> {
-        let out =
-            if append { std::fs::OpenOptions::new().append(true).create(true).open(log) } else { File::create(log) }
-                .with_context(|| format!("cannot create log {}", log.display()))?;
+    fn start(role: Role, program: &Path, args: &[OsString], log: &Path, append: bool) -> Result<Child> {
+        // Never through a link planted in the output folder, never a FIFO there.
+        let out = ipc_types::files::open_log(log, "log", append)?;
         let err = out.try_clone()?;
         let mut cmd = child_command(program);
         cmd.args(args).stdin(Stdio::null()).stdout(out).stderr(err);

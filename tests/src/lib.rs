@@ -170,6 +170,29 @@ pub fn run_id_of(out: &Path, secs: u64) -> Option<String> {
     wait_for_file(&path, secs).then(|| std::fs::read_to_string(&path).ok()).flatten().map(|s| s.trim().to_owned())
 }
 
+/// Wait up to `secs` for the output `dir/name` to be begun: the file itself, or the
+/// temporary it is written under until it is whole (`.<name>.<pid>.<n>.tmp`,
+/// `ipc_types::files::AtomicFile`), such as `trajectories.csv` while the world runs.
+pub fn wait_for_output_begun(dir: &Path, name: &str, secs: u64) -> bool {
+    let t0 = Instant::now();
+    let temporary = format!(".{name}.");
+    let begun = || {
+        dir.join(name).exists()
+            || std::fs::read_dir(dir).into_iter().flatten().flatten().any(|e| {
+                let n = e.file_name();
+                let n = n.to_string_lossy();
+                n.starts_with(&temporary) && n.ends_with(".tmp")
+            })
+    };
+    while !begun() {
+        if t0.elapsed() >= Duration::from_secs(secs) {
+            return false;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    true
+}
+
 /// Wait up to `secs` for `path` to exist.
 pub fn wait_for_file(path: &Path, secs: u64) -> bool {
     let t0 = Instant::now();

@@ -148,7 +148,7 @@ pub struct Link {
     pose: Option<(NedPose, Instant)>,
     watch_from: Option<Instant>,
     stats: LinkStats,
-    log: Option<csv::Writer<std::fs::File>>,
+    log: Option<csv::Writer<ipc_types::files::AtomicFile>>,
     stats_path: Option<PathBuf>,
     buf: Vec<u8>,
 }
@@ -172,7 +172,7 @@ impl Link {
         let log = match out {
             Some(dir) => {
                 let path = dir.join(format!("mavlink-{id}.csv"));
-                let f = std::fs::File::create(&path).with_context(|| format!("cannot create {}", path.display()))?;
+                let f = ipc_types::files::AtomicFile::create(&path, "MAVLink log")?;
                 let mut w = csv::Writer::from_writer(f);
                 w.write_record(["time_boot_ms", "sysid", "tick", "vx", "vy", "vn", "ve", "vd"])?;
                 Some(w)
@@ -242,7 +242,11 @@ impl Link {
                     let [vn, ve, vd] = mavlink::map_to_ned_velocity(vel);
                     let tick = command.map_or(String::new(), |c| c.0.to_string());
                     let row = [ms.to_string(), self.sysid.to_string(), tick, vel[0].to_string(), vel[1].to_string()];
-                    let _ = w.write_record(row.into_iter().chain([vn, ve, vd].map(|v| v.to_string())));
+                    if let Err(e) = w.write_record(row.into_iter().chain([vn, ve, vd].map(|v| v.to_string()))) {
+                        // Dropped unfinished: no log that looks complete is left.
+                        eprintln!("uav-agent {}: cannot write {}: {e}", self.id, w.get_ref().path().display());
+                        self.log = None;
+                    }
                 }
             }
         }
@@ -365,8 +369,16 @@ impl Link {
 
 impl Drop for Link {
     fn drop(&mut self) {
-        if let Some(w) = self.log.as_mut() {
-            let _ = w.flush();
+        if let Some(w) = self.log.take() {
+            // Put in place only once whole (a full disk leaves no log that looks complete).
+            let path = w.get_ref().path().to_path_buf();
+            let placed = w
+                .into_inner()
+                .map_err(|e| e.into_error().to_string())
+                .and_then(|f| f.commit().map_err(|e| e.to_string()));
+            if let Err(e) = placed {
+                eprintln!("uav-agent {}: cannot write {}: {e}", self.id, path.display());
+            }
         }
         let s = self.stats;
         eprintln!(
@@ -389,8 +401,9 @@ impl Drop for Link {
         );
         if let Some(path) = &self.stats_path
             && let Ok(text) = serde_json::to_string_pretty(&s)
+            && let Err(e) = ipc_types::files::write_atomic(path, "link statistics", text.as_bytes())
         {
-            let _ = std::fs::write(path, text);
+            eprintln!("uav-agent {}: {e}", self.id);
         }
     }
 }

@@ -589,7 +589,7 @@ fn open_slices(rc: &RunConfig, node: &Node<Svc>, deadline: Instant) -> Result<ch
 fn write_stats(args: &AgentArgs, stats: &AgentStats) -> Result<()> {
     if let Some(path) = &args.stats {
         let text = serde_json::to_string(stats)?;
-        std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))?;
+        ipc_types::files::write_atomic(path, "agent statistics", text.as_bytes())?;
     }
     Ok(())
 }

@@ -813,9 +813,8 @@ impl<'e> Episode<'e> {
     fn finish(mut self, mut log: TrajectoryLog, out: &Path, started: Instant) -> Result<()> {
         log.record(&self.state);
         log.finish()?;
-        let tasks_path = out.join("tasks.csv");
-        std::fs::write(&tasks_path, sim::task_csv(&sim::task_table(&self.state)))
-            .with_context(|| format!("cannot write {}", tasks_path.display()))?;
+        let tasks = sim::task_csv(&sim::task_table(&self.state));
+        ipc_types::files::write_atomic(&out.join("tasks.csv"), "task table", tasks.as_bytes())?;
         let state = &self.state;
         for a in &mut self.watch.abandoned {
             a.completed = state.tasks.get(a.task as usize).is_some_and(|t| t.status == crate::task::Status::Completed);
@@ -825,9 +824,10 @@ impl<'e> Episode<'e> {
             self.watch.events[event].service_s_after = state.metrics.service_s[id] - service_then;
         }
         let result = self.result(started);
-        let path = out.join("world-result.json");
-        std::fs::write(&path, serde_json::to_string_pretty(&result)?)
-            .with_context(|| format!("cannot write {}", path.display()))?;
+        // Last, once everything else of the episode is on disk: a world that failed before
+        // leaves no result that looks valid.
+        let text = serde_json::to_string_pretty(&result)?;
+        ipc_types::files::write_atomic(&out.join("world-result.json"), "world result", text.as_bytes())?;
         Ok(())
     }
 
@@ -1011,7 +1011,7 @@ pub const TRACE_FILE: &str = "trace.cftrace";
 /// Write `trace` to `path` (the format of [`crate::trace`]).
 pub fn write_trace(path: &Path, trace: &Trace) -> Result<()> {
     let bytes = trace.encode().with_context(|| format!("cannot encode {}", path.display()))?;
-    std::fs::write(path, bytes).with_context(|| format!("cannot write {}", path.display()))
+    Ok(ipc_types::files::write_atomic(path, "trace", &bytes)?)
 }
 
 /// Read the trace at `path`; a defect is an error naming the file and what is wrong.
@@ -1024,7 +1024,9 @@ pub fn read_trace(path: &Path) -> Result<Trace> {
 /// trace ([`Recorder`], every tick; written as [`TRACE_FILE`] by [`TrajectoryLog::finish`]).
 #[derive(Debug)]
 pub struct TrajectoryLog {
-    traj: csv::Writer<std::fs::File>,
+    traj: csv::Writer<ipc_types::files::AtomicFile>,
+    /// The first failed CSV write (a full disk), reported by [`TrajectoryLog::finish`].
+    failed: Option<csv::Error>,
     every: u64,
     out: PathBuf,
     recorder: Recorder,
@@ -1035,10 +1037,10 @@ impl TrajectoryLog {
     pub fn new(out: &Path, env: &Env) -> Result<Self> {
         std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
         let path = out.join("trajectories.csv");
-        let f = std::fs::File::create(&path).with_context(|| format!("cannot create {}", path.display()))?;
+        let f = ipc_types::files::AtomicFile::create(&path, "trajectories")?;
         let mut traj = csv::Writer::from_writer(f);
         traj.write_record(["t", "uav", "kind", "status", "x", "y", "vx", "vy"])?;
-        Ok(Self { traj, every: 10, out: out.to_path_buf(), recorder: Recorder::new(env) })
+        Ok(Self { traj, failed: None, every: 10, out: out.to_path_buf(), recorder: Recorder::new(env) })
     }
 
     /// Record `state`: into the trace always, into the CSV every tenth tick.
@@ -1047,8 +1049,11 @@ impl TrajectoryLog {
         if !state.tick.is_multiple_of(self.every) {
             return;
         }
+        if self.failed.is_some() {
+            return;
+        }
         for u in &state.uavs {
-            let _ = self.traj.write_record([
+            let written = self.traj.write_record([
                 format!("{:.1}", state.t),
                 u.id.to_string(),
                 u.kind.code().to_string(),
@@ -1058,14 +1063,28 @@ impl TrajectoryLog {
                 format!("{:.2}", u.vel.x),
                 format!("{:.2}", u.vel.y),
             ]);
+            if let Err(e) = written {
+                self.failed = Some(e);
+                return;
+            }
         }
     }
 
-    /// Flush the CSV, write the trace file and hand the trace back.
+    /// Write the trace file, put the CSV in place and hand the trace back.
     pub fn finish(mut self) -> Result<Trace> {
-        self.traj.flush()?;
+        let path = self.out.join("trajectories.csv");
+        if let Some(e) = self.failed {
+            return Err(e).with_context(|| format!("cannot write {}", path.display()));
+        }
+        self.traj.flush().with_context(|| format!("cannot write {}", path.display()))?;
         let trace = self.recorder.finish();
         write_trace(&self.out.join(TRACE_FILE), &trace)?;
+        let csv = self
+            .traj
+            .into_inner()
+            .map_err(|e| e.into_error())
+            .with_context(|| format!("cannot write {}", path.display()))?;
+        csv.commit()?;
         Ok(trace)
     }
 }

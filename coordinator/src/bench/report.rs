@@ -242,7 +242,7 @@ pub fn finish_page(mut md: String, path: &Path, dir: &Path, stem: &str) -> Resul
         Ok(text) => md.push_str(&text),
         Err(_) => md.push_str(&format!("(No commentary: write it in {commentary_name} beside this page.)\n")),
     }
-    std::fs::write(path, md).with_context(|| format!("cannot write {}", path.display()))
+    crate::commands::write_file(path, md)
 }
 
 /// The results page of a bench document: the command, the machine, the table with the best
@@ -304,7 +304,8 @@ pub fn write_markdown(path: &Path, doc: &serde_json::Value, out: &Path) -> Resul
     if png.is_file() {
         let name = format!("{stem}.png");
         let to = dir.join(&name);
-        std::fs::copy(&png, &to).with_context(|| format!("cannot copy the chart to {}", to.display()))?;
+        let chart = ipc_types::files::read_capped(&png, "chart", 64 << 20)?;
+        crate::commands::write_file(&to, chart)?;
         md.push_str(&format!("![CR, CE, UUR and Jain per algorithm with 95% CIs]({name})\n\n"));
     }
     finish_page(md, path, dir, &stem)
@@ -317,7 +318,7 @@ pub const PAIRED_KEYS: [&str; 5] =
 /// The paired differences CoordField − each other variant (the same seeds) with their 95%
 /// CIs, from the `rounds.csv` of `out`; `None` without CoordField or without the file.
 pub fn paired_section(out: &Path, names: &[&String]) -> Option<String> {
-    let text = std::fs::read_to_string(out.join("rounds.csv")).ok()?;
+    let text = ipc_types::files::read_text_capped(&out.join("rounds.csv"), "rounds", 1 << 30).ok()?;
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next()?.split(',').collect();
     let col = |k: &str| header.iter().position(|h| *h == k);

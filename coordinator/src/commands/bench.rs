@@ -220,6 +220,7 @@ fn run_bench(args: &BenchArgs) -> Result<()> {
     if let Some(md) = &args.markdown {
         check_output_file(md, "--markdown", &[])?;
     }
+    out.discard("bench.json")?;
     write_file(&out.join("scenario.toml"), base.to_toml())?;
     // A manifest left by an earlier shard in this folder would no longer match its rows.
     let stale = out.join(shard::MANIFEST);
@@ -323,7 +324,6 @@ fn write_results(out: &Path, done: &Finished<'_>, markdown: Option<&Path>, outpu
             .map(|used| report::Ordered(variants.iter().map(|v| v.name.clone()).zip(used).collect())),
         command: crate::output::command_line(),
     };
-    write_file(&out.join("bench.json"), serde_json::to_string_pretty(&doc)? + "\n")?;
     write_file(&out.join("rounds.csv"), rounds_csv)?;
     write_file(&out.join("summary.csv"), report::summary_csv(variants, &table, setup.rounds))?;
     report::chart(&out.join("bench"), &chart_title(setup), variants, &table)?;
@@ -332,7 +332,12 @@ fn write_results(out: &Path, done: &Finished<'_>, markdown: Option<&Path>, outpu
         Some(md) => report::write_markdown(md, &serde_json::to_value(&doc)?, out)?,
         None => {}
     }
-    output.print(&doc, |o| report::print_table(o, &doc, variants, &table, out))
+    // Last, once everything else is written: a bench that failed leaves no bench.json.
+    let written = out.join("bench.json");
+    write_file(&written, serde_json::to_string_pretty(&doc)? + "\n")?;
+    output.print(&doc, |o| report::print_table(o, &doc, variants, &table, out)).inspect_err(|_| {
+        let _ = std::fs::remove_file(&written);
+    })
 }
 
 fn chart_title(setup: &Setup) -> String {
@@ -400,6 +405,7 @@ fn run_merge(args: &BenchArgs, dirs: &[PathBuf]) -> Result<()> {
         values.len(),
         out.display()
     ));
+    out.discard("bench.json")?;
     write_file(&out.join("scenario.toml"), scenario)?;
     let done = Finished { setup: &setup, variants: &variants, values: &values, jobs, wall_time_s };
     write_results(&out, &done, args.markdown.as_deref(), &args.output)
@@ -474,6 +480,7 @@ fn run_sweep(args: &BenchArgs) -> Result<()> {
     if let Some(md) = &args.markdown {
         check_output_file(md, "--markdown", &[])?;
     }
+    out.discard("sweep.json")?;
     let mut cells = Vec::new();
     let mut csv = String::from(sweep::CSV_HEADER);
     let mut scenario_name = String::new();
@@ -510,7 +517,6 @@ fn run_sweep(args: &BenchArgs) -> Result<()> {
         "command": crate::output::command_line(),
         "cells": cells,
     });
-    write_file(&out.join("sweep.json"), serde_json::to_string_pretty(&doc)? + "\n")?;
     write_file(&out.join("sweep.csv"), csv)?;
     if let Some(md) = &args.markdown {
         let plan = SweepPlan {
@@ -522,7 +528,14 @@ fn run_sweep(args: &BenchArgs) -> Result<()> {
         };
         sweep::write_markdown(md, &doc, &plan, &out)?;
     }
-    args.output.print(&doc, |o| {
-        o.line(format_args!("sweep written to {} ({:.0} s wall)", out.display(), started.elapsed().as_secs_f64()))
-    })
+    // Last: a sweep that failed leaves no sweep.json.
+    let written = out.join("sweep.json");
+    write_file(&written, serde_json::to_string_pretty(&doc)? + "\n")?;
+    args.output
+        .print(&doc, |o| {
+            o.line(format_args!("sweep written to {} ({:.0} s wall)", out.display(), started.elapsed().as_secs_f64()))
+        })
+        .inspect_err(|_| {
+            let _ = std::fs::remove_file(&written);
+        })
 }

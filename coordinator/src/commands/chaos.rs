@@ -111,6 +111,8 @@ pub fn run(args: ChaosArgs) -> Result<()> {
     }
     let specs = crate::instructions::resolve_instructions(&mut sc, &[], BackendName::Embedded)?;
     let out = OutDir::claim(args.out.as_deref(), "chaos")?;
+    // An earlier chaos run's summary in this folder must not pass for this one's.
+    out.discard("summary.json")?;
     let actions = plan(n, args.kill, args.hang, args.at, sc.duration_s, sc.seed);
     let quiet = args.output.json;
     if !quiet {
@@ -163,8 +165,11 @@ pub fn run(args: ChaosArgs) -> Result<()> {
         run: RunReport::new(&sc, Mode::Process, false, &faulty, &out),
         chaos: ChaosFacts::new(&faulty, &baseline),
     };
-    super::write_file(&out.join("summary.json"), serde_json::to_string_pretty(&doc)?)?;
-    args.output.print(&doc, |out| print_human(out, &doc))
+    let summary = out.join("summary.json");
+    super::write_file(&summary, serde_json::to_string_pretty(&doc)?)?;
+    args.output.print(&doc, |out| print_human(out, &doc)).inspect_err(|_| {
+        let _ = std::fs::remove_file(&summary);
+    })
 }
 
 /// `x` as JSON (`null` for an absent value), as the human report shows it.

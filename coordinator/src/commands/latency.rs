@@ -72,6 +72,7 @@ pub fn run(args: LatencyArgs) -> Result<()> {
     }
     let specs = crate::instructions::resolve_instructions(&mut sc, &[], BackendName::Embedded)?;
     let out = OutDir::claim(args.out.as_deref(), "latency")?;
+    out.discard("latency.json")?;
     let quiet = args.output.json;
     if !quiet {
         note(format_args!("coordfield latency: raw ping-pong ({} round trips each)", args.raw_samples));
@@ -135,8 +136,11 @@ pub fn run(args: LatencyArgs) -> Result<()> {
     if let Some(a) = &across {
         doc["across_namespaces"] = across_doc(a, &o.summary, &rt, args.realtime, sc.tick_s);
     }
-    super::write_file(&out.join("latency.json"), serde_json::to_string_pretty(&doc)?)?;
-    args.output.print(&doc, |out| print_human(out, &doc, args.realtime))
+    let written = out.join("latency.json");
+    super::write_file(&written, serde_json::to_string_pretty(&doc)?)?;
+    args.output.print(&doc, |out| print_human(out, &doc, args.realtime)).inspect_err(|_| {
+        let _ = std::fs::remove_file(&written);
+    })
 }
 
 /// Bad input unless `--across-namespaces` can run here with `n` UAVs.

@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 
 pub mod agent;
 pub mod agents;
@@ -25,9 +25,10 @@ pub mod zenoh_peer;
 /// bench document, agent statistics).
 pub const MAX_DOCUMENT_BYTES: u64 = 64 << 20;
 
-/// Write `contents` to `path`, naming the file in the error.
+/// Write `contents` to `path` whole or not at all, never through a link planted at its name
+/// ([`ipc_types::files::write_atomic`]), naming the file in the error.
 pub(crate) fn write_file(path: &Path, contents: impl AsRef<[u8]>) -> Result<()> {
-    std::fs::write(path, contents).with_context(|| format!("cannot write {}", path.display()))
+    Ok(ipc_types::files::write_atomic(path, "output", contents.as_ref())?)
 }
 
 /// `YYYYMMDD-HHMMSS` (UTC) for default output folder names.

@@ -100,6 +100,8 @@ pub fn run(mut args: RunArgs) -> Result<()> {
     let (mut sc, params) = scenario_of(&mut args)?;
     let specs = crate::instructions::resolve_instructions(&mut sc, &args.instructions, args.backend)?;
     let out = OutDir::claim(args.out.as_deref(), "run")?;
+    // An earlier run's summary in this folder must not pass for this one's if this one fails.
+    out.discard("summary.json")?;
     if !args.output.json {
         note(format_args!(
             "coordfield: {} UAVs, {} s, seed {}, mode {}, {} timed tasks -> {}",
@@ -117,7 +119,6 @@ pub fn run(mut args: RunArgs) -> Result<()> {
     if args.mavlink.mavlink.is_some() {
         report.mavlink = Some(mavlink_summary(&out));
     }
-    super::write_file(&out.join("summary.json"), serde_json::to_string_pretty(&report)?)?;
     if !args.no_figures {
         interrupt::check()?;
         // The same record in both modes: inproc hands it over, the world process wrote it.
@@ -129,7 +130,12 @@ pub fn run(mut args: RunArgs) -> Result<()> {
         interrupt::check()?;
         crate::replay::write_replay(&trace, &out.join("replay.html"))?;
     }
-    args.output.print(&report, |out| print_human(out, &report))
+    // Last, once everything else of the run is written: a run that failed leaves no summary.
+    let summary = out.join("summary.json");
+    super::write_file(&summary, serde_json::to_string_pretty(&report)?)?;
+    args.output.print(&report, |out| print_human(out, &report)).inspect_err(|_| {
+        let _ = std::fs::remove_file(&summary);
+    })
 }
 
 /// The scenario with the command line's algorithm and `--params` (and the file used), the
@@ -191,7 +197,10 @@ fn episode_of(args: &RunArgs, sc: &Scenario, specs: Vec<world::sim::Pending>, ou
         Mode::Process => {
             let mut agent_args = args.mavlink.to_args();
             if args.mavlink.mavlink.is_some() {
-                agent_args.extend(["--mavlink-out".to_owned(), out.display().to_string()]);
+                let dir = out.to_str().ok_or_else(|| {
+                    bad(format!("--mavlink needs an --out whose name is UTF-8, got {}", out.display()))
+                })?;
+                agent_args.extend(["--mavlink-out".to_owned(), dir.to_owned()]);
             }
             let opts = ProcessOptions {
                 realtime: args.realtime,

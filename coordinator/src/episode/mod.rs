@@ -84,9 +84,7 @@ pub fn run_inproc(scenario: &Scenario, specs: Vec<Pending>, out: Option<&Path>) 
         None => None,
     };
     if let Some(dir) = out {
-        let path = dir.join("tasks.csv");
-        std::fs::write(&path, sim::task_csv(&sim::task_table(&ep.state)))
-            .with_context(|| format!("cannot write {}", path.display()))?;
+        crate::commands::write_file(&dir.join("tasks.csv"), sim::task_csv(&sim::task_table(&ep.state)))?;
     }
     Ok(ep.outcome(started, trace))
 }

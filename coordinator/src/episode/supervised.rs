@@ -4,6 +4,7 @@
 //! the ticks, reap, judge hangs, fire chaos actions, restart), and the finish (shutdown,
 //! orphans, the world's result, the shared memory wiped).
 
+use std::ffi::OsString;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -52,6 +53,11 @@ pub fn run_supervised(
     let files = RunFiles::prepare(scenario, out, opts.run_id.as_deref())?;
     let mut report = SupervisionReport::default();
     let result = supervise(scenario, specs, &files, opts, plan, &mut report);
+    if result.is_err() {
+        // The world may have written its result before the run failed: it must not pass for
+        // the result of a run that succeeded.
+        let _ = std::fs::remove_file(out.join(WORLD_RESULT));
+    }
     // Whatever happened, the run's shared memory goes, and then its lease.
     supervisor::wipe_prefix(&files.prefix);
     let left = supervisor::leftovers(&files.prefix);
@@ -110,23 +116,22 @@ impl RunFiles {
             let _ = std::fs::remove_file(out.join(stale));
         }
         let logs = out.join("logs");
+        if logs.symlink_metadata().is_ok_and(|m| m.file_type().is_symlink()) {
+            // A link planted in place of the folder would put the logs outside `out`.
+            std::fs::remove_file(&logs).with_context(|| format!("cannot remove the link {}", logs.display()))?;
+        }
         std::fs::create_dir_all(&logs).with_context(|| format!("cannot create {}", logs.display()))?;
         let scenario_path = out.join("scenario.toml");
-        std::fs::write(&scenario_path, scenario.to_toml())
-            .with_context(|| format!("cannot write {}", scenario_path.display()))?;
-        std::fs::write(out.join("run-id"), format!("{run_id}\n"))
-            .with_context(|| format!("cannot write {}", out.display()))?;
+        crate::commands::write_file(&scenario_path, scenario.to_toml())?;
+        crate::commands::write_file(&out.join("run-id"), format!("{run_id}\n"))?;
         Ok(Self { me, run_id, prefix, out: out.to_path_buf(), logs, scenario: scenario_path, lease })
     }
 
     /// The arguments every child gets, then `extra`.
-    pub(super) fn common_args(&self, extra: &[String]) -> Vec<String> {
-        let mut a = vec![
-            "--run-id".to_owned(),
-            self.run_id.clone(),
-            "--scenario".to_owned(),
-            self.scenario.display().to_string(),
-        ];
+    /// Paths go as they are (an `--out` whose name is not UTF-8 included).
+    pub(super) fn common_args(&self, extra: &[OsString]) -> Vec<OsString> {
+        let mut a: Vec<OsString> =
+            vec!["--run-id".into(), self.run_id.clone().into(), "--scenario".into(), self.scenario.clone().into()];
         a.extend_from_slice(extra);
         a
     }
@@ -247,10 +252,10 @@ impl PlannerThread {
 /// Start the world, then one agent per UAV (with its injected fault, if any).
 fn spawn_children(files: &RunFiles, n: usize, opts: &ProcessOptions, plan: &SupervisionPlan) -> Result<Supervisor> {
     let mut sup = Supervisor::default();
-    let mut world_args = vec!["world".to_owned()];
-    world_args.extend(files.common_args(&["--out".to_owned(), files.out.display().to_string()]));
+    let mut world_args: Vec<OsString> = vec!["world".into()];
+    world_args.extend(files.common_args(&["--out".into(), files.out.clone().into()]));
     if opts.realtime {
-        world_args.push("--realtime".to_owned());
+        world_args.push("--realtime".into());
     }
     sup.spawn(Role::World, &files.me, &world_args, &files.logs.join("world.log"))?;
     let remote = opts.remote.as_ref().map(|r| r.uavs.clone());
@@ -268,18 +273,18 @@ pub(super) fn spawn_agents(
     plan: &SupervisionPlan,
 ) -> Result<()> {
     for i in ids {
-        let mut agent_args = vec!["agent".to_owned()];
-        agent_args.extend(files.common_args(&["--id".to_owned(), i.to_string()]));
-        agent_args.extend_from_slice(&opts.agent_args);
+        let mut agent_args: Vec<OsString> = vec!["agent".into()];
+        agent_args.extend(files.common_args(&["--id".into(), i.to_string().into()]));
+        agent_args.extend(opts.agent_args.iter().map(OsString::from));
         if plan.agent_stats {
-            agent_args.push("--stats".to_owned());
-            agent_args.push(files.logs.join(format!("agent-{i}.stats.json")).display().to_string());
+            agent_args.push("--stats".into());
+            agent_args.push(files.logs.join(format!("agent-{i}.stats.json")).into());
         }
-        let fault: Vec<String> = plan
+        let fault: Vec<OsString> = plan
             .faults
             .iter()
             .filter(|(id, _)| *id == i)
-            .flat_map(|(_, f)| ["--fault".to_owned(), f.clone()])
+            .flat_map(|(_, f)| [OsString::from("--fault"), f.into()])
             .collect();
         sup.spawn_with(Role::Agent(i), &files.me, &agent_args, &fault, &files.logs.join(format!("agent-{i}.log")))?;
     }

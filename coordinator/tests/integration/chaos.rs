@@ -157,7 +157,7 @@ fn when_the_world_dies_the_supervisor_stops_every_agent_and_reports_it() {
         .stderr(Stdio::piped())
         .spawn()
         .expect("spawn");
-    assert!(test_support::wait_for_file(&out.join("trajectories.csv"), 30), "the world never started");
+    assert!(test_support::wait_for_output_begun(&out, "trajectories.csv", 30), "the world never started");
     let run_id = run_id_of(&out, 30).expect("run-id");
     let world = test_support::process_of_run(&run_id, "world").expect("the world process");
     // SAFETY: SIGKILL to the world process of our own run.

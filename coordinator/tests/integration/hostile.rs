@@ -26,13 +26,13 @@ const PATIENCE: Duration = Duration::from_secs(20);
 
 /// The binary under test (`$COORDFIELD_BIN` or cargo's), run in the temporary folder so
 /// that a default `out/` never lands in the repository.
-fn coordfield() -> Command {
+pub(super) fn coordfield() -> Command {
     let mut cmd = super::coordfield();
     cmd.current_dir(std::env::temp_dir());
     cmd
 }
 
-fn tmp(name: &str) -> PathBuf {
+pub(super) fn tmp(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("cf-hostile-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     dir
@@ -42,12 +42,12 @@ fn run(args: &[&str]) -> Output {
     coordfield().args(args).output().expect("spawn coordfield")
 }
 
-fn stderr_of(o: &Output) -> String {
+pub(super) fn stderr_of(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
 /// Exit 2 with one line on stderr that contains every one of `needles`.
-fn assert_bad_input(o: &Output, needles: &[&str], what: &str) {
+pub(super) fn assert_bad_input(o: &Output, needles: &[&str], what: &str) {
     let err = stderr_of(o);
     assert_eq!(o.status.code(), Some(2), "{what}: exit {:?}, stderr {err}", o.status.code());
     assert_eq!(err.trim_end().lines().count(), 1, "{what}: more than one line: {err}");
@@ -179,7 +179,7 @@ fn recorded_trace() -> &'static Path {
 fn ctrl_c_stops_an_inproc_run_with_exit_130_even_when_sigint_was_ignored() {
     let out = tmp("int-inproc");
     let child = spawn_ignoring_sigint("run --mode inproc --duration 6000 --no-figures", &out);
-    wait_for_file(&out.join("trajectories.csv"));
+    assert!(test_support::wait_for_output_begun(&out, "trajectories.csv", 60), "the episode never started");
     sigint(&child);
     let o = wait_patiently(child, "run --mode inproc");
     assert_eq!(o.status.code(), Some(130), "{}", stderr_of(&o));
@@ -301,16 +301,29 @@ fn run_capped(args: &[&str]) -> Output {
 }
 
 #[test]
-fn endless_inputs_are_refused_at_their_limit_without_being_read_whole() {
+fn inputs_larger_than_their_limit_are_refused_at_the_limit_without_being_read_whole() {
+    // Sparse files, far larger than their limits, cost no disk (a device such as /dev/zero is
+    // refused before any read now: hostile_files.rs).
+    let dir = tmp("large-inputs");
+    std::fs::create_dir_all(&dir).unwrap();
+    let large = |name: &str, len: u64| {
+        let p = dir.join(name);
+        std::fs::File::create(&p).unwrap().set_len(len).unwrap();
+        p.display().to_string()
+    };
+    let (scenario, dataset, trace) =
+        (large("big.toml", 3 << 30), large("big.jsonl", 3 << 30), large("big.cftrace", 3 << 30));
+    let page = dir.join("page.html").display().to_string();
     let cases: [(&[&str], &[&str]); 4] = [
-        (&["run", "--mode", "inproc", "--scenario", "/dev/zero"], &["/dev/zero", "1 MiB"]),
-        (&["map", "--gazetteer", "--scenario", "/dev/urandom"], &["/dev/urandom", "1 MiB"]),
-        (&["replay", "/dev/urandom", "--out", "/dev/null"], &["/dev/urandom", "magic"]),
-        (&["parse-bench", "--dataset", "/dev/zero"], &["/dev/zero", "64 MiB"]),
+        (&["run", "--mode", "inproc", "--scenario", &scenario], &[&scenario, "1 MiB"]),
+        (&["map", "--gazetteer", "--scenario", &scenario], &[&scenario, "1 MiB"]),
+        (&["replay", &trace, "--out", &page], &[&trace, "magic"]),
+        (&["parse-bench", "--dataset", &dataset], &[&dataset, "64 MiB"]),
     ];
     for (args, needles) in cases {
         assert_bad_input(&run_capped(args), needles, &args.join(" "));
     }
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]

@@ -79,7 +79,7 @@ fn start_realtime(out: &Path, uavs: &str, secs: &str, extra: &[&str]) -> (Child,
     args.extend(["--no-figures", "--json", "--out", &o]);
     let child = spawn(&args);
     let run_id = run_id_in(out);
-    assert!(wait_for_file(&out.join("trajectories.csv"), 60), "the world of {run_id} never started");
+    assert!(test_support::wait_for_output_begun(out, "trajectories.csv", 60), "the world of {run_id} never started");
     (child, run_id)
 }
 

@@ -17,6 +17,7 @@ mod docs;
 mod e2e;
 mod figures;
 mod hostile;
+mod hostile_files;
 mod hosts;
 mod information;
 mod inproc;
