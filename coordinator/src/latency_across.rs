@@ -250,7 +250,7 @@ impl Program {
 
     /// The failure of a program that ended with `status`: its last log line.
     fn failure(&self, status: ExitStatus) -> anyhow::Error {
-        let text = std::fs::read_to_string(&self.log).unwrap_or_default();
+        let text = crate::supervisor::tail_of(&self.log, 64 << 10);
         let last = text.lines().rev().find(|l| !l.trim().is_empty()).unwrap_or("(no output)");
         anyhow::anyhow!("{} failed ({status}): {} (log {})", self.what, last.trim(), self.log.display())
     }

@@ -6,7 +6,6 @@
 //! they die even if the supervisor itself is killed.
 
 use std::ffi::OsString;
-use std::fs::File;
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
@@ -279,9 +278,9 @@ impl Supervisor {
 
 /// The last `max` bytes of the file at `path`, as text (empty when it cannot be read): a
 /// child that logged gigabytes costs no more to quote than one that logged a line.
-fn tail_of(path: &Path, max: u64) -> String {
+pub(crate) fn tail_of(path: &Path, max: u64) -> String {
     use std::io::{Read, Seek, SeekFrom};
-    let Ok(mut f) = File::open(path) else { return String::new() };
+    let Ok(mut f) = ipc_types::files::open_input(path, "log") else { return String::new() };
     let len = f.metadata().map(|m| m.len()).unwrap_or(0);
     let _ = f.seek(SeekFrom::Start(len.saturating_sub(max)));
     let mut bytes = Vec::new();
