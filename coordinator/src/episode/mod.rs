@@ -32,6 +32,7 @@ pub struct Outcome {
     pub wall_time_s: f64,
     pub tick_wall_us_p50: f64,
     pub tick_wall_us_p99: f64,
+    pub tick_wall_us_mean: f64,
     pub decision_us_p50: f64,
     pub decision_us_p99: f64,
     pub decision_us_mean: f64,
@@ -84,9 +85,7 @@ pub fn run_inproc(scenario: &Scenario, specs: Vec<Pending>, out: Option<&Path>) 
         None => None,
     };
     if let Some(dir) = out {
-        let path = dir.join("tasks.csv");
-        std::fs::write(&path, sim::task_csv(&sim::task_table(&ep.state)))
-            .with_context(|| format!("cannot write {}", path.display()))?;
+        crate::commands::write_file(&dir.join("tasks.csv"), sim::task_csv(&sim::task_table(&ep.state)))?;
     }
     Ok(ep.outcome(started, trace))
 }
@@ -238,6 +237,7 @@ impl<'e> Inproc<'e> {
             wall_time_s: started.elapsed().as_secs_f64(),
             tick_wall_us_p50: quantile(&self.tick_us, 0.5),
             tick_wall_us_p99: quantile(&self.tick_us, 0.99),
+            tick_wall_us_mean: world::metrics::mean(&self.tick_us),
             decision_us_p50: quantile(&self.decision_us, 0.5),
             decision_us_p99: quantile(&self.decision_us, 0.99),
             decision_us_mean: world::metrics::mean(&self.decision_us),

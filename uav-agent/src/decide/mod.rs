@@ -51,8 +51,8 @@ use citymap::city::City;
 use citymap::geom::{Vec2, finite, v2};
 use citymap::scenario::{FieldParams, RadioParams, Scenario};
 use ipc_types::{
-    AgentCommand, AgentState, PROTOCOL_VERSION, Sighting, TaskWire, UavPose, command_flags, state_flags, task_kind,
-    uav_status,
+    AgentCommand, AgentState, PROTOCOL_VERSION, Sighting, TaskWire, UavPose, command_flags, sector, state_flags,
+    task_kind, uav_status,
 };
 
 use crate::beliefs::{Beliefs, Senses};
@@ -120,15 +120,23 @@ pub fn heard_states<'a>(
 }
 
 /// How much harder each open cell of an area pulls as the area nears completion (`[field]
-/// finish_areas`): the area's urgency shared over its open cells, as the planners share it
-/// over open sectors: `all / open` cells, at most `1 / cell_weight` (a cell never outweighs a
-/// point task of the same urgency).
+/// finish_areas`): the area's urgency shared over its open sectors, as the planners share it
+/// ([`ipc_types::sector`], 2 × 2 blocks of cells): `sectors / open sectors`, at most
+/// `1 / cell_weight` (a cell never outweighs a point task of the same urgency). Counting
+/// sectors, not cells, is the planners' own share: per cell, the boost ran ahead of theirs
+/// and kept patrol UAVs on nearly swept areas while point tasks waited (issue 23, dev seeds).
 fn finishing_boost(all: u64, open: u64, cell_weight: f64) -> f64 {
-    let (all, open) = (f64::from(all.count_ones()), f64::from(open.count_ones()));
+    let sectors = |cells: u64| sector::split(cells).count() as f64;
+    let (all, open) = (sectors(all), sectors(open));
     if open <= 0.0 {
         return 1.0;
     }
     (all / open).clamp(1.0, (1.0 / cell_weight.max(1e-6)).max(1.0))
+}
+
+/// Is task `t` within `horizon` (m, straight line from `me` to its edge; 0 = everywhere)?
+fn near(t: &TaskWire, me: Vec2, horizon: f64) -> bool {
+    horizon <= 0.0 || (v2(t.pos[0], t.pos[1]) - me).norm() - t.radius.max(0.0) <= horizon
 }
 
 /// What a UAV's type can do: its capability per task kind.
@@ -159,6 +167,8 @@ struct Scratch {
     logs: Vec<f64>,
     /// The broadcast as this agent believes it ([`Agent::believe`]).
     believed: Vec<TaskWire>,
+    /// The broadcast's tasks within `[field] horizon_m` ([`Agent::within_horizon`]).
+    near: Vec<TaskWire>,
     /// Where the neighbours are now, for separation ([`Agent::positions_now`]).
     positions: Vec<Vec2>,
 }
@@ -248,8 +258,11 @@ impl Agent {
         }
         self.distances.refresh(obs.tick, p);
         let senses = self.senses(obs, p, v);
-        self.beliefs.update(obs.tasks, obs.neighbours, &senses, obs.sightings);
-        let believed = self.believe(obs);
+        let near = self.within_horizon(obs.tasks, p);
+        let tasks = if self.params.horizon_m > 0.0 { &near[..] } else { obs.tasks };
+        self.beliefs.update(tasks, obs.neighbours, &senses, obs.sightings);
+        let believed = self.believe(&Observation { tasks, ..*obs });
+        self.scratch.near = near;
         let obs = &Observation { tasks: &believed, ..*obs };
         let returning = self.energy(&obs.me, p, self.remaining_service(obs), obs.neighbours);
         self.capability.values = self.energy.capability(self.capability0, obs.me.charge);
@@ -330,6 +343,21 @@ impl Agent {
         out
     }
 
+    /// With `[field] horizon_m`, the broadcast's tasks within it, in the broadcast's order
+    /// (empty without a horizon): the only tasks this agent keeps beliefs of, judges, and
+    /// relays summaries and reports of, so that its work per tick grows with the tasks near
+    /// it, not with the city's. A task that leaves the horizon is forgotten, and learnt anew
+    /// from its neighbours' summaries if it comes back within it.
+    fn within_horizon(&mut self, tasks: &[TaskWire], me: Vec2) -> Vec<TaskWire> {
+        let mut out = std::mem::take(&mut self.scratch.near);
+        out.clear();
+        let horizon = self.params.horizon_m;
+        if horizon > 0.0 {
+            out.extend(tasks.iter().filter(|t| near(t, me, horizon)).copied());
+        }
+        out
+    }
+
     /// The broadcast as this agent believes it now: without the tasks it believes complete
     /// (dropped at once, and reported); a tracking task's anchor where it believes the target
     /// is; the urgency less the share it believes service consumed
@@ -341,14 +369,15 @@ impl Agent {
         out.clear();
         let me = v2(obs.me.pos[0], obs.me.pos[1]);
         let horizon = self.params.horizon_m;
-        let near = |t: &TaskWire| horizon <= 0.0 || (v2(t.pos[0], t.pos[1]) - me).norm() - t.radius.max(0.0) <= horizon;
-        for task in obs.tasks.iter().filter(|t| !self.beliefs.is_done(t.id) && near(t)) {
+        for task in obs.tasks.iter().filter(|t| !self.beliefs.is_done(t.id) && near(t, me, horizon)) {
             let mut t = *task;
             let progress = self.beliefs.progress(task);
             t.urgency = task.urgency * (1.0 - self.consumed_share * progress);
             if task.kind == task_kind::PATROL {
                 t.cells = task.cells & !self.beliefs.get(task.id).swept;
-                if self.params.finish_areas {
+                // CoordField's stage only (as `scarcity`): the baselines share an area's urgency
+                // over its sectors in their own plan items, and fly their assignments unboosted.
+                if self.params.finish_areas && self.allocation.claim_table().is_some() {
                     t.urgency *= finishing_boost(task.cells, t.cells, self.params.patrol_cell_weight);
                 }
             } else if task.kind == task_kind::TRACKING {
@@ -386,5 +415,25 @@ impl Agent {
             charge: if obs.me.charge.is_finite() { obs.me.charge.clamp(0.0, 1.0) } else { 0.0 },
             ..AgentState::unwritten(self.id)
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_area_pulls_by_its_open_sectors_as_the_planners_share_it() {
+        let all = u64::MAX; // 64 cells, 16 sectors
+        let one_cell_swept_in_each_sector: u64 =
+            (0..sector::COUNT as u8).fold(all, |c, s| c & !(sector::cells(s) & sector::cells(s).wrapping_neg()));
+        let sut = finishing_boost(all, one_cell_swept_in_each_sector, 0.01);
+        assert_eq!(sut, 1.0, "every sector still open: no boost, however many cells are swept");
+        let four_sectors_open =
+            sector::cells(0) | sector::cells(1) | sector::cells(2) | (sector::cells(3) & 1u64.rotate_left(6));
+        let sut = finishing_boost(all, four_sectors_open, 0.01);
+        assert_eq!(sut, 4.0, "16 sectors over 4 open ones");
+        assert_eq!(finishing_boost(all, four_sectors_open, 0.5), 2.0, "never more than 1 / cell_weight");
+        assert_eq!(finishing_boost(all, 0, 0.01), 1.0, "a swept area is no attractor to boost");
     }
 }
