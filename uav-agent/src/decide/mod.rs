@@ -362,14 +362,12 @@ impl Agent {
     /// (dropped at once, and reported); a tracking task's anchor where it believes the target
     /// is; the urgency less the share it believes service consumed
     /// (`w · (1 − consumed_share · progress)`); a patrol area's `cells` less the cells it
-    /// believes swept; with `[field] horizon_m`, only the tasks within it (see
-    /// [`FieldParams::horizon_m`]). The stages read only this view.
+    /// believes swept. It is given the tasks within `[field] horizon_m`
+    /// ([`Agent::within_horizon`]) when there is one. The stages read only this view.
     fn believe(&mut self, obs: &Observation<'_>) -> Vec<TaskWire> {
         let mut out = std::mem::take(&mut self.scratch.believed);
         out.clear();
-        let me = v2(obs.me.pos[0], obs.me.pos[1]);
-        let horizon = self.params.horizon_m;
-        for task in obs.tasks.iter().filter(|t| !self.beliefs.is_done(t.id) && near(t, me, horizon)) {
+        for task in obs.tasks.iter().filter(|t| !self.beliefs.is_done(t.id)) {
             let mut t = *task;
             let progress = self.beliefs.progress(task);
             t.urgency = task.urgency * (1.0 - self.consumed_share * progress);
